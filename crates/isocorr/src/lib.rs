@@ -1,0 +1,45 @@
+//! # isocorr
+//!
+//! Point-to-point correspondence between two (nearly) isometric triangle
+//! meshes, after Sahillioğlu & Yemez, "Minimum-Distortion Isometric Shape
+//! Correspondence Using EM Algorithm" (IEEE TPAMI 2012).
+//!
+//! The modules follow the pipeline, lowest layer first; a module only uses
+//! the ones above it in this list:
+//!
+//! | stage | module |
+//! |---|---|
+//! | meshes, ids, maps, file formats, validation | [`mesh`] |
+//! | adjacency, areas, curvature, topology | [`geometry`] |
+//! | geodesic distances (edge-graph Dijkstra), diameter | [`geodesic`] |
+//! | COES base sampling, base neighbourhoods | [`sampling`] |
+//! | spectral (MDS) initialisation | [`spectral`] |
+//! | linear assignment on a cost matrix | [`assign`] |
+//! | EM iterations: E-step, matching, greedy refinement | [`em`] |
+//! | measures: D_iso, D_grd, Princeton error | [`eval`] |
+//! | procedural shapes with known ground truth | [`synth`] |
+//!
+//! [`pipeline`] strings the stages together for the common case.
+#![warn(missing_docs)]
+
+pub mod assign;
+pub mod em;
+pub mod eval;
+pub mod geodesic;
+pub mod geometry;
+pub mod mesh;
+pub mod pipeline;
+pub mod sampling;
+pub mod spectral;
+pub mod synth;
+
+/// How a heavy kernel may use threads. Results are identical either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Parallelism {
+    /// One thread.
+    Sequential,
+    /// Rayon's current thread pool (the global one unless the caller runs
+    /// inside `ThreadPool::install`).
+    #[default]
+    Rayon,
+}

@@ -1,0 +1,118 @@
+//! OFF reader. Written by hand: the format is a header line and two blocks
+//! of numbers, and a hand-written reader can name the offending line.
+//!
+//! Accepted: `OFF` (also `COFF`, `NOFF`, … — any keyword ending in `OFF`)
+//! with the counts on the same or the next line, `#` comments, blank lines,
+//! CRLF line endings, a UTF-8 byte-order mark, extra numbers after a
+//! vertex's x y z or a face's indices (colours, normals; ignored).
+
+use super::{check_finite, parse_f64, parse_i64, strip_bom, Location, MeshErrorKind, RawMesh};
+
+/// Lines with content: (1-based line number, tokens before any `#`).
+fn content_lines(text: &str) -> impl Iterator<Item = (usize, Vec<&str>)> {
+    text.lines().enumerate().filter_map(|(i, l)| {
+        let l = l.split('#').next().unwrap_or("");
+        let toks: Vec<&str> = l.split_whitespace().collect();
+        (!toks.is_empty()).then_some((i + 1, toks))
+    })
+}
+
+fn parse_count(tok: &str, line: usize, what: &str) -> Result<u64, MeshErrorKind> {
+    tok.parse::<u64>().map_err(|_| MeshErrorKind::BadHeader {
+        loc: Location { line: Some(line) },
+        message: format!("expected a non-negative integer {what} count, found {tok:?}"),
+    })
+}
+
+pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
+    let text = String::from_utf8_lossy(strip_bom(bytes));
+    let mut lines = content_lines(&text);
+    let (hline, head) = lines.next().ok_or(MeshErrorKind::Empty)?;
+    if !head[0].ends_with("OFF") {
+        return Err(MeshErrorKind::BadHeader {
+            loc: Location { line: Some(hline) },
+            message: format!(
+                "an OFF file starts with the keyword OFF, found {:?}",
+                head[0]
+            ),
+        });
+    }
+    let (cline, counts): (usize, Vec<&str>) = if head.len() > 1 {
+        (hline, head[1..].to_vec())
+    } else {
+        lines.next().ok_or_else(|| MeshErrorKind::Truncated {
+            message: "the file ends after the OFF keyword, before the vertex and face counts"
+                .into(),
+        })?
+    };
+    if counts.len() < 2 {
+        return Err(MeshErrorKind::BadHeader {
+            loc: Location { line: Some(cline) },
+            message: "expected the vertex and face counts".into(),
+        });
+    }
+    let nv = parse_count(counts[0], cline, "vertex")?;
+    let nf = parse_count(counts[1], cline, "face")?;
+    // A vertex line needs at least 6 bytes ("0 0 0\n"), a face line 8
+    // ("3 0 1 2\n"): refuse impossible counts before allocating anything.
+    let file_bytes = bytes.len() as u64;
+    if nv > file_bytes / 6 {
+        return Err(MeshErrorKind::CountTooLarge {
+            what: "vertices",
+            announced: nv,
+            file_bytes,
+        });
+    }
+    if nf > file_bytes / 8 {
+        return Err(MeshErrorKind::CountTooLarge {
+            what: "faces",
+            announced: nf,
+            file_bytes,
+        });
+    }
+    let (nv, nf) = (nv as usize, nf as usize);
+    let mut raw = RawMesh::new(true);
+    raw.positions.reserve(nv);
+    for v in 0..nv {
+        let (line, toks) = lines.next().ok_or_else(|| MeshErrorKind::Truncated {
+            message: format!("the header announces {nv} vertices but the file ends after {v}"),
+        })?;
+        if toks.len() < 3 {
+            return Err(MeshErrorKind::Syntax {
+                loc: Location { line: Some(line) },
+                message: format!("vertex {v} needs three coordinates, found {}", toks.len()),
+            });
+        }
+        let mut p = [0.0; 3];
+        for k in 0..3 {
+            p[k] = parse_f64(toks[k], line, &format!("coordinate {k} of vertex {v}"))?;
+        }
+        check_finite(p, v, Location { line: Some(line) })?;
+        raw.positions.push(p);
+    }
+    for f in 0..nf {
+        let (line, toks) = lines.next().ok_or_else(|| MeshErrorKind::Truncated {
+            message: format!("the header announces {nf} faces but the file ends after {f}"),
+        })?;
+        let n = parse_i64(toks[0], line, &format!("the corner count of face {f}"))?;
+        if n < 0 || toks.len() < 1 + n as usize {
+            return Err(MeshErrorKind::Syntax {
+                loc: Location { line: Some(line) },
+                message: format!(
+                    "face {f} announces {n} corners but the line holds {} indices",
+                    toks.len() - 1
+                ),
+            });
+        }
+        let mut corners = Vec::with_capacity(n as usize);
+        for k in 0..n as usize {
+            corners.push(parse_i64(
+                toks[1 + k],
+                line,
+                &format!("corner {k} of face {f}"),
+            )?);
+        }
+        raw.push_face(corners, line);
+    }
+    Ok(raw)
+}

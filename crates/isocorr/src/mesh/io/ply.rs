@@ -1,0 +1,243 @@
+//! PLY reader and writer, on top of `ply-rs-bw` (ASCII, binary
+//! little-endian and big-endian). We add what it leaves to the caller:
+//! header counts checked against the file size before any allocation,
+//! coordinates of any scalar type, face lists named `vertex_indices` or
+//! `vertex_index`, and errors in our own terms. Extra properties (normals,
+//! colours) and extra elements are read and ignored.
+
+use super::{check_finite, strip_bom, Location, MeshErrorKind, RawMesh};
+use crate::mesh::TriMesh;
+use ply_rs_bw::parser::{Parser, Reader};
+use ply_rs_bw::ply::{
+    Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType,
+    ScalarType,
+};
+use std::io::Cursor;
+
+/// Encoding of a PLY file we write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlyEncoding {
+    /// Text.
+    Ascii,
+    /// Binary, little-endian.
+    BinaryLittleEndian,
+    /// Binary, big-endian.
+    BinaryBigEndian,
+}
+
+fn scalar_size(t: &ScalarType) -> u64 {
+    match t {
+        ScalarType::Char | ScalarType::UChar => 1,
+        ScalarType::Short | ScalarType::UShort => 2,
+        ScalarType::Int | ScalarType::UInt | ScalarType::Float => 4,
+        ScalarType::Double => 8,
+    }
+}
+
+/// The fewest bytes one element can take in the payload.
+fn min_element_bytes(e: &ElementDef, encoding: &Encoding) -> u64 {
+    e.properties
+        .values()
+        .map(|p| match (encoding, &p.data_type) {
+            (Encoding::Ascii, _) => 2,
+            (_, PropertyType::Scalar(t)) => scalar_size(t),
+            (_, PropertyType::List(count, _)) => scalar_size(count),
+        })
+        .sum()
+}
+
+fn as_f64(p: &Property) -> Option<f64> {
+    Some(match *p {
+        Property::Char(v) => v as f64,
+        Property::UChar(v) => v as f64,
+        Property::Short(v) => v as f64,
+        Property::UShort(v) => v as f64,
+        Property::Int(v) => v as f64,
+        Property::UInt(v) => v as f64,
+        Property::Float(v) => v as f64,
+        Property::Double(v) => v,
+        _ => return None,
+    })
+}
+
+fn as_indices(p: &Property) -> Option<Vec<i64>> {
+    Some(match p {
+        Property::ListChar(v) => v.iter().map(|&x| x as i64).collect(),
+        Property::ListUChar(v) => v.iter().map(|&x| x as i64).collect(),
+        Property::ListShort(v) => v.iter().map(|&x| x as i64).collect(),
+        Property::ListUShort(v) => v.iter().map(|&x| x as i64).collect(),
+        Property::ListInt(v) => v.iter().map(|&x| x as i64).collect(),
+        Property::ListUInt(v) => v.iter().map(|&x| x as i64).collect(),
+        _ => return None,
+    })
+}
+
+pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
+    let bytes = strip_bom(bytes);
+    if !bytes.starts_with(b"ply") {
+        return Err(MeshErrorKind::BadHeader {
+            loc: Location { line: Some(1) },
+            message: "a PLY file starts with the line 'ply'".into(),
+        });
+    }
+    let parser = Parser::<DefaultElement>::new();
+    let mut reader = Reader::new(Cursor::new(bytes));
+    let header = parser
+        .read_header(&mut reader)
+        .map_err(|e| MeshErrorKind::BadHeader {
+            loc: Location {
+                line: Some(reader.line().max(1)),
+            },
+            message: e.to_string(),
+        })?;
+    let header_len = reader.get_ref().position();
+    let payload_bytes = bytes.len() as u64 - header_len;
+    let mut need: u64 = 0;
+    for (name, e) in &header.elements {
+        let per = min_element_bytes(e, &header.encoding).max(1);
+        let count = e.count as u64;
+        if count > payload_bytes / per || need.saturating_add(count * per) > payload_bytes {
+            let what = match name.as_str() {
+                "vertex" => "vertices",
+                "face" => "faces",
+                _ => "elements",
+            };
+            return Err(MeshErrorKind::CountTooLarge {
+                what,
+                announced: count,
+                file_bytes: bytes.len() as u64,
+            });
+        }
+        need += count * per;
+    }
+    let vdef = header
+        .elements
+        .get("vertex")
+        .ok_or_else(|| MeshErrorKind::BadHeader {
+            loc: Location { line: None },
+            message: "no 'vertex' element".into(),
+        })?;
+    for c in ["x", "y", "z"] {
+        if !vdef.properties.contains_key(c) {
+            return Err(MeshErrorKind::BadHeader {
+                loc: Location { line: None },
+                message: format!("the vertex element has no '{c}' property"),
+            });
+        }
+    }
+    let face_prop = header
+        .elements
+        .get("face")
+        .and_then(|f| {
+            ["vertex_indices", "vertex_index"]
+                .into_iter()
+                .find(|n| f.properties.contains_key(*n))
+        })
+        .ok_or_else(|| MeshErrorKind::BadHeader {
+            loc: Location { line: None },
+            message: "no 'face' element with a 'vertex_indices' list".into(),
+        })?;
+
+    let payload = parser.read_payload(&mut reader, &header).map_err(|e| {
+        let msg = e.to_string();
+        if msg.contains("end of file")
+            || msg.contains("UnexpectedEof")
+            || msg.contains("failed to fill whole buffer")
+        {
+            MeshErrorKind::Truncated { message: msg }
+        } else {
+            MeshErrorKind::Syntax {
+                loc: Location {
+                    line: (header.encoding == Encoding::Ascii).then(|| reader.line()),
+                },
+                message: msg,
+            }
+        }
+    })?;
+
+    let mut raw = RawMesh::new(false);
+    let empty = Vec::new();
+    let verts = payload.get("vertex").unwrap_or(&empty);
+    raw.positions.reserve(verts.len());
+    for (v, el) in verts.iter().enumerate() {
+        let mut p = [0.0; 3];
+        for (k, c) in ["x", "y", "z"].into_iter().enumerate() {
+            p[k] = el
+                .get(c)
+                .and_then(as_f64)
+                .ok_or_else(|| MeshErrorKind::Syntax {
+                    loc: Location { line: None },
+                    message: format!("vertex {v}: property '{c}' is not a number"),
+                })?;
+        }
+        check_finite(p, v, Location { line: None })?;
+        raw.positions.push(p);
+    }
+    for (f, el) in payload.get("face").unwrap_or(&empty).iter().enumerate() {
+        let idx = el
+            .get(face_prop)
+            .and_then(as_indices)
+            .ok_or_else(|| MeshErrorKind::Syntax {
+                loc: Location { line: None },
+                message: format!("face {f}: '{face_prop}' is not a list of integers"),
+            })?;
+        raw.push_face(idx, 0);
+    }
+    Ok(raw)
+}
+
+/// PLY bytes of a mesh: double-precision x y z, `vertex_indices` as a
+/// uchar-counted list of int.
+pub fn to_ply(mesh: &TriMesh, encoding: PlyEncoding) -> Vec<u8> {
+    let mut ply = Ply::<DefaultElement>::new();
+    ply.header.encoding = match encoding {
+        PlyEncoding::Ascii => Encoding::Ascii,
+        PlyEncoding::BinaryLittleEndian => Encoding::BinaryLittleEndian,
+        PlyEncoding::BinaryBigEndian => Encoding::BinaryBigEndian,
+    };
+    let mut vdef = ElementDef::new("vertex".to_string());
+    for c in ["x", "y", "z"] {
+        vdef.properties.add(PropertyDef::new(
+            c.to_string(),
+            PropertyType::Scalar(ScalarType::Double),
+        ));
+    }
+    ply.header.elements.add(vdef);
+    let mut fdef = ElementDef::new("face".to_string());
+    fdef.properties.add(PropertyDef::new(
+        "vertex_indices".to_string(),
+        PropertyType::List(ScalarType::UChar, ScalarType::Int),
+    ));
+    ply.header.elements.add(fdef);
+    let verts = mesh
+        .positions
+        .iter()
+        .map(|p| {
+            let mut e = DefaultElement::new();
+            for (k, c) in ["x", "y", "z"].into_iter().enumerate() {
+                e.insert(c.to_string(), Property::Double(p[k]));
+            }
+            e
+        })
+        .collect();
+    ply.payload.insert("vertex".to_string(), verts);
+    let faces = mesh
+        .faces
+        .iter()
+        .map(|f| {
+            let mut e = DefaultElement::new();
+            e.insert(
+                "vertex_indices".to_string(),
+                Property::ListInt(f.iter().map(|&v| v as i32).collect()),
+            );
+            e
+        })
+        .collect();
+    ply.payload.insert("face".to_string(), faces);
+    let mut buf = Vec::new();
+    // Writing into a Vec cannot fail for a header we built ourselves.
+    ply_rs_bw::writer::Writer::new()
+        .write_ply(&mut buf, &mut ply)
+        .expect("writing PLY into memory");
+    buf
+}

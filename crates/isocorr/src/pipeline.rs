@@ -1,0 +1,1 @@
+//! The stages strung together for the common case.
