@@ -1,1 +1,53 @@
-fn main() {}
+//! The `isocorr` command line: arguments → validated plan → run. Glue only;
+//! every stage lives in the `isocorr` library.
+
+mod commands;
+
+use clap::Parser;
+use std::process::ExitCode;
+
+/// Exit codes (documented in the README).
+#[derive(Debug, Clone, Copy)]
+pub enum Failure {
+    /// Something unexpected (a bug): 1.
+    Internal = 1,
+    /// Bad command-line options: 2 (also clap's own usage errors).
+    BadOptions = 2,
+    /// A mesh or other input file is unreadable or invalid: 3.
+    BadInput = 3,
+    /// An output could not be written: 4.
+    Io = 4,
+}
+
+/// An error with its exit code.
+#[derive(Debug)]
+pub struct CliError {
+    pub failure: Failure,
+    pub error: anyhow::Error,
+}
+
+impl CliError {
+    pub fn new(failure: Failure, error: impl Into<anyhow::Error>) -> Self {
+        CliError {
+            failure,
+            error: error.into(),
+        }
+    }
+}
+
+pub type CliResult<T> = Result<T, CliError>;
+
+fn main() -> ExitCode {
+    let cli = commands::Cli::parse();
+    match commands::run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // One readable line, then the causes.
+            eprintln!("isocorr: error: {}", e.error);
+            for cause in e.error.chain().skip(1) {
+                eprintln!("  caused by: {cause}");
+            }
+            ExitCode::from(e.failure as u8)
+        }
+    }
+}

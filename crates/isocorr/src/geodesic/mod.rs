@@ -165,3 +165,163 @@ impl BaseGeodesics {
         &self.normalised[i * self.n..(i + 1) * self.n]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::dijkstra::{multi_source, single_source};
+    use super::*;
+    use crate::synth;
+
+    /// Edge-graph distance on a grid whose cells (cx × cy) are split along
+    /// the (+1, +1) diagonal: diagonal steps only help when both offsets
+    /// have the same sign.
+    fn grid_graph_distance(di: i64, dj: i64, cx: f64, cy: f64) -> f64 {
+        let (a, b) = (di.unsigned_abs() as f64, dj.unsigned_abs() as f64);
+        if di.signum() * dj.signum() >= 0 {
+            let m = a.min(b);
+            m * (cx * cx + cy * cy).sqrt() + (a - m) * cx + (b - m) * cy
+        } else {
+            a * cx + b * cy
+        }
+    }
+
+    #[test]
+    fn plane_grid_matches_closed_form_and_bounds() {
+        let (nx, ny, w, h) = (30usize, 20usize, 3.0, 1.6);
+        let m = synth::plane_grid(nx, ny, w, h);
+        let adj = Adjacency::from_mesh(&m);
+        let (cx, cy) = (w / nx as f64, h / ny as f64);
+        for &(i0, j0) in &[(0usize, 0usize), (7, 11), (30, 20), (15, 3)] {
+            let d = single_source(&adj, (j0 * (nx + 1) + i0) as u32);
+            for j in 0..=ny {
+                for i in 0..=nx {
+                    let v = j * (nx + 1) + i;
+                    let (di, dj) = (i as i64 - i0 as i64, j as i64 - j0 as i64);
+                    let exact = ((di as f64 * cx).powi(2) + (dj as f64 * cy).powi(2)).sqrt();
+                    let expect = grid_graph_distance(di, dj, cx, cy);
+                    assert!(
+                        (d[v] - expect).abs() < 1e-9,
+                        "({i},{j}): {} vs {expect}",
+                        d[v]
+                    );
+                    assert!(d[v] >= exact - 1e-12, "below the exact distance");
+                    assert!(
+                        d[v] <= std::f64::consts::SQRT_2 * exact + 1e-12,
+                        "above the √2 bound"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cylinder_matches_unrolled_closed_form_and_bounds() {
+        let (r, height, n, rings) = (1.0, 3.0, 40usize, 25usize);
+        let m = synth::cylinder(r, height, n, rings);
+        let adj = Adjacency::from_mesh(&m);
+        // The prism of flat rectangles unrolls to a periodic flat strip:
+        // circumferential step = chord c, vertical step = dz.
+        let c = 2.0 * r * (std::f64::consts::PI / n as f64).sin();
+        let dz = height / rings as f64;
+        for &(i0, j0) in &[(0usize, 0usize), (13, 12), (39, 25)] {
+            let d = single_source(&adj, (j0 * n + i0) as u32);
+            for j in 0..=rings {
+                for i in 0..n {
+                    let v = j * n + i;
+                    let k1 = ((i + n - i0) % n) as i64;
+                    let k2 = n as i64 - k1;
+                    let dj = j as i64 - j0 as i64;
+                    let graph =
+                        grid_graph_distance(k1, dj, c, dz).min(grid_graph_distance(-k2, dj, c, dz));
+                    let k = k1.min(k2) as f64;
+                    let exact = ((k * c).powi(2) + (dj as f64 * dz).powi(2)).sqrt();
+                    assert!(
+                        (d[v] - graph).abs() < 1e-9,
+                        "({i},{j}): {} vs {graph}",
+                        d[v]
+                    );
+                    assert!(d[v] >= exact - 1e-12);
+                    assert!(d[v] <= std::f64::consts::SQRT_2 * exact + 1e-12);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn parallel_equals_sequential_bit_for_bit() {
+        let m = synth::creature(&synth::Pose::numbered(1));
+        let adj = Adjacency::from_mesh(&m);
+        let sources: Vec<VertexId> = (0..40).map(|k| VertexId(k * 97)).collect();
+        let seq = distance_fields(&adj, &sources, Parallelism::Sequential);
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let par = pool.install(|| distance_fields(&adj, &sources, Parallelism::Rayon));
+            assert!(seq
+                .iter()
+                .flatten()
+                .zip(par.iter().flatten())
+                .all(|(a, b)| a.to_bits() == b.to_bits()));
+            let g1 = BaseGeodesics::compute(&adj, &sources, 1.0, true, Parallelism::Sequential);
+            let g2 = pool
+                .install(|| BaseGeodesics::compute(&adj, &sources, 1.0, true, Parallelism::Rayon));
+            assert_eq!(g1.normalised, g2.normalised);
+            assert_eq!(g1.fields, g2.fields);
+            assert_eq!(g1.diameter.to_bits(), g2.diameter.to_bits());
+        }
+    }
+
+    #[test]
+    fn base_geodesics_are_symmetric_normalised_and_consistent() {
+        let m = synth::creature(&synth::Pose::numbered(2));
+        let adj = Adjacency::from_mesh(&m);
+        let bases: Vec<VertexId> = (0..30).map(|k| VertexId(k * 131)).collect();
+        let (_, _, est) = two_sweep_diameter(&adj, VertexId(0));
+        let g = BaseGeodesics::compute(&adj, &bases, est, false, Parallelism::Rayon);
+        assert!(g.diameter >= est);
+        for i in 0..g.n {
+            assert_eq!(g.get(i, i), 0.0);
+            let f = single_source(&adj, bases[i].0);
+            for j in 0..g.n {
+                assert_eq!(g.get(i, j), g.get(j, i));
+                assert!(g.get(i, j) <= 1.0);
+                assert!((g.get(i, j) * g.diameter - f[bases[j].idx()]).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn multi_source_labels_are_nearest_sources() {
+        let m = synth::creature(&synth::Pose::rest());
+        let adj = Adjacency::from_mesh(&m);
+        let sources: Vec<u32> = vec![5, 900, 1800, 2700, 3600, 4500];
+        let (dist, label) = multi_source(&adj, &sources);
+        let fields: Vec<Vec<f64>> = sources.iter().map(|&s| single_source(&adj, s)).collect();
+        for v in 0..adj.n_vertices() {
+            let best = fields.iter().map(|f| f[v]).fold(f64::INFINITY, f64::min);
+            assert_eq!(dist[v], best);
+            assert_eq!(fields[label[v] as usize][v], best);
+        }
+    }
+
+    #[test]
+    fn two_sweep_is_a_lower_bound_on_the_diameter() {
+        let m = synth::plane_grid(12, 9, 1.2, 0.9);
+        let adj = Adjacency::from_mesh(&m);
+        let (_, _, d) = two_sweep_diameter(&adj, VertexId(0));
+        let all = distance_fields(
+            &adj,
+            &(0..adj.n_vertices() as u32)
+                .map(VertexId)
+                .collect::<Vec<_>>(),
+            Parallelism::Rayon,
+        );
+        let true_max = all.iter().flatten().copied().fold(0.0, f64::max);
+        assert!(
+            d <= true_max + 1e-12 && d > 0.6 * true_max,
+            "{d} vs {true_max}"
+        );
+    }
+}

@@ -216,3 +216,93 @@ pub fn base_neighbourhoods(adj: &Adjacency, bases: &[VertexId]) -> Vec<Vec<BaseI
     }
     w
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::PreparedMesh;
+    use crate::synth;
+
+    /// The two COES invariants, checked with independent Dijkstra runs.
+    pub(crate) fn check_invariants(p: &PreparedMesh, s: &Sample) {
+        let radius = s.radius * s.diameter;
+        let fields =
+            crate::geodesic::distance_fields(&p.adjacency, &s.bases, crate::Parallelism::Rayon);
+        for (i, f) in fields.iter().enumerate() {
+            for (j, b) in s.bases.iter().enumerate() {
+                if i != j {
+                    assert!(
+                        f[b.idx()] > radius,
+                        "bases {i} and {j} are {} apart, r·diam = {radius}",
+                        f[b.idx()]
+                    );
+                }
+            }
+        }
+        for v in 0..p.mesh.n_vertices() {
+            if p.referenced[v] {
+                let near = fields.iter().map(|f| f[v]).fold(f64::INFINITY, f64::min);
+                assert!(
+                    near <= radius,
+                    "vertex {v} is {near} from every base, r·diam = {radius}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn invariants_and_sweep_on_the_creature() {
+        let p = PreparedMesh::new(synth::creature(&synth::Pose::numbered(1)));
+        let mut last = usize::MAX;
+        for r in [0.05, 0.07, 0.10, 0.14] {
+            let s = p.sample(Spacing::Radius(r)).unwrap();
+            check_invariants(&p, &s);
+            assert!(
+                s.len() < last,
+                "N did not fall at r = {r}: {} after {last}",
+                s.len()
+            );
+            last = s.len();
+        }
+    }
+
+    #[test]
+    fn sampling_is_deterministic() {
+        let p = PreparedMesh::new(synth::creature(&synth::Pose::numbered(3)));
+        assert_eq!(
+            p.sample(Spacing::Radius(0.07)).unwrap(),
+            p.sample(Spacing::Radius(0.07)).unwrap()
+        );
+    }
+
+    #[test]
+    fn target_count_is_met_closely() {
+        let p = PreparedMesh::new(synth::creature(&synth::Pose::numbered(2)));
+        for n in [20, 80, 200] {
+            let s = p.sample(Spacing::Bases(n)).unwrap();
+            assert!(
+                s.len().abs_diff(n) <= (n / 20).max(2),
+                "asked {n}, got {}",
+                s.len()
+            );
+            check_invariants(&p, &s);
+        }
+        assert!(matches!(
+            p.sample(Spacing::Bases(1_000_000)),
+            Err(SamplingError::TooManyBases { .. })
+        ));
+    }
+
+    #[test]
+    fn neighbourhoods_are_symmetric_and_contain_themselves() {
+        let p = PreparedMesh::new(synth::creature(&synth::Pose::rest()));
+        let s = p.sample(Spacing::Radius(0.07)).unwrap();
+        for (b, w) in s.neighbourhoods.iter().enumerate() {
+            assert!(w.contains(&BaseId(b as u32)));
+            assert!(w.len() >= 2, "base {b} has no neighbour");
+            for n in w {
+                assert!(s.neighbourhoods[n.idx()].contains(&BaseId(b as u32)));
+            }
+        }
+    }
+}

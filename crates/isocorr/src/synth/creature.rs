@@ -1,6 +1,6 @@
 //! A pose-able four-legged creature: body, neck and head, four two-segment
 //! legs and a two-segment tail, as one closed genus-0 triangle mesh of about
-//! four thousand vertices.
+//! five thousand vertices.
 //!
 //! Built once in a rest pose as the zero set of a smooth union of tapered
 //! capsules (one per bone), triangulated by marching tetrahedra (a
@@ -62,16 +62,16 @@ fn skeleton() -> Vec<Bone> {
         s.push(bone(
             [f[0], f[1], 0.48],
             [f[0], f[1], 0.08],
-            0.08,
-            0.065,
+            0.085,
+            0.07,
             Some(THIGH[k]),
         ));
     }
     s.push(bone(
         [-0.60, 0.0, 1.00],
         [-0.95, 0.0, 1.15],
-        0.08,
-        0.065,
+        0.09,
+        0.07,
         Some(BODY),
     ));
     s.push(bone(
@@ -348,17 +348,19 @@ impl Affine {
     }
 }
 
+/// Rest-pose mesh and, per vertex, its (bone, weight) skinning pairs.
+type Rig = (TriMesh, Vec<Vec<(usize, f64)>>);
+
 /// The creature's rest-pose mesh (cached: it is rebuilt identically).
-fn rest_mesh() -> &'static (TriMesh, Vec<Vec<(usize, f64)>>) {
-    static REST: std::sync::OnceLock<(TriMesh, Vec<Vec<(usize, f64)>>)> =
-        std::sync::OnceLock::new();
+fn rest_mesh() -> &'static Rig {
+    static REST: std::sync::OnceLock<Rig> = std::sync::OnceLock::new();
     REST.get_or_init(|| {
         let bones = skeleton();
         let mut mesh = marching_tetrahedra(
             |p| field(p, &bones),
             [-1.45, -0.4, -0.1],
             [1.45, 0.4, 1.6],
-            0.042,
+            0.065,
         );
         taubin(&mut mesh, 6);
         // skinning weights: soft-min of the distance to each bone's surface

@@ -452,3 +452,6 @@ pub fn write_mesh(path: &Path, mesh: &TriMesh) -> Result<(), MeshError> {
     };
     write_atomic(path, &bytes).map_err(|e| MeshError::new(path, MeshErrorKind::Io(e)))
 }
+
+#[cfg(test)]
+mod tests;

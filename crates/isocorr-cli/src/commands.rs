@@ -1,0 +1,287 @@
+//! Subcommands.
+
+use crate::{CliError, CliResult, Failure};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use isocorr::mesh::io::{read_mesh, write_atomic, write_mesh, LoadedMesh};
+use isocorr::mesh::LoadOptions;
+use isocorr::pipeline::PreparedMesh;
+use isocorr::sampling::Spacing;
+use isocorr::synth;
+use serde_json::json;
+use std::path::{Path, PathBuf};
+
+/// Isometric shape correspondence (Sahillioğlu & Yemez, TPAMI 2012, and beyond).
+#[derive(Parser, Debug)]
+#[command(name = "isocorr", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+    /// Number of worker threads (default: all cores). Results do not depend on it.
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Print a mesh's counts, topology, diameter and the problems found.
+    Info {
+        /// Mesh file (.off, .obj, .ply).
+        mesh: PathBuf,
+        #[command(flatten)]
+        load: LoadArgs,
+    },
+    /// Sample base vertices (COES) and write them as JSON.
+    Sample {
+        /// Mesh file (.off, .obj, .ply).
+        mesh: PathBuf,
+        #[command(flatten)]
+        spacing: SpacingArgs,
+        /// Output JSON file.
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        load: LoadArgs,
+    },
+    /// Write a built-in shape with known ground truth.
+    Synth {
+        /// Which shape.
+        shape: Shape,
+        /// Pose number of the creature (0 = rest pose).
+        #[arg(long, default_value_t = 0)]
+        pose: u32,
+        /// Output mesh (.off, .obj or .ply).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum Shape {
+    /// Four-legged creature (~4K vertices), pose-able with --pose.
+    Creature,
+    /// Flat 40×40 grid patch, 1×1.
+    Plane,
+    /// Open cylinder, radius 1, height 4.
+    Cylinder,
+    /// UV sphere of radius 1.
+    Sphere,
+    /// Torus (genus 1).
+    Torus,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct LoadArgs {
+    /// Keep the largest connected component instead of refusing a mesh with several.
+    #[arg(long)]
+    largest_component: bool,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct SpacingArgs {
+    /// Sampling radius r as a fraction of the geodesic diameter [default: 0.07].
+    #[arg(long, conflicts_with = "bases")]
+    radius: Option<f64>,
+    /// Target number of bases N (searches over r).
+    #[arg(long)]
+    bases: Option<usize>,
+}
+
+impl SpacingArgs {
+    pub fn validated(&self) -> CliResult<Spacing> {
+        match (self.radius, self.bases) {
+            (Some(r), _) if !(r.is_finite() && r > 0.0 && r <= 1.0) => Err(CliError::new(
+                Failure::BadOptions,
+                anyhow::anyhow!(
+                    "--radius must be in (0, 1] (a fraction of the geodesic diameter), got {r}"
+                ),
+            )),
+            (Some(r), _) => Ok(Spacing::Radius(r)),
+            (None, Some(n)) if n < 2 => Err(CliError::new(
+                Failure::BadOptions,
+                anyhow::anyhow!("--bases must be at least 2, got {n}"),
+            )),
+            (None, Some(n)) => Ok(Spacing::Bases(n)),
+            (None, None) => Ok(Spacing::default()),
+        }
+    }
+}
+
+pub fn load(path: &Path, args: &LoadArgs) -> CliResult<LoadedMesh> {
+    let opts = LoadOptions {
+        largest_component: args.largest_component,
+    };
+    let loaded = read_mesh(path, &opts).map_err(|e| CliError::new(Failure::BadInput, e))?;
+    for w in &loaded.warnings {
+        eprintln!("isocorr: warning: {}: {w}", path.display());
+    }
+    Ok(loaded)
+}
+
+pub fn write_json(path: &Path, value: &serde_json::Value) -> CliResult<()> {
+    let mut bytes =
+        serde_json::to_vec_pretty(value).map_err(|e| CliError::new(Failure::Internal, e))?;
+    bytes.push(b'\n');
+    write_atomic(path, &bytes).map_err(|e| {
+        CliError::new(
+            Failure::Io,
+            anyhow::anyhow!("cannot write {}: {e}", path.display()),
+        )
+    })
+}
+
+/// Print to stdout; a closed pipe (`isocorr info x | head`) is not an error.
+pub fn print_stdout(text: &str) -> CliResult<()> {
+    use std::io::Write;
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(CliError::new(Failure::Io, e)),
+        _ => Ok(()),
+    }
+}
+
+pub fn run(cli: Cli) -> CliResult<()> {
+    if let Some(n) = cli.threads {
+        if n == 0 {
+            return Err(CliError::new(
+                Failure::BadOptions,
+                anyhow::anyhow!("--threads must be at least 1"),
+            ));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| CliError::new(Failure::Internal, e))?;
+    }
+    match cli.command {
+        Command::Info { mesh, load: la } => info(&mesh, &la),
+        Command::Sample {
+            mesh,
+            spacing,
+            out,
+            load: la,
+        } => sample(&mesh, &spacing, &out, &la),
+        Command::Synth { shape, pose, out } => {
+            let m = match shape {
+                Shape::Creature => synth::creature(&synth::Pose::numbered(pose)),
+                Shape::Plane => synth::plane_grid(40, 40, 1.0, 1.0),
+                Shape::Cylinder => synth::cylinder(1.0, 4.0, 48, 40),
+                Shape::Sphere => synth::uv_sphere(1.0, 40, 80),
+                Shape::Torus => synth::torus(2.0, 0.7, 60, 30),
+            };
+            write_mesh(&out, &m).map_err(|e| CliError::new(Failure::Io, e))?;
+            eprintln!(
+                "wrote {} ({} vertices, {} faces)",
+                out.display(),
+                m.n_vertices(),
+                m.n_faces()
+            );
+            Ok(())
+        }
+    }
+}
+
+fn info(path: &Path, la: &LoadArgs) -> CliResult<()> {
+    let loaded = load(path, la)?;
+    let t = &loaded.topology;
+    let prepared = PreparedMesh::new(loaded.mesh);
+    let (lo, hi) = prepared.mesh.bounding_box();
+    use std::fmt::Write as _;
+    let mut out = String::new();
+    let _ = writeln!(out, "{}", path.display());
+    let _ = writeln!(
+        out,
+        "  vertices          {} ({} referenced)",
+        prepared.mesh.n_vertices(),
+        t.referenced_vertices
+    );
+    let _ = writeln!(
+        out,
+        "  faces             {} (triangles)",
+        prepared.mesh.n_faces()
+    );
+    let _ = writeln!(out, "  edges             {}", t.edges);
+    let _ = writeln!(
+        out,
+        "  boundary          {} edges in {} loop(s)",
+        t.boundary_edges, t.boundary_loops
+    );
+    let _ = writeln!(out, "  components        {}", t.components);
+    let _ = writeln!(out, "  euler char.       {}", t.euler_characteristic);
+    match t.genus {
+        Some(g) => {
+            let _ = writeln!(out, "  genus             {g}");
+        }
+        None => {
+            let _ = writeln!(
+                out,
+                "  genus             undefined (pinched vertices or inconsistent orientation)"
+            );
+        }
+    }
+    let _ = writeln!(out, "  surface area      {:.6}", prepared.area);
+    let _ = writeln!(
+        out,
+        "  bounding box      [{:.4}, {:.4}, {:.4}] – [{:.4}, {:.4}, {:.4}]",
+        lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]
+    );
+    let _ = writeln!(
+        out,
+        "  mean edge length  {:.6}",
+        prepared.adjacency.mean_edge_length()
+    );
+    let _ = writeln!(
+        out,
+        "  diameter          {:.6} (edge-graph geodesic, two-sweep estimate)",
+        prepared.diameter_estimate
+    );
+    if loaded.warnings.is_empty() {
+        let _ = writeln!(out, "  problems          none");
+    } else {
+        let _ = writeln!(out, "  problems");
+        for w in &loaded.warnings {
+            let _ = writeln!(out, "    - {w}");
+        }
+    }
+    print_stdout(&out)
+}
+
+fn sample(path: &Path, spacing: &SpacingArgs, out: &Path, la: &LoadArgs) -> CliResult<()> {
+    let spacing = spacing.validated()?;
+    let loaded = load(path, la)?;
+    let prepared = PreparedMesh::new(loaded.mesh);
+    let s = prepared.sample(spacing).map_err(|e| {
+        CliError::new(
+            Failure::BadOptions,
+            anyhow::anyhow!("{}: {e}", path.display()),
+        )
+    })?;
+    let neighbours: Vec<Vec<u32>> = s
+        .neighbourhoods
+        .iter()
+        .enumerate()
+        .map(|(b, w)| {
+            w.iter()
+                .filter(|x| x.idx() != b)
+                .map(|&x| s.vertex(x).0)
+                .collect()
+        })
+        .collect();
+    let value = json!({
+        "mesh": path.display().to_string(),
+        "radius": s.radius,
+        "diameter": s.diameter,
+        "radius_absolute": s.radius * s.diameter,
+        "n_bases": s.len(),
+        "bases": s.bases,
+        "neighbours": neighbours,
+    });
+    write_json(out, &value)?;
+    eprintln!(
+        "{}: {} bases at r = {:.4} of diameter {:.4}; wrote {}",
+        path.display(),
+        s.len(),
+        s.radius,
+        s.diameter,
+        out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,356 @@
+//! Reader tests: round trips in every format, and one test per malformed case.
+
+use super::*;
+use crate::mesh::{LoadOptions, MeshWarning};
+use crate::synth;
+
+fn tmp_file(name: &str, bytes: &[u8]) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("isocorr-io-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+/// Load through the file path, so the error must name the file.
+fn load(name: &str, bytes: &[u8]) -> Result<LoadedMesh, MeshErrorKind> {
+    let p = tmp_file(name, bytes);
+    read_mesh(&p, &LoadOptions::default()).map_err(|e| {
+        assert!(
+            e.to_string().contains(name),
+            "error does not name the file: {e}"
+        );
+        e.kind
+    })
+}
+
+const TET: &str = "OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n";
+
+#[test]
+fn round_trip_every_format_is_exact() {
+    let m = synth::creature(&synth::Pose::numbered(2));
+    let cases: Vec<(&str, Vec<u8>)> = vec![
+        ("rt.off", to_off(&m)),
+        ("rt.obj", to_obj(&m)),
+        ("rt_ascii.ply", to_ply(&m, PlyEncoding::Ascii)),
+        ("rt_le.ply", to_ply(&m, PlyEncoding::BinaryLittleEndian)),
+        ("rt_be.ply", to_ply(&m, PlyEncoding::BinaryBigEndian)),
+    ];
+    for (name, bytes) in cases {
+        let back = load(name, &bytes).unwrap().mesh;
+        assert_eq!(back, m, "{name}");
+    }
+}
+
+#[test]
+fn polygons_are_fanned_and_order_is_kept() {
+    // a quad and a pentagon; vertex 6 is unreferenced and keeps its index
+    let off = "OFF\n7 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n2 1 0\n9 9 9\n4 0 1 2 3\n4 1 4 5 2\n";
+    let l = load("poly.off", off.as_bytes()).unwrap();
+    assert_eq!(
+        l.mesh.faces,
+        vec![[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]]
+    );
+    assert_eq!(l.mesh.positions[6], [9.0, 9.0, 9.0]);
+    assert!(l
+        .warnings
+        .contains(&MeshWarning::UnreferencedVertices { count: 1 }));
+}
+
+#[test]
+fn unusual_dress_loads_like_the_plain_twin() {
+    let plain = load("plain.off", TET.as_bytes()).unwrap().mesh;
+    let dressed = String::from(
+        "\u{feff}# a comment\r\nOFF 4 4 0\r\n\r\n0 0 0 # origin\r\n1 0 0\n0 1 0 255 0 0\r\n0 0 1\n3 0 2 1 1 1 1\n3 0 1 3\n# faces\n3 0 3 2\n3 1 2 3\n"
+    );
+    assert_eq!(load("dressed.off", dressed.as_bytes()).unwrap().mesh, plain);
+    let obj = "# obj\r\nv 0 0 0\nv 1 0 0\nvn 0 0 1\nv 0 1 0\nvt 0 0\nv 0 0 1\ng x\ns 1\nf 1/1/1 3//1 2\nf -4 -3 -1\nf 1/1 4 3\nf 2 3 4\n";
+    assert_eq!(load("dressed.obj", obj.as_bytes()).unwrap().mesh, plain);
+    let ply = "ply\nformat ascii 1.0\ncomment hi\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty uchar red\nelement face 4\nproperty list uchar int vertex_indices\nend_header\n0 0 0 0 1\n1 0 0 0 1\n0 1 0 0 1\n0 0 1 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n";
+    assert_eq!(load("dressed.ply", ply.as_bytes()).unwrap().mesh, plain);
+}
+
+#[test]
+fn missing_file_is_an_io_error() {
+    let p = std::env::temp_dir().join("isocorr-does-not-exist.off");
+    let e = read_mesh(&p, &LoadOptions::default()).unwrap_err();
+    assert!(matches!(e.kind, MeshErrorKind::Io(_)));
+    assert!(e.to_string().contains("isocorr-does-not-exist.off"));
+}
+
+#[test]
+fn directory_is_an_io_error() {
+    let e = read_mesh(&std::env::temp_dir(), &LoadOptions::default()).unwrap_err();
+    assert!(matches!(e.kind, MeshErrorKind::Io(_)));
+}
+
+#[test]
+fn empty_file() {
+    assert!(matches!(load("empty.off", b""), Err(MeshErrorKind::Empty)));
+    assert!(matches!(
+        load("blank.ply", b"  \n\n"),
+        Err(MeshErrorKind::Empty)
+    ));
+}
+
+#[test]
+fn wrong_magic() {
+    assert!(matches!(
+        load("magic.off", b"OFX\n3 1 0\n"),
+        Err(MeshErrorKind::BadHeader { .. })
+    ));
+    assert!(matches!(
+        load("magic.ply", b"plx\nformat ascii 1.0\n"),
+        Err(MeshErrorKind::BadHeader { .. })
+    ));
+}
+
+#[test]
+fn unknown_format() {
+    assert!(matches!(
+        load("mesh.stl", b"solid x\n"),
+        Err(MeshErrorKind::UnknownFormat)
+    ));
+}
+
+#[test]
+fn truncated_off() {
+    let t = &TET[..TET.find("3 0 1 3").unwrap()];
+    assert!(matches!(
+        load("trunc.off", t.as_bytes()),
+        Err(MeshErrorKind::Truncated { .. })
+    ));
+    // long enough to hold the announced counts, but the lines are missing
+    let t = "OFF\n4 4 0\n0.00000000000 0.0000000000 0.00000000000\n1.0000000000 0.00000000000 0.0000000000\n";
+    assert!(matches!(
+        load("trunc2.off", t.as_bytes()),
+        Err(MeshErrorKind::Truncated { .. })
+    ));
+}
+
+#[test]
+fn absurd_counts_are_refused_before_allocating() {
+    let off = "OFF\n1000000000000 1 0\n0 0 0\n";
+    match load("huge.off", off.as_bytes()) {
+        Err(MeshErrorKind::CountTooLarge { announced, .. }) => {
+            assert_eq!(announced, 1_000_000_000_000)
+        }
+        other => panic!("{other:?}"),
+    }
+    let ply = "ply\nformat binary_little_endian 1.0\nelement vertex 1000000000000\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n";
+    assert!(matches!(
+        load("huge.ply", ply.as_bytes()),
+        Err(MeshErrorKind::CountTooLarge { .. })
+    ));
+}
+
+#[test]
+fn nan_and_inf_coordinates() {
+    let off = TET.replace("1 0 0\n", "1 nan 0\n");
+    match load("nan.off", off.as_bytes()) {
+        Err(MeshErrorKind::NonFinite { vertex, loc, .. }) => {
+            assert_eq!((vertex, loc.line), (1, Some(4)))
+        }
+        other => panic!("{other:?}"),
+    }
+    let obj = "v 0 0 0\nv inf 0 0\nv 0 1 0\nf 1 2 3\n";
+    assert!(matches!(
+        load("inf.obj", obj.as_bytes()),
+        Err(MeshErrorKind::NonFinite { vertex: 1, .. })
+    ));
+}
+
+#[test]
+fn non_numeric_token() {
+    let off = TET.replace("0 1 0\n", "0 one 0\n");
+    match load("word.off", off.as_bytes()) {
+        Err(MeshErrorKind::Syntax { loc, .. }) => assert_eq!(loc.line, Some(5)),
+        other => panic!("{other:?}"),
+    }
+    let obj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 x 3\n";
+    assert!(matches!(
+        load("word.obj", obj.as_bytes()),
+        Err(MeshErrorKind::Syntax { .. })
+    ));
+}
+
+#[test]
+fn out_of_range_index() {
+    let off = TET.replace("3 1 2 3", "3 1 2 4");
+    match load("range.off", off.as_bytes()) {
+        Err(MeshErrorKind::IndexOutOfRange {
+            face, index, loc, ..
+        }) => assert_eq!((face, index, loc.line), (3, 4, Some(10))),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn negative_index_in_off_and_ply() {
+    let off = TET.replace("3 1 2 3", "3 1 -2 3");
+    assert!(matches!(
+        load("neg.off", off.as_bytes()),
+        Err(MeshErrorKind::IndexOutOfRange { index: -2, .. })
+    ));
+    let ply = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 -1 2\n";
+    assert!(matches!(
+        load("neg.ply", ply.as_bytes()),
+        Err(MeshErrorKind::IndexOutOfRange { index: -1, .. })
+    ));
+}
+
+#[test]
+fn obj_relative_index_out_of_range() {
+    let obj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -1 -2 -4\n";
+    assert!(matches!(
+        load("rel.obj", obj.as_bytes()),
+        Err(MeshErrorKind::IndexOutOfRange { .. })
+    ));
+}
+
+#[test]
+fn repeated_index_in_a_face() {
+    let off = TET.replace("3 1 2 3", "3 1 2 1");
+    assert!(matches!(
+        load("rep.off", off.as_bytes()),
+        Err(MeshErrorKind::RepeatedIndex {
+            face: 3,
+            vertex: 1,
+            ..
+        })
+    ));
+}
+
+#[test]
+fn face_with_too_few_corners() {
+    let off = TET.replace("3 1 2 3", "2 1 2");
+    assert!(matches!(
+        load("two.off", off.as_bytes()),
+        Err(MeshErrorKind::TooFewCorners {
+            face: 3,
+            corners: 2,
+            ..
+        })
+    ));
+}
+
+#[test]
+fn corner_count_larger_than_the_line() {
+    let off = TET.replace("3 1 2 3", "4 1 2 3");
+    assert!(matches!(
+        load("short.off", off.as_bytes()),
+        Err(MeshErrorKind::Syntax { .. })
+    ));
+}
+
+#[test]
+fn no_faces() {
+    assert!(matches!(
+        load("nofaces.off", b"OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n"),
+        Err(MeshErrorKind::NoTriangles { .. })
+    ));
+}
+
+#[test]
+fn non_manifold_edge() {
+    // three triangles on edge (0, 1)
+    let off = "OFF\n5 3 0\n0 0 0\n1 0 0\n0 1 0\n0 -1 0\n0 0 1\n3 0 1 2\n3 1 0 3\n3 0 1 4\n";
+    match load("nme.off", off.as_bytes()) {
+        Err(MeshErrorKind::NonManifoldEdge { a, b, n_faces, .. }) => {
+            assert_eq!((a, b, n_faces), (0, 1, 3))
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn several_components_refused_unless_asked() {
+    let off = "OFF\n6 2 0\n0 0 0\n1 0 0\n0 1 0\n5 0 0\n6 0 0\n5 1 0\n3 0 1 2\n3 3 4 5\n";
+    assert!(matches!(
+        load("comp.off", off.as_bytes()),
+        Err(MeshErrorKind::SeveralComponents { count: 2, .. })
+    ));
+    let p = tmp_file("comp2.off", off.as_bytes());
+    let l = read_mesh(
+        &p,
+        &LoadOptions {
+            largest_component: true,
+        },
+    )
+    .unwrap();
+    assert_eq!(l.mesh.faces, vec![[0, 1, 2]]);
+    assert_eq!(l.mesh.n_vertices(), 6);
+    assert!(l.warnings.iter().any(|w| matches!(
+        w,
+        MeshWarning::DroppedComponents {
+            components: 1,
+            vertices: 3
+        }
+    )));
+}
+
+#[test]
+fn pinched_vertex_warns_and_loads() {
+    // two tetrahedra sharing vertex 0 only
+    let off = "OFF\n7 8 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n-1 0 0\n0 -1 0\n0 0 -1\n\
+               3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n3 0 5 4\n3 0 4 6\n3 0 6 5\n3 4 5 6\n";
+    let l = load("pinch.off", off.as_bytes()).unwrap();
+    assert!(
+        l.warnings
+            .contains(&MeshWarning::PinchedVertices { vertices: vec![0] }),
+        "{:?}",
+        l.warnings
+    );
+    assert_eq!(l.topology.genus, None);
+}
+
+#[test]
+fn zero_area_faces_warn_and_all_zero_is_refused() {
+    let off = "OFF\n5 3 0\n0 0 0\n1 0 0\n0 1 0\n2 0 0\n3 0 0\n3 0 1 2\n3 1 3 4\n3 2 1 3\n";
+    let l = load("zero.off", off.as_bytes()).unwrap();
+    assert!(
+        l.warnings.iter().any(
+            |w| matches!(w, MeshWarning::ZeroAreaFaces { count: 1, first } if first == &vec![1])
+        ),
+        "{:?}",
+        l.warnings
+    );
+    let off = "OFF\n3 1 0\n0 0 0\n1 0 0\n2 0 0\n3 0 1 2\n";
+    assert!(matches!(
+        load("allzero.off", off.as_bytes()),
+        Err(MeshErrorKind::NoPositiveArea)
+    ));
+}
+
+#[test]
+fn truncated_binary_ply() {
+    let m = synth::uv_sphere(1.0, 6, 8);
+    let bytes = to_ply(&m, PlyEncoding::BinaryLittleEndian);
+    let cut = &bytes[..bytes.len() - 7];
+    assert!(matches!(
+        load("trunc.ply", cut),
+        Err(MeshErrorKind::Truncated { .. }) | Err(MeshErrorKind::CountTooLarge { .. })
+    ));
+    let bytes = to_ply(&m, PlyEncoding::Ascii);
+    let cut = &bytes[..bytes.len() / 2];
+    assert!(load("trunc_ascii.ply", cut).is_err());
+}
+
+#[test]
+fn ply_without_faces_or_coordinates() {
+    let ply = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nend_header\n0 0\n";
+    assert!(matches!(
+        load("noz.ply", ply.as_bytes()),
+        Err(MeshErrorKind::BadHeader { .. })
+    ));
+}
+
+#[test]
+fn garbage_after_a_valid_ply_header_is_an_error() {
+    let head = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n";
+    let mut bytes = head.as_bytes().to_vec();
+    // 36 bytes of vertices, then a face whose indices are garbage
+    bytes.extend((0..36).map(|i| (i * 37 % 251) as u8));
+    bytes.extend([3u8, 0xff, 0xff, 0xff, 0x7f, 1, 0, 0, 0, 2, 0, 0, 0]);
+    assert!(load("garbage.ply", &bytes).is_err());
+}
