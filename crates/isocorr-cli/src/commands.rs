@@ -42,6 +42,10 @@ enum Command {
         #[command(flatten)]
         load: LoadArgs,
     },
+    /// Match SOURCE to TARGET: the paper's whole method; writes maps and measures as JSON.
+    Match(crate::match_cmd::MatchArgs),
+    /// Match two poses of the built-in creature (no data needed) and print the summary.
+    Demo(crate::match_cmd::DemoArgs),
     /// Write a built-in shape with known ground truth.
     Synth {
         /// Which shape.
@@ -159,6 +163,8 @@ pub fn run(cli: Cli) -> CliResult<()> {
             out,
             load: la,
         } => sample(&mesh, &spacing, &out, &la),
+        Command::Match(a) => crate::match_cmd::match_command(a),
+        Command::Demo(a) => crate::match_cmd::demo_command(a),
         Command::Synth { shape, pose, out } => {
             let m = match shape {
                 Shape::Creature => synth::creature(&synth::Pose::numbered(pose)),

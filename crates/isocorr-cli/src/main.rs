@@ -2,6 +2,7 @@
 //! every stage lives in the `isocorr` library.
 
 mod commands;
+mod match_cmd;
 
 use clap::Parser;
 use std::process::ExitCode;

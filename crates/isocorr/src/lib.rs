@@ -15,8 +15,8 @@
 //! | COES base sampling, base neighbourhoods | [`sampling`] |
 //! | spectral (MDS) initialisation | [`spectral`] |
 //! | linear assignment on a cost matrix | [`assign`] |
+//! | measures of a map: D_iso, D_grd, Princeton error | [`eval`] |
 //! | EM iterations: E-step, matching, greedy refinement | [`em`] |
-//! | measures: D_iso, D_grd, Princeton error | [`eval`] |
 //! | procedural shapes with known ground truth | [`synth`] |
 //!
 //! [`pipeline`] strings the stages together for the common case.

@@ -74,3 +74,241 @@ impl PreparedMesh {
         )
     }
 }
+
+use crate::em::{EmOptions, EmResult};
+use crate::eval::{distortion_measures, ground_truth_measures, GroundTruth, MapMeasures};
+use crate::mesh::BaseMap;
+use crate::spectral::{align_signs, embed, initial_cost, SpectralError, SpectralOptions};
+use std::time::Instant;
+
+/// Every option of a match, with the paper's defaults.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
+pub struct MatchOptions {
+    /// Sampling density. With a target N, r is searched on the source and
+    /// the target is sampled at the same r (so both are in units of one r).
+    pub spacing: Spacing,
+    /// Geodesic solver.
+    pub geodesic: crate::geodesic::Method,
+    /// Spectral initialisation.
+    pub spectral: SpectralOptions,
+    /// EM iterations.
+    pub em: EmOptions,
+    /// Keep the full geodesic field from every target base (needed for the
+    /// ground-truth measures; N × V × 4 bytes).
+    pub keep_target_fields: bool,
+}
+
+/// Why a match could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum MatchError {
+    /// Sampling failed on one mesh.
+    #[error("{mesh} mesh: {source}")]
+    Sampling {
+        /// "source" or "target".
+        mesh: &'static str,
+        /// Why.
+        source: SamplingError,
+    },
+    /// The spectral embedding failed on one mesh.
+    #[error("{mesh} mesh: {source}")]
+    Spectral {
+        /// "source" or "target".
+        mesh: &'static str,
+        /// Why.
+        source: SpectralError,
+    },
+    /// The assignment failed (a non-finite cost).
+    #[error("assignment: {0}")]
+    Assign(#[from] crate::assign::AssignError),
+}
+
+/// A stage of [`match_meshes`], reported to the progress callback as it starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// COES on both meshes.
+    Sampling,
+    /// Base-to-base geodesics on both meshes.
+    Geodesics,
+    /// Spectral embedding and sign alignment.
+    Spectral,
+    /// EM iterations.
+    Em,
+}
+
+impl Stage {
+    /// A short name for progress displays.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Sampling => "sampling bases (COES)",
+            Stage::Geodesics => "geodesics between bases",
+            Stage::Spectral => "spectral initialisation",
+            Stage::Em => "EM iterations",
+        }
+    }
+}
+
+/// Wall time of each stage, in milliseconds.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct StageTimings {
+    /// COES on both meshes.
+    pub sampling: f64,
+    /// Base geodesics on both meshes.
+    pub geodesics: f64,
+    /// Embedding, sign search, d⁰.
+    pub spectral: f64,
+    /// EM iterations.
+    pub em: f64,
+}
+
+/// Everything a match computed.
+#[derive(Debug, Clone)]
+pub struct Match {
+    /// Source bases.
+    pub source_sample: Sample,
+    /// Target bases.
+    pub target_sample: Sample,
+    /// Source base geodesics.
+    pub source_geodesics: BaseGeodesics,
+    /// Target base geodesics (with fields if asked).
+    pub target_geodesics: BaseGeodesics,
+    /// The sign pattern chosen (±1 per embedding coordinate) and its cost.
+    pub signs: Vec<f64>,
+    /// Cost of the chosen sign pattern, `Σ_i min_j ‖ŝ_i − t̂_j‖`.
+    pub sign_cost: f64,
+    /// The maps and the iteration history.
+    pub em: EmResult,
+    /// Stage timings.
+    pub timings: StageTimings,
+}
+
+/// Measures of the three maps of a match.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct MatchMeasures {
+    /// φ₀⁽⁰⁾, the assignment on the spectral cost.
+    pub initial_one_to_one: MapMeasures,
+    /// φ₀*, the final assignment.
+    pub one_to_one: MapMeasures,
+    /// φ*, the final many-to-one map.
+    pub many_to_one: MapMeasures,
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Match `source` to `target` (SPEC §4–§7). `progress` is told each stage
+/// as it starts. Deterministic for any thread count.
+pub fn match_meshes(
+    source: &PreparedMesh,
+    target: &PreparedMesh,
+    opts: &MatchOptions,
+    par: Parallelism,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<Match, MatchError> {
+    progress(Stage::Sampling);
+    let t = Instant::now();
+    let source_sample = source
+        .sample(opts.spacing)
+        .map_err(|e| MatchError::Sampling {
+            mesh: "source",
+            source: e,
+        })?;
+    let target_sample = target
+        .sample(Spacing::Radius(source_sample.radius))
+        .map_err(|e| MatchError::Sampling {
+            mesh: "target",
+            source: e,
+        })?;
+    let t_sampling = ms(t);
+
+    progress(Stage::Geodesics);
+    let t = Instant::now();
+    let source_geodesics = source.base_geodesics(&source_sample, false, par);
+    let target_geodesics = target.base_geodesics(&target_sample, opts.keep_target_fields, par);
+    let t_geodesics = ms(t);
+
+    progress(Stage::Spectral);
+    let t = Instant::now();
+    let es = embed(&source_geodesics, &opts.spectral).map_err(|e| MatchError::Spectral {
+        mesh: "source",
+        source: e,
+    })?;
+    let et = embed(&target_geodesics, &opts.spectral).map_err(|e| MatchError::Spectral {
+        mesh: "target",
+        source: e,
+    })?;
+    let alignment = align_signs(&es, &et);
+    let d0 = initial_cost(&es, &et, &alignment.signs);
+    let t_spectral = ms(t);
+
+    progress(Stage::Em);
+    let t = Instant::now();
+    let em = crate::em::run(
+        &source_geodesics,
+        &target_geodesics,
+        &source_sample.neighbourhoods,
+        &target_sample.neighbourhoods,
+        &d0,
+        &opts.em,
+        par,
+    )?;
+    let t_em = ms(t);
+    Ok(Match {
+        source_sample,
+        target_sample,
+        source_geodesics,
+        target_geodesics,
+        signs: alignment.signs,
+        sign_cost: alignment.cost,
+        em,
+        timings: StageTimings {
+            sampling: t_sampling,
+            geodesics: t_geodesics,
+            spectral: t_spectral,
+            em: t_em,
+        },
+    })
+}
+
+impl Match {
+    /// The sampling radius r (fraction of the diameter) both meshes used.
+    pub fn radius(&self) -> f64 {
+        self.source_sample.radius
+    }
+
+    /// Measures of one map; ground-truth measures when `truth` is given and
+    /// the target fields were kept.
+    pub fn measure(
+        &self,
+        map: &BaseMap,
+        truth: Option<&GroundTruth>,
+        target_area: f64,
+    ) -> MapMeasures {
+        let mut m = distortion_measures(
+            &self.source_geodesics,
+            &self.target_geodesics,
+            map,
+            self.radius(),
+        );
+        m.ground_truth = truth.and_then(|truth| {
+            ground_truth_measures(
+                map,
+                &self.source_sample,
+                &self.target_geodesics,
+                truth,
+                self.radius(),
+                target_area,
+            )
+        });
+        m
+    }
+
+    /// Measures of the three maps.
+    pub fn measures(&self, truth: Option<&GroundTruth>, target_area: f64) -> MatchMeasures {
+        MatchMeasures {
+            initial_one_to_one: self.measure(&self.em.initial_one_to_one, truth, target_area),
+            one_to_one: self.measure(&self.em.one_to_one, truth, target_area),
+            many_to_one: self.measure(&self.em.many_to_one, truth, target_area),
+        }
+    }
+}

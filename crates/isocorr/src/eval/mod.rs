@@ -1,1 +1,110 @@
-//! TODO
+//! Measures of a map (SPEC §8): isometric distortion D_iso and d_iso†, and
+//! with ground truth D_grd, d_grd† and the Princeton (Kim–Lipman–
+//! Funkhouser) error curve. Everything here scores the map that comes out;
+//! the EM stage minimises the same [`d_iso`].
+
+mod ground_truth;
+
+pub use ground_truth::{
+    ground_truth_measures, GroundTruth, GroundTruthError, GroundTruthMeasures, PRINCETON_CURVE_MAX,
+};
+
+use crate::geodesic::BaseGeodesics;
+use crate::mesh::BaseMap;
+
+/// Isometric distortion of pairing source base `s` with target base `t`
+/// under the map `pairs` (paper eq. 2): the mean over the other pairs
+/// `(l, m)`, `l ≠ s`, of `|g_S(s, l) − g_T(t, m)|` (normalised geodesics).
+/// `pairs` are `(source base, target base)`; 0 when there is no other pair.
+pub fn d_iso(
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    pairs: &[(usize, usize)],
+    s: usize,
+    t: usize,
+) -> f64 {
+    let (rs, rt) = (gs.row(s), gt.row(t));
+    let mut sum = 0.0;
+    let mut count = 0usize;
+    for &(l, m) in pairs {
+        if l != s {
+            sum += (rs[l] - rt[m]).abs();
+            count += 1;
+        }
+    }
+    if count == 0 {
+        0.0
+    } else {
+        sum / count as f64
+    }
+}
+
+/// d_iso of every pair of the map, in the map's order.
+pub fn pair_distortions(
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    pairs: &[(usize, usize)],
+) -> Vec<f64> {
+    pairs
+        .iter()
+        .map(|&(s, t)| d_iso(gs, gt, pairs, s, t))
+        .collect()
+}
+
+/// D_iso (paper eq. 1): the mean of d_iso over the map's pairs.
+pub fn total_distortion(gs: &BaseGeodesics, gt: &BaseGeodesics, pairs: &[(usize, usize)]) -> f64 {
+    let d = pair_distortions(gs, gt, pairs);
+    d.iter().sum::<f64>() / d.len().max(1) as f64
+}
+
+/// Plain index pairs of a [`BaseMap`].
+pub fn index_pairs(map: &BaseMap) -> Vec<(usize, usize)> {
+    map.pairs.iter().map(|&(s, t)| (s.idx(), t.idx())).collect()
+}
+
+/// The measures of one map, in normalised units and in multiples of the
+/// sampling radius r.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[allow(non_snake_case)]
+pub struct MapMeasures {
+    /// Number of pairs.
+    pub pairs: usize,
+    /// Distinct target bases used.
+    pub distinct_targets: usize,
+    /// D_iso: mean d_iso (normalised geodesic units).
+    pub D_iso: f64,
+    /// d_iso†: largest d_iso.
+    pub d_iso_max: f64,
+    /// D_iso / r.
+    pub D_iso_r: f64,
+    /// d_iso† / r.
+    pub d_iso_max_r: f64,
+    /// Ground-truth measures, when the truth is known.
+    #[serde(flatten)]
+    pub ground_truth: Option<GroundTruthMeasures>,
+}
+
+/// D_iso and d_iso† of a map; `radius` is r (fraction of the diameter).
+pub fn distortion_measures(
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    map: &BaseMap,
+    radius: f64,
+) -> MapMeasures {
+    let pairs = index_pairs(map);
+    let d = pair_distortions(gs, gt, &pairs);
+    let mean = d.iter().sum::<f64>() / d.len().max(1) as f64;
+    let max = d.iter().copied().fold(0.0, f64::max);
+    let mut t: Vec<usize> = pairs.iter().map(|p| p.1).collect();
+    t.sort_unstable();
+    t.dedup();
+    MapMeasures {
+        pairs: pairs.len(),
+        distinct_targets: t.len(),
+        D_iso: mean,
+        d_iso_max: max,
+        D_iso_r: mean / radius,
+        d_iso_max_r: max / radius,
+        ground_truth: None,
+    }
+}

@@ -1,0 +1,362 @@
+//! `isocorr match` and `isocorr demo`: run the pipeline, write RESULT.json
+//! (and the CSV map), print a one-screen summary.
+
+use crate::commands::{load, print_stdout, write_json, LoadArgs, SpacingArgs};
+use crate::{CliError, CliResult, Failure};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use isocorr::em::EmOptions;
+use isocorr::eval::{GroundTruth, MapMeasures};
+use isocorr::mesh::io::{write_atomic, write_mesh};
+use isocorr::mesh::{BaseMap, TriMesh, VertexMap};
+use isocorr::pipeline::{match_meshes, Match, MatchMeasures, MatchOptions, PreparedMesh, Stage};
+use isocorr::spectral::SpectralOptions;
+use isocorr::Parallelism;
+use serde_json::json;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Options shared by `match` and `demo`.
+#[derive(Args, Debug, Clone)]
+pub struct MethodArgs {
+    #[command(flatten)]
+    spacing: SpacingArgs,
+    /// Spectral embedding dimension M (2^M sign patterns are tried).
+    #[arg(long, default_value_t = 6)]
+    dims: usize,
+    /// Most EM iterations after the spectral start.
+    #[arg(long, default_value_t = 20)]
+    max_iters: usize,
+    /// No progress display.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct MatchArgs {
+    /// Source mesh (.off, .obj, .ply).
+    source: PathBuf,
+    /// Target mesh (.off, .obj, .ply).
+    target: PathBuf,
+    /// Output JSON with the maps and measures.
+    #[arg(long)]
+    out: PathBuf,
+    /// Ground truth: `identity` (same vertex order) or a file of
+    /// `source_vertex target_vertex` lines (0-based).
+    #[arg(long)]
+    ground_truth: Option<String>,
+    /// Also write the many-to-one map as `source_vertex,target_vertex` lines.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    #[command(flatten)]
+    method: MethodArgs,
+    #[command(flatten)]
+    load: LoadArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// Output folder.
+    #[arg(long, default_value = "isocorr-demo")]
+    out: PathBuf,
+    /// Source pose of the built-in creature.
+    #[arg(long, default_value_t = 1)]
+    source_pose: u32,
+    /// Target pose of the built-in creature.
+    #[arg(long, default_value_t = 4)]
+    target_pose: u32,
+    #[command(flatten)]
+    method: MethodArgs,
+}
+
+impl MethodArgs {
+    fn options(&self, keep_target_fields: bool) -> CliResult<MatchOptions> {
+        if self.dims == 0 || self.dims > 12 {
+            return Err(CliError::new(
+                Failure::BadOptions,
+                anyhow::anyhow!(
+                    "--dims must be between 1 and 12 (2^dims sign patterns are tried), got {}",
+                    self.dims
+                ),
+            ));
+        }
+        Ok(MatchOptions {
+            spacing: self.spacing.validated()?,
+            spectral: SpectralOptions {
+                dims: self.dims,
+                ..Default::default()
+            },
+            em: EmOptions {
+                max_iters: self.max_iters,
+                ..Default::default()
+            },
+            keep_target_fields,
+            ..Default::default()
+        })
+    }
+}
+
+/// A mesh as the run saw it.
+struct Side<'a> {
+    path: &'a Path,
+    prepared: PreparedMesh,
+}
+
+fn pairs_json(map: &VertexMap) -> serde_json::Value {
+    json!(map
+        .pairs
+        .iter()
+        .map(|(s, t)| [s.0, t.0])
+        .collect::<Vec<_>>())
+}
+
+fn side_json(side: &Side, sample: &isocorr::sampling::Sample, diameter: f64) -> serde_json::Value {
+    json!({
+        "path": side.path.display().to_string(),
+        "vertices": side.prepared.mesh.n_vertices(),
+        "faces": side.prepared.mesh.n_faces(),
+        "surface_area": side.prepared.area,
+        "diameter": diameter,
+        "diameter_two_sweep": side.prepared.diameter_estimate,
+        "bases": sample.bases,
+    })
+}
+
+struct Timing {
+    load: f64,
+    total: Instant,
+}
+
+fn run_match(
+    source: Side,
+    target: Side,
+    truth: Option<GroundTruth>,
+    truth_label: &str,
+    opts: &MatchOptions,
+    quiet: bool,
+    timing: Timing,
+) -> CliResult<(serde_json::Value, Match, MatchMeasures)> {
+    let bar = if quiet || !std::io::stderr().is_terminal() {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new_spinner();
+        b.set_style(
+            ProgressStyle::with_template("{spinner} {elapsed_precise} {msg}")
+                .expect("valid template"),
+        );
+        b.enable_steady_tick(std::time::Duration::from_millis(100));
+        b
+    };
+    let result = match_meshes(
+        &source.prepared,
+        &target.prepared,
+        opts,
+        Parallelism::Rayon,
+        &mut |stage: Stage| bar.set_message(stage.name()),
+    );
+    bar.finish_and_clear();
+    let m = result.map_err(|e| CliError::new(Failure::BadOptions, anyhow::anyhow!("{e}")))?;
+    let measures = m.measures(truth.as_ref(), target.prepared.area);
+    let (sb, tb) = (&m.source_sample.bases, &m.target_sample.bases);
+    let vmap = |b: &BaseMap| b.to_vertices(sb, tb);
+    let t = &m.timings;
+    let value = json!({
+        "isocorr_version": env!("CARGO_PKG_VERSION"),
+        "source": side_json(&source, &m.source_sample, m.source_geodesics.diameter),
+        "target": side_json(&target, &m.target_sample, m.target_geodesics.diameter),
+        "radius": m.radius(),
+        "ground_truth": truth_label,
+        "options": {
+            "spacing": opts.spacing,
+            "geodesic": opts.geodesic,
+            "spectral": opts.spectral,
+            "em": opts.em,
+            "threads": rayon::current_num_threads(),
+        },
+        "signs": m.signs,
+        "maps": {
+            "initial_one_to_one": pairs_json(&vmap(&m.em.initial_one_to_one)),
+            "one_to_one": pairs_json(&vmap(&m.em.one_to_one)),
+            "many_to_one": pairs_json(&vmap(&m.em.many_to_one)),
+        },
+        "measures": measures,
+        "iterations": m.em.iterations,
+        "timings_ms": {
+            "load": timing.load,
+            "sampling": t.sampling,
+            "geodesics": t.geodesics,
+            "spectral": t.spectral,
+            "em": t.em,
+            "total": timing.total.elapsed().as_secs_f64() * 1e3,
+        },
+    });
+    Ok((value, m, measures))
+}
+
+fn fmt_measures(name: &str, m: &MapMeasures) -> String {
+    let mut s = format!(
+        "  {name:<20} {:>5} pairs  D_iso {:.3} r  d_iso† {:.3} r",
+        m.pairs, m.D_iso_r, m.d_iso_max_r
+    );
+    if let Some(g) = &m.ground_truth {
+        s += &format!(
+            "  D_grd {:.3} r  d_grd† {:.3} r  Princeton {:.4} (≤0.25: {:.0} %)",
+            g.D_grd_r,
+            g.d_grd_max_r,
+            g.princeton_mean,
+            100.0 * g.princeton_le_025
+        );
+    }
+    s + "\n"
+}
+
+fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: &Path) -> String {
+    let mut s = String::new();
+    s += &format!(
+        "isocorr match: {} → {}\n",
+        value["source"]["path"].as_str().unwrap_or(""),
+        value["target"]["path"].as_str().unwrap_or("")
+    );
+    s += &format!(
+        "  bases                {} source, {} target at r = {:.4}\n",
+        m.source_sample.len(),
+        m.target_sample.len(),
+        m.radius()
+    );
+    s += &format!(
+        "  EM                   {} iteration(s) after the spectral start\n",
+        m.em.iterations.len() - 1
+    );
+    s += &fmt_measures("initial one-to-one", &measures.initial_one_to_one);
+    s += &fmt_measures("final one-to-one", &measures.one_to_one);
+    s += &fmt_measures("final many-to-one", &measures.many_to_one);
+    let t = &value["timings_ms"];
+    s += &format!(
+        "  time                 {:.0} ms (load {:.0}, sampling {:.0}, geodesics {:.0}, spectral {:.0}, EM {:.0})\n",
+        t["total"].as_f64().unwrap_or(0.0),
+        t["load"].as_f64().unwrap_or(0.0),
+        t["sampling"].as_f64().unwrap_or(0.0),
+        t["geodesics"].as_f64().unwrap_or(0.0),
+        t["spectral"].as_f64().unwrap_or(0.0),
+        t["em"].as_f64().unwrap_or(0.0)
+    );
+    s += &format!("  wrote                {}\n", out.display());
+    s
+}
+
+fn write_csv(path: &Path, map: &VertexMap) -> CliResult<()> {
+    let mut s = String::from("source_vertex,target_vertex\n");
+    for (a, b) in &map.pairs {
+        s += &format!("{a},{b}\n");
+    }
+    write_atomic(path, s.as_bytes()).map_err(|e| {
+        CliError::new(
+            Failure::Io,
+            anyhow::anyhow!("cannot write {}: {e}", path.display()),
+        )
+    })
+}
+
+pub fn match_command(a: MatchArgs) -> CliResult<()> {
+    let start = Instant::now();
+    let opts_probe = a.method.options(false)?; // validate options before loading
+    let source = load(&a.source, &a.load)?.mesh;
+    let target = load(&a.target, &a.load)?.mesh;
+    let truth = match a.ground_truth.as_deref() {
+        None => None,
+        Some("identity") => Some(
+            GroundTruth::check_identity(source.n_vertices(), target.n_vertices())
+                .map_err(|e| CliError::new(Failure::BadInput, e))?,
+        ),
+        Some(file) => Some(
+            GroundTruth::from_file(Path::new(file), source.n_vertices(), target.n_vertices())
+                .map_err(|e| CliError::new(Failure::BadInput, e))?,
+        ),
+    };
+    let load_ms = start.elapsed().as_secs_f64() * 1e3;
+    let opts = MatchOptions {
+        keep_target_fields: truth.is_some(),
+        ..opts_probe
+    };
+    let label = a.ground_truth.clone().unwrap_or_else(|| "none".into());
+    let (value, m, measures) = run_match(
+        Side {
+            path: &a.source,
+            prepared: PreparedMesh::new(source),
+        },
+        Side {
+            path: &a.target,
+            prepared: PreparedMesh::new(target),
+        },
+        truth,
+        &label,
+        &opts,
+        a.method.quiet,
+        Timing {
+            load: load_ms,
+            total: start,
+        },
+    )?;
+    write_json(&a.out, &value)?;
+    if let Some(csv) = &a.csv {
+        write_csv(
+            csv,
+            &m.em
+                .many_to_one
+                .to_vertices(&m.source_sample.bases, &m.target_sample.bases),
+        )?;
+    }
+    print_stdout(&summary(&value, &m, &measures, &a.out))
+}
+
+pub fn demo_command(a: DemoArgs) -> CliResult<()> {
+    let start = Instant::now();
+    let opts = a.method.options(true)?;
+    std::fs::create_dir_all(&a.out).map_err(|e| {
+        CliError::new(
+            Failure::Io,
+            anyhow::anyhow!("cannot create {}: {e}", a.out.display()),
+        )
+    })?;
+    let build =
+        |pose: u32| -> TriMesh { isocorr::synth::creature(&isocorr::synth::Pose::numbered(pose)) };
+    let (source, target) = (build(a.source_pose), build(a.target_pose));
+    let sp = a.out.join("source.off");
+    let tp = a.out.join("target.off");
+    write_mesh(&sp, &source).map_err(|e| CliError::new(Failure::Io, e))?;
+    write_mesh(&tp, &target).map_err(|e| CliError::new(Failure::Io, e))?;
+    let load_ms = start.elapsed().as_secs_f64() * 1e3;
+    let (value, m, measures) = run_match(
+        Side {
+            path: &sp,
+            prepared: PreparedMesh::new(source),
+        },
+        Side {
+            path: &tp,
+            prepared: PreparedMesh::new(target),
+        },
+        Some(GroundTruth::Identity),
+        "identity",
+        &opts,
+        a.method.quiet,
+        Timing {
+            load: load_ms,
+            total: start,
+        },
+    )?;
+    let out = a.out.join("result.json");
+    write_json(&out, &value)?;
+    write_csv(
+        &a.out.join("many_to_one.csv"),
+        &m.em
+            .many_to_one
+            .to_vertices(&m.source_sample.bases, &m.target_sample.bases),
+    )?;
+    print_stdout(&format!(
+        "Built-in creature, pose {} → pose {} (same vertex order: ground truth = identity)\n{}",
+        a.source_pose,
+        a.target_pose,
+        summary(&value, &m, &measures, &out)
+    ))
+}

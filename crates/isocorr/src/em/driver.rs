@@ -1,0 +1,123 @@
+//! The EM loop (SPEC §7): start from the spectral cost d⁰, then alternate
+//! E-step and M-step while D_iso of the many-to-one map decreases.
+
+use super::{distortion_cost, refine, EmOptions};
+use crate::assign::{min_cost_assignment, AssignError, CostMatrix};
+use crate::eval::total_distortion;
+use crate::geodesic::BaseGeodesics;
+use crate::mesh::{BaseId, BaseMap};
+use crate::Parallelism;
+
+/// One EM iteration's record.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[allow(non_snake_case)]
+pub struct Iteration {
+    /// D_iso of the iteration's one-to-one (assignment) map.
+    pub D_iso_one_to_one: f64,
+    /// D_iso of the iteration's many-to-one (greedy) map.
+    pub D_iso_many_to_one: f64,
+    /// Greedy sweeps run.
+    pub greedy_sweeps: usize,
+    /// `false` for the last iteration when it did not lower D_iso (its maps
+    /// are then discarded and the previous ones kept).
+    pub accepted: bool,
+}
+
+/// What EM produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EmResult {
+    /// φ₀⁽⁰⁾: the assignment on the spectral cost d⁰.
+    pub initial_one_to_one: BaseMap,
+    /// φ₀*: the last accepted iteration's assignment.
+    pub one_to_one: BaseMap,
+    /// φ*: the last accepted iteration's greedy many-to-one map.
+    pub many_to_one: BaseMap,
+    /// Iteration 0 (from d⁰) first.
+    pub iterations: Vec<Iteration>,
+}
+
+fn to_map(pairs: &[(usize, usize)]) -> BaseMap {
+    BaseMap::new(
+        pairs
+            .iter()
+            .map(|&(s, t)| (BaseId(s as u32), BaseId(t as u32)))
+            .collect(),
+    )
+}
+
+/// The M-step on a cost: assignment, completion, greedy refinement.
+/// Returns (one-to-one pairs, many-to-one targets, greedy sweeps).
+fn m_step(
+    cost: &CostMatrix,
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    source_nbhd: &[Vec<BaseId>],
+    target_nbhd: &[Vec<BaseId>],
+    opts: &EmOptions,
+) -> Result<(Vec<(usize, usize)>, Vec<usize>, usize), AssignError> {
+    let one_to_one = min_cost_assignment(cost)?;
+    // Sources left unmatched (|S| > |T|) get their cheapest target.
+    let mut target_of: Vec<usize> = (0..cost.rows).map(|i| cost.argmin_in_row(i)).collect();
+    for &(s, t) in &one_to_one {
+        target_of[s] = t;
+    }
+    let sweeps = refine(
+        gs,
+        gt,
+        source_nbhd,
+        target_nbhd,
+        &mut target_of,
+        opts.max_greedy_sweeps,
+    );
+    Ok((one_to_one, target_of, sweeps))
+}
+
+/// Run EM from the initial cost `d0` (|S| × |T|, row = source base).
+/// `source_nbhd` / `target_nbhd` are the base neighbourhoods W.
+/// Deterministic for any thread count.
+pub fn run(
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    source_nbhd: &[Vec<BaseId>],
+    target_nbhd: &[Vec<BaseId>],
+    d0: &CostMatrix,
+    opts: &EmOptions,
+    par: Parallelism,
+) -> Result<EmResult, AssignError> {
+    let (o2o, m2o, sweeps) = m_step(d0, gs, gt, source_nbhd, target_nbhd, opts)?;
+    let mut best_m2o_pairs: Vec<(usize, usize)> = m2o.iter().copied().enumerate().collect();
+    let mut best_d = total_distortion(gs, gt, &best_m2o_pairs);
+    let initial = to_map(&o2o);
+    let mut best_o2o = o2o.clone();
+    let mut iterations = vec![Iteration {
+        D_iso_one_to_one: total_distortion(gs, gt, &o2o),
+        D_iso_many_to_one: best_d,
+        greedy_sweeps: sweeps,
+        accepted: true,
+    }];
+    for _ in 0..opts.max_iters {
+        let cost = distortion_cost(gs, gt, &best_m2o_pairs, par);
+        let (o2o, m2o, sweeps) = m_step(&cost, gs, gt, source_nbhd, target_nbhd, opts)?;
+        let pairs: Vec<(usize, usize)> = m2o.iter().copied().enumerate().collect();
+        let d = total_distortion(gs, gt, &pairs);
+        let accepted = d < best_d;
+        iterations.push(Iteration {
+            D_iso_one_to_one: total_distortion(gs, gt, &o2o),
+            D_iso_many_to_one: d,
+            greedy_sweeps: sweeps,
+            accepted,
+        });
+        if !accepted {
+            break;
+        }
+        best_d = d;
+        best_m2o_pairs = pairs;
+        best_o2o = o2o;
+    }
+    Ok(EmResult {
+        initial_one_to_one: initial,
+        one_to_one: to_map(&best_o2o),
+        many_to_one: to_map(&best_m2o_pairs),
+        iterations,
+    })
+}
