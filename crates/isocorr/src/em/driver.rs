@@ -45,8 +45,17 @@ fn to_map(pairs: &[(usize, usize)]) -> BaseMap {
     )
 }
 
+/// What one M-step produced.
+struct MStep {
+    /// The assignment's (source, target) pairs.
+    one_to_one: Vec<(usize, usize)>,
+    /// The greedy many-to-one map: target of every source.
+    target_of: Vec<usize>,
+    /// Greedy sweeps run.
+    sweeps: usize,
+}
+
 /// The M-step on a cost: assignment, completion, greedy refinement.
-/// Returns (one-to-one pairs, many-to-one targets, greedy sweeps).
 fn m_step(
     cost: &CostMatrix,
     gs: &BaseGeodesics,
@@ -54,7 +63,7 @@ fn m_step(
     source_nbhd: &[Vec<BaseId>],
     target_nbhd: &[Vec<BaseId>],
     opts: &EmOptions,
-) -> Result<(Vec<(usize, usize)>, Vec<usize>, usize), AssignError> {
+) -> Result<MStep, AssignError> {
     let one_to_one = min_cost_assignment(cost)?;
     // Sources left unmatched (|S| > |T|) get their cheapest target.
     let mut target_of: Vec<usize> = (0..cost.rows).map(|i| cost.argmin_in_row(i)).collect();
@@ -69,7 +78,11 @@ fn m_step(
         &mut target_of,
         opts.max_greedy_sweeps,
     );
-    Ok((one_to_one, target_of, sweeps))
+    Ok(MStep {
+        one_to_one,
+        target_of,
+        sweeps,
+    })
 }
 
 /// Run EM from the initial cost `d0` (|S| × |T|, row = source base).
@@ -84,7 +97,11 @@ pub fn run(
     opts: &EmOptions,
     par: Parallelism,
 ) -> Result<EmResult, AssignError> {
-    let (o2o, m2o, sweeps) = m_step(d0, gs, gt, source_nbhd, target_nbhd, opts)?;
+    let MStep {
+        one_to_one: o2o,
+        target_of: m2o,
+        sweeps,
+    } = m_step(d0, gs, gt, source_nbhd, target_nbhd, opts)?;
     let mut best_m2o_pairs: Vec<(usize, usize)> = m2o.iter().copied().enumerate().collect();
     let mut best_d = total_distortion(gs, gt, &best_m2o_pairs);
     let initial = to_map(&o2o);
@@ -97,7 +114,11 @@ pub fn run(
     }];
     for _ in 0..opts.max_iters {
         let cost = distortion_cost(gs, gt, &best_m2o_pairs, par);
-        let (o2o, m2o, sweeps) = m_step(&cost, gs, gt, source_nbhd, target_nbhd, opts)?;
+        let MStep {
+            one_to_one: o2o,
+            target_of: m2o,
+            sweeps,
+        } = m_step(&cost, gs, gt, source_nbhd, target_nbhd, opts)?;
         let pairs: Vec<(usize, usize)> = m2o.iter().copied().enumerate().collect();
         let d = total_distortion(gs, gt, &pairs);
         let accepted = d < best_d;
