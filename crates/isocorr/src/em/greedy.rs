@@ -72,3 +72,63 @@ pub fn refine(
     }
     sweeps
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::total_distortion;
+    use crate::pipeline::PreparedMesh;
+    use crate::sampling::Spacing;
+    use crate::synth;
+    use crate::Parallelism;
+
+    #[test]
+    fn greedy_never_increases_d_iso() {
+        let ps = PreparedMesh::new(synth::creature(&synth::Pose::numbered(1)));
+        let pt = PreparedMesh::new(synth::creature(&synth::Pose::numbered(3)));
+        let (ss, st) = (
+            ps.sample(Spacing::Radius(0.1)).unwrap(),
+            pt.sample(Spacing::Radius(0.1)).unwrap(),
+        );
+        let (gs, gt) = (
+            ps.base_geodesics(&ss, false, Parallelism::Rayon),
+            pt.base_geodesics(&st, false, Parallelism::Rayon),
+        );
+        let mut seed = 11u64;
+        for trial in 0..20 {
+            // random starting maps, from nonsense to nearly right
+            let mut target_of: Vec<usize> = (0..ss.len())
+                .map(|i| {
+                    seed = seed
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    if trial % 2 == 0 {
+                        (seed >> 33) as usize % st.len()
+                    } else {
+                        i % st.len()
+                    }
+                })
+                .collect();
+            let pairs = |t: &[usize]| t.iter().copied().enumerate().collect::<Vec<_>>();
+            let mut before = total_distortion(&gs, &gt, &pairs(&target_of));
+            // one sweep at a time: D_iso must not rise after any sweep
+            for _ in 0..30 {
+                let sweeps = refine(
+                    &gs,
+                    &gt,
+                    &ss.neighbourhoods,
+                    &st.neighbourhoods,
+                    &mut target_of,
+                    1,
+                );
+                assert_eq!(sweeps, 1);
+                let after = total_distortion(&gs, &gt, &pairs(&target_of));
+                assert!(
+                    after <= before + 1e-12,
+                    "trial {trial}: D_iso rose from {before} to {after}"
+                );
+                before = after;
+            }
+        }
+    }
+}
