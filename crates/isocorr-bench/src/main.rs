@@ -106,14 +106,79 @@ fn geodesics() {
     println!("\n'1000 fields' keeps only the 1000×1000 base matrix (full fields would need 1000·V·8 bytes).");
 }
 
+/// The whole `match` on real pairs, stage by stage (median of 5 runs).
+fn match_pairs() {
+    use isocorr::eval::GroundTruth;
+    use isocorr::pipeline::{match_meshes, MatchOptions};
+    println!("threads: {}", rayon::current_num_threads());
+    println!("| pair | V | N (S/T) | load ms | prepare ms | sampling ms | geodesics ms | spectral ms | EM ms | total ms | D_iso r | D_grd r (final many-1) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for (a, b) in PAIRS {
+        let (pa, pb) = (data_dir().join(a), data_dir().join(b));
+        if !pa.is_file() || !pb.is_file() {
+            eprintln!("skipped {a} → {b} (not found)");
+            continue;
+        }
+        let t_load = time_ms(5, || {
+            (
+                read_mesh(&pa, &LoadOptions::default()).unwrap(),
+                read_mesh(&pb, &LoadOptions::default()).unwrap(),
+            )
+        });
+        let (ma, mb) = (
+            read_mesh(&pa, &LoadOptions::default()).unwrap().mesh,
+            read_mesh(&pb, &LoadOptions::default()).unwrap().mesh,
+        );
+        let t_prep = time_ms(5, || (PreparedMesh::new(ma.clone()), PreparedMesh::new(mb.clone())));
+        let (ps, pt) = (PreparedMesh::new(ma), PreparedMesh::new(mb));
+        let opts = MatchOptions {
+            keep_target_fields: true,
+            ..Default::default()
+        };
+        let mut runs: Vec<_> = (0..5)
+            .map(|_| match_meshes(&ps, &pt, &opts, Parallelism::Rayon, &mut |_| {}).unwrap())
+            .collect();
+        let total = |m: &isocorr::pipeline::Match| {
+            m.timings.sampling + m.timings.geodesics + m.timings.spectral + m.timings.em
+        };
+        runs.sort_by(|x, y| total(x).total_cmp(&total(y)));
+        let m = &runs[2];
+        let t = &m.timings;
+        let meas = m.measures(Some(&GroundTruth::Identity), pt.area).many_to_one;
+        println!(
+            "| {a} → {b} | {} | {}/{} | {t_load:.0} | {t_prep:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {:.3} | {:.3} |",
+            ps.mesh.n_vertices(),
+            m.source_sample.len(),
+            m.target_sample.len(),
+            t.sampling,
+            t.geodesics,
+            t.spectral,
+            t.em,
+            t_load + t_prep + total(m),
+            meas.D_iso_r,
+            meas.ground_truth.map(|g| g.D_grd_r).unwrap_or(f64::NAN)
+        );
+    }
+}
+
+const PAIRS: &[(&str, &str)] = &[
+    ("tosca/wolf0.off", "tosca/wolf1.off"),
+    ("faust/tr_reg_000.off", "faust/tr_reg_004.off"),
+    ("horse_gallop/horse-gallop-0006.obj", "horse_gallop/horse-gallop-0031.obj"),
+    ("pjump/pjump-001.obj", "pjump/pjump-100.obj"),
+    ("tosca/dog0.off", "tosca/dog3.off"),
+    ("tosca/cat0.off", "tosca/cat2.off"),
+];
+
 fn main() {
     let what = std::env::args()
         .nth(1)
         .unwrap_or_else(|| "geodesics".into());
     match what.as_str() {
         "geodesics" => geodesics(),
+        "match" => match_pairs(),
         other => {
-            eprintln!("unknown benchmark {other:?}; try: geodesics");
+            eprintln!("unknown benchmark {other:?}; try: geodesics, match");
             std::process::exit(2);
         }
     }

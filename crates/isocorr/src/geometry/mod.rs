@@ -45,28 +45,13 @@ pub struct Adjacency {
 impl Adjacency {
     /// Build from a mesh's faces (each undirected edge once per direction).
     pub fn from_mesh(mesh: &TriMesh) -> Self {
-        let nv = mesh.n_vertices();
-        let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(mesh.n_faces() * 6);
-        for f in &mesh.faces {
-            for k in 0..3 {
-                let (a, b) = (f[k], f[(k + 1) % 3]);
-                pairs.push((a, b));
-                pairs.push((b, a));
-            }
-        }
-        pairs.sort_unstable();
-        pairs.dedup();
-        let mut offsets = vec![0u32; nv + 1];
-        for &(a, _) in &pairs {
-            offsets[a as usize + 1] += 1;
-        }
-        for v in 0..nv {
-            offsets[v + 1] += offsets[v];
-        }
-        let neighbours: Vec<u32> = pairs.iter().map(|p| p.1).collect();
-        let lengths = pairs
-            .iter()
-            .map(|&(a, b)| norm(sub(mesh.positions[a as usize], mesh.positions[b as usize])))
+        let (offsets, neighbours, _) = rows_with_face_counts(mesh);
+        let lengths = (0..mesh.n_vertices())
+            .flat_map(|a| {
+                let (s, e) = (offsets[a] as usize, offsets[a + 1] as usize);
+                neighbours[s..e].iter().map(move |&b| (a, b))
+            })
+            .map(|(a, b)| norm(sub(mesh.positions[a], mesh.positions[b as usize])))
             .collect();
         Adjacency {
             offsets,
@@ -117,30 +102,60 @@ pub fn zero_area_faces(mesh: &TriMesh) -> Vec<bool> {
         .collect()
 }
 
-/// `true` for each vertex on a boundary edge (an edge with one face).
-pub fn boundary_vertices(mesh: &TriMesh) -> Vec<bool> {
-    let mut e: Vec<(u32, u32)> = Vec::with_capacity(mesh.n_faces() * 3);
+/// Vertex rows of the edge graph, built by counting (no global sort):
+/// `(offsets, neighbours, faces)` where row v is
+/// `neighbours[offsets[v]..offsets[v+1]]`, sorted and distinct, and
+/// `faces[k]` is how many faces hold the edge to `neighbours[k]`.
+fn rows_with_face_counts(mesh: &TriMesh) -> (Vec<u32>, Vec<u32>, Vec<u8>) {
+    let nv = mesh.n_vertices();
+    let mut start = vec![0u32; nv + 1];
+    for f in &mesh.faces {
+        for &v in f {
+            start[v as usize + 1] += 2;
+        }
+    }
+    for v in 0..nv {
+        start[v + 1] += start[v];
+    }
+    let mut fill = start.clone();
+    let mut raw = vec![0u32; start[nv] as usize];
     for f in &mesh.faces {
         for k in 0..3 {
-            let (a, b) = (f[k], f[(k + 1) % 3]);
-            e.push((a.min(b), a.max(b)));
+            let (a, b, c) = (f[k], f[(k + 1) % 3], f[(k + 2) % 3]);
+            for n in [b, c] {
+                raw[fill[a as usize] as usize] = n;
+                fill[a as usize] += 1;
+            }
         }
     }
-    e.sort_unstable();
-    let mut on = vec![false; mesh.n_vertices()];
-    let mut i = 0;
-    while i < e.len() {
-        let mut j = i + 1;
-        while j < e.len() && e[j] == e[i] {
-            j += 1;
+    let mut offsets = Vec::with_capacity(nv + 1);
+    offsets.push(0u32);
+    let mut neighbours = Vec::with_capacity(raw.len() / 2);
+    let mut faces = Vec::with_capacity(raw.len() / 2);
+    for v in 0..nv {
+        let row = &mut raw[start[v] as usize..start[v + 1] as usize];
+        row.sort_unstable();
+        let mut i = 0;
+        while i < row.len() {
+            let mut j = i + 1;
+            while j < row.len() && row[j] == row[i] {
+                j += 1;
+            }
+            neighbours.push(row[i]);
+            faces.push((j - i).min(255) as u8);
+            i = j;
         }
-        if j - i == 1 {
-            on[e[i].0 as usize] = true;
-            on[e[i].1 as usize] = true;
-        }
-        i = j;
+        offsets.push(neighbours.len() as u32);
     }
-    on
+    (offsets, neighbours, faces)
+}
+
+/// `true` for each vertex on a boundary edge (an edge with one face).
+pub fn boundary_vertices(mesh: &TriMesh) -> Vec<bool> {
+    let (offsets, _, faces) = rows_with_face_counts(mesh);
+    (0..mesh.n_vertices())
+        .map(|v| faces[offsets[v] as usize..offsets[v + 1] as usize].contains(&1))
+        .collect()
 }
 
 /// Mixed Voronoi area of each vertex (Meyer, Desbrun, Schröder, Barr 2003):

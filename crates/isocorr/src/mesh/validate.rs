@@ -267,7 +267,11 @@ pub fn validate(
     }
 
     // Edges, boundary, orientation, and corner fans for pinched vertices.
-    let he = sorted_half_edges(&mesh.faces);
+    let he = if warnings.iter().any(|w| matches!(w, MeshWarning::DroppedComponents { .. })) {
+        sorted_half_edges(&mesh.faces)
+    } else {
+        he
+    };
     let mut corners = DisjointSets::new(mesh.faces.len() * 3);
     let corner = |f: u32, v: u32, faces: &[[u32; 3]]| -> u32 {
         let k = faces[f as usize].iter().position(|&x| x == v).unwrap_or(0);

@@ -26,7 +26,7 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
                         loc: Location { line: Some(line) },
                         message: format!("vertex {v} needs three coordinates"),
                     })?;
-                    *c = parse_f64(t, line, &format!("coordinate {k} of vertex {v}"))?;
+                    *c = parse_f64(t, line, || format!("coordinate {k} of vertex {v}"))?;
                 }
                 check_finite(p, v, Location { line: Some(line) })?;
                 raw.positions.push(p);
@@ -37,7 +37,7 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
                 let mut corners = Vec::new();
                 for t in toks {
                     let idx = t.split('/').next().unwrap_or("");
-                    let k = parse_i64(idx, line, &format!("a vertex index of face {f}"))?;
+                    let k = parse_i64(idx, line, || format!("a vertex index of face {f}"))?;
                     let resolved = match k {
                         0 => {
                             return Err(MeshErrorKind::IndexOutOfRange {

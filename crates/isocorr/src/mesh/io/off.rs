@@ -85,7 +85,7 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
         }
         let mut p = [0.0; 3];
         for k in 0..3 {
-            p[k] = parse_f64(toks[k], line, &format!("coordinate {k} of vertex {v}"))?;
+            p[k] = parse_f64(toks[k], line, || format!("coordinate {k} of vertex {v}"))?;
         }
         check_finite(p, v, Location { line: Some(line) })?;
         raw.positions.push(p);
@@ -94,7 +94,7 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
         let (line, toks) = lines.next().ok_or_else(|| MeshErrorKind::Truncated {
             message: format!("the header announces {nf} faces but the file ends after {f}"),
         })?;
-        let n = parse_i64(toks[0], line, &format!("the corner count of face {f}"))?;
+        let n = parse_i64(toks[0], line, || format!("the corner count of face {f}"))?;
         if n < 0 || toks.len() < 1 + n as usize {
             return Err(MeshErrorKind::Syntax {
                 loc: Location { line: Some(line) },
@@ -109,7 +109,7 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
             corners.push(parse_i64(
                 toks[1 + k],
                 line,
-                &format!("corner {k} of face {f}"),
+                || format!("corner {k} of face {f}"),
             )?);
         }
         raw.push_face(corners, line);
