@@ -129,7 +129,9 @@ fn match_pairs() {
             read_mesh(&pa, &LoadOptions::default()).unwrap().mesh,
             read_mesh(&pb, &LoadOptions::default()).unwrap().mesh,
         );
-        let t_prep = time_ms(5, || (PreparedMesh::new(ma.clone()), PreparedMesh::new(mb.clone())));
+        let t_prep = time_ms(5, || {
+            (PreparedMesh::new(ma.clone()), PreparedMesh::new(mb.clone()))
+        });
         let (ps, pt) = (PreparedMesh::new(ma), PreparedMesh::new(mb));
         let opts = MatchOptions {
             keep_target_fields: true,
@@ -144,7 +146,9 @@ fn match_pairs() {
         runs.sort_by(|x, y| total(x).total_cmp(&total(y)));
         let m = &runs[2];
         let t = &m.timings;
-        let meas = m.measures(Some(&GroundTruth::Identity), pt.area).many_to_one;
+        let meas = m
+            .measures(Some(&GroundTruth::Identity), pt.area)
+            .many_to_one;
         println!(
             "| {a} → {b} | {} | {}/{} | {t_load:.0} | {t_prep:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {:.3} | {:.3} |",
             ps.mesh.n_vertices(),
@@ -164,7 +168,10 @@ fn match_pairs() {
 const PAIRS: &[(&str, &str)] = &[
     ("tosca/wolf0.off", "tosca/wolf1.off"),
     ("faust/tr_reg_000.off", "faust/tr_reg_004.off"),
-    ("horse_gallop/horse-gallop-0006.obj", "horse_gallop/horse-gallop-0031.obj"),
+    (
+        "horse_gallop/horse-gallop-0006.obj",
+        "horse_gallop/horse-gallop-0031.obj",
+    ),
     ("pjump/pjump-001.obj", "pjump/pjump-100.obj"),
     ("tosca/dog0.off", "tosca/dog3.off"),
     ("tosca/cat0.off", "tosca/cat2.off"),

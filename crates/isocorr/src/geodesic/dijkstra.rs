@@ -39,6 +39,12 @@ impl Ord for Entry {
     }
 }
 
+/// Heap key of vertex `v` at distance `d` ≥ 0: f32 bits high, vertex low.
+#[inline]
+fn pack(d: f64, v: u32) -> u64 {
+    (((d as f32).to_bits() as u64) << 32) | v as u64
+}
+
 /// Reusable buffers for repeated Dijkstra runs on one mesh. Between runs
 /// only the touched entries are reset, so a small truncated search costs
 /// time proportional to what it reaches, not to the mesh size.
@@ -46,10 +52,13 @@ impl Ord for Entry {
 pub struct DijkstraWorkspace {
     dist: Vec<f64>,
     touched: Vec<u32>,
-    /// (distance bits, vertex): for non-negative f64 the bit patterns
-    /// order like the values, and integer compares are cheaper than
-    /// `total_cmp` (measured: ~12 % faster; a radix heap was slower).
-    heap: BinaryHeap<Reverse<(u64, u32)>>,
+    /// Entries packed in one u64: the distance rounded to f32 (whose bit
+    /// pattern orders like the value for non-negative numbers) in the high
+    /// half, the vertex in the low half. Half the size of an (f64, u32)
+    /// entry and one integer compare; measured faster than both that and
+    /// a radix heap or an indexed 4-ary heap. See `run` for why the
+    /// rounding keeps distances exact.
+    heap: BinaryHeap<Reverse<u64>>,
 }
 
 impl DijkstraWorkspace {
@@ -80,11 +89,16 @@ impl DijkstraWorkspace {
         self.reset();
         self.dist[source as usize] = 0.0;
         self.touched.push(source);
-        self.heap.push(Reverse((0f64.to_bits(), source)));
-        while let Some(Reverse((bits, u))) = self.heap.pop() {
-            let d = f64::from_bits(bits);
-            if d > self.dist[u as usize] {
-                continue;
+        // Entries with equal f32 keys may pop out of exact order; a vertex
+        // whose f64 distance later drops is pushed and processed again
+        // (label-correcting), so the final distances are the exact
+        // shortest-path fixpoint, as with a plain f64 heap.
+        self.heap.push(Reverse(pack(0.0, source)));
+        while let Some(Reverse(entry)) = self.heap.pop() {
+            let u = entry as u32;
+            let d = self.dist[u as usize];
+            if pack(d, u) < entry {
+                continue; // stale: u was reached more cheaply since
             }
             let (nb, len) = adj.row(u as usize);
             for (&v, &w) in nb.iter().zip(len) {
@@ -94,7 +108,7 @@ impl DijkstraWorkspace {
                         self.touched.push(v);
                     }
                     self.dist[v as usize] = nd;
-                    self.heap.push(Reverse((nd.to_bits(), v)));
+                    self.heap.push(Reverse(pack(nd, v)));
                 }
             }
         }
@@ -188,4 +202,78 @@ pub fn multi_source(adj: &Adjacency, sources: &[u32]) -> (Vec<f64>, Vec<u32>) {
         }
     }
     (dist, label)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth;
+
+    /// Textbook Dijkstra with exact f64 keys, to check the packed-key heap.
+    fn reference(adj: &Adjacency, source: u32) -> Vec<f64> {
+        let mut dist = vec![f64::INFINITY; adj.n_vertices()];
+        let mut heap = BinaryHeap::new();
+        dist[source as usize] = 0.0;
+        heap.push(Entry {
+            dist: 0.0,
+            label: 0,
+            vertex: source,
+        });
+        while let Some(Entry {
+            dist: d, vertex: u, ..
+        }) = heap.pop()
+        {
+            if d > dist[u as usize] {
+                continue;
+            }
+            let (nb, len) = adj.row(u as usize);
+            for (&v, &w) in nb.iter().zip(len) {
+                if d + w < dist[v as usize] {
+                    dist[v as usize] = d + w;
+                    heap.push(Entry {
+                        dist: d + w,
+                        label: 0,
+                        vertex: v,
+                    });
+                }
+            }
+        }
+        dist
+    }
+
+    #[test]
+    fn packed_heap_equals_textbook_dijkstra_bit_for_bit() {
+        // the creature, plus a mesh with zero-length edges (duplicate vertex
+        // positions), where f32 keys tie and vertices get re-processed
+        let mut dup = synth::plane_grid(30, 30, 1.0, 1.0);
+        for p in dup.positions.iter_mut() {
+            p[0] = (p[0] * 10.0).round() / 10.0;
+        }
+        for m in [synth::creature(&synth::Pose::numbered(2)), dup] {
+            let adj = Adjacency::from_mesh(&m);
+            let mut ws = DijkstraWorkspace::new(adj.n_vertices());
+            for s in (0..adj.n_vertices() as u32).step_by(97) {
+                let got = ws.field(&adj, s).to_vec();
+                let want = reference(&adj, s);
+                assert!(
+                    got.iter()
+                        .zip(&want)
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "source {s}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn ball_is_the_truncated_field() {
+        let m = synth::creature(&synth::Pose::rest());
+        let adj = Adjacency::from_mesh(&m);
+        let full = reference(&adj, 123);
+        let mut ws = DijkstraWorkspace::new(adj.n_vertices());
+        let ball = ws.ball(&adj, 123, 0.3);
+        let inside = full.iter().filter(|&&d| d <= 0.3).count();
+        assert_eq!(ball.len(), inside);
+        assert!(ball.iter().all(|&(v, d)| d == full[v as usize]));
+    }
 }

@@ -267,7 +267,10 @@ pub fn validate(
     }
 
     // Edges, boundary, orientation, and corner fans for pinched vertices.
-    let he = if warnings.iter().any(|w| matches!(w, MeshWarning::DroppedComponents { .. })) {
+    let he = if warnings
+        .iter()
+        .any(|w| matches!(w, MeshWarning::DroppedComponents { .. }))
+    {
         sorted_half_edges(&mesh.faces)
     } else {
         he

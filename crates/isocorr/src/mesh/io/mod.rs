@@ -308,14 +308,22 @@ impl RawMesh {
 
 /// Parse a number token; `what` names it for the error message (built
 /// only on error: formatting it for every token cost more than parsing).
-pub(crate) fn parse_f64(tok: &str, line: usize, what: impl FnOnce() -> String) -> Result<f64, MeshErrorKind> {
+pub(crate) fn parse_f64(
+    tok: &str,
+    line: usize,
+    what: impl FnOnce() -> String,
+) -> Result<f64, MeshErrorKind> {
     tok.parse::<f64>().map_err(|_| MeshErrorKind::Syntax {
         loc: Location { line: Some(line) },
         message: format!("expected a number for {}, found {tok:?}", what()),
     })
 }
 
-pub(crate) fn parse_i64(tok: &str, line: usize, what: impl FnOnce() -> String) -> Result<i64, MeshErrorKind> {
+pub(crate) fn parse_i64(
+    tok: &str,
+    line: usize,
+    what: impl FnOnce() -> String,
+) -> Result<i64, MeshErrorKind> {
     tok.parse::<i64>().map_err(|_| MeshErrorKind::Syntax {
         loc: Location { line: Some(line) },
         message: format!("expected an integer for {}, found {tok:?}", what()),

@@ -106,11 +106,9 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
         }
         let mut corners = Vec::with_capacity(n as usize);
         for k in 0..n as usize {
-            corners.push(parse_i64(
-                toks[1 + k],
-                line,
-                || format!("corner {k} of face {f}"),
-            )?);
+            corners.push(parse_i64(toks[1 + k], line, || {
+                format!("corner {k} of face {f}")
+            })?);
         }
         raw.push_face(corners, line);
     }
