@@ -111,8 +111,8 @@ fn match_pairs() {
     use isocorr::eval::GroundTruth;
     use isocorr::pipeline::{match_meshes, MatchOptions};
     println!("threads: {}", rayon::current_num_threads());
-    println!("| pair | V | N (S/T) | load ms | prepare ms | sampling ms | geodesics ms | spectral ms | EM ms | total ms | D_iso r | D_grd r (final many-1) |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| pair | V | N (S/T) | load ms | prepare ms | sampling ms | geodesics ms | spectral ms | EM ms | total ms | EM iters | D_iso r (init 1-1 / 1-1 / many-1) | D_grd r (init 1-1 / 1-1 / many-1) | d_grd† r many-1 |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (a, b) in PAIRS {
         let (pa, pb) = (data_dir().join(a), data_dir().join(b));
         if !pa.is_file() || !pb.is_file() {
@@ -146,11 +146,11 @@ fn match_pairs() {
         runs.sort_by(|x, y| total(x).total_cmp(&total(y)));
         let m = &runs[2];
         let t = &m.timings;
-        let meas = m
-            .measures(Some(&GroundTruth::Identity), pt.area)
-            .many_to_one;
+        let all = m.measures(Some(&GroundTruth::Identity), pt.area);
+        let g = |x: &isocorr::eval::MapMeasures| x.ground_truth.as_ref().map(|g| g.D_grd_r).unwrap_or(f64::NAN);
+        let meas = &all.many_to_one;
         println!(
-            "| {a} → {b} | {} | {}/{} | {t_load:.0} | {t_prep:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {:.3} | {:.3} |",
+            "| {a} → {b} | {} | {}/{} | {t_load:.0} | {t_prep:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {} | {:.2} / {:.2} / {:.2} | {:.2} / {:.2} / {:.2} | {:.2} |",
             ps.mesh.n_vertices(),
             m.source_sample.len(),
             m.target_sample.len(),
@@ -159,8 +159,14 @@ fn match_pairs() {
             t.spectral,
             t.em,
             t_load + t_prep + total(m),
+            m.em.iterations.iter().filter(|i| i.accepted).count() - 1,
+            all.initial_one_to_one.D_iso_r,
+            all.one_to_one.D_iso_r,
             meas.D_iso_r,
-            meas.ground_truth.map(|g| g.D_grd_r).unwrap_or(f64::NAN)
+            g(&all.initial_one_to_one),
+            g(&all.one_to_one),
+            g(meas),
+            meas.ground_truth.as_ref().map(|g| g.d_grd_max_r).unwrap_or(f64::NAN)
         );
     }
 }
@@ -168,13 +174,20 @@ fn match_pairs() {
 const PAIRS: &[(&str, &str)] = &[
     ("tosca/wolf0.off", "tosca/wolf1.off"),
     ("faust/tr_reg_000.off", "faust/tr_reg_004.off"),
-    (
-        "horse_gallop/horse-gallop-0006.obj",
-        "horse_gallop/horse-gallop-0031.obj",
-    ),
+    ("faust/tr_reg_012.off", "faust/tr_reg_018.off"),
+    ("pdance/pdance-001.obj", "pdance/pdance-100.obj"),
+    ("horse_gallop/horse-gallop-0001.obj", "horse_gallop/horse-gallop-0021.obj"),
+    ("horse_gallop/horse-gallop-0006.obj", "horse_gallop/horse-gallop-0031.obj"),
+    ("horse_gallop/horse-gallop-0011.obj", "horse_gallop/horse-gallop-0041.obj"),
+    ("scape/mesh000.off", "scape/mesh020.off"),
     ("pjump/pjump-001.obj", "pjump/pjump-100.obj"),
+    ("tosca/centaur0.off", "tosca/centaur3.off"),
+    ("tosca/horse0.off", "tosca/horse7.off"),
     ("tosca/dog0.off", "tosca/dog3.off"),
+    ("tosca/gorilla1.off", "tosca/gorilla8.off"),
     ("tosca/cat0.off", "tosca/cat2.off"),
+    ("tosca/victoria0.off", "tosca/victoria1.off"),
+    ("tosca/michael0.off", "tosca/michael2.off"),
 ];
 
 fn main() {
