@@ -147,7 +147,12 @@ fn match_pairs() {
         let m = &runs[2];
         let t = &m.timings;
         let all = m.measures(Some(&GroundTruth::Identity), pt.area);
-        let g = |x: &isocorr::eval::MapMeasures| x.ground_truth.as_ref().map(|g| g.D_grd_r).unwrap_or(f64::NAN);
+        let g = |x: &isocorr::eval::MapMeasures| {
+            x.ground_truth
+                .as_ref()
+                .map(|g| g.D_grd_r)
+                .unwrap_or(f64::NAN)
+        };
         let meas = &all.many_to_one;
         println!(
             "| {a} → {b} | {} | {}/{} | {t_load:.0} | {t_prep:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {} | {:.2} / {:.2} / {:.2} | {:.2} / {:.2} / {:.2} | {:.2} |",
@@ -176,9 +181,18 @@ const PAIRS: &[(&str, &str)] = &[
     ("faust/tr_reg_000.off", "faust/tr_reg_004.off"),
     ("faust/tr_reg_012.off", "faust/tr_reg_018.off"),
     ("pdance/pdance-001.obj", "pdance/pdance-100.obj"),
-    ("horse_gallop/horse-gallop-0001.obj", "horse_gallop/horse-gallop-0021.obj"),
-    ("horse_gallop/horse-gallop-0006.obj", "horse_gallop/horse-gallop-0031.obj"),
-    ("horse_gallop/horse-gallop-0011.obj", "horse_gallop/horse-gallop-0041.obj"),
+    (
+        "horse_gallop/horse-gallop-0001.obj",
+        "horse_gallop/horse-gallop-0021.obj",
+    ),
+    (
+        "horse_gallop/horse-gallop-0006.obj",
+        "horse_gallop/horse-gallop-0031.obj",
+    ),
+    (
+        "horse_gallop/horse-gallop-0011.obj",
+        "horse_gallop/horse-gallop-0041.obj",
+    ),
     ("scape/mesh000.off", "scape/mesh020.off"),
     ("pjump/pjump-001.obj", "pjump/pjump-100.obj"),
     ("tosca/centaur0.off", "tosca/centaur3.off"),
