@@ -119,18 +119,15 @@ fn match_pairs() {
             eprintln!("skipped {a} → {b} (not found)");
             continue;
         }
-        let t_load = time_ms(5, || {
-            (
-                read_mesh(&pa, &LoadOptions::default()).unwrap(),
-                read_mesh(&pb, &LoadOptions::default()).unwrap(),
-            )
-        });
-        let (ma, mb) = (
-            read_mesh(&pa, &LoadOptions::default()).unwrap().mesh,
-            read_mesh(&pb, &LoadOptions::default()).unwrap().mesh,
-        );
+        // both meshes at once, as `isocorr match` does
+        let read = |p: &std::path::Path| read_mesh(p, &LoadOptions::default()).unwrap().mesh;
+        let t_load = time_ms(5, || rayon::join(|| read(&pa), || read(&pb)));
+        let (ma, mb) = rayon::join(|| read(&pa), || read(&pb));
         let t_prep = time_ms(5, || {
-            (PreparedMesh::new(ma.clone()), PreparedMesh::new(mb.clone()))
+            rayon::join(
+                || PreparedMesh::new(ma.clone()),
+                || PreparedMesh::new(mb.clone()),
+            )
         });
         let (ps, pt) = (PreparedMesh::new(ma), PreparedMesh::new(mb));
         let opts = MatchOptions {

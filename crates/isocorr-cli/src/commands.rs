@@ -110,14 +110,26 @@ impl SpacingArgs {
     }
 }
 
-pub fn load(path: &Path, args: &LoadArgs) -> CliResult<LoadedMesh> {
+/// Read and validate a mesh; warnings are not printed (see [`warn`]), so
+/// that two meshes can load in parallel and still report in order.
+pub fn read(path: &Path, args: &LoadArgs) -> CliResult<LoadedMesh> {
     let opts = LoadOptions {
         largest_component: args.largest_component,
     };
-    let loaded = read_mesh(path, &opts).map_err(|e| CliError::new(Failure::BadInput, e))?;
+    read_mesh(path, &opts).map_err(|e| CliError::new(Failure::BadInput, e))
+}
+
+/// Print a loaded mesh's warnings.
+pub fn warn(path: &Path, loaded: &LoadedMesh) {
     for w in &loaded.warnings {
         eprintln!("isocorr: warning: {}: {w}", path.display());
     }
+}
+
+/// Read a mesh and print its warnings.
+pub fn load(path: &Path, args: &LoadArgs) -> CliResult<LoadedMesh> {
+    let loaded = read(path, args)?;
+    warn(path, &loaded);
     Ok(loaded)
 }
 

@@ -1,7 +1,7 @@
 //! `isocorr match` and `isocorr demo`: run the pipeline, write RESULT.json
 //! (and the CSV map), print a one-screen summary.
 
-use crate::commands::{load, print_stdout, write_json, LoadArgs, SpacingArgs};
+use crate::commands::{print_stdout, read, warn, write_json, LoadArgs, SpacingArgs};
 use crate::{CliError, CliResult, Failure};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -124,7 +124,10 @@ fn side_json(side: &Side, sample: &isocorr::sampling::Sample, diameter: f64) -> 
 }
 
 struct Timing {
+    /// Reading and validating both meshes (in parallel).
     load: f64,
+    /// Adjacency, curvature, diameter estimate of both meshes (in parallel).
+    prepare: f64,
     total: Instant,
 }
 
@@ -184,6 +187,7 @@ fn run_match(
         "iterations": m.em.iterations,
         "timings_ms": {
             "load": timing.load,
+            "prepare": timing.prepare,
             "sampling": t.sampling,
             "geodesics": t.geodesics,
             "spectral": t.spectral,
@@ -233,9 +237,10 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
     s += &fmt_measures("final many-to-one", &measures.many_to_one);
     let t = &value["timings_ms"];
     s += &format!(
-        "  time                 {:.0} ms (load {:.0}, sampling {:.0}, geodesics {:.0}, spectral {:.0}, EM {:.0})\n",
+        "  time                 {:.0} ms (load {:.0}, prepare {:.0}, sampling {:.0}, geodesics {:.0}, spectral {:.0}, EM {:.0})\n",
         t["total"].as_f64().unwrap_or(0.0),
         t["load"].as_f64().unwrap_or(0.0),
+        t["prepare"].as_f64().unwrap_or(0.0),
         t["sampling"].as_f64().unwrap_or(0.0),
         t["geodesics"].as_f64().unwrap_or(0.0),
         t["spectral"].as_f64().unwrap_or(0.0),
@@ -261,8 +266,12 @@ fn write_csv(path: &Path, map: &VertexMap) -> CliResult<()> {
 pub fn match_command(a: MatchArgs) -> CliResult<()> {
     let start = Instant::now();
     let opts_probe = a.method.options(false)?; // validate options before loading
-    let source = load(&a.source, &a.load)?.mesh;
-    let target = load(&a.target, &a.load)?.mesh;
+    let (source, target) = rayon::join(|| read(&a.source, &a.load), || read(&a.target, &a.load));
+    // the source's error first, whichever thread finished first
+    let (source, target) = (source?, target?);
+    warn(&a.source, &source);
+    warn(&a.target, &target);
+    let (source, target) = (source.mesh, target.mesh);
     let truth = match a.ground_truth.as_deref() {
         None => None,
         Some("identity") => Some(
@@ -275,6 +284,9 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
         ),
     };
     let load_ms = start.elapsed().as_secs_f64() * 1e3;
+    let t_prep = Instant::now();
+    let (ps, pt) = rayon::join(|| PreparedMesh::new(source), || PreparedMesh::new(target));
+    let prepare_ms = t_prep.elapsed().as_secs_f64() * 1e3;
     let opts = MatchOptions {
         keep_target_fields: truth.is_some(),
         ..opts_probe
@@ -283,11 +295,11 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
     let (value, m, measures) = run_match(
         Side {
             path: &a.source,
-            prepared: PreparedMesh::new(source),
+            prepared: ps,
         },
         Side {
             path: &a.target,
-            prepared: PreparedMesh::new(target),
+            prepared: pt,
         },
         truth,
         &label,
@@ -295,6 +307,7 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
         a.method.quiet,
         Timing {
             load: load_ms,
+            prepare: prepare_ms,
             total: start,
         },
     )?;
@@ -327,14 +340,17 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
     write_mesh(&sp, &source).map_err(|e| CliError::new(Failure::Io, e))?;
     write_mesh(&tp, &target).map_err(|e| CliError::new(Failure::Io, e))?;
     let load_ms = start.elapsed().as_secs_f64() * 1e3;
+    let t_prep = Instant::now();
+    let (ps, pt) = rayon::join(|| PreparedMesh::new(source), || PreparedMesh::new(target));
+    let prepare_ms = t_prep.elapsed().as_secs_f64() * 1e3;
     let (value, m, measures) = run_match(
         Side {
             path: &sp,
-            prepared: PreparedMesh::new(source),
+            prepared: ps,
         },
         Side {
             path: &tp,
-            prepared: PreparedMesh::new(target),
+            prepared: pt,
         },
         Some(GroundTruth::Identity),
         "identity",
@@ -342,6 +358,7 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
         a.method.quiet,
         Timing {
             load: load_ms,
+            prepare: prepare_ms,
             total: start,
         },
     )?;

@@ -27,15 +27,20 @@ pub struct PreparedMesh {
 }
 
 impl PreparedMesh {
-    /// Compute adjacency, curvature, area and the diameter estimate.
+    /// Compute adjacency, curvature, area and the diameter estimate (the
+    /// two independent halves on two threads when rayon has them).
     pub fn new(mesh: TriMesh) -> Self {
-        let adjacency = Adjacency::from_mesh(&mesh);
-        let curvature = gaussian_curvature(&mesh);
+        let ((adjacency, diameter_estimate), (curvature, area)) = rayon::join(
+            || {
+                let adjacency = Adjacency::from_mesh(&mesh);
+                let d = first_connected_vertex(&adjacency)
+                    .map(|s| two_sweep_diameter(&adjacency, s).2)
+                    .unwrap_or(0.0);
+                (adjacency, d)
+            },
+            || (gaussian_curvature(&mesh), surface_area(&mesh)),
+        );
         let referenced = mesh.referenced();
-        let diameter_estimate = first_connected_vertex(&adjacency)
-            .map(|s| two_sweep_diameter(&adjacency, s).2)
-            .unwrap_or(0.0);
-        let area = surface_area(&mesh);
         PreparedMesh {
             mesh,
             adjacency,
