@@ -143,7 +143,7 @@ fn match_pairs() {
         runs.sort_by(|x, y| total(x).total_cmp(&total(y)));
         let m = &runs[2];
         let t = &m.timings;
-        let all = m.measures(Some(&GroundTruth::Identity), pt.area);
+        let all = m.measures(&ps, &pt, Some(&GroundTruth::Identity), None);
         let g = |x: &isocorr::eval::MapMeasures| {
             x.ground_truth
                 .as_ref()

@@ -46,6 +46,8 @@ enum Command {
     Match(crate::match_cmd::MatchArgs),
     /// Match two poses of the built-in creature (no data needed) and print the summary.
     Demo(crate::match_cmd::DemoArgs),
+    /// Run every pair of a manifest; write per-pair results, summary.csv and summary.md.
+    Eval(crate::eval_cmd::EvalArgs),
     /// Write a built-in shape with known ground truth.
     Synth {
         /// Which shape.
@@ -84,10 +86,10 @@ pub struct LoadArgs {
 pub struct SpacingArgs {
     /// Sampling radius r as a fraction of the geodesic diameter [default: 0.07].
     #[arg(long, conflicts_with = "bases")]
-    radius: Option<f64>,
+    pub(crate) radius: Option<f64>,
     /// Target number of bases N (searches over r).
     #[arg(long)]
-    bases: Option<usize>,
+    pub(crate) bases: Option<usize>,
 }
 
 impl SpacingArgs {
@@ -177,6 +179,7 @@ pub fn run(cli: Cli) -> CliResult<()> {
         } => sample(&mesh, &spacing, &out, &la),
         Command::Match(a) => crate::match_cmd::match_command(a),
         Command::Demo(a) => crate::match_cmd::demo_command(a),
+        Command::Eval(a) => crate::eval_cmd::eval_command(a),
         Command::Synth { shape, pose, out } => {
             let m = match shape {
                 Shape::Creature => synth::creature(&synth::Pose::numbered(pose)),

@@ -2,7 +2,9 @@
 //! every stage lives in the `isocorr` library.
 
 mod commands;
+mod eval_cmd;
 mod match_cmd;
+mod report;
 
 use clap::Parser;
 use std::process::ExitCode;

@@ -6,7 +6,7 @@ use crate::{CliError, CliResult, Failure};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use isocorr::em::EmOptions;
-use isocorr::eval::{GroundTruth, MapMeasures};
+use isocorr::eval::{GroundTruth, Landmarks, MapMeasures};
 use isocorr::mesh::io::{write_atomic, write_mesh};
 use isocorr::mesh::{BaseMap, TriMesh, VertexMap};
 use isocorr::pipeline::{match_meshes, Match, MatchMeasures, MatchOptions, PreparedMesh, Stage};
@@ -21,16 +21,16 @@ use std::time::Instant;
 #[derive(Args, Debug, Clone)]
 pub struct MethodArgs {
     #[command(flatten)]
-    spacing: SpacingArgs,
+    pub(crate) spacing: SpacingArgs,
     /// Spectral embedding dimension M (2^M sign patterns are tried).
     #[arg(long, default_value_t = 6)]
-    dims: usize,
+    pub(crate) dims: usize,
     /// Most EM iterations after the spectral start.
     #[arg(long, default_value_t = 20)]
-    max_iters: usize,
+    pub(crate) max_iters: usize,
     /// No progress display.
     #[arg(long, short)]
-    quiet: bool,
+    pub(crate) quiet: bool,
 }
 
 #[derive(Args, Debug)]
@@ -49,6 +49,12 @@ pub struct MatchArgs {
     /// Also write the many-to-one map as `source_vertex,target_vertex` lines.
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// Source landmarks (`.pid`: a 0-based vertex id first on each line), for the flip check.
+    #[arg(long, requires = "symmetry", requires = "ground_truth")]
+    landmarks: Option<PathBuf>,
+    /// Their left/right symmetry (`.sym.info`: `i j` lines swap landmarks i and j).
+    #[arg(long, requires = "landmarks")]
+    symmetry: Option<PathBuf>,
     #[command(flatten)]
     method: MethodArgs,
     #[command(flatten)]
@@ -71,7 +77,7 @@ pub struct DemoArgs {
 }
 
 impl MethodArgs {
-    fn options(&self, keep_target_fields: bool) -> CliResult<MatchOptions> {
+    pub(crate) fn options(&self, keep_target_fields: bool) -> CliResult<MatchOptions> {
         if self.dims == 0 || self.dims > 12 {
             return Err(CliError::new(
                 Failure::BadOptions,
@@ -98,9 +104,11 @@ impl MethodArgs {
 }
 
 /// A mesh as the run saw it.
-struct Side<'a> {
-    path: &'a Path,
-    prepared: PreparedMesh,
+pub struct Side<'a> {
+    /// Its file.
+    pub path: &'a Path,
+    /// The mesh, prepared.
+    pub prepared: PreparedMesh,
 }
 
 fn pairs_json(map: &VertexMap) -> serde_json::Value {
@@ -123,19 +131,23 @@ fn side_json(side: &Side, sample: &isocorr::sampling::Sample, diameter: f64) -> 
     })
 }
 
-struct Timing {
+pub struct Timing {
     /// Reading and validating both meshes (in parallel).
-    load: f64,
+    pub load: f64,
     /// Adjacency, curvature, diameter estimate of both meshes (in parallel).
-    prepare: f64,
-    total: Instant,
+    pub prepare: f64,
+    /// When the pair started.
+    pub total: Instant,
 }
 
-fn run_match(
+/// Run one pair and build its RESULT.json value.
+#[allow(clippy::too_many_arguments)]
+pub fn run_match(
     source: Side,
     target: Side,
     truth: Option<GroundTruth>,
     truth_label: &str,
+    landmarks: Option<&Landmarks>,
     opts: &MatchOptions,
     quiet: bool,
     timing: Timing,
@@ -160,7 +172,12 @@ fn run_match(
     );
     bar.finish_and_clear();
     let m = result.map_err(|e| CliError::new(Failure::BadOptions, anyhow::anyhow!("{e}")))?;
-    let measures = m.measures(truth.as_ref(), target.prepared.area);
+    let measures = m.measures(
+        &source.prepared,
+        &target.prepared,
+        truth.as_ref(),
+        landmarks,
+    );
     let (sb, tb) = (&m.source_sample.bases, &m.target_sample.bases);
     let vmap = |b: &BaseMap| b.to_vertices(sb, tb);
     let t = &m.timings;
@@ -182,6 +199,7 @@ fn run_match(
             "initial_one_to_one": pairs_json(&vmap(&m.em.initial_one_to_one)),
             "one_to_one": pairs_json(&vmap(&m.em.one_to_one)),
             "many_to_one": pairs_json(&vmap(&m.em.many_to_one)),
+            "spectral_baseline": pairs_json(&vmap(&m.spectral_baseline)),
         },
         "measures": measures,
         "iterations": m.em.iterations,
@@ -198,7 +216,7 @@ fn run_match(
     Ok((value, m, measures))
 }
 
-fn fmt_measures(name: &str, m: &MapMeasures) -> String {
+pub fn fmt_measures(name: &str, m: &MapMeasures) -> String {
     let mut s = format!(
         "  {name:<20} {:>5} pairs  D_iso {:.3} r  d_iso† {:.3} r",
         m.pairs, m.D_iso_r, m.d_iso_max_r
@@ -211,6 +229,9 @@ fn fmt_measures(name: &str, m: &MapMeasures) -> String {
             g.princeton_mean,
             100.0 * g.princeton_le_025
         );
+    }
+    if let Some(f) = &m.flip {
+        s += &format!("  {}", if f.flip { "FLIPPED" } else { "not flipped" });
     }
     s + "\n"
 }
@@ -235,6 +256,7 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
     s += &fmt_measures("initial one-to-one", &measures.initial_one_to_one);
     s += &fmt_measures("final one-to-one", &measures.one_to_one);
     s += &fmt_measures("final many-to-one", &measures.many_to_one);
+    s += &fmt_measures("spectral baseline", &measures.spectral_baseline);
     let t = &value["timings_ms"];
     s += &format!(
         "  time                 {:.0} ms (load {:.0}, prepare {:.0}, sampling {:.0}, geodesics {:.0}, spectral {:.0}, EM {:.0})\n",
@@ -292,6 +314,13 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
         ..opts_probe
     };
     let label = a.ground_truth.clone().unwrap_or_else(|| "none".into());
+    let landmarks = match (&a.landmarks, &a.symmetry) {
+        (Some(pid), Some(sym)) => Some(
+            Landmarks::from_files(pid, sym, ps.mesh.n_vertices())
+                .map_err(|e| CliError::new(Failure::BadInput, e))?,
+        ),
+        _ => None,
+    };
     let (value, m, measures) = run_match(
         Side {
             path: &a.source,
@@ -303,6 +332,7 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
         },
         truth,
         &label,
+        landmarks.as_ref(),
         &opts,
         a.method.quiet,
         Timing {
@@ -354,6 +384,7 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
         },
         Some(GroundTruth::Identity),
         "identity",
+        None,
         &opts,
         a.method.quiet,
         Timing {

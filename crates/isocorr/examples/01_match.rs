@@ -60,7 +60,7 @@ fn main() {
     );
     // 5. Measures (identity ground truth: same vertex order).
     let truth = (ps.mesh.n_vertices() == pt.mesh.n_vertices()).then_some(GroundTruth::Identity);
-    let meas = m.measures(truth.as_ref(), pt.area);
+    let meas = m.measures(&ps, &pt, truth.as_ref(), None);
     for (name, mm) in [
         ("initial 1-1", &meas.initial_one_to_one),
         ("final 1-1", &meas.one_to_one),

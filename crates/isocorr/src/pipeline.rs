@@ -81,9 +81,13 @@ impl PreparedMesh {
 }
 
 use crate::em::{EmOptions, EmResult};
-use crate::eval::{distortion_measures, ground_truth_measures, GroundTruth, MapMeasures};
+use crate::eval::{
+    distortion_measures, flip_check, ground_truth_measures, GroundTruth, Landmarks, MapMeasures,
+};
 use crate::mesh::BaseMap;
-use crate::spectral::{align_signs, embed, initial_cost, SpectralError, SpectralOptions};
+use crate::spectral::{
+    align_signs, embed, initial_cost, nearest_neighbour_map, SpectralError, SpectralOptions,
+};
 use std::time::Instant;
 
 /// Every option of a match, with the paper's defaults.
@@ -182,6 +186,9 @@ pub struct Match {
     pub sign_cost: f64,
     /// The maps and the iteration history.
     pub em: EmResult,
+    /// The spectral baseline of Jain & Zhang: each source base to its
+    /// nearest target base in the aligned embedding (many-to-one).
+    pub spectral_baseline: BaseMap,
     /// Stage timings.
     pub timings: StageTimings,
 }
@@ -195,6 +202,20 @@ pub struct MatchMeasures {
     pub one_to_one: MapMeasures,
     /// φ*, the final many-to-one map.
     pub many_to_one: MapMeasures,
+    /// The spectral baseline (Jain & Zhang).
+    pub spectral_baseline: MapMeasures,
+}
+
+impl MatchMeasures {
+    /// (stage name, measures) in pipeline order, baseline last.
+    pub fn stages(&self) -> [(&'static str, &MapMeasures); 4] {
+        [
+            ("initial_one_to_one", &self.initial_one_to_one),
+            ("one_to_one", &self.one_to_one),
+            ("many_to_one", &self.many_to_one),
+            ("spectral_baseline", &self.spectral_baseline),
+        ]
+    }
 }
 
 fn ms(t: Instant) -> f64 {
@@ -244,6 +265,7 @@ pub fn match_meshes(
     })?;
     let alignment = align_signs(&es, &et);
     let d0 = initial_cost(&es, &et, &alignment.signs);
+    let spectral_baseline = BaseMap::from_targets(&nearest_neighbour_map(&d0));
     let t_spectral = ms(t);
 
     progress(Stage::Em);
@@ -266,6 +288,7 @@ pub fn match_meshes(
         signs: alignment.signs,
         sign_cost: alignment.cost,
         em,
+        spectral_baseline,
         timings: StageTimings {
             sampling: t_sampling,
             geodesics: t_geodesics,
@@ -281,13 +304,17 @@ impl Match {
         self.source_sample.radius
     }
 
-    /// Measures of one map; ground-truth measures when `truth` is given and
-    /// the target fields were kept.
+    /// Measures of one map: distortion always; ground-truth errors when
+    /// `truth` is given and the target fields were kept; the flip verdict
+    /// when `landmarks` are given too. `source` and `target` are the meshes
+    /// the match ran on.
     pub fn measure(
         &self,
         map: &BaseMap,
+        source: &PreparedMesh,
+        target: &PreparedMesh,
         truth: Option<&GroundTruth>,
-        target_area: f64,
+        landmarks: Option<&Landmarks>,
     ) -> MapMeasures {
         let mut m = distortion_measures(
             &self.source_geodesics,
@@ -295,25 +322,43 @@ impl Match {
             map,
             self.radius(),
         );
-        m.ground_truth = truth.and_then(|truth| {
-            ground_truth_measures(
+        if let Some(truth) = truth {
+            m.ground_truth = ground_truth_measures(
                 map,
                 &self.source_sample,
                 &self.target_geodesics,
                 truth,
                 self.radius(),
-                target_area,
-            )
-        });
+                target.area,
+            );
+            m.flip = landmarks.and_then(|l| {
+                flip_check(
+                    map,
+                    &source.adjacency,
+                    &self.source_sample,
+                    &self.target_geodesics,
+                    truth,
+                    l,
+                )
+            });
+        }
         m
     }
 
-    /// Measures of the three maps.
-    pub fn measures(&self, truth: Option<&GroundTruth>, target_area: f64) -> MatchMeasures {
+    /// Measures of the three maps and the spectral baseline.
+    pub fn measures(
+        &self,
+        source: &PreparedMesh,
+        target: &PreparedMesh,
+        truth: Option<&GroundTruth>,
+        landmarks: Option<&Landmarks>,
+    ) -> MatchMeasures {
+        let f = |map| self.measure(map, source, target, truth, landmarks);
         MatchMeasures {
-            initial_one_to_one: self.measure(&self.em.initial_one_to_one, truth, target_area),
-            one_to_one: self.measure(&self.em.one_to_one, truth, target_area),
-            many_to_one: self.measure(&self.em.many_to_one, truth, target_area),
+            initial_one_to_one: f(&self.em.initial_one_to_one),
+            one_to_one: f(&self.em.one_to_one),
+            many_to_one: f(&self.em.many_to_one),
+            spectral_baseline: f(&self.spectral_baseline),
         }
     }
 }

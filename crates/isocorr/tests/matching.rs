@@ -31,7 +31,7 @@ fn creature_pair_is_matched_below_half_r() {
     for (a, b) in [(1, 4), (2, 5), (0, 3)] {
         let (ps, pt) = creature_pair(a, b);
         let m = run(&ps, &pt);
-        let meas = m.measures(Some(&GroundTruth::Identity), pt.area);
+        let meas = m.measures(&ps, &pt, Some(&GroundTruth::Identity), None);
         let g = meas.many_to_one.ground_truth.as_ref().unwrap();
         eprintln!(
             "creature {a}→{b}: D_grd {:.3} r, D_iso {:.3} r",
@@ -141,7 +141,7 @@ fn measures_agree_with_an_independent_recomputation() {
     let (ps, pt) = creature_pair(1, 4);
     let m = run(&ps, &pt);
     let meas = m
-        .measures(Some(&GroundTruth::Identity), pt.area)
+        .measures(&ps, &pt, Some(&GroundTruth::Identity), None)
         .many_to_one;
     let (d_iso, d_grd) = independent_measures(&ps, &pt, &m);
     let g = meas.ground_truth.unwrap();
@@ -174,7 +174,7 @@ fn real_pairs_reach_the_papers_level() {
         let ps = PreparedMesh::new(read_mesh(&pa, &LoadOptions::default()).unwrap().mesh);
         let pt = PreparedMesh::new(read_mesh(&pb, &LoadOptions::default()).unwrap().mesh);
         let m = run(&ps, &pt);
-        let meas = m.measures(Some(&GroundTruth::Identity), pt.area);
+        let meas = m.measures(&ps, &pt, Some(&GroundTruth::Identity), None);
         let g = meas.many_to_one.ground_truth.as_ref().unwrap();
         eprintln!(
             "{a} → {b}: N = {}, D_iso {:.3} r, D_grd {:.3} r",

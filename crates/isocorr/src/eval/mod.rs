@@ -4,10 +4,12 @@
 //! the EM stage minimises the same [`d_iso`].
 
 mod ground_truth;
+mod symmetry;
 
 pub use ground_truth::{
     ground_truth_measures, GroundTruth, GroundTruthError, GroundTruthMeasures, PRINCETON_CURVE_MAX,
 };
+pub use symmetry::{flip_check, FlipVerdict, LandmarkError, Landmarks};
 
 use crate::geodesic::BaseGeodesics;
 use crate::mesh::BaseMap;
@@ -82,6 +84,9 @@ pub struct MapMeasures {
     /// Ground-truth measures, when the truth is known.
     #[serde(flatten)]
     pub ground_truth: Option<GroundTruthMeasures>,
+    /// Symmetric-flip verdict, when landmarks and their symmetry are known.
+    #[serde(flatten)]
+    pub flip: Option<FlipVerdict>,
 }
 
 /// D_iso and d_iso† of a map; `radius` is r (fraction of the diameter).
@@ -106,5 +111,6 @@ pub fn distortion_measures(
         D_iso_r: mean / radius,
         d_iso_max_r: max / radius,
         ground_truth: None,
+        flip: None,
     }
 }

@@ -164,6 +164,13 @@ pub fn initial_cost(source: &Embedding, target: &Embedding, signs: &[f64]) -> Co
     })
 }
 
+/// The spectral baseline of Jain & Zhang (the paper's comparison): each
+/// source base mapped to its nearest target base in the aligned embedding,
+/// i.e. the cheapest column of each row of d⁰ (many-to-one).
+pub fn nearest_neighbour_map(d0: &CostMatrix) -> Vec<usize> {
+    (0..d0.rows).map(|i| d0.argmin_in_row(i)).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,463 @@
+//! `isocorr eval MANIFEST --out DIR`: run every pair of a manifest, keep
+//! going past failures, and write per-pair results, `summary.csv` and
+//! `summary.md` (tables grouped like the paper's Table 2, with the paper's
+//! numbers beside ours).
+//!
+//! Manifest: CSV with the header `name,source,target,ground_truth` and
+//! optional columns `group,landmarks,symmetry,radius,bases,dims,max_iters`
+//! (no quoting: paths must not contain commas). Paths are relative to the
+//! manifest's folder; a path starting with `$ISOCORR_DATA/` is resolved in
+//! the data folder (`--data`, else the `ISOCORR_DATA` variable, else
+//! `../shared/data`); `builtin:creature:N` is pose N of the built-in
+//! creature. `ground_truth` is `identity`, `none` or a file of vertex pairs.
+
+use crate::commands::{print_stdout, SpacingArgs};
+use crate::match_cmd::{fmt_measures, run_match, MethodArgs, Side, Timing};
+use crate::{CliError, CliResult, Failure};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use isocorr::eval::{GroundTruth, Landmarks, MapMeasures};
+use isocorr::mesh::io::{read_mesh, write_atomic};
+use isocorr::mesh::{LoadOptions, TriMesh};
+use isocorr::pipeline::{MatchMeasures, PreparedMesh};
+use std::fmt::Write as _;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// Manifest CSV (see `isocorr help eval`).
+    manifest: PathBuf,
+    /// Output folder: pairs/<name>.json, summary.csv, summary.md.
+    #[arg(long)]
+    out: PathBuf,
+    /// Pairs run at once (each pair also uses the thread pool).
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// Data folder for `$ISOCORR_DATA/` paths [default: $ISOCORR_DATA, else ../shared/data].
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// One manifest row, as written.
+#[derive(Debug, Clone)]
+struct Row {
+    line: usize,
+    name: String,
+    group: String,
+    source: String,
+    target: String,
+    ground_truth: String,
+    landmarks: Option<String>,
+    symmetry: Option<String>,
+    radius: Option<f64>,
+    bases: Option<usize>,
+    dims: Option<usize>,
+    max_iters: Option<usize>,
+}
+
+fn bad(path: &Path, line: usize, msg: impl std::fmt::Display) -> CliError {
+    CliError::new(
+        Failure::BadInput,
+        anyhow::anyhow!("{}: line {line}: {msg}", path.display()),
+    )
+}
+
+fn parse_manifest(path: &Path) -> CliResult<Vec<Row>> {
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        CliError::new(
+            Failure::BadInput,
+            anyhow::anyhow!("{}: cannot read manifest: {e}", path.display()),
+        )
+    })?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+    let (_, header) = lines.next().ok_or_else(|| bad(path, 1, "empty manifest"))?;
+    let cols: Vec<String> = header.split(',').map(|c| c.trim().to_string()).collect();
+    for required in ["name", "source", "target", "ground_truth"] {
+        if !cols.iter().any(|c| c == required) {
+            return Err(bad(
+                path,
+                1,
+                format!("the header needs a '{required}' column (found {cols:?})"),
+            ));
+        }
+    }
+    let mut rows = Vec::new();
+    let mut names = std::collections::BTreeSet::new();
+    for (i, l) in lines {
+        let line = i + 1;
+        let cells: Vec<&str> = l.split(',').map(str::trim).collect();
+        if cells.len() != cols.len() {
+            return Err(bad(
+                path,
+                line,
+                format!("{} cells, the header has {}", cells.len(), cols.len()),
+            ));
+        }
+        let get = |name: &str| {
+            cols.iter()
+                .position(|c| c == name)
+                .map(|k| cells[k])
+                .filter(|c| !c.is_empty())
+        };
+        fn num<T: std::str::FromStr>(
+            path: &Path,
+            line: usize,
+            col: &str,
+            v: Option<&str>,
+        ) -> CliResult<Option<T>> {
+            v.map(|s| {
+                s.parse::<T>()
+                    .map_err(|_| bad(path, line, format!("'{col}' is not a number: {s:?}")))
+            })
+            .transpose()
+        }
+        let name = get("name")
+            .ok_or_else(|| bad(path, line, "empty name"))?
+            .to_string();
+        if !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+        {
+            return Err(bad(
+                path,
+                line,
+                format!("name {name:?} may hold only letters, digits, '-', '_' and '.'"),
+            ));
+        }
+        if !names.insert(name.clone()) {
+            return Err(bad(path, line, format!("name {name:?} appears twice")));
+        }
+        rows.push(Row {
+            line,
+            group: get("group")
+                .map(str::to_string)
+                .unwrap_or_else(|| name.split(['-', '_']).next().unwrap_or("").to_string()),
+            source: get("source")
+                .ok_or_else(|| bad(path, line, "empty source"))?
+                .to_string(),
+            target: get("target")
+                .ok_or_else(|| bad(path, line, "empty target"))?
+                .to_string(),
+            ground_truth: get("ground_truth").unwrap_or("none").to_string(),
+            landmarks: get("landmarks").map(str::to_string),
+            symmetry: get("symmetry").map(str::to_string),
+            radius: num(path, line, "radius", get("radius"))?,
+            bases: num(path, line, "bases", get("bases"))?,
+            dims: num(path, line, "dims", get("dims"))?,
+            max_iters: num(path, line, "max_iters", get("max_iters"))?,
+            name,
+        });
+    }
+    Ok(rows)
+}
+
+/// Where manifest paths point.
+struct Resolver {
+    manifest_dir: PathBuf,
+    data: PathBuf,
+}
+
+enum MeshSource {
+    File(PathBuf),
+    Creature(u32),
+}
+
+impl Resolver {
+    fn path(&self, p: &str) -> PathBuf {
+        match p.strip_prefix("$ISOCORR_DATA/") {
+            Some(rest) => self.data.join(rest),
+            None => self.manifest_dir.join(p),
+        }
+    }
+    fn mesh(&self, p: &str) -> Result<MeshSource, String> {
+        match p.strip_prefix("builtin:creature:") {
+            Some(n) => n
+                .parse()
+                .map(MeshSource::Creature)
+                .map_err(|_| format!("{p:?}: the pose must be a number")),
+            None => Ok(MeshSource::File(self.path(p))),
+        }
+    }
+}
+
+/// What one pair produced: its measures and time, or why it failed.
+struct Outcome {
+    row: Row,
+    result: Result<(MatchMeasures, usize, usize, f64), String>,
+}
+
+fn load_mesh(src: &MeshSource) -> Result<(TriMesh, String), String> {
+    match src {
+        MeshSource::Creature(n) => Ok((
+            isocorr::synth::creature(&isocorr::synth::Pose::numbered(*n)),
+            format!("builtin:creature:{n}"),
+        )),
+        MeshSource::File(p) => read_mesh(p, &LoadOptions::default())
+            .map(|l| (l.mesh, p.display().to_string()))
+            .map_err(|e| e.to_string()),
+    }
+}
+
+fn run_row(
+    row: &Row,
+    res: &Resolver,
+    out_dir: &Path,
+) -> Result<(MatchMeasures, usize, usize, f64), String> {
+    let start = Instant::now();
+    let (s, t) = (res.mesh(&row.source)?, res.mesh(&row.target)?);
+    let (sm, tm) = rayon::join(|| load_mesh(&s), || load_mesh(&t));
+    let ((sm, sp), (tm, tp)) = (sm?, tm?);
+    let truth = match row.ground_truth.as_str() {
+        "none" => None,
+        "identity" => Some(
+            GroundTruth::check_identity(sm.n_vertices(), tm.n_vertices())
+                .map_err(|e| e.to_string())?,
+        ),
+        file => Some(
+            GroundTruth::from_file(&res.path(file), sm.n_vertices(), tm.n_vertices())
+                .map_err(|e| e.to_string())?,
+        ),
+    };
+    let landmarks = match (&row.landmarks, &row.symmetry) {
+        (Some(l), Some(y)) => Some(
+            Landmarks::from_files(&res.path(l), &res.path(y), sm.n_vertices())
+                .map_err(|e| e.to_string())?,
+        ),
+        (None, None) => None,
+        _ => return Err("'landmarks' and 'symmetry' go together".into()),
+    };
+    let load = start.elapsed().as_secs_f64() * 1e3;
+    let t_prep = Instant::now();
+    let (ps, pt) = rayon::join(|| PreparedMesh::new(sm), || PreparedMesh::new(tm));
+    let prepare = t_prep.elapsed().as_secs_f64() * 1e3;
+    let method = MethodArgs {
+        spacing: SpacingArgs {
+            radius: row.radius,
+            bases: row.bases,
+        },
+        dims: row.dims.unwrap_or(6),
+        max_iters: row.max_iters.unwrap_or(20),
+        quiet: true,
+    };
+    let opts = method
+        .options(truth.is_some())
+        .map_err(|e| format!("{}", e.error))?;
+    let (sp, tp) = (PathBuf::from(sp), PathBuf::from(tp));
+    let (value, m, measures) = run_match(
+        Side {
+            path: &sp,
+            prepared: ps,
+        },
+        Side {
+            path: &tp,
+            prepared: pt,
+        },
+        truth,
+        &row.ground_truth,
+        landmarks.as_ref(),
+        &opts,
+        true,
+        Timing {
+            load,
+            prepare,
+            total: start,
+        },
+    )
+    .map_err(|e| format!("{}", e.error))?;
+    let mut bytes = serde_json::to_vec_pretty(&value).map_err(|e| e.to_string())?;
+    bytes.push(b'\n');
+    let file = out_dir.join("pairs").join(format!("{}.json", row.name));
+    write_atomic(&file, &bytes).map_err(|e| format!("cannot write {}: {e}", file.display()))?;
+    Ok((
+        measures,
+        m.source_sample.len(),
+        m.target_sample.len(),
+        start.elapsed().as_secs_f64(),
+    ))
+}
+
+fn cell(x: Option<f64>) -> String {
+    x.map(|v| format!("{v:.6}")).unwrap_or_default()
+}
+
+fn csv_row(
+    s: &mut String,
+    row: &Row,
+    stage: &str,
+    m: Option<&MapMeasures>,
+    ns: usize,
+    nt: usize,
+    secs: f64,
+    err: &str,
+) {
+    let g = m.and_then(|m| m.ground_truth.as_ref());
+    let _ = writeln!(
+        s,
+        "{},{},{stage},{},{},{},{},{},{},{},{},{},{},{}",
+        row.name,
+        row.group,
+        if m.is_some() {
+            ns.to_string()
+        } else {
+            String::new()
+        },
+        if m.is_some() {
+            nt.to_string()
+        } else {
+            String::new()
+        },
+        cell(m.map(|m| m.D_iso_r)),
+        cell(m.map(|m| m.d_iso_max_r)),
+        cell(g.map(|g| g.D_grd_r)),
+        cell(g.map(|g| g.d_grd_max_r)),
+        cell(g.map(|g| g.princeton_mean)),
+        cell(g.map(|g| g.princeton_le_025)),
+        m.and_then(|m| m.flip.as_ref())
+            .map(|f| f.flip.to_string())
+            .unwrap_or_default(),
+        if m.is_some() {
+            format!("{secs:.3}")
+        } else {
+            String::new()
+        },
+        err.replace([',', '\n'], ";"),
+    );
+}
+
+pub fn eval_command(a: EvalArgs) -> CliResult<()> {
+    let rows = parse_manifest(&a.manifest)?;
+    if a.jobs == 0 {
+        return Err(CliError::new(
+            Failure::BadOptions,
+            anyhow::anyhow!("--jobs must be at least 1"),
+        ));
+    }
+    let res = Resolver {
+        manifest_dir: a
+            .manifest
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default(),
+        data: a
+            .data
+            .clone()
+            .or_else(|| std::env::var_os("ISOCORR_DATA").map(PathBuf::from))
+            .unwrap_or_else(|| PathBuf::from("../shared/data")),
+    };
+    let pairs_dir = a.out.join("pairs");
+    std::fs::create_dir_all(&pairs_dir).map_err(|e| {
+        CliError::new(
+            Failure::Io,
+            anyhow::anyhow!("cannot create {}: {e}", pairs_dir.display()),
+        )
+    })?;
+    let bar = if a.quiet || !std::io::stderr().is_terminal() {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(rows.len() as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} pairs, {elapsed} elapsed, about {eta} left  {msg}",
+        )
+        .expect("valid template"),
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.jobs)
+        .build()
+        .map_err(|e| CliError::new(Failure::Internal, e))?;
+    let started = Instant::now();
+    let outcomes: Vec<Outcome> = pool.install(|| {
+        use rayon::prelude::*;
+        rows.par_iter()
+            .map(|row| {
+                // A panic in one pair is that pair's failure, not the run's.
+                let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    run_row(row, &res, &a.out)
+                }))
+                .unwrap_or_else(|_| Err("internal error (panic) while matching this pair".into()));
+                bar.inc(1);
+                bar.set_message(row.name.clone());
+                Outcome {
+                    row: row.clone(),
+                    result,
+                }
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let mut csv = String::from(
+        "name,group,stage,source_bases,target_bases,D_iso_r,d_iso_max_r,D_grd_r,d_grd_max_r,princeton_mean,princeton_le_0.25,flip,seconds,error\n",
+    );
+    for o in &outcomes {
+        match &o.result {
+            Ok((m, ns, nt, secs)) => {
+                for (stage, mm) in m.stages() {
+                    csv_row(&mut csv, &o.row, stage, Some(mm), *ns, *nt, *secs, "");
+                }
+            }
+            Err(e) => csv_row(&mut csv, &o.row, "failed", None, 0, 0, 0.0, e),
+        }
+    }
+    let write = |name: &str, text: &str| {
+        let p = a.out.join(name);
+        write_atomic(&p, text.as_bytes()).map_err(|e| {
+            CliError::new(
+                Failure::Io,
+                anyhow::anyhow!("cannot write {}: {e}", p.display()),
+            )
+        })
+    };
+    write("summary.csv", &csv)?;
+    let md = crate::report::summary_markdown(
+        &a.manifest,
+        &outcomes_view(&outcomes),
+        started.elapsed().as_secs_f64(),
+    );
+    write("summary.md", &md)?;
+    let failed = outcomes.iter().filter(|o| o.result.is_err()).count();
+    let mut text = format!(
+        "isocorr eval: {} pair(s), {} failed, {:.1} s; wrote {}/summary.csv, summary.md and pairs/\n",
+        outcomes.len(),
+        failed,
+        started.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    for o in &outcomes {
+        match &o.result {
+            Ok((m, _, _, _)) => text += &fmt_measures(&o.row.name, &m.many_to_one),
+            Err(e) => {
+                text += &format!(
+                    "  {:<20} FAILED (manifest line {}): {e}\n",
+                    o.row.name, o.row.line
+                )
+            }
+        }
+    }
+    print_stdout(&text)
+}
+
+/// The outcomes as the report reads them.
+fn outcomes_view(outcomes: &[Outcome]) -> Vec<crate::report::PairOutcome<'_>> {
+    outcomes
+        .iter()
+        .map(|o| crate::report::PairOutcome {
+            name: &o.row.name,
+            group: &o.row.group,
+            bases: o.row.bases,
+            result: o
+                .result
+                .as_ref()
+                .map(|(m, ns, nt, s)| (m, *ns, *nt, *s))
+                .map_err(|e| e.as_str()),
+        })
+        .collect()
+}
