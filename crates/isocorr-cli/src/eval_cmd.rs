@@ -288,46 +288,37 @@ fn cell(x: Option<f64>) -> String {
     x.map(|v| format!("{v:.6}")).unwrap_or_default()
 }
 
+/// One summary.csv line; `m` is (measures, |S|, |T|, seconds) of a
+/// successful pair, `None` for a failed one.
 fn csv_row(
     s: &mut String,
     row: &Row,
     stage: &str,
-    m: Option<&MapMeasures>,
-    ns: usize,
-    nt: usize,
-    secs: f64,
+    m: Option<(&MapMeasures, usize, usize, f64)>,
     err: &str,
 ) {
-    let g = m.and_then(|m| m.ground_truth.as_ref());
+    let opt = |f: &dyn Fn(&MapMeasures) -> Option<f64>| cell(m.and_then(|m| f(m.0)));
+    let known = |f: &dyn Fn(usize, usize, f64) -> String| {
+        m.map(|(_, ns, nt, secs)| f(ns, nt, secs))
+            .unwrap_or_default()
+    };
     let _ = writeln!(
         s,
         "{},{},{stage},{},{},{},{},{},{},{},{},{},{},{}",
         row.name,
         row.group,
-        if m.is_some() {
-            ns.to_string()
-        } else {
-            String::new()
-        },
-        if m.is_some() {
-            nt.to_string()
-        } else {
-            String::new()
-        },
-        cell(m.map(|m| m.D_iso_r)),
-        cell(m.map(|m| m.d_iso_max_r)),
-        cell(g.map(|g| g.D_grd_r)),
-        cell(g.map(|g| g.d_grd_max_r)),
-        cell(g.map(|g| g.princeton_mean)),
-        cell(g.map(|g| g.princeton_le_025)),
-        m.and_then(|m| m.flip.as_ref())
+        known(&|ns, _, _| ns.to_string()),
+        known(&|_, nt, _| nt.to_string()),
+        opt(&|m| Some(m.D_iso_r)),
+        opt(&|m| Some(m.d_iso_max_r)),
+        opt(&|m| m.ground_truth.as_ref().map(|g| g.D_grd_r)),
+        opt(&|m| m.ground_truth.as_ref().map(|g| g.d_grd_max_r)),
+        opt(&|m| m.ground_truth.as_ref().map(|g| g.princeton_mean)),
+        opt(&|m| m.ground_truth.as_ref().map(|g| g.princeton_le_025)),
+        m.and_then(|m| m.0.flip.as_ref())
             .map(|f| f.flip.to_string())
             .unwrap_or_default(),
-        if m.is_some() {
-            format!("{secs:.3}")
-        } else {
-            String::new()
-        },
+        known(&|_, _, secs| format!("{secs:.3}")),
         err.replace([',', '\n'], ";"),
     );
 }
@@ -401,10 +392,10 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
         match &o.result {
             Ok((m, ns, nt, secs)) => {
                 for (stage, mm) in m.stages() {
-                    csv_row(&mut csv, &o.row, stage, Some(mm), *ns, *nt, *secs, "");
+                    csv_row(&mut csv, &o.row, stage, Some((mm, *ns, *nt, *secs)), "");
                 }
             }
-            Err(e) => csv_row(&mut csv, &o.row, "failed", None, 0, 0, 0.0, e),
+            Err(e) => csv_row(&mut csv, &o.row, "failed", None, e),
         }
     }
     let write = |name: &str, text: &str| {
@@ -417,11 +408,16 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
         })
     };
     write("summary.csv", &csv)?;
-    let md = crate::report::summary_markdown(
-        &a.manifest,
-        &outcomes_view(&outcomes),
-        started.elapsed().as_secs_f64(),
-    );
+    let view = outcomes_view(&outcomes);
+    let plot = match crate::report::princeton_plot(&a.out.join("princeton.png"), &view) {
+        Ok(written) => written.then_some("princeton.png"),
+        Err(e) => {
+            eprintln!("isocorr: warning: no Princeton plot: {e}");
+            None
+        }
+    };
+    let md =
+        crate::report::summary_markdown(&a.manifest, &view, started.elapsed().as_secs_f64(), plot);
     write("summary.md", &md)?;
     let failed = outcomes.iter().filter(|o| o.result.is_err()).count();
     let mut text = format!(
@@ -442,7 +438,18 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
             }
         }
     }
-    print_stdout(&text)
+    print_stdout(&text)?;
+    if failed > 0 {
+        return Err(CliError::new(
+            Failure::BadInput,
+            anyhow::anyhow!(
+                "{failed} of {} pair(s) failed (see {}/summary.md)",
+                outcomes.len(),
+                a.out.display()
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// The outcomes as the report reads them.

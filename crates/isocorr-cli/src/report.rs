@@ -64,6 +64,10 @@ const PAPER_TABLE1: [(usize, f64, f64); 4] = [
     (320, 0.38, 10.5),
 ];
 
+/// D_grd above this many r counts as a gross error (a flip, a part swap):
+/// the paper's worst unflipped final maps stay below 0.6 r on average.
+const GROSS: f64 = 1.5;
+
 fn f2(x: Option<f64>) -> String {
     x.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into())
 }
@@ -111,8 +115,79 @@ fn machine() -> String {
     format!("{cpu}, {} threads", rayon::current_num_threads())
 }
 
-/// The whole `summary.md`.
-pub fn summary_markdown(manifest: &Path, outcomes: &[PairOutcome], seconds: f64) -> String {
+/// Mean of the pairs' cumulative Princeton curves of one stage.
+fn mean_curve<'a>(ms: impl Iterator<Item = &'a MapMeasures>) -> Option<Vec<(f64, f64)>> {
+    let curves: Vec<&Vec<(f64, f64)>> = ms
+        .filter_map(|m| m.ground_truth.as_ref().map(|g| &g.princeton_curve))
+        .collect();
+    let first = curves.first()?;
+    Some(
+        (0..first.len())
+            .map(|k| {
+                (
+                    first[k].0,
+                    curves.iter().map(|c| c[k].1).sum::<f64>() / curves.len() as f64,
+                )
+            })
+            .collect(),
+    )
+}
+
+/// `princeton.png`: per group, the mean cumulative Princeton curve of the
+/// final many-to-one map (solid) and of the spectral baseline (dashed).
+/// `Ok(false)` when no pair had ground truth.
+pub fn princeton_plot(
+    path: &Path,
+    outcomes: &[PairOutcome],
+) -> Result<bool, isocorr_render::RenderError> {
+    let mut groups: Vec<&str> = Vec::new();
+    for o in outcomes {
+        if !groups.contains(&o.group) {
+            groups.push(o.group);
+        }
+    }
+    let mut series = Vec::new();
+    for g in groups {
+        let ok: Vec<&MatchMeasures> = outcomes
+            .iter()
+            .filter(|o| o.group == g)
+            .filter_map(|o| o.result.as_ref().ok().map(|r| r.0))
+            .collect();
+        if let Some(points) = mean_curve(ok.iter().map(|m| &m.many_to_one)) {
+            series.push(isocorr_render::Series {
+                label: format!("{g}: ours (many-to-one)"),
+                points,
+                dashed: false,
+            });
+        }
+        if let Some(points) = mean_curve(ok.iter().map(|m| &m.spectral_baseline)) {
+            series.push(isocorr_render::Series {
+                label: format!("{g}: spectral baseline"),
+                points,
+                dashed: true,
+            });
+        }
+    }
+    if series.is_empty() {
+        return Ok(false);
+    }
+    isocorr_render::princeton_plot(
+        path,
+        "Cumulative Princeton error, mean over each group's pairs",
+        &series,
+        900,
+        600,
+    )?;
+    Ok(true)
+}
+
+/// The whole `summary.md`; `plot` names the Princeton plot beside it.
+pub fn summary_markdown(
+    manifest: &Path,
+    outcomes: &[PairOutcome],
+    seconds: f64,
+    plot: Option<&str>,
+) -> String {
     let mut s = String::new();
     let failed = outcomes.iter().filter(|o| o.result.is_err()).count();
     let _ = writeln!(s, "# isocorr eval: {}\n", manifest.display());
@@ -138,6 +213,9 @@ pub fn summary_markdown(manifest: &Path, outcomes: &[PairOutcome], seconds: f64)
          and the spectral baseline of Jain & Zhang (nearest neighbour in the aligned embedding), the \
          comparison of the paper's last column."
     );
+    if let Some(p) = plot {
+        let _ = writeln!(s, "\n![Cumulative Princeton error per group]({p})");
+    }
     let mut groups: Vec<&str> = outcomes.iter().map(|o| o.group).collect();
     groups.dedup();
     let mut seen = std::collections::BTreeSet::new();
@@ -157,6 +235,7 @@ pub fn summary_markdown(manifest: &Path, outcomes: &[PairOutcome], seconds: f64)
         let mut unflipped = Vec::new();
         let mut flips = 0;
         let mut checked = 0;
+        let mut gross = 0;
         for o in &rows {
             match &o.result {
                 Ok((m, ns, nt, secs)) => {
@@ -181,16 +260,12 @@ pub fn summary_markdown(manifest: &Path, outcomes: &[PairOutcome], seconds: f64)
                         checked += 1;
                         flips += usize::from(f.flip);
                     }
-                    // a pair counts as unflipped when checked and not flipped,
-                    // or, without landmarks, when D_grd stays below 1.5 r
-                    let ok = match &mm.flip {
-                        Some(f) => !f.flip,
-                        None => d_grd(mm).is_some_and(|d| d < 1.5),
-                    };
-                    if ok {
-                        if let Some(d) = d_grd(mm) {
-                            unflipped.push(d);
-                        }
+                    // good: neither a landmark-detected flip nor a gross error
+                    let flipped = mm.flip.as_ref().is_some_and(|f| f.flip);
+                    match d_grd(mm) {
+                        Some(d) if !flipped && d <= GROSS => unflipped.push(d),
+                        Some(_) if !flipped => gross += 1,
+                        _ => {}
                     }
                 }
                 Err(e) => {
@@ -218,11 +293,18 @@ pub fn summary_markdown(manifest: &Path, outcomes: &[PairOutcome], seconds: f64)
                 "- symmetric flips (final many-to-one, by landmarks): {flips} of {checked}"
             );
         }
+        if gross > 0 {
+            let _ = writeln!(
+                s,
+                "- gross errors (final many-to-one D_grd > {GROSS} r without a landmark-detected left/right flip{}): {gross}",
+                if checked == 0 { "; no landmarks here, so flips are among them" } else { ": other symmetries or part swaps" }
+            );
+        }
         if !unflipped.is_empty() {
             let mean = unflipped.iter().sum::<f64>() / unflipped.len() as f64;
             let _ = write!(
                 s,
-                "- mean D_grd of the final many-to-one map over {} unflipped pair(s): {mean:.2} r",
+                "- mean D_grd of the final many-to-one map over the {} pair(s) without a flip or gross error: {mean:.2} r",
                 unflipped.len()
             );
             if let Some(p) = &paper {

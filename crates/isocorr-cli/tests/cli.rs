@@ -203,3 +203,219 @@ fn info_and_sample() {
     assert_eq!(v["neighbours"].as_array().unwrap().len(), bases.len());
     assert!(v["diameter"].as_f64().unwrap() > 0.0 && v["radius"] == 0.1);
 }
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn data_dir() -> PathBuf {
+    std::env::var_os("ISOCORR_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo().join("../shared/data"))
+}
+
+const CSV_COLUMNS: &str = "name,group,stage,source_bases,target_bases,D_iso_r,d_iso_max_r,D_grd_r,d_grd_max_r,princeton_mean,princeton_le_0.25,flip,seconds,error";
+
+#[test]
+fn eval_on_the_creature_manifest_writes_every_file() {
+    let d = tmp("eval");
+    let manifest = repo().join("manifests/creature.csv");
+    let out = isocorr(&["eval", s(&manifest), "--out", s(&d), "--quiet"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(d.join("summary.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some(CSV_COLUMNS));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 5 * 4, "5 pairs × 4 stages");
+    for r in &rows {
+        assert_eq!(r.len(), 14);
+        let d_grd: f64 = r[7].parse().unwrap();
+        assert!(d_grd.is_finite() && d_grd >= 0.0);
+    }
+    let stages: Vec<&str> = rows.iter().take(4).map(|r| r[2]).collect();
+    assert_eq!(
+        stages,
+        [
+            "initial_one_to_one",
+            "one_to_one",
+            "many_to_one",
+            "spectral_baseline"
+        ]
+    );
+    for name in [
+        "creature1-4",
+        "creature2-5",
+        "creature0-3",
+        "creature3-6",
+        "creature1-4-r10",
+    ] {
+        let v = json(&d.join("pairs").join(format!("{name}.json")));
+        assert!(v["maps"]["spectral_baseline"]
+            .as_array()
+            .is_some_and(|a| !a.is_empty()));
+        // the CSV's many-to-one D_grd is the per-pair JSON's
+        let row = rows
+            .iter()
+            .find(|r| r[0] == name && r[2] == "many_to_one")
+            .unwrap();
+        let from_json = v["measures"]["many_to_one"]["D_grd_r"].as_f64().unwrap();
+        assert!((row[7].parse::<f64>().unwrap() - from_json).abs() < 1e-5);
+    }
+    let md = std::fs::read_to_string(d.join("summary.md")).unwrap();
+    assert!(
+        md.contains("## creature") && md.contains("| creature1-4 |"),
+        "{md}"
+    );
+    assert!(md.contains("- command: `isocorr eval"));
+    if d.join("princeton.png").exists() {
+        assert!(md.contains("princeton.png"));
+    }
+}
+
+#[test]
+fn eval_keeps_going_when_a_pair_fails() {
+    let d = tmp("evalfail");
+    let good = d.join("a.off");
+    assert!(
+        isocorr(&["synth", "creature", "--pose", "1", "--out", s(&good)])
+            .status
+            .success()
+    );
+    let manifest = d.join("m.csv");
+    std::fs::write(
+        &manifest,
+        "name,source,target,ground_truth\nok,a.off,builtin:creature:3,identity\nmissing,a.off,nowhere.off,identity\nbadgt,a.off,a.off,gt-missing.txt\n",
+    )
+    .unwrap();
+    let out = isocorr(&["eval", s(&manifest), "--out", s(&d.join("out")), "--quiet"]);
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "a failed pair makes the exit code non-zero"
+    );
+    let csv = std::fs::read_to_string(d.join("out/summary.csv")).unwrap();
+    assert_eq!(csv.lines().filter(|l| l.starts_with("ok,")).count(), 4);
+    let missing = csv.lines().find(|l| l.starts_with("missing,")).unwrap();
+    assert!(
+        missing.contains(",failed,") && missing.contains("nowhere.off"),
+        "{missing}"
+    );
+    assert!(csv
+        .lines()
+        .any(|l| l.starts_with("badgt,") && l.contains("gt-missing.txt")));
+    assert!(d.join("out/pairs/ok.json").is_file());
+    assert!(!d.join("out/pairs/missing.json").exists());
+}
+
+/// D_iso of a vertex map recomputed from scratch: fresh edge-graph
+/// Dijkstra per mapped vertex, each mesh's diameter from those fields.
+fn d_iso_from_pairs(source: &Path, target: &Path, pairs: &[(u32, u32)]) -> f64 {
+    use isocorr::geodesic::dijkstra::single_source;
+    use isocorr::geometry::Adjacency;
+    let load = |p: &Path| {
+        isocorr::mesh::io::read_mesh(p, &Default::default())
+            .unwrap()
+            .mesh
+    };
+    let (a, b) = (
+        Adjacency::from_mesh(&load(source)),
+        Adjacency::from_mesh(&load(target)),
+    );
+    let fs: Vec<Vec<f64>> = pairs.iter().map(|p| single_source(&a, p.0)).collect();
+    let ft: Vec<Vec<f64>> = pairs.iter().map(|p| single_source(&b, p.1)).collect();
+    let diam = |f: &[Vec<f64>]| {
+        f.iter()
+            .flatten()
+            .copied()
+            .filter(|x| x.is_finite())
+            .fold(0.0, f64::max)
+    };
+    let (ds, dt) = (diam(&fs), diam(&ft));
+    let n = pairs.len();
+    (0..n)
+        .map(|i| {
+            (0..n)
+                .filter(|&l| l != i)
+                .map(|l| (fs[i][pairs[l].0 as usize] / ds - ft[i][pairs[l].1 as usize] / dt).abs())
+                .sum::<f64>()
+                / (n - 1) as f64
+        })
+        .sum::<f64>()
+        / n as f64
+}
+
+#[test]
+fn eval_on_real_pairs_agrees_with_a_recomputation_from_the_maps() {
+    let data = data_dir();
+    if !data.join("tosca/wolf0.off").is_file()
+        || !data.join("horse_gallop/horse-gallop-0006.obj").is_file()
+    {
+        eprintln!(
+            "SKIPPED: real data not found at {} (set ISOCORR_DATA)",
+            data.display()
+        );
+        return;
+    }
+    let d = tmp("evalreal");
+    let manifest = d.join("real.csv");
+    std::fs::write(
+        &manifest,
+        "name,group,source,target,ground_truth,landmarks,symmetry\n\
+         wolf0-wolf1,tosca,$ISOCORR_DATA/tosca/wolf0.off,$ISOCORR_DATA/tosca/wolf1.off,identity,$ISOCORR_DATA/tosca/landmarks/wolf.pid,$ISOCORR_DATA/tosca/landmarks/wolf.sym.info\n\
+         hg6-hg31,horse_gallop,$ISOCORR_DATA/horse_gallop/horse-gallop-0006.obj,$ISOCORR_DATA/horse_gallop/horse-gallop-0031.obj,identity,,\n",
+    )
+    .unwrap();
+    let out = isocorr(&[
+        "eval",
+        s(&manifest),
+        "--out",
+        s(&d.join("out")),
+        "--data",
+        s(&data),
+        "--quiet",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(d.join("out/summary.csv")).unwrap();
+    for name in ["wolf0-wolf1", "hg6-hg31"] {
+        let v = json(&d.join("out/pairs").join(format!("{name}.json")));
+        let r = v["radius"].as_f64().unwrap();
+        for stage in ["one_to_one", "many_to_one", "spectral_baseline"] {
+            let pairs: Vec<(u32, u32)> = v["maps"][stage]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|p| (p[0].as_u64().unwrap() as u32, p[1].as_u64().unwrap() as u32))
+                .collect();
+            let src = PathBuf::from(v["source"]["path"].as_str().unwrap());
+            let tgt = PathBuf::from(v["target"]["path"].as_str().unwrap());
+            let independent = d_iso_from_pairs(&src, &tgt, &pairs) / r;
+            let row: Vec<&str> = csv
+                .lines()
+                .find(|l| l.starts_with(&format!("{name},")) && l.contains(&format!(",{stage},")))
+                .unwrap()
+                .split(',')
+                .collect();
+            let reported: f64 = row[5].parse().unwrap();
+            assert!(
+                (reported - independent).abs() <= 0.02 * independent,
+                "{name} {stage}: D_iso {reported} r vs {independent} r"
+            );
+        }
+    }
+    let md = std::fs::read_to_string(d.join("out/summary.md")).unwrap();
+    assert!(
+        md.contains("paper: Horse Gallop"),
+        "the paper's numbers stand beside ours"
+    );
+    assert!(csv.lines().any(|l| l.starts_with("wolf0-wolf1,")
+        && l.contains(",many_to_one,")
+        && l.contains(",false,")));
+}
