@@ -48,6 +48,8 @@ enum Command {
     Demo(crate::match_cmd::DemoArgs),
     /// Run every pair of a manifest; write per-pair results, summary.csv and summary.md.
     Eval(crate::eval_cmd::EvalArgs),
+    /// Draw a result: both meshes side by side, matched bases in shared colours, worst matches as lines.
+    Render(crate::render_cmd::RenderArgs),
     /// Write a built-in shape with known ground truth.
     Synth {
         /// Which shape.
@@ -180,6 +182,7 @@ pub fn run(cli: Cli) -> CliResult<()> {
         Command::Match(a) => crate::match_cmd::match_command(a),
         Command::Demo(a) => crate::match_cmd::demo_command(a),
         Command::Eval(a) => crate::eval_cmd::eval_command(a),
+        Command::Render(a) => crate::render_cmd::render_command(a),
         Command::Synth { shape, pose, out } => {
             let m = match shape {
                 Shape::Creature => synth::creature(&synth::Pose::numbered(pose)),

@@ -4,6 +4,7 @@
 mod commands;
 mod eval_cmd;
 mod match_cmd;
+mod render_cmd;
 mod report;
 
 use clap::Parser;

@@ -49,6 +49,9 @@ pub struct MatchArgs {
     /// Also write the many-to-one map as `source_vertex,target_vertex` lines.
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// Also draw the many-to-one map as a PNG (like `isocorr render`).
+    #[arg(long)]
+    png: Option<PathBuf>,
     /// Source landmarks (`.pid`: a 0-based vertex id first on each line), for the flip check.
     #[arg(long, requires = "symmetry", requires = "ground_truth")]
     landmarks: Option<PathBuf>,
@@ -119,6 +122,21 @@ fn pairs_json(map: &VertexMap) -> serde_json::Value {
         .collect::<Vec<_>>())
 }
 
+/// Per pair of a map, in the map's order: `d_iso` (normalised) and, with
+/// ground truth, `d_grd` (normalised by the target diameter; null where
+/// unknown). The pictures draw the worst of them.
+fn pair_errors_json(m: &Match, map: &BaseMap, truth: Option<&GroundTruth>) -> serde_json::Value {
+    let pairs = isocorr::eval::index_pairs(map);
+    let d_iso = isocorr::eval::pair_distortions(&m.source_geodesics, &m.target_geodesics, &pairs);
+    let d_grd: Option<Vec<Option<f64>>> = truth.map(|t| {
+        isocorr::eval::pair_errors(map, &m.source_sample, &m.target_geodesics, t)
+            .into_iter()
+            .map(|e| e.map(|e| e / m.target_geodesics.diameter))
+            .collect()
+    });
+    json!({ "d_iso": d_iso, "d_grd": d_grd })
+}
+
 fn side_json(side: &Side, sample: &isocorr::sampling::Sample, diameter: f64) -> serde_json::Value {
     json!({
         "path": side.path.display().to_string(),
@@ -128,6 +146,13 @@ fn side_json(side: &Side, sample: &isocorr::sampling::Sample, diameter: f64) -> 
         "diameter": diameter,
         "diameter_two_sweep": side.prepared.diameter_estimate,
         "bases": sample.bases,
+        // W(s) minus s itself, as mesh vertex ids, per base
+        "neighbours": sample
+            .neighbourhoods
+            .iter()
+            .enumerate()
+            .map(|(b, w)| w.iter().filter(|x| x.idx() != b).map(|&x| sample.vertex(x).0).collect::<Vec<u32>>())
+            .collect::<Vec<_>>(),
     })
 }
 
@@ -202,6 +227,12 @@ pub fn run_match(
             "spectral_baseline": pairs_json(&vmap(&m.spectral_baseline)),
         },
         "measures": measures,
+        "pair_errors": {
+            "initial_one_to_one": pair_errors_json(&m, &m.em.initial_one_to_one, truth.as_ref()),
+            "one_to_one": pair_errors_json(&m, &m.em.one_to_one, truth.as_ref()),
+            "many_to_one": pair_errors_json(&m, &m.em.many_to_one, truth.as_ref()),
+            "spectral_baseline": pair_errors_json(&m, &m.spectral_baseline, truth.as_ref()),
+        },
         "iterations": m.em.iterations,
         "timings_ms": {
             "load": timing.load,
@@ -350,6 +381,18 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
                 .to_vertices(&m.source_sample.bases, &m.target_sample.bases),
         )?;
     }
+    if let Some(png) = &a.png {
+        use crate::render_cmd::{render_result, MapChoice, ViewChoice};
+        render_result(
+            &value,
+            &a.out,
+            MapChoice::ManyToOne,
+            png,
+            (1600, 800),
+            ViewChoice::Auto,
+            None,
+        )?;
+    }
     print_stdout(&summary(&value, &m, &measures, &a.out))
 }
 
@@ -395,6 +438,18 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
     )?;
     let out = a.out.join("result.json");
     write_json(&out, &value)?;
+    {
+        use crate::render_cmd::{render_result, MapChoice, ViewChoice};
+        render_result(
+            &value,
+            &out,
+            MapChoice::ManyToOne,
+            &a.out.join("result.png"),
+            (1600, 800),
+            ViewChoice::Auto,
+            None,
+        )?;
+    }
     write_csv(
         &a.out.join("many_to_one.csv"),
         &m.em

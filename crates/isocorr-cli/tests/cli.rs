@@ -419,3 +419,39 @@ fn eval_on_real_pairs_agrees_with_a_recomputation_from_the_maps() {
         && l.contains(",many_to_one,")
         && l.contains(",false,")));
 }
+
+#[test]
+fn demo_and_render_write_pictures_of_the_asked_size() {
+    let d = tmp("render");
+    assert!(isocorr(&["demo", "--out", s(&d), "-q"]).status.success());
+    let png = std::fs::read(d.join("result.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 1600);
+    let out = d.join("small.png");
+    let r = isocorr(&[
+        "render",
+        s(&d.join("result.json")),
+        "--png",
+        s(&out),
+        "--size",
+        "320x200",
+        "--map",
+        "one-to-one",
+        "--view",
+        "side",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let png = std::fs::read(&out).unwrap();
+    assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 320);
+    assert_eq!(u32::from_be_bytes(png[20..24].try_into().unwrap()), 200);
+    let bad = isocorr(&[
+        "render",
+        s(&d.join("result.json")),
+        "--png",
+        s(&d.join("x.png")),
+        "--size",
+        "12",
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(!d.join("x.png").exists());
+}

@@ -5,6 +5,12 @@
 //! from the usual system places (Debian: `fonts-dejavu-core`).
 #![warn(missing_docs)]
 
+mod picture;
+
+pub use picture::{
+    graph_colours, render_pair, spread_colours, write_pair_png, MeshRef, PairPicture, View,
+};
+
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 use std::path::{Path, PathBuf};

@@ -164,6 +164,29 @@ pub struct GroundTruthMeasures {
     pub princeton_curve: Vec<(f64, f64)>,
 }
 
+/// Per-pair ground-truth error of `map`, in the map's order: the geodesic
+/// distance on the target (raw, not normalised) from the matched to the
+/// true target vertex; `None` where the truth is unknown. Empty when the
+/// target fields were not kept.
+pub fn pair_errors(
+    map: &BaseMap,
+    source: &Sample,
+    target_geodesics: &BaseGeodesics,
+    truth: &GroundTruth,
+) -> Vec<Option<f64>> {
+    let Some(fields) = target_geodesics.fields.as_ref() else {
+        return Vec::new();
+    };
+    map.pairs
+        .iter()
+        .map(|&(s, t)| {
+            truth
+                .target_of(source.vertex(s))
+                .map(|tt| fields[t.idx()][tt.idx()] as f64)
+        })
+        .collect()
+}
+
 /// Ground-truth errors of `map`. `target_geodesics` must hold the full
 /// fields from the target bases; `radius` is r; `target_area` the target's
 /// surface area. `None` when no source base has a known true target.
@@ -175,14 +198,9 @@ pub fn ground_truth_measures(
     radius: f64,
     target_area: f64,
 ) -> Option<GroundTruthMeasures> {
-    let fields = target_geodesics.fields.as_ref()?;
-    let errors: Vec<f64> = map
-        .pairs
-        .iter()
-        .filter_map(|&(s, t)| {
-            let true_t = truth.target_of(source.vertex(s))?;
-            Some(fields[t.idx()][true_t.idx()] as f64)
-        })
+    let errors: Vec<f64> = pair_errors(map, source, target_geodesics, truth)
+        .into_iter()
+        .flatten()
         .collect();
     if errors.is_empty() {
         return None;
