@@ -52,6 +52,9 @@ pub struct MatchArgs {
     /// Also draw the many-to-one map as a PNG (like `isocorr render`).
     #[arg(long)]
     png: Option<PathBuf>,
+    /// Also write the interactive 3D page (like `isocorr render --html`).
+    #[arg(long)]
+    html: Option<PathBuf>,
     /// Source landmarks (`.pid`: a 0-based vertex id first on each line), for the flip check.
     #[arg(long, requires = "symmetry", requires = "ground_truth")]
     landmarks: Option<PathBuf>,
@@ -449,6 +452,7 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
             ViewChoice::Auto,
             None,
         )?;
+        crate::render_cmd::render_html(&value, &out, &a.out.join("result.html"), None)?;
     }
     write_csv(
         &a.out.join("many_to_one.csv"),

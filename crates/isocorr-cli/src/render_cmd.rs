@@ -3,18 +3,23 @@
 
 use crate::{CliError, CliResult, Failure};
 use clap::{Args, ValueEnum};
-use isocorr::mesh::io::read_mesh;
+use isocorr::mesh::io::{read_mesh, write_atomic};
 use isocorr::mesh::{LoadOptions, TriMesh};
-use isocorr_render::{graph_colours, spread_colours, write_pair_png, MeshRef, PairPicture, View};
+use isocorr_render::{
+    graph_colours, pair_html, spread_colours, write_pair_png, HtmlMap, MeshRef, PairPicture, View,
+};
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
     /// A result written by `isocorr match`, `demo` or `eval`.
     result: PathBuf,
-    /// Output PNG.
+    /// Output PNG (a picture of one map).
+    #[arg(long, required_unless_present = "html")]
+    png: Option<PathBuf>,
+    /// Output HTML: an interactive 3D page of all maps, self-contained.
     #[arg(long)]
-    png: PathBuf,
+    html: Option<PathBuf>,
     /// Which map to draw.
     #[arg(long, value_enum, default_value_t = MapChoice::ManyToOne)]
     map: MapChoice,
@@ -99,31 +104,36 @@ pub fn parse_size(s: &str) -> CliResult<(u32, u32)> {
     Ok((w, h))
 }
 
-/// Draw `map` of the result `value` into `png`.
-pub fn render_result(
+/// The meshes a result names (or the given ones).
+fn result_meshes(
     value: &serde_json::Value,
     result_path: &Path,
-    map: MapChoice,
-    png: &Path,
-    size: (u32, u32),
-    view: ViewChoice,
     meshes: Option<(TriMesh, TriMesh)>,
-) -> CliResult<()> {
-    let (source, target) = match meshes {
-        Some(m) => m,
-        None => {
-            let path = |side: &str| {
-                value[side]["path"]
-                    .as_str()
-                    .map(str::to_string)
-                    .ok_or_else(|| bad(result_path, format!("no {side}.path")))
-            };
-            (mesh_at(&path("source")?)?, mesh_at(&path("target")?)?)
-        }
+) -> CliResult<(TriMesh, TriMesh)> {
+    if let Some(m) = meshes {
+        return Ok(m);
+    }
+    let path = |side: &str| {
+        value[side]["path"]
+            .as_str()
+            .map(str::to_string)
+            .ok_or_else(|| bad(result_path, format!("no {side}.path")))
     };
-    let pairs: Vec<(u32, u32)> = value["maps"][map.key()]
+    let (s, t) = rayon::join(|| mesh_at(&path("source")?), || mesh_at(&path("target")?));
+    Ok((s?, t?))
+}
+
+/// A map of a result as vertex pairs, checked against the meshes.
+fn result_pairs(
+    value: &serde_json::Value,
+    result_path: &Path,
+    key: &str,
+    source: &TriMesh,
+    target: &TriMesh,
+) -> CliResult<Vec<(u32, u32)>> {
+    let pairs: Vec<(u32, u32)> = value["maps"][key]
         .as_array()
-        .ok_or_else(|| bad(result_path, format!("no map '{}'", map.key())))?
+        .ok_or_else(|| bad(result_path, format!("no map '{key}'")))?
         .iter()
         .map(|p| Some((p.get(0)?.as_u64()? as u32, p.get(1)?.as_u64()? as u32)))
         .collect::<Option<_>>()
@@ -138,29 +148,120 @@ pub fn render_result(
             ));
         }
     }
-    // Colour the source bases so that neighbouring bases differ (greedy
-    // colouring of the base neighbourhood graph); each target shares its
-    // source's colour.
+    Ok(pairs)
+}
+
+/// Colours in pictures and pages.
+const PALETTE: usize = 24;
+
+/// Colour index (into a palette of `PALETTE`) of each source base vertex,
+/// such that neighbouring bases differ: greedy colouring of the base
+/// neighbourhood graph in RESULT.json. Each target shares its source's.
+fn base_colours(value: &serde_json::Value) -> impl Fn(u32) -> usize {
     let bases: Vec<u64> = value["source"]["bases"]
         .as_array()
         .map(|b| b.iter().filter_map(|x| x.as_u64()).collect())
         .unwrap_or_default();
-    let rank = |v: u64| bases.iter().position(|&b| b == v);
+    let rank = |v: u64, bases: &[u64]| bases.iter().position(|&b| b == v);
     let graph: Vec<Vec<usize>> = (0..bases.len())
         .map(|b| {
             value["source"]["neighbours"][b]
                 .as_array()
-                .map(|n| n.iter().filter_map(|x| rank(x.as_u64()?)).collect())
+                .map(|n| n.iter().filter_map(|x| rank(x.as_u64()?, &bases)).collect())
                 .unwrap_or_default()
         })
         .collect();
-    let colours = graph_colours(&graph, &spread_colours(24));
-    let fallback = spread_colours(pairs.len().max(1));
-    let colour_of = |s: u32| {
-        rank(s as u64)
-            .map(|r| colours[r])
-            .unwrap_or(fallback[s as usize % fallback.len()])
-    };
+    // graph_colours picks palette entries; entry k carries its own index
+    let palette: Vec<[u8; 3]> = (0..PALETTE).map(|k| [k as u8, 0, 0]).collect();
+    let idx: Vec<usize> = graph_colours(&graph, &palette)
+        .into_iter()
+        .map(|c| c[0] as usize)
+        .collect();
+    move |s: u32| {
+        rank(s as u64, &bases)
+            .map(|r| idx[r])
+            .unwrap_or(s as usize % PALETTE)
+    }
+}
+
+/// Write the interactive page of every map of a result.
+pub fn render_html(
+    value: &serde_json::Value,
+    result_path: &Path,
+    html: &Path,
+    meshes: Option<(TriMesh, TriMesh)>,
+) -> CliResult<()> {
+    let (source, target) = result_meshes(value, result_path, meshes)?;
+    let colour = base_colours(value);
+    let r = value["radius"].as_f64().unwrap_or(1.0);
+    let mut owned = Vec::new();
+    for (key, label) in [
+        ("one_to_one", "final one-to-one"),
+        ("many_to_one", "final many-to-one"),
+        ("initial_one_to_one", "initial one-to-one"),
+        ("spectral_baseline", "spectral baseline"),
+    ] {
+        if value["maps"][key].is_null() {
+            continue;
+        }
+        let pairs = result_pairs(value, result_path, key, &source, &target)?;
+        let d_iso: Vec<f64> = value["pair_errors"][key]["d_iso"]
+            .as_array()
+            .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(0.0) / r).collect())
+            .unwrap_or_else(|| vec![0.0; pairs.len()]);
+        let colours: Vec<usize> = pairs.iter().map(|p| colour(p.0)).collect();
+        owned.push((key, label, pairs, d_iso, colours));
+    }
+    let maps: Vec<HtmlMap> = owned
+        .iter()
+        .map(|(name, label, pairs, d_iso, colour)| HtmlMap {
+            name,
+            label,
+            pairs,
+            d_iso_r: d_iso,
+            colour,
+        })
+        .collect();
+    let title = format!(
+        "{} → {}",
+        value["source"]["path"].as_str().unwrap_or("source"),
+        value["target"]["path"].as_str().unwrap_or("target")
+    );
+    let page = pair_html(
+        &title,
+        &MeshRef {
+            positions: &source.positions,
+            faces: &source.faces,
+        },
+        &MeshRef {
+            positions: &target.positions,
+            faces: &target.faces,
+        },
+        &maps,
+    );
+    write_atomic(html, page.as_bytes()).map_err(|e| {
+        CliError::new(
+            Failure::Io,
+            anyhow::anyhow!("cannot write {}: {e}", html.display()),
+        )
+    })
+}
+
+/// Draw `map` of the result `value` into `png`.
+pub fn render_result(
+    value: &serde_json::Value,
+    result_path: &Path,
+    map: MapChoice,
+    png: &Path,
+    size: (u32, u32),
+    view: ViewChoice,
+    meshes: Option<(TriMesh, TriMesh)>,
+) -> CliResult<()> {
+    let (source, target) = result_meshes(value, result_path, meshes)?;
+    let pairs = result_pairs(value, result_path, map.key(), &source, &target)?;
+    let colour = base_colours(value);
+    let palette = spread_colours(PALETTE);
+    let colour_of = |s: u32| palette[colour(s)];
     let worst = |key: &str| -> Vec<usize> {
         let e: Vec<Option<f64>> = value["pair_errors"][map.key()][key]
             .as_array()
@@ -222,10 +323,16 @@ pub fn render_command(a: RenderArgs) -> CliResult<()> {
             ))
         }
     };
-    render_result(&value, &a.result, a.map, &a.png, size, a.view, meshes)?;
-    eprintln!(
-        "wrote {} (red lines: worst d_iso; blue: worst ground-truth error)",
-        a.png.display()
-    );
+    if let Some(html) = &a.html {
+        render_html(&value, &a.result, html, meshes.clone())?;
+        eprintln!("wrote {}", html.display());
+    }
+    if let Some(png) = &a.png {
+        render_result(&value, &a.result, a.map, png, size, a.view, meshes)?;
+        eprintln!(
+            "wrote {} (red lines: worst d_iso; blue: worst ground-truth error)",
+            png.display()
+        );
+    }
     Ok(())
 }

@@ -455,3 +455,69 @@ fn demo_and_render_write_pictures_of_the_asked_size() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(!d.join("x.png").exists());
 }
+
+/// Debian's chromium (installed by `.ci/run`), or `CHROMIUM`.
+fn chromium() -> Option<PathBuf> {
+    let p = std::env::var_os("CHROMIUM")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
+    p.is_file().then_some(p)
+}
+
+#[test]
+fn html_page_loads_draws_and_answers_a_click_in_a_headless_browser() {
+    let d = tmp("html");
+    assert!(isocorr(&["demo", "--out", s(&d), "-q"]).status.success());
+    let page = d.join("result.html");
+    let html = std::fs::read_to_string(&page).unwrap();
+    assert!(
+        !html.contains("<script src") && !html.contains("http://") && !html.contains("https://"),
+        "the page must be self-contained"
+    );
+    let Some(chrome) = chromium() else {
+        eprintln!(
+            "SKIPPED: no chromium at /usr/bin/chromium (apt-get install chromium, or set CHROMIUM)"
+        );
+        return;
+    };
+    let profile = d.join("profile");
+    let out = Command::new(chrome)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--use-angle=swiftshader",
+            "--enable-unsafe-swiftshader",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            "--disable-quic",
+            "--window-size=1200,800",
+            "--virtual-time-budget=10000",
+            &format!("--user-data-dir={}", profile.display()),
+            "--dump-dom",
+            &format!("file://{}#selftest", page.display()),
+        ])
+        .output()
+        .unwrap();
+    let dom = String::from_utf8_lossy(&out.stdout);
+    // the page's own check: canvas drawn, and a click on a base selected a pair
+    assert!(
+        dom.contains("<pre id=\"selftest\">SELFTEST PASS"),
+        "self-test did not pass:\n{}",
+        dom.lines()
+            .filter(|l| l.contains("selftest") || l.contains("errors"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    // window.onerror writes every script error into #errors
+    assert!(
+        dom.contains("<span id=\"errors\"></span>"),
+        "script errors in the page"
+    );
+    assert!(
+        dom.contains("source vertex") && dom.contains("d_iso ="),
+        "the click shows the pair and its d_iso"
+    );
+}

@@ -5,10 +5,13 @@
 //! from the usual system places (Debian: `fonts-dejavu-core`).
 #![warn(missing_docs)]
 
+mod html;
 mod picture;
 
+pub use html::{pair_html, HtmlMap};
+
 pub use picture::{
-    graph_colours, render_pair, spread_colours, write_pair_png, MeshRef, PairPicture, View,
+    camera, graph_colours, render_pair, spread_colours, write_pair_png, MeshRef, PairPicture, View,
 };
 
 use plotters::prelude::*;

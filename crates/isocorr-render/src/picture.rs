@@ -76,8 +76,9 @@ fn normalise(a: V3) -> V3 {
     }
 }
 
-/// Camera axes (right, up, towards viewer) for a mesh.
-fn camera(positions: &[[f64; 3]], view: View) -> [V3; 3] {
+/// Camera axes (right, up, towards the viewer) for a mesh seen in `view`:
+/// camera coordinates of a point p are (right·p, up·p, towards·p).
+pub fn camera(positions: &[[f64; 3]], view: View) -> [V3; 3] {
     match view {
         View::Front => [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
         View::Back => [[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]],
