@@ -99,6 +99,16 @@ pub enum MeshErrorKind {
         /// The value read.
         value: f64,
     },
+    /// A coordinate so large that squared distances would overflow.
+    #[error("vertex {vertex}{loc} has a coordinate of magnitude {value:e}; coordinates must stay within ±1e150 (rescale the mesh)")]
+    CoordinateTooLarge {
+        /// 0-based vertex index.
+        vertex: usize,
+        /// Where.
+        loc: Location,
+        /// The value read.
+        value: f64,
+    },
     /// A face refers to a vertex that does not exist.
     #[error("face {face}{loc} refers to vertex {index}, but the vertices are numbered 0..{n_vertices} (0-based, after resolving OBJ's 1-based/relative indices)")]
     IndexOutOfRange {
@@ -330,10 +340,21 @@ pub(crate) fn parse_i64(
     })
 }
 
+/// Largest coordinate magnitude accepted: squares and products of
+/// coordinate differences must stay finite in f64 (max ≈ 1.8e308).
+pub const MAX_COORDINATE: f64 = 1e150;
+
 pub(crate) fn check_finite(p: [f64; 3], vertex: usize, loc: Location) -> Result<(), MeshErrorKind> {
     for v in p {
         if !v.is_finite() {
             return Err(MeshErrorKind::NonFinite {
+                vertex,
+                loc,
+                value: v,
+            });
+        }
+        if v.abs() > MAX_COORDINATE {
+            return Err(MeshErrorKind::CoordinateTooLarge {
                 vertex,
                 loc,
                 value: v,

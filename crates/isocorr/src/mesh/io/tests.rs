@@ -1,7 +1,7 @@
 //! Reader tests: round trips in every format, and one test per malformed case.
 
 use super::*;
-use crate::mesh::{LoadOptions, MeshWarning};
+use crate::mesh::{validate, LoadOptions, MeshWarning};
 use crate::synth;
 
 fn tmp_file(name: &str, bytes: &[u8]) -> PathBuf {
@@ -353,4 +353,27 @@ fn garbage_after_a_valid_ply_header_is_an_error() {
     bytes.extend((0..36).map(|i| (i * 37 % 251) as u8));
     bytes.extend([3u8, 0xff, 0xff, 0xff, 0x7f, 1, 0, 0, 0, 2, 0, 0, 0]);
     assert!(load("garbage.ply", &bytes).is_err());
+}
+
+#[test]
+fn coordinates_too_large_to_square_are_refused() {
+    let off = TET.replace("0 0 1\n", "0 0 1e200\n");
+    assert!(matches!(
+        load("huge-coord.off", off.as_bytes()),
+        Err(MeshErrorKind::CoordinateTooLarge { vertex: 3, .. })
+    ));
+}
+
+#[test]
+fn a_tiny_mesh_is_refused_or_loads_without_nan() {
+    // scaled so far down that areas underflow: refused, not NaN later
+    let m = crate::synth::uv_sphere(1e-170, 6, 8);
+    match validate(m, &LoadOptions::default()) {
+        Err(MeshErrorKind::NoPositiveArea) => {}
+        Ok((m, _, _)) => {
+            let p = crate::pipeline::PreparedMesh::new(m);
+            assert!(p.curvature.iter().all(|k| k.is_finite()));
+        }
+        Err(e) => panic!("{e}"),
+    }
 }
