@@ -41,6 +41,11 @@ pub struct EvalArgs {
     /// No progress bar.
     #[arg(long, short)]
     quiet: bool,
+    /// Skip pairs whose `pairs/<name>.json` is already complete (after an
+    /// interrupted run: results are written atomically, so a file that is
+    /// there is whole).
+    #[arg(long)]
+    resume: bool,
 }
 
 /// One manifest row, as written.
@@ -206,11 +211,31 @@ fn load_mesh(src: &MeshSource) -> Result<(TriMesh, String), String> {
     }
 }
 
+/// A finished pair's result file, if complete and readable.
+fn finished(file: &Path) -> Option<(MatchMeasures, usize, usize, f64)> {
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(file).ok()?).ok()?;
+    let measures: MatchMeasures = serde_json::from_value(v.get("measures")?.clone()).ok()?;
+    let n = |side: &str| v[side]["bases"].as_array().map(Vec::len);
+    Some((
+        measures,
+        n("source")?,
+        n("target")?,
+        v["timings_ms"]["total"].as_f64()? / 1e3,
+    ))
+}
+
 fn run_row(
     row: &Row,
     res: &Resolver,
     out_dir: &Path,
+    resume: bool,
 ) -> Result<(MatchMeasures, usize, usize, f64), String> {
+    let file = out_dir.join("pairs").join(format!("{}.json", row.name));
+    if resume {
+        if let Some(done) = finished(&file) {
+            return Ok(done);
+        }
+    }
     let start = Instant::now();
     let (s, t) = (res.mesh(&row.source)?, res.mesh(&row.target)?);
     let (sm, tm) = rayon::join(|| load_mesh(&s), || load_mesh(&t));
@@ -274,7 +299,6 @@ fn run_row(
     .map_err(|e| format!("{}", e.error))?;
     let mut bytes = serde_json::to_vec_pretty(&value).map_err(|e| e.to_string())?;
     bytes.push(b'\n');
-    let file = out_dir.join("pairs").join(format!("{}.json", row.name));
     write_atomic(&file, &bytes).map_err(|e| format!("cannot write {}: {e}", file.display()))?;
     Ok((
         measures,
@@ -372,7 +396,7 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
             .map(|row| {
                 // A panic in one pair is that pair's failure, not the run's.
                 let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    run_row(row, &res, &a.out)
+                    run_row(row, &res, &a.out, a.resume)
                 }))
                 .unwrap_or_else(|_| Err("internal error (panic) while matching this pair".into()));
                 bar.inc(1);

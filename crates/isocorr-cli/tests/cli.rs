@@ -521,3 +521,59 @@ fn html_page_loads_draws_and_answers_a_click_in_a_headless_browser() {
         "the click shows the pair and its d_iso"
     );
 }
+
+#[test]
+fn eval_resume_keeps_finished_pairs_and_reruns_missing_ones() {
+    let d = tmp("resume");
+    let manifest = repo().join("manifests/creature.csv");
+    let out = d.join("out");
+    assert!(isocorr(&["eval", s(&manifest), "--out", s(&out), "-q"])
+        .status
+        .success());
+    let first = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    // as if interrupted: one result lost, one result left half-written by
+    // someone else (ours are atomic; a broken file must be redone, not trusted)
+    std::fs::remove_file(out.join("pairs/creature2-5.json")).unwrap();
+    std::fs::write(out.join("pairs/creature0-3.json"), "{\"measures\": ").unwrap();
+    let kept = std::fs::metadata(out.join("pairs/creature1-4.json"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    assert!(
+        isocorr(&["eval", s(&manifest), "--out", s(&out), "-q", "--resume"])
+            .status
+            .success()
+    );
+    assert_eq!(
+        std::fs::metadata(out.join("pairs/creature1-4.json"))
+            .unwrap()
+            .modified()
+            .unwrap(),
+        kept,
+        "a finished pair was redone"
+    );
+    assert!(
+        finished_json(&out.join("pairs/creature2-5.json"))
+            && finished_json(&out.join("pairs/creature0-3.json"))
+    );
+    // the same numbers as the uninterrupted run (the seconds column aside)
+    let strip = |t: &str| {
+        t.lines()
+            .map(|l| {
+                let c: Vec<&str> = l.split(',').collect();
+                [&c[..12], &c[13..]].concat().join(",")
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(
+        strip(&first),
+        strip(&std::fs::read_to_string(out.join("summary.csv")).unwrap())
+    );
+}
+
+fn finished_json(p: &Path) -> bool {
+    std::fs::read(p)
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .is_some_and(|v| v["measures"].is_object())
+}

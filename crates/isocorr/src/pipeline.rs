@@ -194,7 +194,7 @@ pub struct Match {
 }
 
 /// Measures of the three maps of a match.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MatchMeasures {
     /// φ₀⁽⁰⁾, the assignment on the spectral cost.
     pub initial_one_to_one: MapMeasures,

@@ -134,7 +134,7 @@ impl GroundTruth {
 pub const PRINCETON_CURVE_MAX: f64 = 0.25;
 
 /// Errors of a map against the ground truth.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[allow(non_snake_case)]
 pub struct GroundTruthMeasures {
     /// Pairs whose source has a known true target.

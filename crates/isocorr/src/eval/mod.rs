@@ -67,7 +67,7 @@ pub fn index_pairs(map: &BaseMap) -> Vec<(usize, usize)> {
 
 /// The measures of one map, in normalised units and in multiples of the
 /// sampling radius r.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[allow(non_snake_case)]
 pub struct MapMeasures {
     /// Number of pairs.

@@ -116,7 +116,7 @@ impl Landmarks {
 }
 
 /// The flip verdict of one map.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FlipVerdict {
     /// Landmarks with a distinct mirror partner.
     pub landmarks_asym: usize,
