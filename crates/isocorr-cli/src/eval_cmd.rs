@@ -271,6 +271,7 @@ fn run_row(
         dims: row.dims.unwrap_or(6),
         max_iters: row.max_iters.unwrap_or(20),
         quiet: true,
+        memory_limit_mib: 16384,
     };
     let opts = method
         .options(truth.is_some())

@@ -21,6 +21,8 @@ pub enum Failure {
     BadInput = 3,
     /// An output could not be written: 4.
     Io = 4,
+    /// The run would exceed a resource limit (memory): 5.
+    ResourceLimit = 5,
 }
 
 /// An error with its exit code.

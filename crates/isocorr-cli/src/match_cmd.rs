@@ -31,6 +31,10 @@ pub struct MethodArgs {
     /// No progress display.
     #[arg(long, short)]
     pub(crate) quiet: bool,
+    /// Refuse runs needing more memory than this many MiB for distance
+    /// fields and base matrices (exit code 5).
+    #[arg(long, default_value_t = 16384)]
+    pub(crate) memory_limit_mib: usize,
 }
 
 #[derive(Args, Debug)]
@@ -104,6 +108,7 @@ impl MethodArgs {
                 ..Default::default()
             },
             keep_target_fields,
+            memory_limit: Some(self.memory_limit_mib << 20),
             ..Default::default()
         })
     }
@@ -199,7 +204,29 @@ pub fn run_match(
         &mut |stage: Stage| bar.set_message(stage.name()),
     );
     bar.finish_and_clear();
-    let m = result.map_err(|e| CliError::new(Failure::BadOptions, anyhow::anyhow!("{e}")))?;
+    let m = result.map_err(|e| {
+        let failure = match e {
+            isocorr::pipeline::MatchError::ResourceLimit { .. } => Failure::ResourceLimit,
+            _ => Failure::BadOptions,
+        };
+        CliError::new(
+            failure,
+            anyhow::anyhow!(
+                "{e} (source {}, target {})",
+                source.path.display(),
+                target.path.display()
+            ),
+        )
+    })?;
+    let mut warnings = Vec::new();
+    let (ns, nt) = (m.source_sample.len(), m.target_sample.len());
+    let gap = ns.abs_diff(nt) as f64 / ns.max(nt) as f64;
+    if gap > 0.25 {
+        warnings.push(format!(
+            "source and target bases differ by {:.0} % ({ns} vs {nt} at the same r): the shapes may be far from isometric, or differently scaled in a way the diameter does not absorb",
+            100.0 * gap
+        ));
+    }
     let measures = m.measures(
         &source.prepared,
         &target.prepared,
@@ -221,6 +248,7 @@ pub fn run_match(
             "spectral": opts.spectral,
             "em": opts.em,
             "threads": rayon::current_num_threads(),
+            "memory_limit_bytes": opts.memory_limit,
         },
         "signs": m.signs,
         "maps": {
@@ -236,6 +264,7 @@ pub fn run_match(
             "many_to_one": pair_errors_json(&m, &m.em.many_to_one, truth.as_ref()),
             "spectral_baseline": pair_errors_json(&m, &m.spectral_baseline, truth.as_ref()),
         },
+        "warnings": warnings,
         "iterations": m.em.iterations,
         "timings_ms": {
             "load": timing.load,
@@ -302,6 +331,9 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
         t["spectral"].as_f64().unwrap_or(0.0),
         t["em"].as_f64().unwrap_or(0.0)
     );
+    for w in value["warnings"].as_array().into_iter().flatten() {
+        s += &format!("  WARNING              {}\n", w.as_str().unwrap_or(""));
+    }
     s += &format!("  wrote                {}\n", out.display());
     s
 }

@@ -577,3 +577,161 @@ fn finished_json(p: &Path) -> bool {
         .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
         .is_some_and(|v| v["measures"].is_object())
 }
+
+/// The malformed-input corpus, through the whole CLI: every file makes
+/// `isocorr match BAD GOOD` exit 3, name the file and the problem, print no
+/// panic and leave no output file.
+#[test]
+fn malformed_corpus_through_match() {
+    let d = tmp("corpus");
+    let good = d.join("good.off");
+    assert!(isocorr(&["synth", "creature", "--out", s(&good)])
+        .status
+        .success());
+    let tet = "OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n";
+    let ply_head = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n";
+    let mut garbage = ply_head.as_bytes().to_vec();
+    garbage.extend((0..200).map(|i| (i * 97 % 256) as u8));
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("empty.off", vec![], "empty"),
+        ("magic.off", b"OFX\n3 1 0\n".to_vec(), "keyword OFF"),
+        ("magic.ply", b"plx\n".to_vec(), "bad header"),
+        ("truncated.off", tet.as_bytes()[..60].to_vec(), "truncated"),
+        (
+            "truncated.ply",
+            garbage[..ply_head.len() + 20].to_vec(),
+            "truncated",
+        ),
+        (
+            "huge-count.off",
+            b"OFF\n1000000000000 1 0\n0 0 0\n".to_vec(),
+            "1000000000000",
+        ),
+        (
+            "nan.off",
+            tet.replace("1 0 0\n", "nan 0 0\n").into_bytes(),
+            "non-finite",
+        ),
+        (
+            "inf.obj",
+            b"v 0 0 0\nv inf 0 0\nv 0 1 0\nf 1 2 3\n".to_vec(),
+            "non-finite",
+        ),
+        (
+            "word.off",
+            tet.replace("0 1 0\n", "0 one 0\n").into_bytes(),
+            "expected a number",
+        ),
+        (
+            "range.off",
+            tet.replace("3 1 2 3", "3 1 2 7").into_bytes(),
+            "refers to vertex 7",
+        ),
+        (
+            "negative.off",
+            tet.replace("3 1 2 3", "3 1 -2 3").into_bytes(),
+            "refers to vertex -2",
+        ),
+        (
+            "repeated.off",
+            tet.replace("3 1 2 3", "3 1 2 1").into_bytes(),
+            "more than once",
+        ),
+        (
+            "two-corners.off",
+            tet.replace("3 1 2 3", "2 1 2").into_bytes(),
+            "corner",
+        ),
+        (
+            "zero-area.off",
+            b"OFF\n3 1 0\n0 0 0\n1 0 0\n2 0 0\n3 0 1 2\n".to_vec(),
+            "positive area",
+        ),
+        (
+            "nonmanifold.off",
+            b"OFF\n5 3 0\n0 0 0\n1 0 0\n0 1 0\n0 -1 0\n0 0 1\n3 0 1 2\n3 1 0 3\n3 0 1 4\n".to_vec(),
+            "non-manifold edge",
+        ),
+        (
+            "components.off",
+            b"OFF\n6 2 0\n0 0 0\n1 0 0\n0 1 0\n5 0 0\n6 0 0\n5 1 0\n3 0 1 2\n3 3 4 5\n".to_vec(),
+            "connected components",
+        ),
+        ("garbage.ply", garbage, ""),
+        (
+            "coordinate.off",
+            tet.replace("0 0 1\n", "0 0 1e300\n").into_bytes(),
+            "1e150",
+        ),
+    ];
+    for (name, bytes, needle) in cases {
+        let bad = d.join(name);
+        std::fs::write(&bad, &bytes).unwrap();
+        let res = d.join(format!("{name}.json"));
+        let out = isocorr(&["match", s(&bad), s(&good), "--out", s(&res)]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(3), "{name}: {err}");
+        assert!(
+            err.contains(name),
+            "{name}: the error does not name the file: {err}"
+        );
+        assert!(
+            err.to_lowercase().contains(&needle.to_lowercase()),
+            "{name}: expected {needle:?} in {err}"
+        );
+        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert!(!res.exists(), "{name}: an output file was written");
+    }
+    // a directory, and a mesh too small for the asked number of bases
+    let res = d.join("x.json");
+    let out = isocorr(&["match", s(&d), s(&good), "--out", s(&res)]);
+    assert_eq!(out.status.code(), Some(3));
+    let tri = d.join("triangle.off");
+    std::fs::write(&tri, "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n").unwrap();
+    let out = isocorr(&["match", s(&tri), s(&good), "--out", s(&res)]);
+    assert_ne!(out.status.code(), Some(0));
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
+    assert!(!res.exists());
+}
+
+#[test]
+fn resource_limit_exits_5_and_far_from_isometric_warns() {
+    let d = tmp("limits");
+    let (a, b) = (d.join("a.off"), d.join("b.off"));
+    assert!(isocorr(&["synth", "creature", "--out", s(&a)])
+        .status
+        .success());
+    assert!(isocorr(&["synth", "sphere", "--out", s(&b)])
+        .status
+        .success());
+    let res = d.join("r.json");
+    let out = isocorr(&[
+        "match",
+        s(&a),
+        s(&a),
+        "--out",
+        s(&res),
+        "--ground-truth",
+        "identity",
+        "--memory-limit-mib",
+        "0",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(5),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("MiB"));
+    assert!(!res.exists());
+    let out = isocorr(&["match", s(&a), s(&b), "--out", s(&res), "-q"]);
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("WARNING"));
+    let v = json(&res);
+    assert!(v["warnings"][0].as_str().unwrap().contains("bases differ"));
+    // no NaN anywhere in the output
+    assert!(!std::fs::read_to_string(&res)
+        .unwrap()
+        .to_lowercase()
+        .contains("nan"));
+}

@@ -105,6 +105,9 @@ pub struct MatchOptions {
     /// Keep the full geodesic field from every target base (needed for the
     /// ground-truth measures; N × V × 4 bytes).
     pub keep_target_fields: bool,
+    /// Refuse a run whose distance fields and base matrices would need more
+    /// than this many bytes (`None`: no limit).
+    pub memory_limit: Option<usize>,
 }
 
 /// Why a match could not run.
@@ -129,6 +132,18 @@ pub enum MatchError {
     /// The assignment failed (a non-finite cost).
     #[error("assignment: {0}")]
     Assign(#[from] crate::assign::AssignError),
+    /// The run would need more memory than allowed.
+    #[error("this run needs about {needed_mib} MiB for distance fields and base matrices ({source_bases} and {target_bases} bases), over the limit of {limit_mib} MiB; sample fewer bases (larger --radius) or raise the limit")]
+    ResourceLimit {
+        /// Estimated need.
+        needed_mib: usize,
+        /// The limit.
+        limit_mib: usize,
+        /// |S|.
+        source_bases: usize,
+        /// |T|.
+        target_bases: usize,
+    },
 }
 
 /// A stage of [`match_meshes`], reported to the progress callback as it starts.
@@ -246,6 +261,25 @@ pub fn match_meshes(
             source: e,
         })?;
     let t_sampling = ms(t);
+    if let Some(limit) = opts.memory_limit {
+        // per-thread Dijkstra buffers aside: base matrices (f64), the E-step
+        // cost and gathers (f64), and the kept target fields (f32)
+        let (ns, nt) = (source_sample.len(), target_sample.len());
+        let fields = if opts.keep_target_fields {
+            nt * target.mesh.n_vertices() * 4
+        } else {
+            0
+        };
+        let needed = 8 * (ns * ns + nt * nt + 3 * ns * nt) + fields;
+        if needed > limit {
+            return Err(MatchError::ResourceLimit {
+                needed_mib: needed >> 20,
+                limit_mib: limit >> 20,
+                source_bases: ns,
+                target_bases: nt,
+            });
+        }
+    }
 
     progress(Stage::Geodesics);
     let t = Instant::now();

@@ -190,3 +190,86 @@ fn real_pairs_reach_the_papers_level() {
         assert!((g.D_grd - d_grd).abs() <= 0.03 * d_grd);
     }
 }
+
+/// Degenerate but valid inputs: boundaries, genus, isolated vertices,
+/// duplicate positions, slivers, a shape far from isometric. Each gives a
+/// result whose measures are all finite.
+#[test]
+fn degenerate_but_valid_inputs_give_finite_results() {
+    use isocorr::mesh::{validate, LoadOptions, TriMesh};
+    use isocorr::synth;
+    let creature = creature(&Pose::numbered(2));
+    let mut isolated = creature.clone();
+    isolated
+        .positions
+        .extend([[5.0, 5.0, 5.0], [f64::MAX.sqrt() / 1e10, 0.0, 0.0]]);
+    let mut duplicate = creature.clone();
+    // vertex 10 moved onto a neighbour: a zero-length edge and zero-area faces
+    let (a, b) = (
+        duplicate.faces[0][0] as usize,
+        duplicate.faces[0][1] as usize,
+    );
+    duplicate.positions[a] = duplicate.positions[b];
+    let mut slivers = creature.clone();
+    for f in slivers.faces.iter().step_by(50) {
+        let (p, q) = (f[0] as usize, f[1] as usize);
+        let m = [0, 1, 2].map(|k| 0.5 * (slivers.positions[p][k] + slivers.positions[q][k]));
+        slivers.positions[p] = [0, 1, 2].map(|k| m[k] + 1e-9 * (slivers.positions[p][k] - m[k]));
+    }
+    let cases: Vec<(&str, TriMesh, TriMesh, bool)> = vec![
+        (
+            "plane (boundary)",
+            synth::plane_grid(40, 30, 2.0, 1.5),
+            synth::plane_grid(40, 30, 2.0, 1.5),
+            true,
+        ),
+        (
+            "cylinder (two boundaries)",
+            synth::cylinder(1.0, 3.0, 40, 30),
+            synth::cylinder(1.0, 3.0, 40, 30),
+            true,
+        ),
+        (
+            "torus (genus 1)",
+            synth::torus(2.0, 0.7, 60, 30),
+            synth::torus(2.0, 0.7, 60, 30),
+            true,
+        ),
+        ("isolated vertices", isolated, creature.clone(), true),
+        ("duplicate position", duplicate, creature.clone(), true),
+        ("slivers", slivers, creature.clone(), true),
+        (
+            "far from isometric",
+            creature.clone(),
+            synth::uv_sphere(1.0, 30, 60),
+            false,
+        ),
+    ];
+    for (name, a, b, truth) in cases {
+        let (a, wa, _) =
+            validate(a, &LoadOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let (b, _, _) =
+            validate(b, &LoadOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let (ps, pt) = (PreparedMesh::new(a), PreparedMesh::new(b));
+        let m = run(&ps, &pt);
+        let gt = truth.then_some(GroundTruth::Identity);
+        let meas = m.measures(&ps, &pt, gt.as_ref(), None);
+        for (stage, mm) in meas.stages() {
+            assert!(
+                mm.D_iso.is_finite() && mm.d_iso_max.is_finite(),
+                "{name} {stage}: {mm:?}"
+            );
+            if let Some(g) = &mm.ground_truth {
+                assert!(
+                    g.D_grd.is_finite() && g.princeton_mean.is_finite(),
+                    "{name} {stage}: {g:?}"
+                );
+            }
+        }
+        eprintln!(
+            "{name}: {} warning(s), many-to-one D_iso {:.3} r",
+            wa.len(),
+            meas.many_to_one.D_iso_r
+        );
+    }
+}

@@ -91,15 +91,10 @@ pub fn surface_area(mesh: &TriMesh) -> f64 {
     face_areas(mesh).iter().sum()
 }
 
-/// `true` for each face counted as zero-area (see SPEC §1): area at most
-/// 1e-14 × (bounding-box diagonal)².
+/// `true` for each face counted as zero-area (see
+/// [`TriMesh::zero_area_faces`]).
 pub fn zero_area_faces(mesh: &TriMesh) -> Vec<bool> {
-    let (lo, hi) = mesh.bounding_box();
-    let diag2: f64 = (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum();
-    face_areas(mesh)
-        .iter()
-        .map(|&a| a <= crate::mesh::ZERO_AREA_REL * diag2)
-        .collect()
+    mesh.zero_area_faces()
 }
 
 /// Vertex rows of the edge graph, built by counting (no global sort):

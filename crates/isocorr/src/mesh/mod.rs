@@ -11,7 +11,8 @@ mod map;
 mod validate;
 
 pub use map::{BaseMap, VertexMap};
-pub(crate) use validate::{double_area as validate_double_area, ZERO_AREA_REL};
+pub(crate) use validate::double_area as validate_double_area;
+use validate::ZERO_AREA_REL;
 pub use validate::{validate, LoadOptions, MeshWarning, Topology};
 
 use std::fmt;
@@ -90,16 +91,33 @@ impl TriMesh {
         used
     }
 
-    /// Axis-aligned bounding box (min, max) over all vertices.
+    /// Axis-aligned bounding box (min, max) over the vertices that faces
+    /// use (unreferenced vertices, which every algorithm ignores, could be
+    /// anywhere). Infinite bounds when no face exists.
     pub fn bounding_box(&self) -> ([f64; 3], [f64; 3]) {
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
-        for p in &self.positions {
-            for k in 0..3 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
+        for f in &self.faces {
+            for &v in f {
+                let p = self.positions[v as usize];
+                for k in 0..3 {
+                    lo[k] = lo[k].min(p[k]);
+                    hi[k] = hi[k].max(p[k]);
+                }
             }
         }
         (lo, hi)
+    }
+
+    /// `true` for each face counted as zero-area (SPEC §1): area at most
+    /// 1e-14 × (bounding-box diagonal)². Such faces are left out of areas and
+    /// curvature.
+    pub fn zero_area_faces(&self) -> Vec<bool> {
+        let (lo, hi) = self.bounding_box();
+        let diag2: f64 = (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum();
+        self.faces
+            .iter()
+            .map(|f| 0.5 * validate::double_area(&self.positions, f) <= ZERO_AREA_REL * diag2)
+            .collect()
     }
 }

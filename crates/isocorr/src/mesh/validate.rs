@@ -247,13 +247,11 @@ pub fn validate(
     }
 
     // Zero-area faces.
-    let (lo, hi) = mesh.bounding_box();
-    let diag2: f64 = (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum();
     let zero: Vec<u32> = mesh
-        .faces
+        .zero_area_faces()
         .iter()
         .enumerate()
-        .filter(|(_, f)| 0.5 * double_area(&mesh.positions, f) <= ZERO_AREA_REL * diag2)
+        .filter(|(_, &z)| z)
         .map(|(i, _)| i as u32)
         .collect();
     if zero.len() == mesh.faces.len() {
