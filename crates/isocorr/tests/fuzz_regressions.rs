@@ -10,10 +10,21 @@ use std::path::PathBuf;
 
 /// The `load_and_prepare` target's body.
 fn load_and_prepare(data: &[u8]) {
-    let Some((&pick, rest)) = data.split_first() else { return };
+    let Some((&pick, rest)) = data.split_first() else {
+        return;
+    };
     let format = [Format::Off, Format::Obj, Format::Ply][pick as usize % 3];
-    let Ok(mesh) = parse_bytes(rest, format) else { return };
-    let Ok((mesh, _, _)) = validate(mesh, &LoadOptions { largest_component: pick & 4 != 0 }) else { return };
+    let Ok(mesh) = parse_bytes(rest, format) else {
+        return;
+    };
+    let Ok((mesh, _, _)) = validate(
+        mesh,
+        &LoadOptions {
+            largest_component: pick & 4 != 0,
+        },
+    ) else {
+        return;
+    };
     if mesh.n_vertices() > 20_000 {
         return;
     }
@@ -43,8 +54,14 @@ fn corpus_and_regressions_replay_without_panic() {
             ("ply", |d| reader(Format::Ply, d)),
             ("load_and_prepare", load_and_prepare),
         ] {
-            let Ok(entries) = std::fs::read_dir(root.join(dir).join(target)) else { continue };
-            let mut files: Vec<PathBuf> = entries.flatten().map(|e| e.path()).filter(|p| p.is_file()).collect();
+            let Ok(entries) = std::fs::read_dir(root.join(dir).join(target)) else {
+                continue;
+            };
+            let mut files: Vec<PathBuf> = entries
+                .flatten()
+                .map(|e| e.path())
+                .filter(|p| p.is_file())
+                .collect();
             files.sort();
             for f in files {
                 let data = std::fs::read(&f).unwrap();
@@ -54,5 +71,8 @@ fn corpus_and_regressions_replay_without_panic() {
             }
         }
     }
-    assert!(replayed >= 6, "the seed corpus is missing ({replayed} files)");
+    assert!(
+        replayed >= 6,
+        "the seed corpus is missing ({replayed} files)"
+    );
 }

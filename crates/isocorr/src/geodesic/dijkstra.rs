@@ -59,6 +59,10 @@ pub struct DijkstraWorkspace {
     /// a radix heap or an indexed 4-ary heap. See `run` for why the
     /// rounding keeps distances exact.
     heap: BinaryHeap<Reverse<u64>>,
+    /// Cyclic bucket queue (see `run_buckets`).
+    buckets: Vec<Vec<u32>>,
+    /// Distance at which each vertex was last processed (bucket queue).
+    done: Vec<f64>,
 }
 
 impl DijkstraWorkspace {
@@ -68,27 +72,36 @@ impl DijkstraWorkspace {
             dist: vec![f64::INFINITY; n],
             touched: Vec::new(),
             heap: BinaryHeap::new(),
+            buckets: Vec::new(),
+            done: vec![f64::NAN; n],
         }
     }
 
     fn reset(&mut self) {
         if self.touched.len() * 4 > self.dist.len() {
             self.dist.fill(f64::INFINITY);
+            self.done.fill(f64::NAN);
         } else {
             for &v in &self.touched {
                 self.dist[v as usize] = f64::INFINITY;
+                self.done[v as usize] = f64::NAN;
             }
         }
         self.touched.clear();
         self.heap.clear();
     }
 
-    /// Core loop: settle vertices up to `radius` from `source`; returns the
-    /// vertices settled, in settling order (their distances are in `dist`).
+    /// Core loop: settle vertices up to `radius` from `source`; their
+    /// distances are in `dist`, the vertices reached in `touched`.
     fn run(&mut self, adj: &Adjacency, source: u32, radius: f64) {
         self.reset();
         self.dist[source as usize] = 0.0;
         self.touched.push(source);
+        let width = adj.bucket_width();
+        if width > 0.0 {
+            self.run_buckets(adj, source, radius, width);
+            return;
+        }
         // Entries with equal f32 keys may pop out of exact order; a vertex
         // whose f64 distance later drops is pushed and processed again
         // (label-correcting), so the final distances are the exact
@@ -111,6 +124,49 @@ impl DijkstraWorkspace {
                     self.heap.push(Reverse(pack(nd, v)));
                 }
             }
+        }
+    }
+
+    /// Bucket queue (Dial / Δ-stepping with one thread): vertices are kept
+    /// in buckets of distance width `width`, processed bucket by bucket in
+    /// any order within a bucket, and re-processed when their distance
+    /// drops (label-correcting). The fixpoint reached is the same as
+    /// Dijkstra's, bit for bit: each final distance is the minimum over
+    /// paths of the same floating-point path sums.
+    fn run_buckets(&mut self, adj: &Adjacency, source: u32, radius: f64, width: f64) {
+        let inv = 1.0 / width;
+        // an edge spans at most this many buckets, so a cyclic array of
+        // them never wraps onto a bucket still in use
+        let n_buckets = (adj.max_edge_length() * inv) as usize + 2;
+        if self.buckets.len() < n_buckets {
+            self.buckets.resize_with(n_buckets, Vec::new);
+        }
+        self.buckets[0].push(source);
+        let mut queued = 1usize;
+        let mut k = 0usize;
+        while queued > 0 {
+            let slot = k % n_buckets;
+            while let Some(u) = self.buckets[slot].pop() {
+                queued -= 1;
+                let d = self.dist[u as usize];
+                if self.done[u as usize] == d {
+                    continue; // already processed at this distance
+                }
+                self.done[u as usize] = d;
+                let (nb, len) = adj.row(u as usize);
+                for (&v, &w) in nb.iter().zip(len) {
+                    let nd = d + w;
+                    if nd <= radius && nd < self.dist[v as usize] {
+                        if self.dist[v as usize] == f64::INFINITY {
+                            self.touched.push(v);
+                        }
+                        self.dist[v as usize] = nd;
+                        self.buckets[(nd * inv) as usize % n_buckets].push(v);
+                        queued += 1;
+                    }
+                }
+            }
+            k += 1;
         }
     }
 

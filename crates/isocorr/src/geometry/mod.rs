@@ -40,6 +40,10 @@ pub struct Adjacency {
     pub neighbours: Vec<u32>,
     /// Edge length to each neighbour.
     pub lengths: Vec<f64>,
+    /// Longest edge.
+    max_edge: f64,
+    /// Bucket width for the geodesic bucket queue (0: use the heap).
+    bucket_width: f64,
 }
 
 impl Adjacency {
@@ -52,12 +56,37 @@ impl Adjacency {
                 neighbours[s..e].iter().map(move |&b| (a, b))
             })
             .map(|(a, b)| norm(sub(mesh.positions[a], mesh.positions[b as usize])))
-            .collect();
+            .collect::<Vec<f64>>();
+        let max_edge = lengths.iter().copied().fold(0.0, f64::max);
+        let mean = lengths.iter().sum::<f64>() / lengths.len().max(1) as f64;
+        // Buckets a fifth of the mean edge wide: measured on TOSCA, Horse
+        // Gallop and the creature (geodesics bench, one thread), widths of
+        // 1/4–1/8 of the mean edge beat the binary heap by 20–30 %, a whole
+        // mean edge did not (too many re-relaxations on uneven meshes). A
+        // mesh whose longest edge spans more than 4096 buckets uses the heap.
+        let width = 0.2 * mean;
+        let bucket_width = if width > 0.0 && max_edge / width <= 4096.0 {
+            width
+        } else {
+            0.0
+        };
         Adjacency {
             offsets,
             neighbours,
             lengths,
+            max_edge,
+            bucket_width,
         }
+    }
+
+    /// The longest edge.
+    pub fn max_edge_length(&self) -> f64 {
+        self.max_edge
+    }
+
+    /// Width of the geodesic bucket queue's buckets; 0 selects the heap.
+    pub fn bucket_width(&self) -> f64 {
+        self.bucket_width
     }
 
     /// Number of vertices.
