@@ -3,7 +3,7 @@
 use crate::{CliError, CliResult, Failure};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use isocorr::mesh::io::{read_mesh, write_atomic, write_mesh, LoadedMesh};
-use isocorr::mesh::LoadOptions;
+use isocorr::mesh::{LoadOptions, TriMesh};
 use isocorr::pipeline::PreparedMesh;
 use isocorr::sampling::Spacing;
 use isocorr::synth;
@@ -112,6 +112,27 @@ impl SpacingArgs {
             (None, None) => Ok(Spacing::default()),
         }
     }
+}
+
+/// Prefix of a built-in mesh name: `builtin:creature:N` is pose N of the
+/// built-in creature (usable wherever a manifest or result names a mesh).
+pub const BUILTIN_CREATURE: &str = "builtin:creature:";
+
+/// The mesh a name stands for: a built-in name, else a mesh file (read and
+/// validated, warnings dropped).
+pub fn named_mesh(name: &str, file: &Path) -> CliResult<TriMesh> {
+    if let Some(n) = name.strip_prefix(BUILTIN_CREATURE) {
+        let pose: u32 = n.parse().map_err(|_| {
+            CliError::new(
+                Failure::BadInput,
+                anyhow::anyhow!("{name:?}: the pose of a built-in creature must be a number"),
+            )
+        })?;
+        return Ok(synth::creature(&synth::Pose::numbered(pose)));
+    }
+    read_mesh(file, &LoadOptions::default())
+        .map(|l| l.mesh)
+        .map_err(|e| CliError::new(Failure::BadInput, e))
 }
 
 /// Read and validate a mesh; warnings are not printed (see [`warn`]), so

@@ -11,14 +11,14 @@
 //! `../shared/data`); `builtin:creature:N` is pose N of the built-in
 //! creature. `ground_truth` is `identity`, `none` or a file of vertex pairs.
 
-use crate::commands::{print_stdout, SpacingArgs};
+use crate::commands::{named_mesh, print_stdout, SpacingArgs, BUILTIN_CREATURE};
 use crate::match_cmd::{fmt_measures, run_match, MethodArgs, Side, Timing};
 use crate::{CliError, CliResult, Failure};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use isocorr::eval::{GroundTruth, Landmarks, MapMeasures};
-use isocorr::mesh::io::{read_mesh, write_atomic};
-use isocorr::mesh::{LoadOptions, TriMesh};
+use isocorr::mesh::io::write_atomic;
+use isocorr::mesh::TriMesh;
 use isocorr::pipeline::{MatchMeasures, PreparedMesh};
 use std::fmt::Write as _;
 use std::io::IsTerminal;
@@ -170,11 +170,6 @@ struct Resolver {
     data: PathBuf,
 }
 
-enum MeshSource {
-    File(PathBuf),
-    Creature(u32),
-}
-
 impl Resolver {
     fn path(&self, p: &str) -> PathBuf {
         match p.strip_prefix("$ISOCORR_DATA/") {
@@ -182,14 +177,17 @@ impl Resolver {
             None => self.manifest_dir.join(p),
         }
     }
-    fn mesh(&self, p: &str) -> Result<MeshSource, String> {
-        match p.strip_prefix("builtin:creature:") {
-            Some(n) => n
-                .parse()
-                .map(MeshSource::Creature)
-                .map_err(|_| format!("{p:?}: the pose must be a number")),
-            None => Ok(MeshSource::File(self.path(p))),
-        }
+    /// The mesh a manifest cell names, and the name to record for it.
+    fn mesh(&self, p: &str) -> Result<(TriMesh, String), String> {
+        let file = self.path(p);
+        let shown = if p.starts_with(BUILTIN_CREATURE) {
+            p.to_string()
+        } else {
+            file.display().to_string()
+        };
+        named_mesh(p, &file)
+            .map(|m| (m, shown))
+            .map_err(|e| format!("{}", e.error))
     }
 }
 
@@ -197,18 +195,6 @@ impl Resolver {
 struct Outcome {
     row: Row,
     result: Result<(MatchMeasures, usize, usize, f64), String>,
-}
-
-fn load_mesh(src: &MeshSource) -> Result<(TriMesh, String), String> {
-    match src {
-        MeshSource::Creature(n) => Ok((
-            isocorr::synth::creature(&isocorr::synth::Pose::numbered(*n)),
-            format!("builtin:creature:{n}"),
-        )),
-        MeshSource::File(p) => read_mesh(p, &LoadOptions::default())
-            .map(|l| (l.mesh, p.display().to_string()))
-            .map_err(|e| e.to_string()),
-    }
 }
 
 /// A finished pair's result file, if complete and readable.
@@ -237,8 +223,7 @@ fn run_row(
         }
     }
     let start = Instant::now();
-    let (s, t) = (res.mesh(&row.source)?, res.mesh(&row.target)?);
-    let (sm, tm) = rayon::join(|| load_mesh(&s), || load_mesh(&t));
+    let (sm, tm) = rayon::join(|| res.mesh(&row.source), || res.mesh(&row.target));
     let ((sm, sp), (tm, tp)) = (sm?, tm?);
     let truth = match row.ground_truth.as_str() {
         "none" => None,

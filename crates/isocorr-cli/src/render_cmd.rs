@@ -3,8 +3,8 @@
 
 use crate::{CliError, CliResult, Failure};
 use clap::{Args, ValueEnum};
-use isocorr::mesh::io::{read_mesh, write_atomic};
-use isocorr::mesh::{LoadOptions, TriMesh};
+use isocorr::mesh::io::write_atomic;
+use isocorr::mesh::TriMesh;
 use isocorr_render::{
     graph_colours, pair_html, spread_colours, write_pair_png, HtmlMap, MeshRef, PairPicture, View,
 };
@@ -76,17 +76,9 @@ fn bad(path: &Path, msg: impl std::fmt::Display) -> CliError {
     )
 }
 
-/// A mesh named in a result: a file, or `builtin:creature:N`.
+/// A mesh named in a result: a file, or a built-in name.
 fn mesh_at(p: &str) -> CliResult<TriMesh> {
-    if let Some(n) = p.strip_prefix("builtin:creature:") {
-        let n: u32 = n
-            .parse()
-            .map_err(|_| bad(Path::new(p), "bad built-in pose"))?;
-        return Ok(isocorr::synth::creature(&isocorr::synth::Pose::numbered(n)));
-    }
-    read_mesh(Path::new(p), &LoadOptions::default())
-        .map(|l| l.mesh)
-        .map_err(|e| CliError::new(Failure::BadInput, e))
+    crate::commands::named_mesh(p, Path::new(p))
 }
 
 pub fn parse_size(s: &str) -> CliResult<(u32, u32)> {
@@ -171,12 +163,7 @@ fn base_colours(value: &serde_json::Value) -> impl Fn(u32) -> usize {
                 .unwrap_or_default()
         })
         .collect();
-    // graph_colours picks palette entries; entry k carries its own index
-    let palette: Vec<[u8; 3]> = (0..PALETTE).map(|k| [k as u8, 0, 0]).collect();
-    let idx: Vec<usize> = graph_colours(&graph, &palette)
-        .into_iter()
-        .map(|c| c[0] as usize)
-        .collect();
+    let idx = graph_colours(&graph, PALETTE);
     move |s: u32| {
         rank(s as u64, &bases)
             .map(|r| idx[r])

@@ -410,24 +410,25 @@ fn hsl(h: f64, s: f64, l: f64) -> [u8; 3] {
     [r, g, b].map(|v| ((v + m) * 255.0).round().clamp(0.0, 255.0) as u8)
 }
 
-/// Colour each node of a graph so that neighbours differ where the palette
-/// allows (greedy, in node order): `neighbours[i]` lists node i's neighbours.
-pub fn graph_colours(neighbours: &[Vec<usize>], palette: &[[u8; 3]]) -> Vec<[u8; 3]> {
-    let mut idx: Vec<usize> = vec![usize::MAX; neighbours.len()];
+/// Colour each node of a graph with one of `n_colours` colours so that
+/// neighbours differ where that many colours allow (greedy, in node order,
+/// trying colours from a node-dependent start so the palette is used
+/// evenly): `neighbours[i]` lists node i's neighbours; returns colour indices.
+pub fn graph_colours(neighbours: &[Vec<usize>], n_colours: usize) -> Vec<usize> {
+    let n_colours = n_colours.max(1);
+    let mut colour = vec![usize::MAX; neighbours.len()];
     for i in 0..neighbours.len() {
         let taken: Vec<usize> = neighbours[i]
             .iter()
-            .map(|&j| idx[j])
+            .map(|&j| colour[j])
             .filter(|&c| c != usize::MAX)
             .collect();
-        // the least used free colour, so the palette is spread evenly
-        let c = (0..palette.len())
-            .find(|c| !taken.contains(&((i + c) % palette.len())))
-            .map(|c| (i + c) % palette.len())
-            .unwrap_or(i % palette.len());
-        idx[i] = c;
+        colour[i] = (0..n_colours)
+            .map(|c| (i + c) % n_colours)
+            .find(|c| !taken.contains(c))
+            .unwrap_or(i % n_colours);
     }
-    idx.into_iter().map(|c| palette[c]).collect()
+    colour
 }
 
 #[cfg(test)]
@@ -519,7 +520,7 @@ mod tests {
         let c = spread_colours(40);
         assert!(c.windows(2).all(|w| w[0] != w[1]));
         let ring: Vec<Vec<usize>> = (0..10).map(|i| vec![(i + 9) % 10, (i + 1) % 10]).collect();
-        let g = graph_colours(&ring, &c[..4]);
+        let g = graph_colours(&ring, 4);
         for (i, n) in ring.iter().enumerate() {
             assert!(n.iter().all(|&j| g[j] != g[i]));
         }

@@ -3,11 +3,20 @@
 //! (base-to-base geodesics). [`crate::em`] and [`crate::eval`] take it from
 //! there; `isocorr match` is [`match_meshes`].
 
+use crate::em::{EmOptions, EmResult};
+use crate::eval::{
+    distortion_measures, flip_check, ground_truth_measures, GroundTruth, Landmarks, MapMeasures,
+};
 use crate::geodesic::{first_connected_vertex, two_sweep_diameter, BaseGeodesics};
 use crate::geometry::{gaussian_curvature, surface_area, Adjacency};
+use crate::mesh::BaseMap;
 use crate::mesh::TriMesh;
 use crate::sampling::{Sample, SamplingError, Spacing};
+use crate::spectral::{
+    align_signs, embed, initial_cost, nearest_neighbour_map, SpectralError, SpectralOptions,
+};
 use crate::Parallelism;
+use std::time::Instant;
 
 /// One mesh with the per-vertex data every later stage needs.
 #[derive(Debug, Clone)]
@@ -79,16 +88,6 @@ impl PreparedMesh {
         )
     }
 }
-
-use crate::em::{EmOptions, EmResult};
-use crate::eval::{
-    distortion_measures, flip_check, ground_truth_measures, GroundTruth, Landmarks, MapMeasures,
-};
-use crate::mesh::BaseMap;
-use crate::spectral::{
-    align_signs, embed, initial_cost, nearest_neighbour_map, SpectralError, SpectralOptions,
-};
-use std::time::Instant;
 
 /// Every option of a match, with the paper's defaults.
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]

@@ -120,12 +120,6 @@ pub fn surface_area(mesh: &TriMesh) -> f64 {
     face_areas(mesh).iter().sum()
 }
 
-/// `true` for each face counted as zero-area (see
-/// [`TriMesh::zero_area_faces`]).
-pub fn zero_area_faces(mesh: &TriMesh) -> Vec<bool> {
-    mesh.zero_area_faces()
-}
-
 /// Vertex rows of the edge graph, built by counting (no global sort):
 /// `(offsets, neighbours, faces)` where row v is
 /// `neighbours[offsets[v]..offsets[v+1]]`, sorted and distinct, and
@@ -187,7 +181,7 @@ pub fn boundary_vertices(mesh: &TriMesh) -> Vec<bool> {
 /// triangle half its area to the obtuse corner, a quarter to each other.
 /// Zero-area faces are left out. Unreferenced vertices get 0.
 pub fn mixed_voronoi_areas(mesh: &TriMesh) -> Vec<f64> {
-    let zero = zero_area_faces(mesh);
+    let zero = mesh.zero_area_faces();
     let mut area = vec![0.0; mesh.n_vertices()];
     for (fi, f) in mesh.faces.iter().enumerate() {
         if zero[fi] {
@@ -230,7 +224,7 @@ pub fn mixed_voronoi_areas(mesh: &TriMesh) -> Vec<f64> {
 
 /// Sum of the corner angles of the non-degenerate faces at each vertex.
 pub fn angle_sums(mesh: &TriMesh) -> Vec<f64> {
-    let zero = zero_area_faces(mesh);
+    let zero = mesh.zero_area_faces();
     let mut sum = vec![0.0; mesh.n_vertices()];
     for (fi, f) in mesh.faces.iter().enumerate() {
         if zero[fi] {
