@@ -312,9 +312,15 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
         m.target_sample.len(),
         m.radius()
     );
+    let tried = m.em.iterations.len() - 1;
+    let kept =
+        m.em.iterations
+            .iter()
+            .skip(1)
+            .filter(|i| i.accepted)
+            .count();
     s += &format!(
-        "  EM                   {} iteration(s) after the spectral start\n",
-        m.em.iterations.len() - 1
+        "  EM                   {tried} iteration(s) after the spectral start, {kept} kept (EM stops when D_iso of the many-to-one map no longer falls)\n"
     );
     s += &fmt_measures("initial one-to-one", &measures.initial_one_to_one);
     s += &fmt_measures("final one-to-one", &measures.one_to_one);
