@@ -735,3 +735,65 @@ fn resource_limit_exits_5_and_far_from_isometric_warns() {
         .to_lowercase()
         .contains("nan"));
 }
+
+#[test]
+fn eval_killed_mid_run_leaves_whole_files_and_resumes() {
+    let d = tmp("kill");
+    // enough pairs that the run is still going when the first result lands
+    let mut manifest = String::from("name,source,target,ground_truth\n");
+    for k in 0..12 {
+        manifest += &format!(
+            "p{k},builtin:creature:{},builtin:creature:{},identity\n",
+            k % 7,
+            (k + 3) % 7
+        );
+    }
+    let m = d.join("m.csv");
+    std::fs::write(&m, manifest).unwrap();
+    let out = d.join("out");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_isocorr"))
+        .args(["eval", s(&m), "--out", s(&out), "-q"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let pairs = out.join("pairs");
+    let started = std::time::Instant::now();
+    let count = || {
+        std::fs::read_dir(&pairs)
+            .map(|r| {
+                r.flatten()
+                    .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
+                    .count()
+            })
+            .unwrap_or(0)
+    };
+    while count() < 2 && started.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let _ = child.kill(); // SIGKILL: no chance to clean up
+    let _ = child.wait();
+    let done = count();
+    assert!(done >= 2, "no result appeared before the kill");
+    // every result file under its final name is whole
+    for e in std::fs::read_dir(&pairs).unwrap().flatten() {
+        let p = e.path();
+        if p.extension().is_some_and(|x| x == "json") {
+            assert!(finished_json(&p), "{} is not a whole result", p.display());
+        }
+    }
+    assert!(
+        !out.join("summary.csv").exists() || done == 12,
+        "summary written before all pairs ran"
+    );
+    let r = isocorr(&["eval", s(&m), "--out", s(&out), "-q", "--resume"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(count(), 12);
+    assert_eq!(
+        std::fs::read_to_string(out.join("summary.csv"))
+            .unwrap()
+            .lines()
+            .count(),
+        1 + 12 * 4
+    );
+}
