@@ -424,6 +424,8 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
     }
     if let Some(png) = &a.png {
         use crate::render_cmd::{render_result, MapChoice, ViewChoice};
+        // with ground truth, the error panel too
+        let truth = value["pair_errors"]["many_to_one"]["d_grd"].is_array();
         render_result(
             &value,
             &a.out,
@@ -431,8 +433,12 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
             png,
             (1600, 800),
             ViewChoice::Auto,
+            truth,
             None,
         )?;
+    }
+    if let Some(html) = &a.html {
+        crate::render_cmd::render_html(&value, &a.out, html, None)?;
     }
     print_stdout(&summary(&value, &m, &measures, &a.out))
 }
@@ -488,6 +494,7 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
             &a.out.join("result.png"),
             (1600, 800),
             ViewChoice::Auto,
+            true,
             None,
         )?;
         crate::render_cmd::render_html(&value, &out, &a.out.join("result.html"), None)?;

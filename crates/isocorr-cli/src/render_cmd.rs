@@ -6,7 +6,8 @@ use clap::{Args, ValueEnum};
 use isocorr::mesh::io::write_atomic;
 use isocorr::mesh::TriMesh;
 use isocorr_render::{
-    graph_colours, pair_html, spread_colours, write_pair_png, HtmlMap, MeshRef, PairPicture, View,
+    graph_colours, pair_html, spread_colours, write_pair_png, ErrorPanel, HtmlMap, MeshRef,
+    PairPicture, View,
 };
 use std::path::{Path, PathBuf};
 
@@ -29,6 +30,10 @@ pub struct RenderArgs {
     /// Camera: auto (principal axes), front, side, top, back.
     #[arg(long, value_enum, default_value_t = ViewChoice::Auto)]
     view: ViewChoice,
+    /// Add a panel below: the target coloured by ground-truth error (needs
+    /// a result with ground truth); the image grows by half its height.
+    #[arg(long)]
+    error_panel: bool,
     /// Source mesh, instead of the path in RESULT.json.
     #[arg(long)]
     source: Option<PathBuf>,
@@ -235,6 +240,7 @@ pub fn render_html(
 }
 
 /// Draw `map` of the result `value` into `png`.
+#[allow(clippy::too_many_arguments)]
 pub fn render_result(
     value: &serde_json::Value,
     result_path: &Path,
@@ -242,6 +248,7 @@ pub fn render_result(
     png: &Path,
     size: (u32, u32),
     view: ViewChoice,
+    error_panel: bool,
     meshes: Option<(TriMesh, TriMesh)>,
 ) -> CliResult<()> {
     let (source, target) = result_meshes(value, result_path, meshes)?;
@@ -281,6 +288,11 @@ pub fn render_result(
         lines,
         width: size.0,
         height: size.1,
+        error_panel: if error_panel {
+            Some(error_panel_of(value, result_path, map, &pairs, &target)?)
+        } else {
+            None
+        },
         view: match view {
             ViewChoice::Auto => View::Auto,
             ViewChoice::Front => View::Front,
@@ -290,6 +302,66 @@ pub fn render_result(
         },
     };
     write_pair_png(png, &pic).map_err(|e| CliError::new(Failure::Io, e))
+}
+
+/// Per target vertex, the ground-truth error (in r) of the matched target
+/// base nearest to it (Euclidean nearest: this is a picture); bases matched
+/// by several sources get the mean of their errors.
+fn error_panel_of(
+    value: &serde_json::Value,
+    result_path: &Path,
+    map: MapChoice,
+    pairs: &[(u32, u32)],
+    target: &TriMesh,
+) -> CliResult<ErrorPanel> {
+    let r = value["radius"].as_f64().unwrap_or(1.0);
+    let errors: Vec<Option<f64>> = value["pair_errors"][map.key()]["d_grd"]
+        .as_array()
+        .ok_or_else(|| {
+            bad(
+                result_path,
+                "--error-panel needs a result with ground truth (per-pair d_grd)",
+            )
+        })?
+        .iter()
+        .map(|x| x.as_f64().map(|e| e / r))
+        .collect();
+    let mut per_base: std::collections::BTreeMap<u32, (f64, usize)> = Default::default();
+    for (&(_, t), e) in pairs.iter().zip(&errors) {
+        if let Some(e) = e {
+            let entry = per_base.entry(t).or_default();
+            entry.0 += e;
+            entry.1 += 1;
+        }
+    }
+    let bases: Vec<(u32, f64)> = per_base
+        .into_iter()
+        .map(|(t, (sum, n))| (t, sum / n as f64))
+        .collect();
+    if bases.is_empty() {
+        return Err(bad(result_path, "no pair has a known ground-truth error"));
+    }
+    let d2 = |a: [f64; 3], b: [f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>();
+    let vertex_error = target
+        .positions
+        .iter()
+        .map(|&p| {
+            bases
+                .iter()
+                .min_by(|x, y| {
+                    d2(p, target.positions[x.0 as usize])
+                        .total_cmp(&d2(p, target.positions[y.0 as usize]))
+                })
+                .map(|b| b.1)
+                .unwrap_or(f64::NAN)
+        })
+        .collect();
+    let max = bases.iter().map(|b| b.1).fold(0.0, f64::max);
+    Ok(ErrorPanel {
+        vertex_error,
+        max,
+        label: "r".into(),
+    })
 }
 
 pub fn render_command(a: RenderArgs) -> CliResult<()> {
@@ -315,7 +387,16 @@ pub fn render_command(a: RenderArgs) -> CliResult<()> {
         eprintln!("wrote {}", html.display());
     }
     if let Some(png) = &a.png {
-        render_result(&value, &a.result, a.map, png, size, a.view, meshes)?;
+        render_result(
+            &value,
+            &a.result,
+            a.map,
+            png,
+            size,
+            a.view,
+            a.error_panel,
+            meshes,
+        )?;
         eprintln!(
             "wrote {} (red lines: worst d_iso; blue: worst ground-truth error)",
             png.display()

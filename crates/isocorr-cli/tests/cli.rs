@@ -444,6 +444,20 @@ fn demo_and_render_write_pictures_of_the_asked_size() {
     let png = std::fs::read(&out).unwrap();
     assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 320);
     assert_eq!(u32::from_be_bytes(png[20..24].try_into().unwrap()), 200);
+    // the error panel adds half the height below
+    let panel = d.join("panel.png");
+    let r = isocorr(&[
+        "render",
+        s(&d.join("result.json")),
+        "--png",
+        s(&panel),
+        "--size",
+        "320x200",
+        "--error-panel",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let png = std::fs::read(&panel).unwrap();
+    assert_eq!(u32::from_be_bytes(png[20..24].try_into().unwrap()), 300);
     let bad = isocorr(&[
         "render",
         s(&d.join("result.json")),

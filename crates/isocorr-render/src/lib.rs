@@ -11,7 +11,8 @@ mod picture;
 pub use html::{pair_html, HtmlMap};
 
 pub use picture::{
-    camera, graph_colours, render_pair, spread_colours, write_pair_png, MeshRef, PairPicture, View,
+    camera, graph_colours, render_pair, spread_colours, write_pair_png, ErrorPanel, MeshRef,
+    PairPicture, View,
 };
 
 use plotters::prelude::*;
@@ -44,7 +45,7 @@ const FONT_PLACES: &[&str] = &[
 
 /// Register the label font once per process. `register_font` needs the
 /// bytes for the whole program's life, so they are leaked, once.
-fn ensure_font() -> Result<(), RenderError> {
+pub(crate) fn ensure_font() -> Result<(), RenderError> {
     static DONE: OnceLock<Result<(), Vec<PathBuf>>> = OnceLock::new();
     DONE.get_or_init(|| {
         let mut places: Vec<PathBuf> = std::env::var_os("ISOCORR_FONT")

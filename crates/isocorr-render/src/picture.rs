@@ -52,6 +52,34 @@ pub struct PairPicture<'a> {
     pub height: u32,
     /// Camera.
     pub view: View,
+    /// When given, a panel is added below (the image grows by half its
+    /// height): the target coloured by these per-vertex errors (any unit;
+    /// `label` names it), with a colour bar.
+    pub error_panel: Option<ErrorPanel>,
+}
+
+/// The target coloured by ground-truth error.
+pub struct ErrorPanel {
+    /// Error at each target vertex (NaN where unknown: drawn grey).
+    pub vertex_error: Vec<f64>,
+    /// Largest value of the colour scale.
+    pub max: f64,
+    /// Unit shown on the colour bar, e.g. "r".
+    pub label: String,
+}
+
+/// Blue → cyan → yellow → red colour scale for t in [0, 1].
+fn heat(t: f64) -> [u8; 3] {
+    const STOPS: [[f64; 3]; 5] = [
+        [40.0, 60.0, 200.0],
+        [40.0, 190.0, 220.0],
+        [120.0, 210.0, 80.0],
+        [250.0, 210.0, 40.0],
+        [210.0, 40.0, 30.0],
+    ];
+    let t = t.clamp(0.0, 1.0) * 4.0;
+    let (i, f) = ((t.floor() as usize).min(3), t - (t.floor()).min(3.0));
+    [0, 1, 2].map(|k| (STOPS[i][k] + f * (STOPS[i + 1][k] - STOPS[i][k])).round() as u8)
 }
 
 fn sub(a: V3, b: V3) -> V3 {
@@ -316,8 +344,19 @@ fn mix(a: [u8; 3], b: [u8; 3], t: f64) -> [u8; 3] {
 }
 
 fn shade_mesh(frame: &mut Frame, mesh: &MeshRef, proj: &Projected, base: [u8; 3]) {
+    shade_mesh_with(frame, mesh, proj, |_| base);
+}
+
+/// Shade each face with its own base colour.
+fn shade_mesh_with(
+    frame: &mut Frame,
+    mesh: &MeshRef,
+    proj: &Projected,
+    colour: impl Fn(&[u32; 3]) -> [u8; 3],
+) {
     let light = normalise([0.35, 0.55, 1.0]);
     for f in mesh.faces {
+        let base = colour(f);
         let p = f.map(|v| mesh.positions[v as usize]);
         let n = normalise(cross(sub(p[1], p[0]), sub(p[2], p[0])));
         // in camera coordinates; two-sided, so a mis-oriented face is lit too
@@ -363,13 +402,87 @@ pub fn render_pair(pic: &PairPicture) -> Vec<u8> {
             c,
         );
     }
-    frame.rgb.into_iter().flatten().collect()
+    let mut out: Vec<u8> = frame.rgb.into_iter().flatten().collect();
+    if let Some(panel) = &pic.error_panel {
+        out.extend(render_error_panel(pic, panel));
+    }
+    out
+}
+
+/// The error panel: `width × height/2` pixels, the target coloured by
+/// error on the left four fifths, a colour bar on the right.
+fn render_error_panel(pic: &PairPicture, panel: &ErrorPanel) -> Vec<u8> {
+    let (w, h) = (pic.width as usize, (pic.height / 2) as usize);
+    let mut frame = Frame {
+        w,
+        h,
+        rgb: vec![[255, 255, 255]; w * h],
+        depth: vec![f64::NEG_INFINITY; w * h],
+    };
+    let pw = 0.8 * w as f64;
+    let proj = project(&pic.target, pic.view, 0.0, 0.0, pw, h as f64);
+    let max = if panel.max > 0.0 { panel.max } else { 1.0 };
+    shade_mesh_with(&mut frame, &pic.target, &proj, |f| {
+        let e: Vec<f64> = f
+            .iter()
+            .map(|&v| panel.vertex_error[v as usize])
+            .filter(|e| e.is_finite())
+            .collect();
+        if e.is_empty() {
+            [200, 200, 205]
+        } else {
+            heat(e.iter().sum::<f64>() / e.len() as f64 / max)
+        }
+    });
+    // colour bar: bottom = 0, top = max
+    let (x0, x1) = ((0.86 * w as f64) as usize, (0.89 * w as f64) as usize);
+    let (y0, y1) = ((0.1 * h as f64) as usize, (0.9 * h as f64) as usize);
+    for y in y0..y1 {
+        let c = heat(1.0 - (y - y0) as f64 / (y1 - y0) as f64);
+        for x in x0..x1 {
+            frame.rgb[y * w + x] = c;
+        }
+    }
+    let mut bytes: Vec<u8> = frame.rgb.into_iter().flatten().collect();
+    // labels, when a font is there (the bar is drawn either way)
+    if crate::ensure_font().is_ok() {
+        use plotters::prelude::*;
+        let root = BitMapBackend::with_buffer(&mut bytes, (w as u32, h as u32)).into_drawing_area();
+        let style = ("sans-serif", (h as f64 / 18.0).max(12.0) as u32)
+            .into_font()
+            .color(&BLACK);
+        let x = x1 as i32 + 8;
+        let _ = root.draw_text(
+            &format!("{:.2} {}", max, panel.label),
+            &style,
+            (x, y0 as i32 - 6),
+        );
+        let _ = root.draw_text(
+            &format!("{:.2} {}", max / 2.0, panel.label),
+            &style,
+            (x, ((y0 + y1) / 2) as i32 - 6),
+        );
+        let _ = root.draw_text(&format!("0 {}", panel.label), &style, (x, y1 as i32 - 12));
+        let _ = root.draw_text(
+            "ground-truth error of the matched base nearest each vertex",
+            &style,
+            (10, 6),
+        );
+        let _ = root.present();
+    }
+    bytes
 }
 
 /// Render and write a PNG.
 pub fn write_pair_png(path: &Path, pic: &PairPicture) -> Result<(), crate::RenderError> {
     let bytes = render_pair(pic);
-    let img = image::RgbImage::from_raw(pic.width, pic.height, bytes).ok_or_else(|| {
+    let height = pic.height
+        + if pic.error_panel.is_some() {
+            pic.height / 2
+        } else {
+            0
+        };
+    let img = image::RgbImage::from_raw(pic.width, height, bytes).ok_or_else(|| {
         crate::RenderError::Draw {
             path: path.to_path_buf(),
             message: "image buffer of the wrong size".into(),
@@ -483,6 +596,7 @@ mod tests {
                 width: 400,
                 height: 200,
                 view,
+                error_panel: None,
             };
             let rgb = render_pair(&pic);
             assert_eq!(rgb.len(), 400 * 200 * 3);
