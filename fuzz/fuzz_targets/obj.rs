@@ -1,11 +1,6 @@
-//! The Obj reader and validation on arbitrary bytes: a mesh or an error, never a panic.
+//! The OBJ reader and validation on arbitrary bytes: a mesh or an error, never a panic.
 #![no_main]
-use isocorr::mesh::io::{parse_bytes, Format};
-use isocorr::mesh::{validate, LoadOptions};
+use isocorr::mesh::io::Format;
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
-    if let Ok(mesh) = parse_bytes(data, Format::Obj) {
-        let _ = validate(mesh, &LoadOptions::default());
-    }
-});
+fuzz_target!(|data: &[u8]| isocorr::fuzzing::check_reader(Format::Obj, data));

@@ -12,14 +12,14 @@
 //! creature. `ground_truth` is `identity`, `none` or a file of vertex pairs.
 
 use crate::commands::{named_mesh, print_stdout, SpacingArgs, BUILTIN_CREATURE};
-use crate::match_cmd::{fmt_measures, run_match, MethodArgs, Side, Timing};
+use crate::match_cmd::{fmt_measures, run_match, MethodArgs, Timing};
 use crate::{CliError, CliResult, Failure};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use isocorr::eval::{GroundTruth, Landmarks, MapMeasures};
 use isocorr::mesh::io::write_atomic;
 use isocorr::mesh::TriMesh;
-use isocorr::pipeline::{MatchMeasures, PreparedMesh};
+use isocorr::pipeline::MatchMeasures;
 use std::fmt::Write as _;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -245,9 +245,6 @@ fn run_row(
         _ => return Err("'landmarks' and 'symmetry' go together".into()),
     };
     let load = start.elapsed().as_secs_f64() * 1e3;
-    let t_prep = Instant::now();
-    let (ps, pt) = rayon::join(|| PreparedMesh::new(sm), || PreparedMesh::new(tm));
-    let prepare = t_prep.elapsed().as_secs_f64() * 1e3;
     let method = MethodArgs {
         spacing: SpacingArgs {
             radius: row.radius,
@@ -263,24 +260,14 @@ fn run_row(
         .map_err(|e| format!("{}", e.error))?;
     let (sp, tp) = (PathBuf::from(sp), PathBuf::from(tp));
     let (value, m, measures) = run_match(
-        Side {
-            path: &sp,
-            prepared: ps,
-        },
-        Side {
-            path: &tp,
-            prepared: pt,
-        },
+        (&sp, sm),
+        (&tp, tm),
         truth,
         &row.ground_truth,
         landmarks.as_ref(),
         &opts,
         true,
-        Timing {
-            load,
-            prepare,
-            total: start,
-        },
+        Timing { load, total: start },
     )
     .map_err(|e| format!("{}", e.error))?;
     let mut bytes = serde_json::to_vec_pretty(&value).map_err(|e| e.to_string())?;

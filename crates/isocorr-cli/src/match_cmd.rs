@@ -115,11 +115,11 @@ impl MethodArgs {
 }
 
 /// A mesh as the run saw it.
-pub struct Side<'a> {
+struct Side<'a> {
     /// Its file.
-    pub path: &'a Path,
+    path: &'a Path,
     /// The mesh, prepared.
-    pub prepared: PreparedMesh,
+    prepared: PreparedMesh,
 }
 
 fn pairs_json(map: &VertexMap) -> serde_json::Value {
@@ -165,10 +165,8 @@ fn side_json(side: &Side, sample: &isocorr::sampling::Sample, diameter: f64) -> 
 }
 
 pub struct Timing {
-    /// Reading and validating both meshes (in parallel).
+    /// Reading and validating both meshes (in parallel), in ms.
     pub load: f64,
-    /// Adjacency, curvature, diameter estimate of both meshes (in parallel).
-    pub prepare: f64,
     /// When the pair started.
     pub total: Instant,
 }
@@ -176,8 +174,8 @@ pub struct Timing {
 /// Run one pair and build its RESULT.json value.
 #[allow(clippy::too_many_arguments)]
 pub fn run_match(
-    source: Side,
-    target: Side,
+    source: (&Path, TriMesh),
+    target: (&Path, TriMesh),
     truth: Option<GroundTruth>,
     truth_label: &str,
     landmarks: Option<&Landmarks>,
@@ -185,6 +183,21 @@ pub fn run_match(
     quiet: bool,
     timing: Timing,
 ) -> CliResult<(serde_json::Value, Match, MatchMeasures)> {
+    // adjacency, curvature and diameter estimate of both meshes, in parallel
+    let t_prep = Instant::now();
+    let (ps, pt) = rayon::join(
+        || PreparedMesh::new(source.1),
+        || PreparedMesh::new(target.1),
+    );
+    let prepare_ms = t_prep.elapsed().as_secs_f64() * 1e3;
+    let source = Side {
+        path: source.0,
+        prepared: ps,
+    };
+    let target = Side {
+        path: target.0,
+        prepared: pt,
+    };
     let bar = if quiet || !std::io::stderr().is_terminal() {
         ProgressBar::hidden()
     } else {
@@ -268,7 +281,7 @@ pub fn run_match(
         "iterations": m.em.iterations,
         "timings_ms": {
             "load": timing.load,
-            "prepare": timing.prepare,
+            "prepare": prepare_ms,
             "sampling": t.sampling,
             "geodesics": t.geodesics,
             "spectral": t.spectral,
@@ -378,9 +391,6 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
         ),
     };
     let load_ms = start.elapsed().as_secs_f64() * 1e3;
-    let t_prep = Instant::now();
-    let (ps, pt) = rayon::join(|| PreparedMesh::new(source), || PreparedMesh::new(target));
-    let prepare_ms = t_prep.elapsed().as_secs_f64() * 1e3;
     let opts = MatchOptions {
         keep_target_fields: truth.is_some(),
         ..opts_probe
@@ -388,20 +398,14 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
     let label = a.ground_truth.clone().unwrap_or_else(|| "none".into());
     let landmarks = match (&a.landmarks, &a.symmetry) {
         (Some(pid), Some(sym)) => Some(
-            Landmarks::from_files(pid, sym, ps.mesh.n_vertices())
+            Landmarks::from_files(pid, sym, source.n_vertices())
                 .map_err(|e| CliError::new(Failure::BadInput, e))?,
         ),
         _ => None,
     };
     let (value, m, measures) = run_match(
-        Side {
-            path: &a.source,
-            prepared: ps,
-        },
-        Side {
-            path: &a.target,
-            prepared: pt,
-        },
+        (&a.source, source),
+        (&a.target, target),
         truth,
         &label,
         landmarks.as_ref(),
@@ -409,7 +413,6 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
         a.method.quiet,
         Timing {
             load: load_ms,
-            prepare: prepare_ms,
             total: start,
         },
     )?;
@@ -460,18 +463,9 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
     write_mesh(&sp, &source).map_err(|e| CliError::new(Failure::Io, e))?;
     write_mesh(&tp, &target).map_err(|e| CliError::new(Failure::Io, e))?;
     let load_ms = start.elapsed().as_secs_f64() * 1e3;
-    let t_prep = Instant::now();
-    let (ps, pt) = rayon::join(|| PreparedMesh::new(source), || PreparedMesh::new(target));
-    let prepare_ms = t_prep.elapsed().as_secs_f64() * 1e3;
     let (value, m, measures) = run_match(
-        Side {
-            path: &sp,
-            prepared: ps,
-        },
-        Side {
-            path: &tp,
-            prepared: pt,
-        },
+        (&sp, source),
+        (&tp, target),
         Some(GroundTruth::Identity),
         "identity",
         None,
@@ -479,7 +473,6 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
         a.method.quiet,
         Timing {
             load: load_ms,
-            prepare: prepare_ms,
             total: start,
         },
     )?;

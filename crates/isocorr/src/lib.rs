@@ -25,6 +25,8 @@
 pub mod assign;
 pub mod em;
 pub mod eval;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod geodesic;
 pub mod geometry;
 pub mod mesh;

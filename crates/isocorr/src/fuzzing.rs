@@ -1,0 +1,44 @@
+//! The checks the fuzz targets run (in `fuzz/`) and the regression test
+//! replays (`tests/fuzz_regressions.rs`), kept here so both run the same
+//! code. Not part of the stable API.
+
+use crate::mesh::io::{parse_bytes, Format};
+use crate::mesh::{validate, LoadOptions};
+use crate::pipeline::PreparedMesh;
+use crate::sampling::Spacing;
+
+/// A reader plus validation on arbitrary bytes: a mesh or an error.
+pub fn check_reader(format: Format, data: &[u8]) {
+    if let Ok(mesh) = parse_bytes(data, format) {
+        let _ = validate(mesh, &LoadOptions::default());
+    }
+}
+
+/// The whole load path on arbitrary bytes (the first byte picks the format
+/// and `largest_component`); whatever loads must prepare and sample with
+/// finite numbers. Panics when it does not.
+pub fn check_load_and_prepare(data: &[u8]) {
+    let Some((&pick, rest)) = data.split_first() else {
+        return;
+    };
+    let format = [Format::Off, Format::Obj, Format::Ply][pick as usize % 3];
+    let Ok(mesh) = parse_bytes(rest, format) else {
+        return;
+    };
+    let opts = LoadOptions {
+        largest_component: pick & 4 != 0,
+    };
+    let Ok((mesh, _, _)) = validate(mesh, &opts) else {
+        return;
+    };
+    if mesh.n_vertices() > 20_000 {
+        return;
+    }
+    let p = PreparedMesh::new(mesh);
+    assert!(p.diameter_estimate.is_finite() && p.area.is_finite());
+    assert!(p.curvature.iter().all(|k| k.is_finite()));
+    if let Ok(s) = p.sample(Spacing::Radius(0.25)) {
+        let g = p.base_geodesics(&s, false, crate::Parallelism::Sequential);
+        assert!(g.normalised.iter().all(|d| d.is_finite()));
+    }
+}
