@@ -246,8 +246,7 @@ pub fn run_match(
         truth.as_ref(),
         landmarks,
     );
-    let (sb, tb) = (&m.source_sample.bases, &m.target_sample.bases);
-    let vmap = |b: &BaseMap| b.to_vertices(sb, tb);
+    let vmap = |b: &BaseMap| m.vertex_map(b);
     let t = &m.timings;
     let value = json!({
         "isocorr_version": env!("CARGO_PKG_VERSION"),
@@ -418,12 +417,7 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
     )?;
     write_json(&a.out, &value)?;
     if let Some(csv) = &a.csv {
-        write_csv(
-            csv,
-            &m.em
-                .many_to_one
-                .to_vertices(&m.source_sample.bases, &m.target_sample.bases),
-        )?;
+        write_csv(csv, &m.vertex_map(&m.em.many_to_one))?;
     }
     if let Some(png) = &a.png {
         use crate::render_cmd::{render_result, MapChoice, ViewChoice};
@@ -494,9 +488,7 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
     }
     write_csv(
         &a.out.join("many_to_one.csv"),
-        &m.em
-            .many_to_one
-            .to_vertices(&m.source_sample.bases, &m.target_sample.bases),
+        &m.vertex_map(&m.em.many_to_one),
     )?;
     print_stdout(&format!(
         "Built-in creature, pose {} → pose {} (same vertex order: ground truth = identity)\n{}",

@@ -49,9 +49,7 @@ fn main() {
     })
     .expect("match");
     // 4. Maps are between bases; turn one into mesh vertex pairs.
-    let map =
-        m.em.many_to_one
-            .to_vertices(&m.source_sample.bases, &m.target_sample.bases);
+    let map = m.vertex_map(&m.em.many_to_one);
     println!(
         "{} pairs; first: source vertex {} → target vertex {}",
         map.pairs.len(),

@@ -337,6 +337,11 @@ impl Match {
         self.source_sample.radius
     }
 
+    /// A map of this match as mesh vertex pairs (source → target).
+    pub fn vertex_map(&self, map: &BaseMap) -> crate::mesh::VertexMap {
+        map.to_vertices(&self.source_sample.bases, &self.target_sample.bases)
+    }
+
     /// Measures of one map: distortion always; ground-truth errors when
     /// `truth` is given and the target fields were kept; the flip verdict
     /// when `landmarks` are given too. `source` and `target` are the meshes

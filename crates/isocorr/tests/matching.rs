@@ -96,9 +96,7 @@ fn identical_output_for_one_and_two_threads() {
 /// D_grd and D_iso recomputed from the output vertex map alone, with fresh
 /// Dijkstra runs (not the pipeline's fields or matrices).
 fn independent_measures(ps: &PreparedMesh, pt: &PreparedMesh, m: &Match) -> (f64, f64) {
-    let vm =
-        m.em.many_to_one
-            .to_vertices(&m.source_sample.bases, &m.target_sample.bases);
+    let vm = m.vertex_map(&m.em.many_to_one);
     let fs: Vec<Vec<f64>> = vm
         .pairs
         .iter()
