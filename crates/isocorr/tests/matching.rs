@@ -3,11 +3,17 @@
 
 mod common;
 
+use isocorr::assign::{assignment_cost, min_cost_assignment, CostMatrix};
+use isocorr::em::{EmOptions, EmResult};
 use isocorr::eval::{index_pairs, total_distortion, GroundTruth};
 use isocorr::geodesic::dijkstra::single_source;
+use isocorr::geodesic::BaseGeodesics;
 use isocorr::mesh::io::read_mesh;
+use isocorr::mesh::BaseId;
 use isocorr::mesh::LoadOptions;
 use isocorr::pipeline::{match_meshes, Match, MatchOptions, PreparedMesh};
+use isocorr::sampling::{Sample, Spacing};
+use isocorr::spectral::{align_signs, embed, initial_cost, SpectralOptions};
 use isocorr::synth::{creature, Pose};
 use isocorr::Parallelism;
 
@@ -43,24 +49,167 @@ fn creature_pair_is_matched_below_half_r() {
     }
 }
 
-#[test]
-fn d_iso_falls_from_initial_to_final_many_to_one() {
-    let (ps, pt) = creature_pair(1, 4);
-    let m = run(&ps, &pt);
-    let d = |map| total_distortion(&m.source_geodesics, &m.target_geodesics, &index_pairs(map));
-    // With |S| ≤ |T| the greedy start is the assignment itself, so greedy and
-    // EM can only lower D_iso from there.
-    if m.source_sample.len() <= m.target_sample.len() {
-        assert!(d(&m.em.many_to_one) <= d(&m.em.initial_one_to_one) + 1e-12);
+/// SPEC §7's E-step cost written out plainly: `C[i][j] = d_iso(s_i, t_j | φ)`
+/// with the mean over the pairs of φ whose source is not s_i.
+fn plain_e_step(gs: &BaseGeodesics, gt: &BaseGeodesics, phi: &[(usize, usize)]) -> CostMatrix {
+    CostMatrix::from_fn(gs.n, gt.n, |i, j| {
+        let others: Vec<f64> = phi
+            .iter()
+            .filter(|&&(l, _)| l != i)
+            .map(|&(l, m)| (gs.get(i, l) - gt.get(j, m)).abs())
+            .collect();
+        others.iter().sum::<f64>() / others.len().max(1) as f64
+    })
+}
+
+/// The EM outputs checked against SPEC §7's definitions, not against the
+/// driver's own bookkeeping: φ₀⁽⁰⁾ is the assignment on d⁰; φ* is a
+/// complete many-to-one map, the last greedy result that lowered D_iso, and
+/// a fixed point of the greedy step; φ₀* is the minimum-cost assignment on
+/// the E-step cost of φ* (not the assignment that preceded φ*).
+fn check_em_against_spec(
+    em: &EmResult,
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    source_nbhd: &[Vec<BaseId>],
+    target_nbhd: &[Vec<BaseId>],
+    d0: &CostMatrix,
+    max_iters: usize,
+) {
+    let (ns, nt) = (gs.n, gt.n);
+    let m2o = index_pairs(&em.many_to_one);
+    // φ*: every source exactly once.
+    assert_eq!(m2o.len(), ns);
+    assert!(m2o.iter().enumerate().all(|(k, &(s, t))| s == k && t < nt));
+    // One-to-one maps cover the smaller side, no target twice.
+    for map in [&em.initial_one_to_one, &em.one_to_one] {
+        assert!(map.is_one_to_one());
+        assert_eq!(map.len(), ns.min(nt));
     }
-    let it = &m.em.iterations;
+    // φ₀⁽⁰⁾ is an optimal assignment on d⁰.
+    let optimal = |cost: &CostMatrix, map: &isocorr::mesh::BaseMap| {
+        let got = assignment_cost(cost, &index_pairs(map));
+        let best = assignment_cost(cost, &min_cost_assignment(cost).unwrap());
+        (got - best).abs() <= 1e-9 * best.max(1.0)
+    };
+    assert!(
+        optimal(d0, &em.initial_one_to_one),
+        "φ₀⁽⁰⁾ is not the assignment on d⁰"
+    );
+    // φ₀* is an optimal assignment on the E-step cost of the final φ*.
+    let c_final = plain_e_step(gs, gt, &m2o);
+    assert!(
+        optimal(&c_final, &em.one_to_one),
+        "φ₀* is not the assignment on the E-step cost of φ*: cost {} vs optimum {}",
+        assignment_cost(&c_final, &index_pairs(&em.one_to_one)),
+        assignment_cost(&c_final, &min_cost_assignment(&c_final).unwrap())
+    );
+    // Iteration history: accepted iterations strictly lower D_iso; EM stops
+    // at the first that does not, or at the cap; φ* is the last accepted.
+    let it = &em.iterations;
+    assert!(it[0].accepted);
     let accepted: Vec<f64> = it
         .iter()
-        .filter(|i| i.accepted)
+        .take_while(|i| i.accepted)
         .map(|i| i.D_iso_many_to_one)
         .collect();
     assert!(accepted.windows(2).all(|w| w[1] < w[0]), "{it:?}");
-    assert!((accepted.last().unwrap() - d(&m.em.many_to_one)).abs() < 1e-12);
+    if accepted.len() < it.len() {
+        assert_eq!(
+            accepted.len() + 1,
+            it.len(),
+            "iterations after a rejected one: {it:?}"
+        );
+        assert!(it.last().unwrap().D_iso_many_to_one >= *accepted.last().unwrap());
+    } else {
+        assert_eq!(it.len(), max_iters + 1);
+    }
+    let d_final = total_distortion(gs, gt, &m2o);
+    assert!((accepted.last().unwrap() - d_final).abs() < 1e-12);
+    // φ* is a fixed point of the greedy step: within SPEC §7's candidate set
+    // T' = ∪ { W(t_r) : (s_p, t_r) ∈ φ*, s_p ∈ W(s_i) } no target lowers the
+    // pair's d_iso (C_final[i][t] is d_iso(s_i, t | φ*)) beyond rounding.
+    for (i, &(_, tj)) in m2o.iter().enumerate() {
+        let current = c_final.get(i, tj);
+        let best = source_nbhd[i]
+            .iter()
+            .flat_map(|sp| target_nbhd[m2o[sp.idx()].1].iter())
+            .map(|t| c_final.get(i, t.idx()))
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            current <= best + 1e-12,
+            "pair {i}: d_iso {current}, a candidate has {best}"
+        );
+    }
+}
+
+fn em_inputs(
+    ps: &PreparedMesh,
+    pt: &PreparedMesh,
+    rs: f64,
+    rt: f64,
+) -> (Sample, Sample, BaseGeodesics, BaseGeodesics, CostMatrix) {
+    let (ss, st) = (
+        ps.sample(Spacing::Radius(rs)).unwrap(),
+        pt.sample(Spacing::Radius(rt)).unwrap(),
+    );
+    let gs = ps.base_geodesics(&ss, false, Parallelism::Rayon);
+    let gt = pt.base_geodesics(&st, false, Parallelism::Rayon);
+    let opts = SpectralOptions::default();
+    let (es, et) = (embed(&gs, &opts).unwrap(), embed(&gt, &opts).unwrap());
+    let d0 = initial_cost(&es, &et, &align_signs(&es, &et).signs);
+    (ss, st, gs, gt, d0)
+}
+
+#[test]
+fn em_outputs_follow_spec_section_7() {
+    // (pair, source r, target r): equal radii (|S| ≤ |T| here), and a target
+    // sampled more coarsely so that |S| > |T| (rectangular assignment,
+    // unmatched sources completed by their cheapest target).
+    let (mut tall, mut wide) = (0, 0);
+    for (a, b, rs, rt) in [
+        (1, 4, 0.07, 0.07),
+        (2, 5, 0.07, 0.07),
+        (0, 3, 0.08, 0.11),
+        (1, 4, 0.07, 0.10),
+    ] {
+        let (ps, pt) = creature_pair(a, b);
+        let (ss, st, gs, gt, d0) = em_inputs(&ps, &pt, rs, rt);
+        if ss.len() > st.len() {
+            tall += 1;
+        } else {
+            wide += 1;
+        }
+        for max_iters in [0, 1, 20] {
+            let opts = EmOptions {
+                max_iters,
+                ..Default::default()
+            };
+            let em = isocorr::em::run(
+                &gs,
+                &gt,
+                &ss.neighbourhoods,
+                &st.neighbourhoods,
+                &d0,
+                &opts,
+                Parallelism::Rayon,
+            )
+            .unwrap();
+            check_em_against_spec(
+                &em,
+                &gs,
+                &gt,
+                &ss.neighbourhoods,
+                &st.neighbourhoods,
+                &d0,
+                max_iters,
+            );
+        }
+    }
+    assert!(
+        tall >= 1 && wide >= 1,
+        "cases |S| > |T|: {tall}, |S| ≤ |T|: {wide}"
+    );
 }
 
 #[test]

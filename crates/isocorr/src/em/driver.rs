@@ -28,7 +28,12 @@ pub struct Iteration {
 pub struct EmResult {
     /// φ₀⁽⁰⁾: the assignment on the spectral cost d⁰.
     pub initial_one_to_one: BaseMap,
-    /// φ₀*: the last accepted iteration's assignment.
+    /// φ₀*: the last bipartite result, i.e. the assignment on the E-step
+    /// cost of the final many-to-one map φ* (SPEC §7). When EM stops because
+    /// an iteration's greedy step no longer lowered D_iso, that iteration's
+    /// assignment is φ₀* even though its many-to-one map is discarded; when
+    /// it stops at the iteration cap, one more E-step and assignment on φ*
+    /// give it.
     pub one_to_one: BaseMap,
     /// φ*: the last accepted iteration's greedy many-to-one map.
     pub many_to_one: BaseMap,
@@ -105,13 +110,15 @@ pub fn run(
     let mut best_m2o_pairs: Vec<(usize, usize)> = m2o.iter().copied().enumerate().collect();
     let mut best_d = total_distortion(gs, gt, &best_m2o_pairs);
     let initial = to_map(&o2o);
-    let mut best_o2o = o2o.clone();
     let mut iterations = vec![Iteration {
         D_iso_one_to_one: total_distortion(gs, gt, &o2o),
         D_iso_many_to_one: best_d,
         greedy_sweeps: sweeps,
         accepted: true,
     }];
+    // φ₀*: the assignment on the E-step cost of the current φ*; `None` until
+    // an iteration has computed it for the φ* that ends up final.
+    let mut final_o2o: Option<Vec<(usize, usize)>> = None;
     for _ in 0..opts.max_iters {
         let cost = distortion_cost(gs, gt, &best_m2o_pairs, par);
         let MStep {
@@ -129,15 +136,21 @@ pub fn run(
             accepted,
         });
         if !accepted {
+            // This assignment was computed on the cost of the final φ*.
+            final_o2o = Some(o2o);
             break;
         }
         best_d = d;
         best_m2o_pairs = pairs;
-        best_o2o = o2o;
     }
+    let final_o2o = match final_o2o {
+        Some(o2o) => o2o,
+        // Stopped at the cap (or max_iters = 0): the bipartite step on φ*'s cost.
+        None => min_cost_assignment(&distortion_cost(gs, gt, &best_m2o_pairs, par))?,
+    };
     Ok(EmResult {
         initial_one_to_one: initial,
-        one_to_one: to_map(&best_o2o),
+        one_to_one: to_map(&final_o2o),
         many_to_one: to_map(&best_m2o_pairs),
         iterations,
     })
