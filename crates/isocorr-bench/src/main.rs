@@ -73,8 +73,10 @@ fn geodesics() {
         }
         let t_load = time_ms(3, || read_mesh(&path, &LoadOptions::default()).unwrap());
         let mesh = read_mesh(&path, &LoadOptions::default()).unwrap().mesh;
-        let t_prep = time_ms(3, || PreparedMesh::new(mesh.clone()));
-        let p = PreparedMesh::new(mesh);
+        let t_prep = time_ms(3, || {
+            PreparedMesh::new(mesh.clone(), isocorr::Parallelism::Rayon)
+        });
+        let p = PreparedMesh::new(mesh, isocorr::Parallelism::Rayon);
         let t_coes = time_ms(5, || p.sample(Spacing::Radius(0.07)).unwrap());
         let s = p.sample(Spacing::Radius(0.07)).unwrap();
         let t_geo = time_ms(5, || p.base_geodesics(&s, false, Parallelism::Rayon));
@@ -125,11 +127,14 @@ fn match_pairs() {
         let (ma, mb) = rayon::join(|| read(&pa), || read(&pb));
         let t_prep = time_ms(5, || {
             rayon::join(
-                || PreparedMesh::new(ma.clone()),
-                || PreparedMesh::new(mb.clone()),
+                || PreparedMesh::new(ma.clone(), isocorr::Parallelism::Rayon),
+                || PreparedMesh::new(mb.clone(), isocorr::Parallelism::Rayon),
             )
         });
-        let (ps, pt) = (PreparedMesh::new(ma), PreparedMesh::new(mb));
+        let (ps, pt) = (
+            PreparedMesh::new(ma, isocorr::Parallelism::Rayon),
+            PreparedMesh::new(mb, isocorr::Parallelism::Rayon),
+        );
         let opts = MatchOptions {
             keep_target_fields: true,
             ..Default::default()

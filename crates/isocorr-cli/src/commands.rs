@@ -227,7 +227,7 @@ pub fn run(cli: Cli) -> CliResult<()> {
 fn info(path: &Path, la: &LoadArgs) -> CliResult<()> {
     let loaded = load(path, la)?;
     let t = &loaded.topology;
-    let prepared = PreparedMesh::new(loaded.mesh);
+    let prepared = PreparedMesh::new(loaded.mesh, isocorr::Parallelism::Rayon);
     let (lo, hi) = prepared.mesh.bounding_box();
     use std::fmt::Write as _;
     let mut out = String::new();
@@ -292,13 +292,24 @@ fn info(path: &Path, la: &LoadArgs) -> CliResult<()> {
 fn sample(path: &Path, spacing: &SpacingArgs, out: &Path, la: &LoadArgs) -> CliResult<()> {
     let spacing = spacing.validated()?;
     let loaded = load(path, la)?;
-    let prepared = PreparedMesh::new(loaded.mesh);
-    let s = prepared.sample(spacing).map_err(|e| {
-        CliError::new(
-            Failure::BadOptions,
-            anyhow::anyhow!("{}: {e}", path.display()),
+    let prepared = PreparedMesh::new(loaded.mesh, isocorr::Parallelism::Rayon);
+    // The same sampling as `match`: r a fraction of the diameter refined by
+    // the bases' own geodesic fields.
+    let s = prepared
+        .sample_and_measure(
+            "mesh",
+            spacing,
+            false,
+            isocorr::Parallelism::Rayon,
+            &mut |_| Ok(()),
         )
-    })?;
+        .map_err(|e| {
+            CliError::new(
+                Failure::BadOptions,
+                anyhow::anyhow!("{}: {e}", path.display()),
+            )
+        })?
+        .sample;
     let neighbours: Vec<Vec<u32>> = s
         .neighbourhoods
         .iter()

@@ -145,14 +145,23 @@ fn pair_errors_json(m: &Match, map: &BaseMap, truth: Option<&GroundTruth>) -> se
     json!({ "d_iso": d_iso, "d_grd": d_grd })
 }
 
-fn side_json(side: &Side, sample: &isocorr::sampling::Sample, diameter: f64) -> serde_json::Value {
+fn side_json(
+    side: &Side,
+    sample: &isocorr::sampling::Sample,
+    diameter: f64,
+    sampling_rounds: usize,
+) -> serde_json::Value {
     json!({
         "path": side.path.display().to_string(),
         "vertices": side.prepared.mesh.n_vertices(),
         "faces": side.prepared.mesh.n_faces(),
         "surface_area": side.prepared.area,
         "diameter": diameter,
+        // one diameter for r and for every normalised distance; when the
+        // bases' fields saw farther than the two-sweep estimate, the mesh
+        // was sampled again at the refined diameter (sampling_rounds > 1)
         "diameter_two_sweep": side.prepared.diameter_estimate,
+        "sampling_rounds": sampling_rounds,
         "bases": sample.bases,
         // W(s) minus s itself, as mesh vertex ids, per base
         "neighbours": sample
@@ -186,8 +195,8 @@ pub fn run_match(
     // adjacency, curvature and diameter estimate of both meshes, in parallel
     let t_prep = Instant::now();
     let (ps, pt) = rayon::join(
-        || PreparedMesh::new(source.1),
-        || PreparedMesh::new(target.1),
+        || PreparedMesh::new(source.1, isocorr::Parallelism::Rayon),
+        || PreparedMesh::new(target.1, isocorr::Parallelism::Rayon),
     );
     let prepare_ms = t_prep.elapsed().as_secs_f64() * 1e3;
     let source = Side {
@@ -250,8 +259,8 @@ pub fn run_match(
     let t = &m.timings;
     let value = json!({
         "isocorr_version": env!("CARGO_PKG_VERSION"),
-        "source": side_json(&source, &m.source_sample, m.source_geodesics.diameter),
-        "target": side_json(&target, &m.target_sample, m.target_geodesics.diameter),
+        "source": side_json(&source, &m.source_sample, m.source_geodesics.diameter, m.sampling_rounds[0]),
+        "target": side_json(&target, &m.target_sample, m.target_geodesics.diameter, m.sampling_rounds[1]),
         "radius": m.radius(),
         "ground_truth": truth_label,
         "options": {

@@ -36,7 +36,10 @@ fn main() {
         _ => (creature(&Pose::numbered(1)), creature(&Pose::numbered(4))),
     };
     // 2. Per-mesh preparation: edge graph, curvature, diameter estimate.
-    let (ps, pt) = (PreparedMesh::new(source), PreparedMesh::new(target));
+    let (ps, pt) = (
+        PreparedMesh::new(source, isocorr::Parallelism::Rayon),
+        PreparedMesh::new(target, isocorr::Parallelism::Rayon),
+    );
     // 3. The paper's method with its defaults (r = 0.07, M = 6, ≤ 20 EM
     //    iterations); keep target fields so ground-truth errors can be measured.
     let opts = MatchOptions {

@@ -34,7 +34,7 @@ pub fn check_load_and_prepare(data: &[u8]) {
     if mesh.n_vertices() > 20_000 {
         return;
     }
-    let p = PreparedMesh::new(mesh);
+    let p = PreparedMesh::new(mesh, crate::Parallelism::Rayon);
     assert!(p.diameter_estimate.is_finite() && p.area.is_finite());
     assert!(p.curvature.iter().all(|k| k.is_finite()));
     if let Ok(s) = p.sample(Spacing::Radius(0.25)) {

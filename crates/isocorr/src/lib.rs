@@ -45,3 +45,18 @@ pub enum Parallelism {
     #[default]
     Rayon,
 }
+
+impl Parallelism {
+    /// Run two independent closures, on two threads under `Rayon`, one after
+    /// the other under `Sequential`. The results do not depend on which.
+    pub fn join<A: Send, B: Send>(
+        self,
+        a: impl FnOnce() -> A + Send,
+        b: impl FnOnce() -> B + Send,
+    ) -> (A, B) {
+        match self {
+            Parallelism::Sequential => (a(), b()),
+            Parallelism::Rayon => rayon::join(a, b),
+        }
+    }
+}

@@ -37,9 +37,9 @@ pub struct PreparedMesh {
 
 impl PreparedMesh {
     /// Compute adjacency, curvature, area and the diameter estimate (the
-    /// two independent halves on two threads when rayon has them).
-    pub fn new(mesh: TriMesh) -> Self {
-        let ((adjacency, diameter_estimate), (curvature, area)) = rayon::join(
+    /// two independent halves on two threads under `par`; same result).
+    pub fn new(mesh: TriMesh, par: Parallelism) -> Self {
+        let ((adjacency, diameter_estimate), (curvature, area)) = par.join(
             || {
                 let adjacency = Adjacency::from_mesh(&mesh);
                 let d = first_connected_vertex(&adjacency)
@@ -60,19 +60,26 @@ impl PreparedMesh {
         }
     }
 
-    /// COES sampling at `spacing` (SPEC §4).
+    /// COES sampling at `spacing` (SPEC §4), the radius a fraction of the
+    /// two-sweep diameter estimate.
     pub fn sample(&self, spacing: Spacing) -> Result<Sample, SamplingError> {
+        self.sample_at(spacing, self.diameter_estimate)
+    }
+
+    /// COES sampling at `spacing`, the radius a fraction of `diameter`.
+    pub fn sample_at(&self, spacing: Spacing, diameter: f64) -> Result<Sample, SamplingError> {
         Sample::new(
             &self.adjacency,
             &self.curvature,
             &self.referenced,
-            self.diameter_estimate,
+            diameter,
             spacing,
         )
     }
 
     /// Base-to-base geodesics for `sample` (SPEC §5), keeping the full
-    /// field from each base when `keep_fields`.
+    /// field from each base when `keep_fields`. Normalised by the larger of
+    /// `sample.diameter` and the longest distance any base's field saw.
     pub fn base_geodesics(
         &self,
         sample: &Sample,
@@ -82,11 +89,82 @@ impl PreparedMesh {
         BaseGeodesics::compute(
             &self.adjacency,
             &sample.bases,
-            self.diameter_estimate,
+            sample.diameter,
             keep_fields,
             par,
         )
     }
+
+    /// Sample and measure with **one diameter** for both (SPEC §3–§5): r is
+    /// a fraction of the same diameter that normalises every geodesic.
+    ///
+    /// The two-sweep estimate can fall short of the true diameter (by 5 % on
+    /// TOSCA dog0), and the fields from the bases then see farther. When they
+    /// do, the mesh is sampled again at the refined diameter and measured
+    /// again, until the fields see nothing farther (the diameter only grows
+    /// and is bounded, so this ends; in practice after one extra round).
+    /// On return `sample.diameter == geodesics.diameter`. `before_measuring`
+    /// sees each sample before its geodesics are computed (a memory check
+    /// can refuse it there); `mesh` names the mesh in errors.
+    pub fn sample_and_measure(
+        &self,
+        mesh: &'static str,
+        spacing: Spacing,
+        keep_fields: bool,
+        par: Parallelism,
+        before_measuring: &mut dyn FnMut(&Sample) -> Result<(), MatchError>,
+    ) -> Result<SampledMesh, MatchError> {
+        let mut diameter = self.diameter_estimate;
+        let (mut rounds, mut sampling_ms, mut geodesics_ms) = (0, 0.0, 0.0);
+        loop {
+            rounds += 1;
+            let t = Instant::now();
+            let sample = self
+                .sample_at(spacing, diameter)
+                .map_err(|source| MatchError::Sampling { mesh, source })?;
+            sampling_ms += ms(t);
+            before_measuring(&sample)?;
+            let t = Instant::now();
+            let geodesics = self.base_geodesics(&sample, keep_fields, par);
+            geodesics_ms += ms(t);
+            // A cap on rounds guards against a pathological sequence of
+            // ever-longer fields: the last sample then keeps its absolute
+            // spacing, expressed as a fraction of the diameter now known.
+            if geodesics.diameter <= diameter || rounds == MAX_DIAMETER_ROUNDS {
+                let mut sample = sample;
+                if geodesics.diameter > diameter {
+                    sample.radius *= diameter / geodesics.diameter;
+                    sample.diameter = geodesics.diameter;
+                }
+                return Ok(SampledMesh {
+                    sample,
+                    geodesics,
+                    rounds,
+                    sampling_ms,
+                    geodesics_ms,
+                });
+            }
+            diameter = geodesics.diameter;
+        }
+    }
+}
+
+/// Most rounds of [`PreparedMesh::sample_and_measure`].
+const MAX_DIAMETER_ROUNDS: usize = 4;
+
+/// One mesh's bases and their geodesics, under one diameter.
+#[derive(Debug, Clone)]
+pub struct SampledMesh {
+    /// The bases (`sample.diameter` is the mesh's diameter).
+    pub sample: Sample,
+    /// Their geodesics, normalised by the same diameter.
+    pub geodesics: BaseGeodesics,
+    /// Sampling rounds run (1 when the two-sweep estimate was the diameter).
+    pub rounds: usize,
+    /// Wall time of the sampling rounds, ms.
+    pub sampling_ms: f64,
+    /// Wall time of the geodesic rounds, ms.
+    pub geodesics_ms: f64,
 }
 
 /// Every option of a match, with the paper's defaults.
@@ -148,10 +226,9 @@ pub enum MatchError {
 /// A stage of [`match_meshes`], reported to the progress callback as it starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Stage {
-    /// COES on both meshes.
+    /// COES and base-to-base geodesics on both meshes (they alternate while
+    /// the diameter is refined).
     Sampling,
-    /// Base-to-base geodesics on both meshes.
-    Geodesics,
     /// Spectral embedding and sign alignment.
     Spectral,
     /// EM iterations.
@@ -162,8 +239,7 @@ impl Stage {
     /// A short name for progress displays.
     pub fn name(self) -> &'static str {
         match self {
-            Stage::Sampling => "sampling bases (COES)",
-            Stage::Geodesics => "geodesics between bases",
+            Stage::Sampling => "sampling bases (COES) and geodesics between them",
             Stage::Spectral => "spectral initialisation",
             Stage::Em => "EM iterations",
         }
@@ -205,6 +281,10 @@ pub struct Match {
     pub spectral_baseline: BaseMap,
     /// Stage timings.
     pub timings: StageTimings,
+    /// Sampling rounds on (source, target): more than 1 when the bases'
+    /// fields showed the two-sweep diameter estimate short, and the mesh
+    /// was sampled again at the refined diameter.
+    pub sampling_rounds: [usize; 2],
 }
 
 /// Measures of the three maps of a match.
@@ -232,6 +312,33 @@ impl MatchMeasures {
     }
 }
 
+/// Refuse a run whose distance fields and base matrices would need more
+/// than `limit` bytes (per-thread Dijkstra buffers aside): base matrices
+/// (f64), the E-step cost and gathers (f64), and the kept target fields (f32).
+fn check_memory(
+    ns: usize,
+    nt: usize,
+    target_vertices: usize,
+    opts: &MatchOptions,
+    limit: usize,
+) -> Result<(), MatchError> {
+    let fields = if opts.keep_target_fields {
+        nt * target_vertices * 4
+    } else {
+        0
+    };
+    let needed = 8 * (ns * ns + nt * nt + 3 * ns * nt) + fields;
+    if needed > limit {
+        return Err(MatchError::ResourceLimit {
+            needed_mib: needed >> 20,
+            limit_mib: limit >> 20,
+            source_bases: ns,
+            target_bases: nt,
+        });
+    }
+    Ok(())
+}
+
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
@@ -245,46 +352,31 @@ pub fn match_meshes(
     par: Parallelism,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<Match, MatchError> {
+    // Sampling and base geodesics alternate while the diameter is refined
+    // (see `sample_and_measure`): one stage for both.
     progress(Stage::Sampling);
-    let t = Instant::now();
-    let source_sample = source
-        .sample(opts.spacing)
-        .map_err(|e| MatchError::Sampling {
-            mesh: "source",
-            source: e,
-        })?;
-    let target_sample = target
-        .sample(Spacing::Radius(source_sample.radius))
-        .map_err(|e| MatchError::Sampling {
-            mesh: "target",
-            source: e,
-        })?;
-    let t_sampling = ms(t);
-    if let Some(limit) = opts.memory_limit {
-        // per-thread Dijkstra buffers aside: base matrices (f64), the E-step
-        // cost and gathers (f64), and the kept target fields (f32)
-        let (ns, nt) = (source_sample.len(), target_sample.len());
-        let fields = if opts.keep_target_fields {
-            nt * target.mesh.n_vertices() * 4
-        } else {
-            0
-        };
-        let needed = 8 * (ns * ns + nt * nt + 3 * ns * nt) + fields;
-        if needed > limit {
-            return Err(MatchError::ResourceLimit {
-                needed_mib: needed >> 20,
-                limit_mib: limit >> 20,
-                source_bases: ns,
-                target_bases: nt,
-            });
-        }
-    }
-
-    progress(Stage::Geodesics);
-    let t = Instant::now();
-    let source_geodesics = source.base_geodesics(&source_sample, false, par);
-    let target_geodesics = target.base_geodesics(&target_sample, opts.keep_target_fields, par);
-    let t_geodesics = ms(t);
+    let nv = target.mesh.n_vertices();
+    let source_side = source.sample_and_measure("source", opts.spacing, false, par, &mut |s| {
+        // the source's own matrices, before the target's size is known
+        opts.memory_limit
+            .map_or(Ok(()), |limit| check_memory(s.len(), 0, 0, opts, limit))
+    })?;
+    let ns = source_side.sample.len();
+    let target_side = target.sample_and_measure(
+        "target",
+        Spacing::Radius(source_side.sample.radius),
+        opts.keep_target_fields,
+        par,
+        &mut |s| {
+            opts.memory_limit
+                .map_or(Ok(()), |limit| check_memory(ns, s.len(), nv, opts, limit))
+        },
+    )?;
+    let t_sampling = source_side.sampling_ms + target_side.sampling_ms;
+    let t_geodesics = source_side.geodesics_ms + target_side.geodesics_ms;
+    let sampling_rounds = [source_side.rounds, target_side.rounds];
+    let (source_sample, source_geodesics) = (source_side.sample, source_side.geodesics);
+    let (target_sample, target_geodesics) = (target_side.sample, target_side.geodesics);
 
     progress(Stage::Spectral);
     let t = Instant::now();
@@ -322,6 +414,7 @@ pub fn match_meshes(
         sign_cost: alignment.cost,
         em,
         spectral_baseline,
+        sampling_rounds,
         timings: StageTimings {
             sampling: t_sampling,
             geodesics: t_geodesics,

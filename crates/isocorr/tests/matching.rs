@@ -27,8 +27,8 @@ fn run(ps: &PreparedMesh, pt: &PreparedMesh) -> Match {
 
 fn creature_pair(a: u32, b: u32) -> (PreparedMesh, PreparedMesh) {
     (
-        PreparedMesh::new(creature(&Pose::numbered(a))),
-        PreparedMesh::new(creature(&Pose::numbered(b))),
+        PreparedMesh::new(creature(&Pose::numbered(a)), isocorr::Parallelism::Rayon),
+        PreparedMesh::new(creature(&Pose::numbered(b)), isocorr::Parallelism::Rayon),
     )
 }
 
@@ -318,8 +318,14 @@ fn real_pairs_reach_the_papers_level() {
         let (Some(pa), Some(pb)) = (common::data_file(a), common::data_file(b)) else {
             continue;
         };
-        let ps = PreparedMesh::new(read_mesh(&pa, &LoadOptions::default()).unwrap().mesh);
-        let pt = PreparedMesh::new(read_mesh(&pb, &LoadOptions::default()).unwrap().mesh);
+        let ps = PreparedMesh::new(
+            read_mesh(&pa, &LoadOptions::default()).unwrap().mesh,
+            isocorr::Parallelism::Rayon,
+        );
+        let pt = PreparedMesh::new(
+            read_mesh(&pb, &LoadOptions::default()).unwrap().mesh,
+            isocorr::Parallelism::Rayon,
+        );
         let m = run(&ps, &pt);
         let meas = m.measures(&ps, &pt, Some(&GroundTruth::Identity), None);
         let g = meas.many_to_one.ground_truth.as_ref().unwrap();
@@ -397,7 +403,10 @@ fn degenerate_but_valid_inputs_give_finite_results() {
             validate(a, &LoadOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
         let (b, _, _) =
             validate(b, &LoadOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
-        let (ps, pt) = (PreparedMesh::new(a), PreparedMesh::new(b));
+        let (ps, pt) = (
+            PreparedMesh::new(a, isocorr::Parallelism::Rayon),
+            PreparedMesh::new(b, isocorr::Parallelism::Rayon),
+        );
         let m = run(&ps, &pt);
         let gt = truth.then_some(GroundTruth::Identity);
         let meas = m.measures(&ps, &pt, gt.as_ref(), None);
@@ -419,4 +428,90 @@ fn degenerate_but_valid_inputs_give_finite_results() {
             meas.many_to_one.D_iso_r
         );
     }
+}
+
+/// The eigen-solve must not depend on the thread count: faer parallelises by
+/// default, and its parallel reductions change the last bits (a near-tie in
+/// d⁰ can then change a map). Dense sampling makes the matrix large enough
+/// for faer to split the work.
+#[test]
+fn spectral_embedding_is_bit_identical_for_one_and_two_threads() {
+    let p = PreparedMesh::new(creature(&Pose::numbered(3)), isocorr::Parallelism::Rayon);
+    for r in [0.07, 0.025] {
+        let s = p.sample(Spacing::Radius(r)).unwrap();
+        let g = p.base_geodesics(&s, false, Parallelism::Sequential);
+        let in_pool = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| embed(&g, &SpectralOptions::default()).unwrap())
+        };
+        let (one, two) = (in_pool(1), in_pool(2));
+        let differ = one
+            .coords
+            .iter()
+            .zip(&two.coords)
+            .filter(|(a, b)| a.to_bits() != b.to_bits())
+            .count();
+        assert_eq!(differ, 0, "N = {}: {differ} coordinates differ", s.len());
+    }
+}
+
+/// SPEC §3–§5 with one diameter per mesh: the radius r is a fraction of the
+/// same diameter that normalises the geodesics (so "multiples of r" mean
+/// one thing), and the bases are more than r apart in those units.
+#[test]
+fn one_diameter_per_mesh_for_radius_and_geodesics() {
+    let mut cases: Vec<(String, PreparedMesh, PreparedMesh)> = Vec::new();
+    for (a, b) in [(1, 4), (0, 3)] {
+        let (ps, pt) = creature_pair(a, b);
+        cases.push((format!("creature {a}→{b}"), ps, pt));
+    }
+    // TOSCA dog0: its two-sweep estimate is 5 % short of the diameter.
+    if let (Some(a), Some(b)) = (
+        common::data_file("tosca/dog0.off"),
+        common::data_file("tosca/dog3.off"),
+    ) {
+        let load = |p| {
+            PreparedMesh::new(
+                read_mesh(p, &LoadOptions::default()).unwrap().mesh,
+                Parallelism::Rayon,
+            )
+        };
+        cases.push(("dog0→dog3".into(), load(&a), load(&b)));
+    }
+    let mut refined = 0;
+    for (name, ps, pt) in &cases {
+        let m = run(ps, pt);
+        for (side, p, s, g) in [
+            ("source", ps, &m.source_sample, &m.source_geodesics),
+            ("target", pt, &m.target_sample, &m.target_geodesics),
+        ] {
+            assert_eq!(
+                s.diameter.to_bits(),
+                g.diameter.to_bits(),
+                "{name} {side}: sampled at diameter {} but normalised by {}",
+                s.diameter,
+                g.diameter
+            );
+            assert!(g.diameter >= p.diameter_estimate);
+            refined += usize::from(g.diameter > p.diameter_estimate);
+            for i in 0..g.n {
+                for j in 0..i {
+                    assert!(
+                        g.get(i, j) > s.radius,
+                        "{name} {side}: bases {i}, {j} at {} < r = {}",
+                        g.get(i, j),
+                        s.radius
+                    );
+                }
+            }
+        }
+        assert_eq!(m.source_sample.radius, m.target_sample.radius);
+    }
+    eprintln!(
+        "{refined} of {} meshes had their diameter refined",
+        2 * cases.len()
+    );
 }

@@ -115,7 +115,7 @@ fn mutated_files_never_panic() {
                 Ok(mesh) => {
                     loaded += 1;
                     let ok = std::panic::catch_unwind(|| {
-                        let p = PreparedMesh::new(mesh);
+                        let p = PreparedMesh::new(mesh, isocorr::Parallelism::Rayon);
                         assert!(p.diameter_estimate.is_finite() && p.area.is_finite());
                         assert!(p.curvature.iter().all(|k| k.is_finite()));
                         if let Ok(s) = p.sample(Spacing::Radius(0.3)) {

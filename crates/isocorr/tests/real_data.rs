@@ -19,7 +19,7 @@ fn every_real_mesh_loads_and_sampling_invariants_hold() {
                 |w| matches!(w, MeshWarning::PinchedVertices { vertices } if vertices == &vec![419])
             ));
         }
-        let p = PreparedMesh::new(loaded.mesh);
+        let p = PreparedMesh::new(loaded.mesh, isocorr::Parallelism::Rayon);
         let mut last = usize::MAX;
         for r in [0.05, 0.07, 0.10, 0.14] {
             let s = p.sample(Spacing::Radius(r)).unwrap();

@@ -84,8 +84,14 @@ mod tests {
 
     #[test]
     fn greedy_never_increases_d_iso() {
-        let ps = PreparedMesh::new(synth::creature(&synth::Pose::numbered(1)));
-        let pt = PreparedMesh::new(synth::creature(&synth::Pose::numbered(3)));
+        let ps = PreparedMesh::new(
+            synth::creature(&synth::Pose::numbered(1)),
+            crate::Parallelism::Rayon,
+        );
+        let pt = PreparedMesh::new(
+            synth::creature(&synth::Pose::numbered(3)),
+            crate::Parallelism::Rayon,
+        );
         let (ss, st) = (
             ps.sample(Spacing::Radius(0.1)).unwrap(),
             pt.sample(Spacing::Radius(0.1)).unwrap(),

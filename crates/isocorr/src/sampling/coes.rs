@@ -252,7 +252,10 @@ mod tests {
 
     #[test]
     fn invariants_and_sweep_on_the_creature() {
-        let p = PreparedMesh::new(synth::creature(&synth::Pose::numbered(1)));
+        let p = PreparedMesh::new(
+            synth::creature(&synth::Pose::numbered(1)),
+            crate::Parallelism::Rayon,
+        );
         let mut last = usize::MAX;
         for r in [0.05, 0.07, 0.10, 0.14] {
             let s = p.sample(Spacing::Radius(r)).unwrap();
@@ -268,7 +271,10 @@ mod tests {
 
     #[test]
     fn sampling_is_deterministic() {
-        let p = PreparedMesh::new(synth::creature(&synth::Pose::numbered(3)));
+        let p = PreparedMesh::new(
+            synth::creature(&synth::Pose::numbered(3)),
+            crate::Parallelism::Rayon,
+        );
         assert_eq!(
             p.sample(Spacing::Radius(0.07)).unwrap(),
             p.sample(Spacing::Radius(0.07)).unwrap()
@@ -277,7 +283,10 @@ mod tests {
 
     #[test]
     fn target_count_is_met_closely() {
-        let p = PreparedMesh::new(synth::creature(&synth::Pose::numbered(2)));
+        let p = PreparedMesh::new(
+            synth::creature(&synth::Pose::numbered(2)),
+            crate::Parallelism::Rayon,
+        );
         for n in [20, 80, 200] {
             let s = p.sample(Spacing::Bases(n)).unwrap();
             assert!(
@@ -295,7 +304,10 @@ mod tests {
 
     #[test]
     fn neighbourhoods_are_symmetric_and_contain_themselves() {
-        let p = PreparedMesh::new(synth::creature(&synth::Pose::rest()));
+        let p = PreparedMesh::new(
+            synth::creature(&synth::Pose::rest()),
+            crate::Parallelism::Rayon,
+        );
         let s = p.sample(Spacing::Radius(0.07)).unwrap();
         for (b, w) in s.neighbourhoods.iter().enumerate() {
             assert!(w.contains(&BaseId(b as u32)));

@@ -5,7 +5,7 @@
 
 use crate::assign::CostMatrix;
 use crate::geodesic::BaseGeodesics;
-use faer::{Mat, Side};
+use faer::Mat;
 
 /// Options of the spectral embedding.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -81,11 +81,31 @@ pub fn embed(g: &BaseGeodesics, opts: &SpectralOptions) -> Result<Embedding, Spe
         .map(|i| 1.0 / (0..n).map(|j| a[(i, j)]).sum::<f64>().sqrt())
         .collect();
     let b = Mat::from_fn(n, n, |i, j| d_inv_sqrt[i] * a[(i, j)] * d_inv_sqrt[j]);
-    let evd = b
-        .self_adjoint_eigen(Side::Lower)
-        .map_err(|_| SpectralError::NoConvergence)?;
-    let s = evd.S().column_vector();
-    let u = evd.U();
+    // Always sequential: faer's parallel tridiagonalisation splits the work
+    // by thread count, which changes the last bits of the eigenvectors (and
+    // a near-tie can then change a map). At the N of this method (tens to a
+    // few thousand bases) the solve is a small share of the run.
+    let mut s = faer::diag::Diag::<f64>::zeros(n);
+    let mut u = Mat::<f64>::zeros(n, n);
+    let par = faer::Par::Seq;
+    let params = Default::default();
+    let mut mem =
+        faer::dyn_stack::MemBuffer::new(faer::linalg::evd::self_adjoint_evd_scratch::<f64>(
+            n,
+            faer::linalg::evd::ComputeEigenvectors::Yes,
+            par,
+            params,
+        ));
+    faer::linalg::evd::self_adjoint_evd(
+        b.as_ref(),
+        s.as_mut(),
+        Some(u.as_mut()),
+        par,
+        faer::dyn_stack::MemStack::new(&mut mem),
+        params,
+    )
+    .map_err(|_| SpectralError::NoConvergence)?;
+    let s = s.column_vector();
     // faer sorts eigenvalues in nondecreasing order: the largest is last.
     // Skip it (its φ is constant), take the next M.
     let ks: Vec<usize> = (0..m).map(|k| n - 2 - k).collect();
@@ -180,7 +200,10 @@ mod tests {
     use crate::Parallelism;
 
     fn geodesics(pose: u32) -> BaseGeodesics {
-        let p = PreparedMesh::new(synth::creature(&synth::Pose::numbered(pose)));
+        let p = PreparedMesh::new(
+            synth::creature(&synth::Pose::numbered(pose)),
+            crate::Parallelism::Rayon,
+        );
         let s = p.sample(Spacing::Radius(0.1)).unwrap();
         p.base_geodesics(&s, false, Parallelism::Rayon)
     }

@@ -371,7 +371,7 @@ fn a_tiny_mesh_is_refused_or_loads_without_nan() {
     match validate(m, &LoadOptions::default()) {
         Err(MeshErrorKind::NoPositiveArea) => {}
         Ok((m, _, _)) => {
-            let p = crate::pipeline::PreparedMesh::new(m);
+            let p = crate::pipeline::PreparedMesh::new(m, crate::Parallelism::Rayon);
             assert!(p.curvature.iter().all(|k| k.is_finite()));
         }
         Err(e) => panic!("{e}"),
