@@ -8,7 +8,7 @@ use crate::eval::{
     distortion_measures, flip_check, ground_truth_measures, GroundTruth, Landmarks, MapMeasures,
 };
 use crate::geodesic::{first_connected_vertex, two_sweep_diameter, BaseGeodesics};
-use crate::geometry::{gaussian_curvature, surface_area, Adjacency};
+use crate::geometry::{Adjacency, SurfaceMeasures};
 use crate::mesh::BaseMap;
 use crate::mesh::TriMesh;
 use crate::sampling::{Sample, SamplingError, Spacing};
@@ -37,17 +37,22 @@ pub struct PreparedMesh {
 
 impl PreparedMesh {
     /// Compute adjacency, curvature, area and the diameter estimate (the
-    /// two independent halves on two threads when rayon has them).
+    /// diameter and the curvature on two threads when rayon has them; the
+    /// curvature reuses the adjacency's boundary flags).
     pub fn new(mesh: TriMesh) -> Self {
-        let ((adjacency, diameter_estimate), (curvature, area)) = rayon::join(
-            || {
-                let adjacency = Adjacency::from_mesh(&mesh);
-                let d = first_connected_vertex(&adjacency)
-                    .map(|s| two_sweep_diameter(&adjacency, s).2)
-                    .unwrap_or(0.0);
-                (adjacency, d)
+        let adjacency = Adjacency::from_mesh(&mesh);
+        let (
+            diameter_estimate,
+            SurfaceMeasures {
+                curvature, area, ..
             },
-            || (gaussian_curvature(&mesh), surface_area(&mesh)),
+        ) = rayon::join(
+            || {
+                first_connected_vertex(&adjacency)
+                    .map(|s| two_sweep_diameter(&adjacency, s).2)
+                    .unwrap_or(0.0)
+            },
+            || SurfaceMeasures::new(&mesh, adjacency.boundary()),
         );
         let referenced = mesh.referenced();
         PreparedMesh {

@@ -40,6 +40,10 @@ pub struct Adjacency {
     pub neighbours: Vec<u32>,
     /// Edge length to each neighbour.
     pub lengths: Vec<f64>,
+    /// #V flags: `true` for a vertex on a boundary edge (an edge with one
+    /// face). Kept because the rows are built from face counts anyway, so
+    /// curvature need not enumerate the edges a second time.
+    boundary: Vec<bool>,
     /// Longest edge.
     max_edge: f64,
     /// Bucket width for the geodesic bucket queue (0: use the heap).
@@ -49,7 +53,8 @@ pub struct Adjacency {
 impl Adjacency {
     /// Build from a mesh's faces (each undirected edge once per direction).
     pub fn from_mesh(mesh: &TriMesh) -> Self {
-        let (offsets, neighbours, _) = rows_with_face_counts(mesh);
+        let (offsets, neighbours, faces) = rows_with_face_counts(mesh);
+        let boundary = boundary_from_rows(&offsets, &faces);
         let lengths = (0..mesh.n_vertices())
             .flat_map(|a| {
                 let (s, e) = (offsets[a] as usize, offsets[a + 1] as usize);
@@ -74,9 +79,16 @@ impl Adjacency {
             offsets,
             neighbours,
             lengths,
+            boundary,
             max_edge,
             bucket_width,
         }
+    }
+
+    /// #V flags: `true` for each vertex on a boundary edge (an edge with one
+    /// face); the same as [`boundary_vertices`].
+    pub fn boundary(&self) -> &[bool] {
+        &self.boundary
     }
 
     /// The longest edge.
@@ -113,6 +125,19 @@ pub fn face_areas(mesh: &TriMesh) -> Vec<f64> {
         .iter()
         .map(|f| 0.5 * crate::mesh::validate_double_area(&mesh.positions, f))
         .collect()
+}
+
+/// Twice the area of each face and the zero-area flags of
+/// [`TriMesh::zero_area_faces`], from one evaluation of each face's area.
+fn double_areas_and_zero(mesh: &TriMesh) -> (Vec<f64>, Vec<bool>) {
+    let threshold = mesh.zero_area_threshold();
+    let double: Vec<f64> = mesh
+        .faces
+        .iter()
+        .map(|f| crate::mesh::validate_double_area(&mesh.positions, f))
+        .collect();
+    let zero = double.iter().map(|&d| 0.5 * d <= threshold).collect();
+    (double, zero)
 }
 
 /// Total surface area.
@@ -169,10 +194,17 @@ fn rows_with_face_counts(mesh: &TriMesh) -> (Vec<u32>, Vec<u32>, Vec<u8>) {
 }
 
 /// `true` for each vertex on a boundary edge (an edge with one face).
+/// [`Adjacency::boundary`] has the same flags without a second pass.
 pub fn boundary_vertices(mesh: &TriMesh) -> Vec<bool> {
     let (offsets, _, faces) = rows_with_face_counts(mesh);
-    (0..mesh.n_vertices())
-        .map(|v| faces[offsets[v] as usize..offsets[v + 1] as usize].contains(&1))
+    boundary_from_rows(&offsets, &faces)
+}
+
+/// Boundary flags from the rows of [`rows_with_face_counts`].
+fn boundary_from_rows(offsets: &[u32], faces: &[u8]) -> Vec<bool> {
+    offsets
+        .windows(2)
+        .map(|w| faces[w[0] as usize..w[1] as usize].contains(&1))
         .collect()
 }
 
@@ -181,14 +213,19 @@ pub fn boundary_vertices(mesh: &TriMesh) -> Vec<bool> {
 /// triangle half its area to the obtuse corner, a quarter to each other.
 /// Zero-area faces are left out. Unreferenced vertices get 0.
 pub fn mixed_voronoi_areas(mesh: &TriMesh) -> Vec<f64> {
-    let zero = mesh.zero_area_faces();
+    let (double, zero) = double_areas_and_zero(mesh);
+    mixed_voronoi_areas_of(mesh, &double, &zero)
+}
+
+/// [`mixed_voronoi_areas`] given each face's double area and zero flag.
+fn mixed_voronoi_areas_of(mesh: &TriMesh, double: &[f64], zero: &[bool]) -> Vec<f64> {
     let mut area = vec![0.0; mesh.n_vertices()];
     for (fi, f) in mesh.faces.iter().enumerate() {
         if zero[fi] {
             continue;
         }
         let p = f.map(|v| mesh.positions[v as usize]);
-        let a2 = norm(cross(sub(p[1], p[0]), sub(p[2], p[0])));
+        let a2 = double[fi];
         let tri = 0.5 * a2;
         // cot of the angle at corner k, and whether it is obtuse
         let mut cot = [0.0; 3];
@@ -224,7 +261,11 @@ pub fn mixed_voronoi_areas(mesh: &TriMesh) -> Vec<f64> {
 
 /// Sum of the corner angles of the non-degenerate faces at each vertex.
 pub fn angle_sums(mesh: &TriMesh) -> Vec<f64> {
-    let zero = mesh.zero_area_faces();
+    angle_sums_of(mesh, &mesh.zero_area_faces())
+}
+
+/// [`angle_sums`] given each face's zero-area flag.
+fn angle_sums_of(mesh: &TriMesh, zero: &[bool]) -> Vec<f64> {
     let mut sum = vec![0.0; mesh.n_vertices()];
     for (fi, f) in mesh.faces.iter().enumerate() {
         if zero[fi] {
@@ -243,8 +284,11 @@ pub fn angle_sums(mesh: &TriMesh) -> Vec<f64> {
 /// Angle deficit at each vertex: `2π − Σθ` inside, `π − Σθ` on a boundary.
 /// Unreferenced vertices get 0. Its sum over a closed mesh is 2πχ.
 pub fn angle_deficits(mesh: &TriMesh) -> Vec<f64> {
-    let sums = angle_sums(mesh);
-    let boundary = boundary_vertices(mesh);
+    deficits_of(mesh, &angle_sums(mesh), &boundary_vertices(mesh))
+}
+
+/// [`angle_deficits`] from the angle sums and boundary flags.
+fn deficits_of(mesh: &TriMesh, sums: &[f64], boundary: &[bool]) -> Vec<f64> {
     let used = mesh.referenced();
     (0..mesh.n_vertices())
         .map(|v| {
@@ -261,15 +305,46 @@ pub fn angle_deficits(mesh: &TriMesh) -> Vec<f64> {
 
 /// Discrete Gaussian curvature at each vertex (SPEC §2): angle deficit over
 /// mixed Voronoi area. Vertices with no area (unreferenced, or only
-/// zero-area faces) get 0.
+/// zero-area faces) get 0. [`SurfaceMeasures::new`] gives the same numbers
+/// together with the areas, reusing an adjacency's boundary flags.
 pub fn gaussian_curvature(mesh: &TriMesh) -> Vec<f64> {
-    let deficit = angle_deficits(mesh);
-    let area = mixed_voronoi_areas(mesh);
-    deficit
-        .iter()
-        .zip(&area)
-        .map(|(&d, &a)| if a > 0.0 { d / a } else { 0.0 })
-        .collect()
+    SurfaceMeasures::new(mesh, &boundary_vertices(mesh)).curvature
+}
+
+/// Areas and curvature of one mesh, from one evaluation of each face's
+/// area (and so one zero-area test per face).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurfaceMeasures {
+    /// #V mixed Voronoi areas (as [`mixed_voronoi_areas`]), in squared
+    /// mesh units.
+    pub vertex_areas: Vec<f64>,
+    /// #V discrete Gaussian curvatures (as [`gaussian_curvature`]), in
+    /// inverse squared mesh units.
+    pub curvature: Vec<f64>,
+    /// Total surface area, the sum of every face's area (as
+    /// [`surface_area`]).
+    pub area: f64,
+}
+
+impl SurfaceMeasures {
+    /// Compute them; `boundary` is #V flags as [`Adjacency::boundary`] or
+    /// [`boundary_vertices`] give them.
+    pub fn new(mesh: &TriMesh, boundary: &[bool]) -> Self {
+        let (double, zero) = double_areas_and_zero(mesh);
+        let area = double.iter().map(|&d| 0.5 * d).sum();
+        let vertex_areas = mixed_voronoi_areas_of(mesh, &double, &zero);
+        let deficit = deficits_of(mesh, &angle_sums_of(mesh, &zero), boundary);
+        let curvature = deficit
+            .iter()
+            .zip(&vertex_areas)
+            .map(|(&d, &a)| if a > 0.0 { d / a } else { 0.0 })
+            .collect();
+        SurfaceMeasures {
+            vertex_areas,
+            curvature,
+            area,
+        }
+    }
 }
 
 /// Area-weighted unit vertex normals (zero vector where undefined). They
@@ -320,29 +395,216 @@ mod tests {
     }
 
     #[test]
-    fn gauss_bonnet_on_closed_meshes() {
+    fn angle_deficits_sum_to_two_pi_chi_on_closed_meshes() {
         for (name, m, chi) in [
             ("sphere", synth::uv_sphere(1.0, 20, 40), 2.0),
             ("torus", synth::torus(2.0, 0.7, 40, 24), 0.0),
             ("creature", synth::creature(&synth::Pose::rest()), 2.0),
         ] {
-            let k = gaussian_curvature(&m);
-            let a = mixed_voronoi_areas(&m);
-            let total: f64 = k.iter().zip(&a).map(|(k, a)| k * a).sum();
+            let total: f64 = angle_deficits(&m).iter().sum();
             assert!(
                 (total - 2.0 * PI * chi).abs() < 1e-6,
-                "{name}: ΣKA = {total}, 2πχ = {}",
+                "{name}: Σ deficit = {total}, 2πχ = {}",
                 2.0 * PI * chi
             );
         }
     }
 
+    /// Twice the signed area of the 2-D polygon `p` (shoelace).
+    fn shoelace(p: &[[f64; 2]]) -> f64 {
+        (0..p.len())
+            .map(|k| {
+                let (a, b) = (p[k], p[(k + 1) % p.len()]);
+                a[0] * b[1] - a[1] * b[0]
+            })
+            .sum()
+    }
+
+    /// A one-triangle mesh in the plane z = 0.
+    fn triangle(p: [[f64; 2]; 3]) -> TriMesh {
+        TriMesh {
+            positions: p.map(|q| [q[0], q[1], 0.0]).to_vec(),
+            faces: vec![[0, 1, 2]],
+        }
+    }
+
+    #[test]
+    fn mixed_areas_of_single_triangles_follow_meyer() {
+        // Non-obtuse: each corner's area is its true Voronoi region, the
+        // quadrilateral (corner, mid-edge, circumcentre, mid-edge), computed
+        // here from the circumcentre directly rather than by cotangents.
+        for p in [
+            [[0.0, 0.0], [4.0, 0.0], [1.0, 3.0]],
+            [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]],
+            [[0.0, 0.0], [2.0, 0.0], [1.0, 3f64.sqrt()]],
+        ] {
+            let [a, b, c] = p;
+            let d = 2.0 * (a[0] * (b[1] - c[1]) + b[0] * (c[1] - a[1]) + c[0] * (a[1] - b[1]));
+            let sq = |q: [f64; 2]| q[0] * q[0] + q[1] * q[1];
+            let o = [
+                (sq(a) * (b[1] - c[1]) + sq(b) * (c[1] - a[1]) + sq(c) * (a[1] - b[1])) / d,
+                (sq(a) * (c[0] - b[0]) + sq(b) * (a[0] - c[0]) + sq(c) * (b[0] - a[0])) / d,
+            ];
+            let mid = |u: [f64; 2], v: [f64; 2]| [(u[0] + v[0]) / 2.0, (u[1] + v[1]) / 2.0];
+            let area = mixed_voronoi_areas(&triangle(p));
+            for k in 0..3 {
+                let (q, r, t) = (p[k], p[(k + 1) % 3], p[(k + 2) % 3]);
+                let voronoi = 0.5 * shoelace(&[q, mid(q, r), o, mid(q, t)]);
+                assert!(
+                    (area[k] - voronoi).abs() < 1e-12,
+                    "{p:?}, corner {k}: {} vs Voronoi {voronoi}",
+                    area[k]
+                );
+            }
+        }
+        // Obtuse at corner 2: half the area there, a quarter at each other
+        // corner (the Voronoi region would leave the triangle).
+        let area = mixed_voronoi_areas(&triangle([[0.0, 0.0], [4.0, 0.0], [2.0, 0.5]]));
+        for (k, want) in [0.25, 0.25, 0.5].into_iter().enumerate() {
+            assert!(
+                (area[k] - want).abs() < 1e-12,
+                "obtuse triangle, corner {k}: {} vs {want}",
+                area[k]
+            );
+        }
+        // The obtuse corner may come first in the face too.
+        let area = mixed_voronoi_areas(&triangle([[2.0, 0.5], [0.0, 0.0], [4.0, 0.0]]));
+        assert!((area[0] - 0.5).abs() < 1e-12 && (area[1] - 0.25).abs() < 1e-12);
+    }
+
+    /// A plane grid sheared so that half its triangles are obtuse.
+    fn sheared_grid() -> TriMesh {
+        let mut m = synth::plane_grid(12, 9, 1.0, 1.0);
+        for p in &mut m.positions {
+            p[0] += 1.5 * p[1];
+        }
+        m
+    }
+
+    /// Corners with an obtuse angle.
+    fn obtuse_corners(m: &TriMesh) -> usize {
+        m.faces
+            .iter()
+            .flat_map(|f| {
+                let p = f.map(|v| m.positions[v as usize]);
+                (0..3).map(move |k| dot(sub(p[(k + 1) % 3], p[k]), sub(p[(k + 2) % 3], p[k])))
+            })
+            .filter(|&d| d < 0.0)
+            .count()
+    }
+
     #[test]
     fn mixed_areas_sum_to_surface_area() {
-        let m = synth::creature(&synth::Pose::rest());
-        let a: f64 = mixed_voronoi_areas(&m).iter().sum();
-        let s = surface_area(&m);
-        assert!((a - s).abs() < 1e-9 * s, "{a} vs {s}");
+        for (name, m) in [
+            ("sphere", synth::uv_sphere(1.5, 20, 40)),
+            ("torus", synth::torus(2.0, 0.7, 40, 24)),
+            ("creature", synth::creature(&synth::Pose::rest())),
+            ("sheared grid", sheared_grid()),
+        ] {
+            let area = mixed_voronoi_areas(&m);
+            assert!(
+                area.iter().all(|&a| a > 0.0),
+                "{name}: an area is not positive"
+            );
+            let a: f64 = area.iter().sum();
+            let s = surface_area(&m);
+            assert!((a - s).abs() < 1e-9 * s, "{name}: {a} vs {s}");
+        }
+        assert!(obtuse_corners(&sheared_grid()) >= 12 * 9);
+    }
+
+    #[test]
+    fn sphere_vertex_areas_times_k_match_angle_deficits() {
+        // On a sphere K = 1/R², so each vertex's K·A = A/R² must match its
+        // angle deficit; this checks each area, not only their sum.
+        let r = 1.7;
+        let m = synth::uv_sphere(r, 36, 72);
+        assert!(obtuse_corners(&m) > 0, "the test wants obtuse triangles");
+        let (area, deficit) = (mixed_voronoi_areas(&m), angle_deficits(&m));
+        for v in 0..m.n_vertices() {
+            let ka = area[v] / (r * r);
+            assert!(
+                (ka - deficit[v]).abs() < 0.02 * deficit[v],
+                "vertex {v} at z = {:.3}: K·A = {ka}, deficit = {}",
+                m.positions[v][2],
+                deficit[v]
+            );
+        }
+    }
+
+    /// A grid with a boundary, one zero-area sliver (along a boundary
+    /// edge; its corner angles are not 0 or π, so leaving it out shows in
+    /// the angle sums) and one unreferenced vertex.
+    fn grid_with_defects() -> TriMesh {
+        let mut m = synth::plane_grid(6, 5, 3.0, 2.0);
+        let mid = m.positions.len() as u32;
+        m.positions.push([0.25, -1e-15, 0.0]);
+        m.faces.push([0, 1, mid]);
+        m.positions.push([9.0, 9.0, 9.0]);
+        m
+    }
+
+    /// Boundary flags by counting each undirected edge's faces in a map.
+    fn boundary_by_edge_map(m: &TriMesh) -> Vec<bool> {
+        let mut count = std::collections::BTreeMap::<(u32, u32), usize>::new();
+        for f in &m.faces {
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                *count.entry((a.min(b), a.max(b))).or_default() += 1;
+            }
+        }
+        let mut on = vec![false; m.n_vertices()];
+        for ((a, b), n) in count {
+            if n == 1 {
+                on[a as usize] = true;
+                on[b as usize] = true;
+            }
+        }
+        on
+    }
+
+    #[test]
+    fn one_pass_measures_equal_the_separate_functions_bit_for_bit() {
+        let defects = grid_with_defects();
+        assert_eq!(defects.zero_area_faces().iter().filter(|&&z| z).count(), 1);
+        for (name, m) in [
+            ("defects", defects),
+            ("sheared grid", sheared_grid()),
+            ("cylinder", synth::cylinder(1.0, 3.0, 24, 10)),
+            ("creature", synth::creature(&synth::Pose::numbered(2))),
+        ] {
+            let adj = Adjacency::from_mesh(&m);
+            assert_eq!(adj.boundary(), &boundary_by_edge_map(&m)[..], "{name}");
+            assert_eq!(boundary_vertices(&m), adj.boundary(), "{name}");
+            let one = SurfaceMeasures::new(&m, adj.boundary());
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&one.vertex_areas),
+                bits(&mixed_voronoi_areas(&m)),
+                "{name}"
+            );
+            assert_eq!(
+                bits(&one.curvature),
+                bits(&gaussian_curvature(&m)),
+                "{name}"
+            );
+            assert_eq!(one.area.to_bits(), surface_area(&m).to_bits(), "{name}");
+            // and the curvature is deficit over area, with the deficits
+            // computed on their own (their zero-area flags from the mesh)
+            let (deficit, area) = (angle_deficits(&m), mixed_voronoi_areas(&m));
+            for v in 0..m.n_vertices() {
+                let k = if area[v] > 0.0 {
+                    deficit[v] / area[v]
+                } else {
+                    0.0
+                };
+                assert_eq!(
+                    one.curvature[v].to_bits(),
+                    k.to_bits(),
+                    "{name}, vertex {v}"
+                );
+            }
+        }
     }
 
     #[test]

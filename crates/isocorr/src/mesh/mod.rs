@@ -113,11 +113,18 @@ impl TriMesh {
     /// 1e-14 × (bounding-box diagonal)². Such faces are left out of areas and
     /// curvature.
     pub fn zero_area_faces(&self) -> Vec<bool> {
-        let (lo, hi) = self.bounding_box();
-        let diag2: f64 = (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum();
+        let threshold = self.zero_area_threshold();
         self.faces
             .iter()
-            .map(|f| 0.5 * validate::double_area(&self.positions, f) <= ZERO_AREA_REL * diag2)
+            .map(|f| 0.5 * validate::double_area(&self.positions, f) <= threshold)
             .collect()
+    }
+
+    /// The area at or below which a face counts as zero-area:
+    /// 1e-14 × (bounding-box diagonal)², in squared mesh units.
+    pub fn zero_area_threshold(&self) -> f64 {
+        let (lo, hi) = self.bounding_box();
+        let diag2: f64 = (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum();
+        ZERO_AREA_REL * diag2
     }
 }
