@@ -220,11 +220,11 @@ pub fn base_neighbourhoods(adj: &Adjacency, bases: &[VertexId]) -> Vec<Vec<BaseI
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pipeline::PreparedMesh;
+    use crate::sampling::testing::Prepared;
     use crate::synth;
 
     /// The two COES invariants, checked with independent Dijkstra runs.
-    pub(crate) fn check_invariants(p: &PreparedMesh, s: &Sample) {
+    pub(crate) fn check_invariants(p: &Prepared, s: &Sample) {
         let radius = s.radius * s.diameter;
         let fields =
             crate::geodesic::distance_fields(&p.adjacency, &s.bases, crate::Parallelism::Rayon);
@@ -252,10 +252,10 @@ mod tests {
 
     #[test]
     fn invariants_and_sweep_on_the_creature() {
-        let p = PreparedMesh::new(synth::creature(&synth::Pose::numbered(1)));
+        let p = Prepared::creature(1);
         let mut last = usize::MAX;
         for r in [0.05, 0.07, 0.10, 0.14] {
-            let s = p.sample(Spacing::Radius(r)).unwrap();
+            let s = p.sample(Spacing::Radius(r));
             check_invariants(&p, &s);
             assert!(
                 s.len() < last,
@@ -268,18 +268,18 @@ mod tests {
 
     #[test]
     fn sampling_is_deterministic() {
-        let p = PreparedMesh::new(synth::creature(&synth::Pose::numbered(3)));
+        let p = Prepared::creature(3);
         assert_eq!(
-            p.sample(Spacing::Radius(0.07)).unwrap(),
-            p.sample(Spacing::Radius(0.07)).unwrap()
+            p.sample(Spacing::Radius(0.07)),
+            p.sample(Spacing::Radius(0.07))
         );
     }
 
     #[test]
     fn target_count_is_met_closely() {
-        let p = PreparedMesh::new(synth::creature(&synth::Pose::numbered(2)));
+        let p = Prepared::creature(2);
         for n in [20, 80, 200] {
-            let s = p.sample(Spacing::Bases(n)).unwrap();
+            let s = p.sample(Spacing::Bases(n));
             assert!(
                 s.len().abs_diff(n) <= (n / 20).max(2),
                 "asked {n}, got {}",
@@ -288,15 +288,21 @@ mod tests {
             check_invariants(&p, &s);
         }
         assert!(matches!(
-            p.sample(Spacing::Bases(1_000_000)),
+            Sample::new(
+                &p.adjacency,
+                &p.curvature,
+                &p.referenced,
+                p.diameter,
+                Spacing::Bases(1_000_000)
+            ),
             Err(SamplingError::TooManyBases { .. })
         ));
     }
 
     #[test]
     fn neighbourhoods_are_symmetric_and_contain_themselves() {
-        let p = PreparedMesh::new(synth::creature(&synth::Pose::rest()));
-        let s = p.sample(Spacing::Radius(0.07)).unwrap();
+        let p = Prepared::new(synth::creature(&synth::Pose::rest()));
+        let s = p.sample(Spacing::Radius(0.07));
         for (b, w) in s.neighbourhoods.iter().enumerate() {
             assert!(w.contains(&BaseId(b as u32)));
             assert!(w.len() >= 2, "base {b} has no neighbour");

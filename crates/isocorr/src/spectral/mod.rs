@@ -174,15 +174,12 @@ pub fn nearest_neighbour_map(d0: &CostMatrix) -> Vec<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pipeline::PreparedMesh;
+    use crate::sampling::testing::Prepared;
     use crate::sampling::Spacing;
-    use crate::synth;
-    use crate::Parallelism;
 
     fn geodesics(pose: u32) -> BaseGeodesics {
-        let p = PreparedMesh::new(synth::creature(&synth::Pose::numbered(pose)));
-        let s = p.sample(Spacing::Radius(0.1)).unwrap();
-        p.base_geodesics(&s, false, Parallelism::Rayon)
+        let p = Prepared::creature(pose);
+        p.base_geodesics(&p.sample(Spacing::Radius(0.1)))
     }
 
     #[test]
@@ -209,19 +206,67 @@ mod tests {
     }
 
     #[test]
-    fn sign_alignment_is_the_cheapest_pattern() {
-        let (gs, gt) = (geodesics(1), geodesics(2));
-        let (es, et) = (
-            embed(&gs, &Default::default()).unwrap(),
-            embed(&gt, &Default::default()).unwrap(),
-        );
-        let al = align_signs(&es, &et);
-        assert_eq!(al.ranked.len(), 64);
-        assert!(al.ranked.iter().all(|&(_, c)| c >= al.cost));
-        let c0 = initial_cost(&es, &et, &al.signs);
-        let recomputed: f64 = (0..c0.rows)
-            .map(|i| c0.row(i).iter().copied().fold(f64::INFINITY, f64::min))
-            .sum();
-        assert!((recomputed - al.cost).abs() < 1e-9);
+    fn a_planted_sign_flip_is_recovered() {
+        // The target is a known embedding; the source is the same points
+        // with chosen coordinates negated, rows shuffled and each coordinate
+        // moved by at most 1e-6 (far less than the gap between distinct
+        // points, so nearest neighbours stay put). Undoing the flip is then
+        // the only pattern whose cost is as small as the perturbation.
+        let target = embed(&geodesics(2), &Default::default()).unwrap();
+        let (n, m) = (target.n, target.dims);
+        let mut seed = 7u64;
+        let mut next = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // a fixed shuffle: Fisher–Yates with the generator above
+        let mut perm: Vec<usize> = (0..n).collect();
+        for i in (1..n).rev() {
+            perm.swap(i, (next() * (i + 1) as f64) as usize % (i + 1));
+        }
+        for planted in [0b000001u32, 0b000110, 0b101001, 0b011110, 0b111111, 0] {
+            let signs = pattern_signs(planted, m);
+            let mut coords = vec![0.0; n * m];
+            for (i, &src) in perm.iter().enumerate() {
+                for k in 0..m {
+                    coords[i * m + k] = signs[k] * target.point(src)[k] + 1e-6 * (next() - 0.5);
+                }
+            }
+            let source = Embedding {
+                n,
+                dims: m,
+                coords,
+                eigenvalues: target.eigenvalues.clone(),
+            };
+            let al = align_signs(&source, &target);
+            assert_eq!(al.ranked.len(), 1 << m);
+            assert_eq!(
+                al.ranked[0].0, planted,
+                "planted {planted:06b}, found {:06b}",
+                al.ranked[0].0
+            );
+            // flipping the planted coordinates back is what the signs say
+            assert_eq!(al.signs, signs);
+            // its cost is the perturbation only: at most n·√M·1e-6/2
+            assert!(
+                al.cost <= n as f64 * (m as f64).sqrt() * 0.5e-6,
+                "cost {}",
+                al.cost
+            );
+            // every other pattern leaves some coordinate flipped: far costlier
+            assert!(
+                al.ranked[1].1 > 1e3 * al.cost.max(1e-9),
+                "runner-up {:06b} costs {}, the planted one {}",
+                al.ranked[1].0,
+                al.ranked[1].1,
+                al.cost
+            );
+            // d⁰ with those signs: each source row's cheapest column is the
+            // row it was made from
+            let d0 = initial_cost(&source, &target, &al.signs);
+            assert_eq!(nearest_neighbour_map(&d0), perm);
+        }
     }
 }
