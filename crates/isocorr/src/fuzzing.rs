@@ -2,10 +2,11 @@
 //! replays (`tests/fuzz_regressions.rs`), kept here so both run the same
 //! code. Not part of the stable API.
 
+use crate::geodesic::{first_connected_vertex, two_sweep_diameter, BaseGeodesics};
+use crate::geometry::{Adjacency, SurfaceMeasures};
 use crate::mesh::io::{parse_bytes, Format};
 use crate::mesh::{validate, LoadOptions};
-use crate::pipeline::PreparedMesh;
-use crate::sampling::Spacing;
+use crate::sampling::{Sample, Spacing};
 
 /// A reader plus validation on arbitrary bytes: a mesh or an error.
 pub fn check_reader(format: Format, data: &[u8]) {
@@ -34,11 +35,31 @@ pub fn check_load_and_prepare(data: &[u8]) {
     if mesh.n_vertices() > 20_000 {
         return;
     }
-    let p = PreparedMesh::new(mesh);
-    assert!(p.diameter_estimate.is_finite() && p.area.is_finite());
-    assert!(p.curvature.iter().all(|k| k.is_finite()));
-    if let Ok(s) = p.sample(Spacing::Radius(0.25)) {
-        let g = p.base_geodesics(&s, false, crate::Parallelism::Sequential);
+    // The stages below sampling, called one by one (as `pipeline` calls
+    // them) so that this module depends on no higher layer.
+    let adjacency = Adjacency::from_mesh(&mesh);
+    let surface = SurfaceMeasures::new(&mesh, adjacency.boundary());
+    let diameter = first_connected_vertex(&adjacency)
+        .map(|s| two_sweep_diameter(&adjacency, s).2)
+        .unwrap_or(0.0);
+    assert!(diameter.is_finite() && surface.area.is_finite());
+    assert!(surface.curvature.iter().all(|k| k.is_finite()));
+    let referenced = mesh.referenced();
+    let sample = Sample::new(
+        &adjacency,
+        &surface.curvature,
+        &referenced,
+        diameter,
+        Spacing::Radius(0.25),
+    );
+    if let Ok(s) = sample {
+        let g = BaseGeodesics::compute(
+            &adjacency,
+            &s.bases,
+            diameter,
+            false,
+            crate::Parallelism::Sequential,
+        );
         assert!(g.normalised.iter().all(|d| d.is_finite()));
     }
 }

@@ -371,8 +371,8 @@ fn a_tiny_mesh_is_refused_or_loads_without_nan() {
     match validate(m, &LoadOptions::default()) {
         Err(MeshErrorKind::NoPositiveArea) => {}
         Ok((m, _, _)) => {
-            let p = crate::pipeline::PreparedMesh::new(m);
-            assert!(p.curvature.iter().all(|k| k.is_finite()));
+            let curvature = crate::geometry::gaussian_curvature(&m);
+            assert!(curvature.iter().all(|k| k.is_finite()));
         }
         Err(e) => panic!("{e}"),
     }
