@@ -3,6 +3,10 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+// The library's data-test helpers (visible skips, ISOCORR_REQUIRE_DATA).
+#[path = "../../isocorr/tests/common/mod.rs"]
+mod common;
+
 fn isocorr(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_isocorr"))
         .args(args)
@@ -209,9 +213,7 @@ fn repo() -> PathBuf {
 }
 
 fn data_dir() -> PathBuf {
-    std::env::var_os("ISOCORR_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo().join("../shared/data"))
+    common::data_dir()
 }
 
 const CSV_COLUMNS: &str = "name,group,stage,source_bases,target_bases,D_iso_r,d_iso_max_r,D_grd_r,d_grd_max_r,princeton_mean,princeton_le_0.25,flip,seconds,error";
@@ -351,15 +353,12 @@ fn d_iso_from_pairs(source: &Path, target: &Path, pairs: &[(u32, u32)]) -> f64 {
 #[test]
 fn eval_on_real_pairs_agrees_with_a_recomputation_from_the_maps() {
     let data = data_dir();
-    if !data.join("tosca/wolf0.off").is_file()
-        || !data.join("horse_gallop/horse-gallop-0006.obj").is_file()
-    {
-        eprintln!(
-            "SKIPPED: real data not found at {} (set ISOCORR_DATA)",
-            data.display()
-        );
+    let (Some(_), Some(_)) = (
+        common::data_file("tosca/wolf0.off"),
+        common::data_file("horse_gallop/horse-gallop-0006.obj"),
+    ) else {
         return;
-    }
+    };
     let d = tmp("evalreal");
     let manifest = d.join("real.csv");
     std::fs::write(

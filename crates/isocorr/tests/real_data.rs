@@ -1,5 +1,6 @@
-//! Stages on real meshes from `ISOCORR_DATA` (skipped with a message when
-//! absent; CI has them).
+//! Stages on real meshes from `ISOCORR_DATA`. Without the data each case
+//! says `SKIPPED` in the `cargo test` output; CI, which has the data, sets
+//! `ISOCORR_REQUIRE_DATA=1` so that a skip there fails.
 
 mod common;
 
@@ -65,4 +66,46 @@ fn every_scape_mesh_loads_with_its_pinched_vertex() {
         let l = read_mesh(&path, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(l.mesh.n_vertices(), 12500);
     }
+}
+
+/// The skip itself: run one data test of this binary again in a child
+/// process with no data folder, once plainly (it must pass and say SKIPPED
+/// on the output the harness does not capture) and once with
+/// `ISOCORR_REQUIRE_DATA=1` (it must fail and say why).
+#[test]
+fn a_missing_data_file_is_a_visible_skip_or_with_require_data_a_failure() {
+    let exe = std::env::current_exe().unwrap();
+    let run = |require: bool| {
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.args([
+            "every_scape_mesh_loads_with_its_pinched_vertex",
+            "--exact",
+            "--test-threads=1",
+        ])
+        .env("ISOCORR_DATA", "/nonexistent/isocorr-data")
+        .env_remove("ISOCORR_REQUIRE_DATA");
+        if require {
+            cmd.env("ISOCORR_REQUIRE_DATA", "1");
+        }
+        let out = cmd.output().unwrap();
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (out.status.success(), text)
+    };
+    let (ok, text) = run(false);
+    assert!(ok, "without data the test must pass:\n{text}");
+    assert!(
+        text.contains("SKIPPED (needs real data) every_scape_mesh_loads_with_its_pinched_vertex: /nonexistent/isocorr-data/scape/mesh000.off not found"),
+        "the skip must be visible in the test output:\n{text}"
+    );
+    assert!(text.contains("1 passed"), "{text}");
+    let (ok, text) = run(true);
+    assert!(!ok, "with ISOCORR_REQUIRE_DATA=1 a skip must fail:\n{text}");
+    assert!(
+        text.contains("ISOCORR_REQUIRE_DATA=1 forbids skipping"),
+        "{text}"
+    );
 }

@@ -12,19 +12,45 @@ pub fn data_dir() -> PathBuf {
     }
 }
 
-/// The path of a data file, or `None` with a visible message when the data
-/// folder (or the file) is absent.
+/// The path of a data file, or `None` when it (or the data folder) is
+/// absent. A skip is written straight to the terminal, past the test
+/// harness's output capture, so that `cargo test` shows it beside the
+/// test's `ok`. With `ISOCORR_REQUIRE_DATA=1` (CI sets it when the data
+/// folder exists) a missing file fails the test instead.
 pub fn data_file(rel: &str) -> Option<PathBuf> {
     let p = data_dir().join(rel);
     if p.is_file() {
-        Some(p)
-    } else {
-        eprintln!(
-            "SKIPPED: real data {} not found (set ISOCORR_DATA)",
+        return Some(p);
+    }
+    let test = std::thread::current()
+        .name()
+        .unwrap_or("a data test")
+        .to_string();
+    if require_data() {
+        panic!(
+            "{test}: real data {} not found, and ISOCORR_REQUIRE_DATA=1 forbids skipping it",
             p.display()
         );
-        None
     }
+    visible(&format!(
+        "SKIPPED (needs real data) {test}: {} not found; set ISOCORR_DATA",
+        p.display()
+    ));
+    None
+}
+
+/// `true` when `ISOCORR_REQUIRE_DATA` is set to `1`: a data test that finds
+/// no data fails instead of skipping.
+pub fn require_data() -> bool {
+    std::env::var_os("ISOCORR_REQUIRE_DATA").is_some_and(|v| v == "1")
+}
+
+/// Write a line to the process's stderr itself. `eprintln!` inside a test
+/// goes to the harness's capture buffer, which a passing test discards;
+/// `io::stderr()` used through `Write` is not captured.
+pub fn visible(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "{line}");
 }
 
 /// One mesh per dataset, smallest to largest (4K to 52K vertices).
