@@ -50,6 +50,17 @@ pub enum MeshWarning {
         /// How many edges.
         edges: usize,
     },
+    /// The file goes on after everything its header announced (OFF: lines
+    /// after the last face; PLY: lines or bytes after the last element).
+    /// They are ignored, but often mean the header's counts are wrong.
+    TrailingData {
+        /// How much is left over.
+        amount: usize,
+        /// "line(s)" (text) or "byte(s)" (binary PLY).
+        unit: &'static str,
+        /// 1-based line where it starts (text formats).
+        first_line: Option<usize>,
+    },
 }
 
 impl fmt::Display for MeshWarning {
@@ -76,6 +87,13 @@ impl fmt::Display for MeshWarning {
                 f,
                 "face orientation is inconsistent across {edges} edge(s); normals may point both ways"
             ),
+            MeshWarning::TrailingData { amount, unit, first_line } => {
+                write!(f, "{amount} {unit} of data after the last element the header announces")?;
+                if let Some(l) = first_line {
+                    write!(f, " (from line {l})")?;
+                }
+                write!(f, " ignored; are the header's counts right?")
+            }
         }
     }
 }

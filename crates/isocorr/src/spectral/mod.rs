@@ -26,6 +26,10 @@ impl Default for SpectralOptions {
     }
 }
 
+/// Largest embedding dimension M: 2^M sign patterns are tried, so each
+/// step up doubles the cost of the sign alignment.
+pub const MAX_DIMS: usize = 20;
+
 /// Why the embedding could not be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SpectralError {
@@ -37,8 +41,8 @@ pub enum SpectralError {
         /// Bases available.
         bases: usize,
     },
-    /// M = 0 or M > 20 (2^M sign patterns are tried).
-    #[error("embedding dimension must be between 1 and 20, got {0}")]
+    /// M = 0 or M > [`MAX_DIMS`] (2^M sign patterns are tried).
+    #[error("embedding dimension must be between 1 and {MAX_DIMS}, got {0}")]
     BadDims(usize),
     /// The eigensolver failed.
     #[error("the eigendecomposition did not converge")]
@@ -69,7 +73,7 @@ impl Embedding {
 /// Embed a mesh's bases (SPEC §6.1–2).
 pub fn embed(g: &BaseGeodesics, opts: &SpectralOptions) -> Result<Embedding, SpectralError> {
     let (n, m) = (g.n, opts.dims);
-    if m == 0 || m > 20 {
+    if m == 0 || m > MAX_DIMS {
         return Err(SpectralError::BadDims(m));
     }
     if n < m + 2 {

@@ -243,6 +243,9 @@ pub(crate) struct RawMesh {
     pub face_start: Vec<usize>,
     /// 1-based line of each face, for text formats.
     pub face_line: Option<Vec<usize>>,
+    /// What the reader noticed but could go past (data after the last
+    /// announced element).
+    pub warnings: Vec<MeshWarning>,
 }
 
 impl RawMesh {
@@ -252,6 +255,7 @@ impl RawMesh {
             corners: Vec::new(),
             face_start: vec![0],
             face_line: if text { Some(Vec::new()) } else { None },
+            warnings: Vec::new(),
         }
     }
 
@@ -364,17 +368,28 @@ pub(crate) fn check_finite(p: [f64; 3], vertex: usize, loc: Location) -> Result<
     Ok(())
 }
 
-/// Parse mesh bytes in a known format (no topology checks).
+/// Parse mesh bytes in a known format (no topology checks). The reader's
+/// warnings are dropped; [`parse_bytes_with_warnings`] keeps them.
 pub fn parse_bytes(bytes: &[u8], format: Format) -> Result<TriMesh, MeshErrorKind> {
+    parse_bytes_with_warnings(bytes, format).map(|(mesh, _)| mesh)
+}
+
+/// Parse mesh bytes in a known format (no topology checks), with what the
+/// reader noticed but went past ([`MeshWarning::TrailingData`]).
+pub fn parse_bytes_with_warnings(
+    bytes: &[u8],
+    format: Format,
+) -> Result<(TriMesh, Vec<MeshWarning>), MeshErrorKind> {
     if bytes.iter().all(|b| b.is_ascii_whitespace()) {
         return Err(MeshErrorKind::Empty);
     }
-    let raw = match format {
+    let mut raw = match format {
         Format::Off => off::parse(bytes)?,
         Format::Obj => obj::parse(bytes)?,
         Format::Ply => ply::parse(bytes)?,
     };
-    raw.into_trimesh()
+    let warnings = std::mem::take(&mut raw.warnings);
+    Ok((raw.into_trimesh()?, warnings))
 }
 
 /// A mesh read from a file and validated, with what the checks found.
@@ -382,7 +397,9 @@ pub fn parse_bytes(bytes: &[u8], format: Format) -> Result<TriMesh, MeshErrorKin
 pub struct LoadedMesh {
     /// The mesh, in the file's vertex order.
     pub mesh: TriMesh,
-    /// Non-fatal problems (pinched vertices, zero-area faces, dropped components).
+    /// Non-fatal problems: the reader's (data after the announced
+    /// elements), then validation's (pinched vertices, zero-area faces,
+    /// dropped components…).
     pub warnings: Vec<MeshWarning>,
     /// Counts found by validation (components, boundary loops, genus…).
     pub topology: Topology,
@@ -402,8 +419,9 @@ pub fn read_mesh(path: &Path, opts: &LoadOptions) -> Result<LoadedMesh, MeshErro
     let format = Format::from_extension(path)
         .or_else(|| Format::sniff(&bytes))
         .ok_or_else(|| err(MeshErrorKind::UnknownFormat))?;
-    let mesh = parse_bytes(&bytes, format).map_err(err)?;
-    let (mesh, warnings, topology) = validate(mesh, opts).map_err(err)?;
+    let (mesh, mut warnings) = parse_bytes_with_warnings(&bytes, format).map_err(err)?;
+    let (mesh, checked, topology) = validate(mesh, opts).map_err(err)?;
+    warnings.extend(checked);
     Ok(LoadedMesh {
         mesh,
         warnings,

@@ -4,9 +4,11 @@
 //! Accepted: `OFF` (also `COFF`, `NOFF`, … — any keyword ending in `OFF`)
 //! with the counts on the same or the next line, `#` comments, blank lines,
 //! CRLF line endings, a UTF-8 byte-order mark, extra numbers after a
-//! vertex's x y z or a face's indices (colours, normals; ignored).
+//! vertex's x y z or a face's indices (colours, normals; ignored). Lines
+//! after the last announced face are ignored with a warning.
 
 use super::{check_finite, parse_f64, parse_i64, strip_bom, Location, MeshErrorKind, RawMesh};
+use crate::mesh::MeshWarning;
 
 /// Lines with content: (1-based line number, tokens before any `#`).
 fn content_lines(text: &str) -> impl Iterator<Item = (usize, Vec<&str>)> {
@@ -111,6 +113,15 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
             })?);
         }
         raw.push_face(corners, line);
+    }
+    // Content after the last announced face is not ours to read, but it
+    // usually means the header's counts are wrong: say so.
+    if let Some((first, _)) = lines.next() {
+        raw.warnings.push(MeshWarning::TrailingData {
+            amount: 1 + lines.count(),
+            unit: "line(s)",
+            first_line: Some(first),
+        });
     }
     Ok(raw)
 }

@@ -6,6 +6,7 @@
 //! colours) and extra elements are read and ignored.
 
 use super::{check_finite, strip_bom, Location, MeshErrorKind, RawMesh};
+use crate::mesh::MeshWarning;
 use crate::mesh::TriMesh;
 use ply_rs_bw::parser::{Parser, Reader};
 use ply_rs_bw::ply::{
@@ -138,22 +139,24 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
             message: "no 'face' element with a 'vertex_indices' list".into(),
         })?;
 
-    let payload = parser.read_payload(&mut reader, &header).map_err(|e| {
-        let msg = e.to_string();
-        if msg.contains("end of file")
-            || msg.contains("UnexpectedEof")
-            || msg.contains("failed to fill whole buffer")
-        {
-            MeshErrorKind::Truncated { message: msg }
-        } else {
-            MeshErrorKind::Syntax {
-                loc: Location {
-                    line: (header.encoding == Encoding::Ascii).then(|| reader.line()),
-                },
-                message: msg,
-            }
+    // Sizes are checked here, before the parser runs, so that a short file
+    // is told apart from a malformed one by what we count, not by the
+    // parser's wording; what the parser then reports is a syntax error.
+    let payload_start = header_len as usize;
+    let trailing = match header.encoding {
+        Encoding::Ascii => check_ascii_size(&bytes[payload_start..], &header, reader.line())?,
+        Encoding::BinaryLittleEndian | Encoding::BinaryBigEndian => {
+            check_binary_size(&bytes[payload_start..], &header)?
         }
-    })?;
+    };
+    let payload = parser
+        .read_payload(&mut reader, &header)
+        .map_err(|e| MeshErrorKind::Syntax {
+            loc: Location {
+                line: (header.encoding == Encoding::Ascii).then(|| reader.line()),
+            },
+            message: e.to_string(),
+        })?;
 
     let mut raw = RawMesh::new(false);
     let empty = Vec::new();
@@ -183,7 +186,138 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
             })?;
         raw.push_face(idx, 0);
     }
+    raw.warnings.extend(trailing);
     Ok(raw)
+}
+
+/// The name of `count` elements called `name`, for messages.
+fn plural(name: &str) -> &str {
+    match name {
+        "vertex" => "vertices",
+        "face" => "faces",
+        other => other,
+    }
+}
+
+/// ASCII payload: one line per element. Fewer lines than the header
+/// announces is a truncated file; more is a warning. `header_lines` is the
+/// number of lines the header took (for the line of the leftover data).
+fn check_ascii_size(
+    payload: &[u8],
+    header: &ply_rs_bw::ply::Header,
+    header_lines: usize,
+) -> Result<Option<MeshWarning>, MeshErrorKind> {
+    // (1-based line, is it content): blank lines do not hold elements
+    let content: Vec<usize> = payload
+        .split(|&b| b == b'\n')
+        .enumerate()
+        .filter(|(_, l)| !l.iter().all(|b| b.is_ascii_whitespace()))
+        .map(|(i, _)| header_lines + i)
+        .collect();
+    let mut have = content.len() as u64;
+    for (name, e) in &header.elements {
+        let count = e.count as u64;
+        if have < count {
+            return Err(MeshErrorKind::Truncated {
+                message: format!(
+                    "the header announces {count} {} but the file ends after {have} of them",
+                    plural(name)
+                ),
+            });
+        }
+        have -= count;
+    }
+    Ok((have > 0).then(|| MeshWarning::TrailingData {
+        amount: have as usize,
+        unit: "line(s)",
+        first_line: Some(content[content.len() - have as usize]),
+    }))
+}
+
+/// Binary payload: walk the elements' sizes (scalars have a fixed size, a
+/// list's length is read from its count) without decoding the values. A
+/// file shorter than the walk is truncated; a longer one gets a warning.
+fn check_binary_size(
+    payload: &[u8],
+    header: &ply_rs_bw::ply::Header,
+) -> Result<Option<MeshWarning>, MeshErrorKind> {
+    let big = header.encoding == Encoding::BinaryBigEndian;
+    let len = payload.len() as u64;
+    let mut pos: u64 = 0;
+    for (name, e) in &header.elements {
+        for i in 0..e.count as u64 {
+            for (prop, p) in &e.properties {
+                match &p.data_type {
+                    PropertyType::Scalar(t) => pos += scalar_size(t),
+                    PropertyType::List(count_type, item) => {
+                        let size = scalar_size(count_type);
+                        let n = (pos + size <= len)
+                            .then(|| {
+                                list_length(
+                                    &payload[pos as usize..][..size as usize],
+                                    count_type,
+                                    big,
+                                )
+                            })
+                            .flatten();
+                        let n = match n {
+                            Some(Ok(n)) => n,
+                            Some(Err(message)) => {
+                                return Err(MeshErrorKind::Syntax {
+                                    loc: Location { line: None },
+                                    message: format!("{name} {i}: list '{prop}': {message}"),
+                                })
+                            }
+                            None => u64::MAX, // the count itself is cut off
+                        };
+                        pos = pos
+                            .saturating_add(size)
+                            .saturating_add(n.saturating_mul(scalar_size(item)));
+                    }
+                }
+            }
+            if pos > len {
+                return Err(MeshErrorKind::Truncated {
+                    message: format!(
+                        "the header announces {} {} but the file ends inside {name} {i}",
+                        e.count,
+                        plural(name)
+                    ),
+                });
+            }
+        }
+    }
+    Ok((pos < len).then(|| MeshWarning::TrailingData {
+        amount: (len - pos) as usize,
+        unit: "byte(s)",
+        first_line: None,
+    }))
+}
+
+/// The length a binary list announces, from its count's bytes.
+fn list_length(b: &[u8], t: &ScalarType, big: bool) -> Option<Result<u64, String>> {
+    let int = |v: i64| u64::try_from(v).map_err(|_| format!("negative length {v}"));
+    macro_rules! read {
+        ($ty:ty) => {{
+            let a = b.try_into().ok()?;
+            if big {
+                <$ty>::from_be_bytes(a)
+            } else {
+                <$ty>::from_le_bytes(a)
+            }
+        }};
+    }
+    Some(match t {
+        ScalarType::UChar => Ok(b[0] as u64),
+        ScalarType::Char => int(b[0] as i8 as i64),
+        ScalarType::UShort => Ok(read!(u16) as u64),
+        ScalarType::Short => int(read!(i16) as i64),
+        ScalarType::UInt => Ok(read!(u32) as u64),
+        ScalarType::Int => int(read!(i32) as i64),
+        ScalarType::Float | ScalarType::Double => {
+            Err("a list length must be an integer type".to_string())
+        }
+    })
 }
 
 /// PLY bytes of a mesh: double-precision x y z, `vertex_indices` as a

@@ -377,3 +377,120 @@ fn a_tiny_mesh_is_refused_or_loads_without_nan() {
         Err(e) => panic!("{e}"),
     }
 }
+
+#[test]
+fn off_lines_after_the_last_face_warn() {
+    let extra = format!("{TET}3 0 1 2\n# a comment\n\n0.5 0.5 0.5\n");
+    let l = load("extra.off", extra.as_bytes()).unwrap();
+    assert_eq!(l.mesh, load("plain.off", TET.as_bytes()).unwrap().mesh);
+    // TET has 10 lines; the two leftover content lines start at line 11
+    assert!(
+        l.warnings.contains(&MeshWarning::TrailingData {
+            amount: 2,
+            unit: "line(s)",
+            first_line: Some(11)
+        }),
+        "{:?}",
+        l.warnings
+    );
+    // the exact file has no such warning
+    assert!(!load("exact.off", TET.as_bytes())
+        .unwrap()
+        .warnings
+        .iter()
+        .any(|w| matches!(w, MeshWarning::TrailingData { .. })));
+}
+
+/// The message of a truncated file, or a panic saying what came instead.
+fn truncated_message(name: &str, bytes: &[u8]) -> String {
+    match load(name, bytes) {
+        Err(MeshErrorKind::Truncated { message }) => message,
+        other => panic!("{name}: expected a truncated-file error, got {other:?}"),
+    }
+}
+
+#[test]
+fn ply_truncation_is_found_by_counting_not_by_the_parsers_words() {
+    let m = synth::uv_sphere(1.0, 6, 8);
+    let nf = m.n_faces();
+    for enc in [
+        PlyEncoding::BinaryLittleEndian,
+        PlyEncoding::BinaryBigEndian,
+    ] {
+        let bytes = to_ply(&m, enc);
+        // inside the last face's indices, and inside the last face's count byte
+        for cut in [7, 13] {
+            let msg = truncated_message("cut.ply", &bytes[..bytes.len() - cut]);
+            assert_eq!(
+                msg,
+                format!(
+                    "the header announces {nf} faces but the file ends inside face {}",
+                    nf - 1
+                ),
+                "{enc:?}, {cut} bytes cut"
+            );
+        }
+    }
+    let text = String::from_utf8(to_ply(&m, PlyEncoding::Ascii)).unwrap();
+    let keep = text.lines().count() - 5;
+    let cut: String = text.lines().take(keep).map(|l| format!("{l}\n")).collect();
+    assert_eq!(
+        truncated_message("cut_ascii.ply", cut.as_bytes()),
+        format!(
+            "the header announces {nf} faces but the file ends after {} of them",
+            nf - 5
+        )
+    );
+}
+
+#[test]
+fn ply_data_after_the_last_element_warns() {
+    let m = synth::uv_sphere(1.0, 6, 8);
+    let mut bin = to_ply(&m, PlyEncoding::BinaryLittleEndian);
+    bin.extend([0u8; 9]);
+    let l = load("extra.ply", &bin).unwrap();
+    assert_eq!(l.mesh, m);
+    assert!(l.warnings.contains(&MeshWarning::TrailingData {
+        amount: 9,
+        unit: "byte(s)",
+        first_line: None
+    }));
+    let mut text = to_ply(&m, PlyEncoding::Ascii);
+    let lines = String::from_utf8_lossy(&text).lines().count();
+    text.extend(b"1 2 3\n\n4 5 6\n");
+    let l = load("extra_ascii.ply", &text).unwrap();
+    assert_eq!(l.mesh, m);
+    assert!(
+        l.warnings.contains(&MeshWarning::TrailingData {
+            amount: 2,
+            unit: "line(s)",
+            first_line: Some(lines + 1)
+        }),
+        "{:?}",
+        l.warnings
+    );
+    // an exact file has no such warning
+    assert!(load("exact.ply", &to_ply(&m, PlyEncoding::BinaryBigEndian))
+        .unwrap()
+        .warnings
+        .is_empty());
+}
+
+#[test]
+fn ply_negative_list_length_is_a_syntax_error() {
+    let head = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list char int vertex_indices\nend_header\n";
+    let mut bytes = head.as_bytes().to_vec();
+    for v in [[0f32, 0., 0.], [1., 0., 0.], [0., 1., 0.]] {
+        for c in v {
+            bytes.extend(c.to_le_bytes());
+        }
+    }
+    bytes.push(0xfd); // -3
+    bytes.extend([0u8; 12]);
+    match load("neglist.ply", &bytes) {
+        Err(MeshErrorKind::Syntax { message, .. }) => {
+            assert!(message.contains("negative length -3"), "{message}")
+        }
+        other => panic!("{other:?}"),
+    }
+}
