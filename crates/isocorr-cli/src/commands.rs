@@ -3,7 +3,7 @@
 use crate::{CliError, CliResult, Failure};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use isocorr::mesh::io::{read_mesh, write_atomic, write_mesh, LoadedMesh};
-use isocorr::mesh::{LoadOptions, TriMesh};
+use isocorr::mesh::{LoadOptions, MeshWarning, TriMesh};
 use isocorr::pipeline::PreparedMesh;
 use isocorr::sampling::Spacing;
 use isocorr::synth;
@@ -47,6 +47,7 @@ enum Command {
     /// Match two poses of the built-in creature (no data needed) and print the summary.
     Demo(crate::match_cmd::DemoArgs),
     /// Run every pair of a manifest; write per-pair results, summary.csv and summary.md.
+    #[command(after_long_help = crate::eval_cmd::MANIFEST_FORMAT)]
     Eval(crate::eval_cmd::EvalArgs),
     /// Draw a result: both meshes side by side, matched bases in shared colours, worst matches as lines.
     Render(crate::render_cmd::RenderArgs),
@@ -79,15 +80,25 @@ enum Shape {
 
 #[derive(Args, Debug, Clone)]
 pub struct LoadArgs {
-    /// Keep the largest connected component instead of refusing a mesh with several.
+    /// Keep the largest connected component instead of refusing a mesh with
+    /// several (recorded in RESULT.json; `render` loads the meshes the same way).
     #[arg(long)]
-    largest_component: bool,
+    pub(crate) largest_component: bool,
+}
+
+impl LoadArgs {
+    pub fn options(&self) -> LoadOptions {
+        LoadOptions {
+            largest_component: self.largest_component,
+        }
+    }
 }
 
 #[derive(Args, Debug, Clone)]
 pub struct SpacingArgs {
-    /// Sampling radius r as a fraction of the geodesic diameter [default: 0.07].
-    #[arg(long, conflicts_with = "bases")]
+    /// Sampling radius r as a fraction of the geodesic diameter, in (0, 1] [default: 0.07].
+    // negative numbers reach our range check instead of reading as flags
+    #[arg(long, conflicts_with = "bases", allow_negative_numbers = true)]
     pub(crate) radius: Option<f64>,
     /// Target number of bases N (searches over r).
     #[arg(long)]
@@ -119,8 +130,12 @@ impl SpacingArgs {
 pub const BUILTIN_CREATURE: &str = "builtin:creature:";
 
 /// The mesh a name stands for: a built-in name, else a mesh file (read and
-/// validated, warnings dropped).
-pub fn named_mesh(name: &str, file: &Path) -> CliResult<TriMesh> {
+/// validated with `opts`), with its warnings (not printed).
+pub fn named_mesh(
+    name: &str,
+    file: &Path,
+    opts: &LoadOptions,
+) -> CliResult<(TriMesh, Vec<MeshWarning>)> {
     if let Some(n) = name.strip_prefix(BUILTIN_CREATURE) {
         let pose: u32 = n.parse().map_err(|_| {
             CliError::new(
@@ -128,20 +143,70 @@ pub fn named_mesh(name: &str, file: &Path) -> CliResult<TriMesh> {
                 anyhow::anyhow!("{name:?}: the pose of a built-in creature must be a number"),
             )
         })?;
-        return Ok(synth::creature(&synth::Pose::numbered(pose)));
+        return Ok((synth::creature(&synth::Pose::numbered(pose)), Vec::new()));
     }
-    read_mesh(file, &LoadOptions::default())
-        .map(|l| l.mesh)
+    read_mesh(file, opts)
+        .map(|l| (l.mesh, l.warnings))
         .map_err(|e| CliError::new(Failure::BadInput, e))
 }
 
 /// Read and validate a mesh; warnings are not printed (see [`warn`]), so
 /// that two meshes can load in parallel and still report in order.
 pub fn read(path: &Path, args: &LoadArgs) -> CliResult<LoadedMesh> {
-    let opts = LoadOptions {
-        largest_component: args.largest_component,
+    read_mesh(path, &args.options()).map_err(|e| CliError::new(Failure::BadInput, e))
+}
+
+/// Refuse an output path that cannot be written, before any work: its
+/// folder must exist and take a new file, and the path must not be a
+/// folder. (Checked by creating and removing a probe file beside it:
+/// permission bits alone do not tell, e.g. for root or on read-only mounts.)
+pub fn check_output(path: &Path) -> CliResult<()> {
+    let fail = |why: String| {
+        CliError::new(
+            Failure::Io,
+            anyhow::anyhow!(
+                "cannot write {}: {why}; nothing was written",
+                path.display()
+            ),
+        )
     };
-    read_mesh(path, &opts).map_err(|e| CliError::new(Failure::BadInput, e))
+    if path.is_dir() {
+        return Err(fail("it is a folder".into()));
+    }
+    let name = path
+        .file_name()
+        .ok_or_else(|| fail("the path has no file name".into()))?;
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        return Err(fail(format!("the folder {} does not exist", dir.display())));
+    }
+    let probe = dir.join(format!(
+        ".{}.{}.probe",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+    {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => Err(fail(format!(
+            "the folder {} does not take new files: {e}",
+            dir.display()
+        ))),
+    }
+}
+
+/// [`check_output`] for each path.
+pub fn check_outputs(paths: &[&Path]) -> CliResult<()> {
+    paths.iter().try_for_each(|p| check_output(p))
 }
 
 /// Print a loaded mesh's warnings.
@@ -205,6 +270,7 @@ pub fn run(cli: Cli) -> CliResult<()> {
         Command::Eval(a) => crate::eval_cmd::eval_command(a),
         Command::Render(a) => crate::render_cmd::render_command(a),
         Command::Synth { shape, pose, out } => {
+            check_output(&out)?;
             let m = match shape {
                 Shape::Creature => synth::creature(&synth::Pose::numbered(pose)),
                 Shape::Plane => synth::plane_grid(40, 40, 1.0, 1.0),
@@ -291,6 +357,7 @@ fn info(path: &Path, la: &LoadArgs) -> CliResult<()> {
 
 fn sample(path: &Path, spacing: &SpacingArgs, out: &Path, la: &LoadArgs) -> CliResult<()> {
     let spacing = spacing.validated()?;
+    check_output(out)?;
     let loaded = load(path, la)?;
     let prepared = PreparedMesh::new(loaded.mesh);
     let s = prepared.sample(spacing).map_err(|e| {

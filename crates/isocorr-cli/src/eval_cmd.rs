@@ -1,33 +1,55 @@
 //! `isocorr eval MANIFEST --out DIR`: run every pair of a manifest, keep
 //! going past failures, and write per-pair results, `summary.csv` and
 //! `summary.md` (tables grouped like the paper's Table 2, with the paper's
-//! numbers beside ours).
-//!
-//! Manifest: CSV with the header `name,source,target,ground_truth` and
-//! optional columns `group,landmarks,symmetry,radius,bases,dims,max_iters`
-//! (no quoting: paths must not contain commas). Paths are relative to the
-//! manifest's folder; a path starting with `$ISOCORR_DATA/` is resolved in
-//! the data folder (`--data`, else the `ISOCORR_DATA` variable, else
-//! `../shared/data`); `builtin:creature:N` is pose N of the built-in
-//! creature. `ground_truth` is `identity`, `none` or a file of vertex pairs.
+//! numbers beside ours). The manifest format is [`MANIFEST_FORMAT`].
 
 use crate::commands::{named_mesh, print_stdout, SpacingArgs, BUILTIN_CREATURE};
-use crate::match_cmd::{fmt_measures, run_match, MethodArgs, Timing};
+use crate::match_cmd::{fmt_measures, run_match, Input, MethodArgs, Timing};
+use crate::result_file::ResultFile;
 use crate::{CliError, CliResult, Failure};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use isocorr::eval::{GroundTruth, Landmarks, MapMeasures};
 use isocorr::mesh::io::write_atomic;
-use isocorr::mesh::TriMesh;
+use isocorr::mesh::{LoadOptions, MeshWarning, TriMesh};
 use isocorr::pipeline::MatchMeasures;
 use std::fmt::Write as _;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// The manifest format, shown by `isocorr help eval`.
+pub const MANIFEST_FORMAT: &str = "\
+MANIFEST FORMAT
+  A CSV file, one pair per line, with a header line naming the columns (in any order):
+    name,source,target,ground_truth      required
+    group                                optional; without it, a pair's group is the name of the
+                                         parent folder of its source file (`builtin` for built-in
+                                         shapes): summary.md has one table per group
+    landmarks,symmetry                   optional; TOSCA-style .pid and .sym.info files of the source,
+                                         for the left/right flip check (both or neither)
+    radius,bases,dims,max_iters          optional per-row options, as --radius, --bases, --dims,
+                                         --max-iters of `isocorr match` (empty cell: the default)
+    largest_component                    optional; `true` keeps each mesh's largest component
+  No quoting: cells must not contain commas. Empty lines and lines starting with # are skipped.
+  name: letters, digits, '-', '_' and '.', unique; the result goes to OUT/pairs/NAME.json.
+  source, target: mesh files relative to the manifest's folder; `$ISOCORR_DATA/...` is resolved in
+    the data folder (--data, else the ISOCORR_DATA variable, else ../shared/data);
+    `builtin:creature:N` is pose N of the built-in creature.
+  ground_truth: `identity` (same vertex order), `none`, or a file of `source_vertex target_vertex`
+    lines (0-based).
+
+  Example:
+    name,group,source,target,ground_truth,bases
+    cat0-cat2,tosca,$ISOCORR_DATA/tosca/cat0.off,$ISOCORR_DATA/tosca/cat2.off,identity,100
+
+  --resume keeps a result only if it was made from the same row (every cell but name and group):
+  rows whose cells changed are run again.
+";
+
 #[derive(Args, Debug)]
 pub struct EvalArgs {
-    /// Manifest CSV (see `isocorr help eval`).
+    /// Manifest CSV (format below, under MANIFEST FORMAT).
     manifest: PathBuf,
     /// Output folder: pairs/<name>.json, summary.csv, summary.md.
     #[arg(long)]
@@ -41,9 +63,10 @@ pub struct EvalArgs {
     /// No progress bar.
     #[arg(long, short)]
     quiet: bool,
-    /// Skip pairs whose `pairs/<name>.json` is already complete (after an
-    /// interrupted run: results are written atomically, so a file that is
-    /// there is whole).
+    /// Skip pairs whose `pairs/<name>.json` is already complete and was made
+    /// from the same manifest row (after an interrupted run: results are
+    /// written atomically, so a file that is there is whole); rows whose
+    /// cells changed are run again.
     #[arg(long)]
     resume: bool,
 }
@@ -63,6 +86,41 @@ struct Row {
     bases: Option<usize>,
     dims: Option<usize>,
     max_iters: Option<usize>,
+    largest_component: bool,
+}
+
+impl Row {
+    /// Everything of the row that shapes its result (all but its line,
+    /// name and group), as written: stored in the result as `eval_row` so
+    /// that `--resume` can tell a stale result from a finished one.
+    fn key(&self) -> serde_json::Value {
+        serde_json::json!({
+            "source": self.source,
+            "target": self.target,
+            "ground_truth": self.ground_truth,
+            "landmarks": self.landmarks,
+            "symmetry": self.symmetry,
+            "radius": self.radius,
+            "bases": self.bases,
+            "dims": self.dims,
+            "max_iters": self.max_iters,
+            "largest_component": self.largest_component,
+        })
+    }
+}
+
+/// The group of a row without a `group` cell: the name of the folder that
+/// holds its source file (`builtin` for built-in shapes, `.` when the
+/// path has no folder).
+fn default_group(source: &str) -> String {
+    if source.starts_with("builtin:") {
+        return "builtin".into();
+    }
+    Path::new(source)
+        .parent()
+        .and_then(|d| d.file_name())
+        .map(|d| d.to_string_lossy().into_owned())
+        .unwrap_or_else(|| ".".into())
 }
 
 fn bad(path: &Path, line: usize, msg: impl std::fmt::Display) -> CliError {
@@ -140,14 +198,26 @@ fn parse_manifest(path: &Path) -> CliResult<Vec<Row>> {
         if !names.insert(name.clone()) {
             return Err(bad(path, line, format!("name {name:?} appears twice")));
         }
+        let source = get("source")
+            .ok_or_else(|| bad(path, line, "empty source"))?
+            .to_string();
+        let largest_component = match get("largest_component") {
+            None | Some("false") => false,
+            Some("true") => true,
+            Some(other) => {
+                return Err(bad(
+                    path,
+                    line,
+                    format!("'largest_component' is true or false, not {other:?}"),
+                ))
+            }
+        };
         rows.push(Row {
             line,
             group: get("group")
                 .map(str::to_string)
-                .unwrap_or_else(|| name.split(['-', '_']).next().unwrap_or("").to_string()),
-            source: get("source")
-                .ok_or_else(|| bad(path, line, "empty source"))?
-                .to_string(),
+                .unwrap_or_else(|| default_group(&source)),
+            source,
             target: get("target")
                 .ok_or_else(|| bad(path, line, "empty target"))?
                 .to_string(),
@@ -158,6 +228,7 @@ fn parse_manifest(path: &Path) -> CliResult<Vec<Row>> {
             bases: num(path, line, "bases", get("bases"))?,
             dims: num(path, line, "dims", get("dims"))?,
             max_iters: num(path, line, "max_iters", get("max_iters"))?,
+            largest_component,
             name,
         });
     }
@@ -177,16 +248,21 @@ impl Resolver {
             None => self.manifest_dir.join(p),
         }
     }
-    /// The mesh a manifest cell names, and the name to record for it.
-    fn mesh(&self, p: &str) -> Result<(TriMesh, String), String> {
+    /// The mesh a manifest cell names, its warnings, and the name to
+    /// record for it.
+    fn mesh(
+        &self,
+        p: &str,
+        opts: &LoadOptions,
+    ) -> Result<(TriMesh, Vec<MeshWarning>, String), String> {
         let file = self.path(p);
         let shown = if p.starts_with(BUILTIN_CREATURE) {
             p.to_string()
         } else {
             file.display().to_string()
         };
-        named_mesh(p, &file)
-            .map(|m| (m, shown))
+        named_mesh(p, &file, opts)
+            .map(|(m, w)| (m, w, shown))
             .map_err(|e| format!("{}", e.error))
     }
 }
@@ -197,9 +273,14 @@ struct Outcome {
     result: Result<(MatchMeasures, usize, usize, f64), String>,
 }
 
-/// A finished pair's result file, if complete and readable.
-fn finished(file: &Path) -> Option<(MatchMeasures, usize, usize, f64)> {
+/// A finished pair's result file, if complete, readable and made from
+/// this very row.
+fn finished(file: &Path, row: &Row) -> Option<(MatchMeasures, usize, usize, f64)> {
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(file).ok()?).ok()?;
+    if v.get("eval_row")? != &row.key() {
+        return None;
+    }
+    ResultFile::check(&v, file).ok()?;
     let measures: MatchMeasures = serde_json::from_value(v.get("measures")?.clone()).ok()?;
     let n = |side: &str| v[side]["bases"].as_array().map(Vec::len);
     Some((
@@ -218,13 +299,19 @@ fn run_row(
 ) -> Result<(MatchMeasures, usize, usize, f64), String> {
     let file = out_dir.join("pairs").join(format!("{}.json", row.name));
     if resume {
-        if let Some(done) = finished(&file) {
+        if let Some(done) = finished(&file, row) {
             return Ok(done);
         }
     }
     let start = Instant::now();
-    let (sm, tm) = rayon::join(|| res.mesh(&row.source), || res.mesh(&row.target));
-    let ((sm, sp), (tm, tp)) = (sm?, tm?);
+    let load_opts = LoadOptions {
+        largest_component: row.largest_component,
+    };
+    let (sm, tm) = rayon::join(
+        || res.mesh(&row.source, &load_opts),
+        || res.mesh(&row.target, &load_opts),
+    );
+    let ((sm, sw, sp), (tm, tw, tp)) = (sm?, tm?);
     let truth = match row.ground_truth.as_str() {
         "none" => None,
         "identity" => Some(
@@ -259,9 +346,18 @@ fn run_row(
         .options(truth.is_some())
         .map_err(|e| format!("{}", e.error))?;
     let (sp, tp) = (PathBuf::from(sp), PathBuf::from(tp));
-    let (value, m, measures) = run_match(
-        (&sp, sm),
-        (&tp, tm),
+    let (mut value, m, measures) = run_match(
+        Input {
+            path: &sp,
+            mesh: sm,
+            warnings: sw,
+        },
+        Input {
+            path: &tp,
+            mesh: tm,
+            warnings: tw,
+        },
+        &load_opts,
         truth,
         &row.ground_truth,
         landmarks.as_ref(),
@@ -270,6 +366,7 @@ fn run_row(
         Timing { load, total: start },
     )
     .map_err(|e| format!("{}", e.error))?;
+    value["eval_row"] = row.key();
     let mut bytes = serde_json::to_vec_pretty(&value).map_err(|e| e.to_string())?;
     bytes.push(b'\n');
     write_atomic(&file, &bytes).map_err(|e| format!("cannot write {}: {e}", file.display()))?;

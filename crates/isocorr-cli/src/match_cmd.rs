@@ -1,16 +1,19 @@
 //! `isocorr match` and `isocorr demo`: run the pipeline, write RESULT.json
 //! (and the CSV map), print a one-screen summary.
 
-use crate::commands::{print_stdout, read, warn, write_json, LoadArgs, SpacingArgs};
+use crate::commands::{check_outputs, print_stdout, read, warn, write_json, LoadArgs, SpacingArgs};
+use crate::result_file::ResultFile;
 use crate::{CliError, CliResult, Failure};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use isocorr::em::EmOptions;
 use isocorr::eval::{GroundTruth, Landmarks, MapMeasures};
 use isocorr::mesh::io::{write_atomic, write_mesh};
-use isocorr::mesh::{BaseMap, TriMesh, VertexMap};
-use isocorr::pipeline::{match_meshes, Match, MatchMeasures, MatchOptions, PreparedMesh, Stage};
-use isocorr::spectral::SpectralOptions;
+use isocorr::mesh::{BaseMap, LoadOptions, MeshWarning, TriMesh, VertexMap};
+use isocorr::pipeline::{
+    match_meshes, Match, MatchError, MatchMeasures, MatchOptions, PreparedMesh, Stage,
+};
+use isocorr::spectral::{SpectralError, SpectralOptions, MAX_DIMS};
 use isocorr::Parallelism;
 use serde_json::json;
 use std::io::IsTerminal;
@@ -22,7 +25,7 @@ use std::time::Instant;
 pub struct MethodArgs {
     #[command(flatten)]
     pub(crate) spacing: SpacingArgs,
-    /// Spectral embedding dimension M (2^M sign patterns are tried).
+    /// Spectral embedding dimension M, at most 20 (2^M sign patterns are tried).
     #[arg(long, default_value_t = 6)]
     pub(crate) dims: usize,
     /// Most EM iterations after the spectral start.
@@ -88,11 +91,11 @@ pub struct DemoArgs {
 
 impl MethodArgs {
     pub(crate) fn options(&self, keep_target_fields: bool) -> CliResult<MatchOptions> {
-        if self.dims == 0 || self.dims > 12 {
+        if self.dims == 0 || self.dims > MAX_DIMS {
             return Err(CliError::new(
                 Failure::BadOptions,
                 anyhow::anyhow!(
-                    "--dims must be between 1 and 12 (2^dims sign patterns are tried), got {}",
+                    "--dims must be between 1 and {MAX_DIMS} (2^dims sign patterns are tried), got {}",
                     self.dims
                 ),
             ));
@@ -114,12 +117,45 @@ impl MethodArgs {
     }
 }
 
+/// The exit code of a failed match. Written out per kind, with no
+/// catch-all, so that a new kind of failure needs a decision here.
+pub(crate) fn failure_of(e: &MatchError) -> Failure {
+    use isocorr::assign::AssignError;
+    use isocorr::sampling::SamplingError;
+    match e {
+        // the options asked for what these meshes cannot give
+        MatchError::Sampling { source, .. } => match source {
+            SamplingError::BadRadius(_)
+            | SamplingError::TooManyBases { .. }
+            | SamplingError::TooFewBases(_) => Failure::BadOptions,
+        },
+        MatchError::Spectral { source, .. } => match source {
+            SpectralError::TooFewBases { .. } | SpectralError::BadDims(_) => Failure::BadOptions,
+            // valid input should always decompose: a bug
+            SpectralError::NoConvergence => Failure::Internal,
+        },
+        // costs come from finite geodesics: a NaN is a bug
+        MatchError::Assign(AssignError::NonFinite { .. }) => Failure::Internal,
+        MatchError::ResourceLimit { .. } => Failure::ResourceLimit,
+    }
+}
+
+/// One mesh to match: its file (or built-in name), the mesh, the warnings
+/// its loading gave.
+pub struct Input<'a> {
+    pub path: &'a Path,
+    pub mesh: TriMesh,
+    pub warnings: Vec<MeshWarning>,
+}
+
 /// A mesh as the run saw it.
 struct Side<'a> {
     /// Its file.
     path: &'a Path,
     /// The mesh, prepared.
     prepared: PreparedMesh,
+    /// Its loading warnings, as text.
+    warnings: Vec<String>,
 }
 
 fn pairs_json(map: &VertexMap) -> serde_json::Value {
@@ -153,6 +189,7 @@ fn side_json(side: &Side, sample: &isocorr::sampling::Sample, diameter: f64) -> 
         "surface_area": side.prepared.area,
         "diameter": diameter,
         "diameter_two_sweep": side.prepared.diameter_estimate,
+        "warnings": side.warnings,
         "bases": sample.bases,
         // W(s) minus s itself, as mesh vertex ids, per base
         "neighbours": sample
@@ -174,8 +211,9 @@ pub struct Timing {
 /// Run one pair and build its RESULT.json value.
 #[allow(clippy::too_many_arguments)]
 pub fn run_match(
-    source: (&Path, TriMesh),
-    target: (&Path, TriMesh),
+    source: Input,
+    target: Input,
+    load: &LoadOptions,
     truth: Option<GroundTruth>,
     truth_label: &str,
     landmarks: Option<&Landmarks>,
@@ -185,18 +223,22 @@ pub fn run_match(
 ) -> CliResult<(serde_json::Value, Match, MatchMeasures)> {
     // adjacency, curvature and diameter estimate of both meshes, in parallel
     let t_prep = Instant::now();
+    let texts = |w: &[MeshWarning]| w.iter().map(|w| w.to_string()).collect::<Vec<_>>();
+    let (sw, tw) = (texts(&source.warnings), texts(&target.warnings));
     let (ps, pt) = rayon::join(
-        || PreparedMesh::new(source.1),
-        || PreparedMesh::new(target.1),
+        || PreparedMesh::new(source.mesh),
+        || PreparedMesh::new(target.mesh),
     );
     let prepare_ms = t_prep.elapsed().as_secs_f64() * 1e3;
     let source = Side {
-        path: source.0,
+        path: source.path,
         prepared: ps,
+        warnings: sw,
     };
     let target = Side {
-        path: target.0,
+        path: target.path,
         prepared: pt,
+        warnings: tw,
     };
     let bar = if quiet || !std::io::stderr().is_terminal() {
         ProgressBar::hidden()
@@ -218,12 +260,8 @@ pub fn run_match(
     );
     bar.finish_and_clear();
     let m = result.map_err(|e| {
-        let failure = match e {
-            isocorr::pipeline::MatchError::ResourceLimit { .. } => Failure::ResourceLimit,
-            _ => Failure::BadOptions,
-        };
         CliError::new(
-            failure,
+            failure_of(&e),
             anyhow::anyhow!(
                 "{e} (source {}, target {})",
                 source.path.display(),
@@ -231,7 +269,15 @@ pub fn run_match(
             ),
         )
     })?;
-    let mut warnings = Vec::new();
+    // the meshes' own warnings first, each naming its file
+    let mut warnings: Vec<String> = [&source, &target]
+        .iter()
+        .flat_map(|side| {
+            side.warnings
+                .iter()
+                .map(move |w| format!("{}: {w}", side.path.display()))
+        })
+        .collect();
     let (ns, nt) = (m.source_sample.len(), m.target_sample.len());
     let gap = ns.abs_diff(nt) as f64 / ns.max(nt) as f64;
     if gap > 0.25 {
@@ -259,6 +305,7 @@ pub fn run_match(
             "geodesic": opts.geodesic,
             "spectral": opts.spectral,
             "em": opts.em,
+            "largest_component": load.largest_component,
             "threads": rayon::current_num_threads(),
             "memory_limit_bytes": opts.memory_limit,
         },
@@ -372,11 +419,21 @@ fn write_csv(path: &Path, map: &VertexMap) -> CliResult<()> {
 pub fn match_command(a: MatchArgs) -> CliResult<()> {
     let start = Instant::now();
     let opts_probe = a.method.options(false)?; // validate options before loading
+                                               // every output, before any work: a failure late in the run must not
+                                               // leave some outputs written and others not
+    let outputs: Vec<&Path> = std::iter::once(&a.out)
+        .chain(&a.csv)
+        .chain(&a.png)
+        .chain(&a.html)
+        .map(PathBuf::as_path)
+        .collect();
+    check_outputs(&outputs)?;
     let (source, target) = rayon::join(|| read(&a.source, &a.load), || read(&a.target, &a.load));
     // the source's error first, whichever thread finished first
     let (source, target) = (source?, target?);
     warn(&a.source, &source);
     warn(&a.target, &target);
+    let (source_warnings, target_warnings) = (source.warnings, target.warnings);
     let (source, target) = (source.mesh, target.mesh);
     let truth = match a.ground_truth.as_deref() {
         None => None,
@@ -403,8 +460,17 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
         _ => None,
     };
     let (value, m, measures) = run_match(
-        (&a.source, source),
-        (&a.target, target),
+        Input {
+            path: &a.source,
+            mesh: source,
+            warnings: source_warnings,
+        },
+        Input {
+            path: &a.target,
+            mesh: target,
+            warnings: target_warnings,
+        },
+        &a.load.options(),
         truth,
         &label,
         landmarks.as_ref(),
@@ -419,12 +485,13 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
     if let Some(csv) = &a.csv {
         write_csv(csv, &m.vertex_map(&m.em.many_to_one))?;
     }
+    let rf = ResultFile::check(&value, &a.out)?;
     if let Some(png) = &a.png {
         use crate::render_cmd::{render_result, MapChoice, ViewChoice};
         // with ground truth, the error panel too
         let truth = value["pair_errors"]["many_to_one"]["d_grd"].is_array();
         render_result(
-            &value,
+            &rf,
             &a.out,
             MapChoice::ManyToOne,
             png,
@@ -435,7 +502,7 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
         )?;
     }
     if let Some(html) = &a.html {
-        crate::render_cmd::render_html(&value, &a.out, html, None)?;
+        crate::render_cmd::render_html(&rf, &a.out, html, None)?;
     }
     print_stdout(&summary(&value, &m, &measures, &a.out))
 }
@@ -457,9 +524,15 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
     write_mesh(&sp, &source).map_err(|e| CliError::new(Failure::Io, e))?;
     write_mesh(&tp, &target).map_err(|e| CliError::new(Failure::Io, e))?;
     let load_ms = start.elapsed().as_secs_f64() * 1e3;
+    let input = |path, mesh| Input {
+        path,
+        mesh,
+        warnings: Vec::new(),
+    };
     let (value, m, measures) = run_match(
-        (&sp, source),
-        (&tp, target),
+        input(&sp, source),
+        input(&tp, target),
+        &LoadOptions::default(),
         Some(GroundTruth::Identity),
         "identity",
         None,
@@ -474,8 +547,9 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
     write_json(&out, &value)?;
     {
         use crate::render_cmd::{render_result, MapChoice, ViewChoice};
+        let rf = ResultFile::check(&value, &out)?;
         render_result(
-            &value,
+            &rf,
             &out,
             MapChoice::ManyToOne,
             &a.out.join("result.png"),
@@ -484,7 +558,7 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
             true,
             None,
         )?;
-        crate::render_cmd::render_html(&value, &out, &a.out.join("result.html"), None)?;
+        crate::render_cmd::render_html(&rf, &out, &a.out.join("result.html"), None)?;
     }
     write_csv(
         &a.out.join("many_to_one.csv"),
@@ -496,4 +570,75 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
         a.target_pose,
         summary(&value, &m, &measures, &out)
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use isocorr::assign::AssignError;
+    use isocorr::sampling::SamplingError;
+
+    #[test]
+    fn each_match_failure_has_its_exit_code() {
+        let spectral = |source| MatchError::Spectral {
+            mesh: "source",
+            source,
+        };
+        let cases = [
+            (
+                MatchError::Assign(AssignError::NonFinite {
+                    row: 0,
+                    col: 1,
+                    value: f64::NAN,
+                }),
+                Failure::Internal,
+            ),
+            (spectral(SpectralError::NoConvergence), Failure::Internal),
+            (spectral(SpectralError::BadDims(30)), Failure::BadOptions),
+            (
+                spectral(SpectralError::TooFewBases { dims: 6, bases: 4 }),
+                Failure::BadOptions,
+            ),
+            (
+                MatchError::Sampling {
+                    mesh: "target",
+                    source: SamplingError::TooManyBases {
+                        requested: 10,
+                        vertices: 3,
+                    },
+                },
+                Failure::BadOptions,
+            ),
+            (
+                MatchError::ResourceLimit {
+                    needed_mib: 2,
+                    limit_mib: 1,
+                    source_bases: 9,
+                    target_bases: 9,
+                },
+                Failure::ResourceLimit,
+            ),
+        ];
+        for (e, want) in cases {
+            assert_eq!(failure_of(&e) as u8, want as u8, "{e}");
+        }
+    }
+
+    #[test]
+    fn dims_are_limited_by_the_library_alone() {
+        let args = |dims| MethodArgs {
+            spacing: SpacingArgs {
+                radius: None,
+                bases: None,
+            },
+            dims,
+            max_iters: 20,
+            quiet: true,
+            memory_limit_mib: 16384,
+        };
+        assert!(args(MAX_DIMS).options(false).is_ok());
+        assert!(args(13).options(false).is_ok());
+        assert!(args(MAX_DIMS + 1).options(false).is_err());
+        assert!(args(0).options(false).is_err());
+    }
 }

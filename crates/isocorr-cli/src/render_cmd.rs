@@ -1,14 +1,17 @@
 //! `isocorr render RESULT.json --png OUT.png`: both meshes side by side,
 //! matched bases in shared colours, the worst matches as bold lines.
 
+use crate::commands::{check_outputs, named_mesh};
+use crate::result_file::{ResultFile, ResultMap};
 use crate::{CliError, CliResult, Failure};
 use clap::{Args, ValueEnum};
 use isocorr::mesh::io::write_atomic;
 use isocorr::mesh::TriMesh;
 use isocorr_render::{
-    graph_colours, pair_html, spread_colours, write_pair_png, ErrorPanel, HtmlMap, MeshRef,
-    PairPicture, View,
+    graph_colours, pair_html, pair_png, spread_colours, ErrorPanel, HtmlMap, MeshRef, PairPicture,
+    View,
 };
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
@@ -81,11 +84,6 @@ fn bad(path: &Path, msg: impl std::fmt::Display) -> CliError {
     )
 }
 
-/// A mesh named in a result: a file, or a built-in name.
-fn mesh_at(p: &str) -> CliResult<TriMesh> {
-    crate::commands::named_mesh(p, Path::new(p))
-}
-
 pub fn parse_size(s: &str) -> CliResult<(u32, u32)> {
     let err = || {
         CliError::new(
@@ -101,51 +99,23 @@ pub fn parse_size(s: &str) -> CliResult<(u32, u32)> {
     Ok((w, h))
 }
 
-/// The meshes a result names (or the given ones).
+/// The meshes a result names (or the given ones), loaded as the result
+/// was made (`--largest-component` as recorded) and checked against it.
 fn result_meshes(
-    value: &serde_json::Value,
+    rf: &ResultFile,
     result_path: &Path,
     meshes: Option<(TriMesh, TriMesh)>,
 ) -> CliResult<(TriMesh, TriMesh)> {
-    if let Some(m) = meshes {
-        return Ok(m);
-    }
-    let path = |side: &str| {
-        value[side]["path"]
-            .as_str()
-            .map(str::to_string)
-            .ok_or_else(|| bad(result_path, format!("no {side}.path")))
-    };
-    let (s, t) = rayon::join(|| mesh_at(&path("source")?), || mesh_at(&path("target")?));
-    Ok((s?, t?))
-}
-
-/// A map of a result as vertex pairs, checked against the meshes.
-fn result_pairs(
-    value: &serde_json::Value,
-    result_path: &Path,
-    key: &str,
-    source: &TriMesh,
-    target: &TriMesh,
-) -> CliResult<Vec<(u32, u32)>> {
-    let pairs: Vec<(u32, u32)> = value["maps"][key]
-        .as_array()
-        .ok_or_else(|| bad(result_path, format!("no map '{key}'")))?
-        .iter()
-        .map(|p| Some((p.get(0)?.as_u64()? as u32, p.get(1)?.as_u64()? as u32)))
-        .collect::<Option<_>>()
-        .ok_or_else(|| bad(result_path, "a map pair is not two vertex ids"))?;
-    for &(s, t) in &pairs {
-        if s as usize >= source.n_vertices() || t as usize >= target.n_vertices() {
-            return Err(bad(
-                result_path,
-                format!(
-                    "pair ({s}, {t}) is outside the meshes: is this the right result for them?"
-                ),
-            ));
+    let (s, t) = match meshes {
+        Some(m) => m,
+        None => {
+            let load = |p: &str| named_mesh(p, Path::new(p), &rf.load).map(|(m, _)| m);
+            let (s, t) = rayon::join(|| load(&rf.source.path), || load(&rf.target.path));
+            (s?, t?)
         }
-    }
-    Ok(pairs)
+    };
+    rf.check_meshes(result_path, &s, &t)?;
+    Ok((s, t))
 }
 
 /// Colours in pictures and pages.
@@ -154,71 +124,61 @@ const PALETTE: usize = 24;
 /// Colour index (into a palette of `PALETTE`) of each source base vertex,
 /// such that neighbouring bases differ: greedy colouring of the base
 /// neighbourhood graph in RESULT.json. Each target shares its source's.
-fn base_colours(value: &serde_json::Value) -> impl Fn(u32) -> usize {
-    let bases: Vec<u64> = value["source"]["bases"]
-        .as_array()
-        .map(|b| b.iter().filter_map(|x| x.as_u64()).collect())
-        .unwrap_or_default();
-    let rank = |v: u64, bases: &[u64]| bases.iter().position(|&b| b == v);
-    let graph: Vec<Vec<usize>> = (0..bases.len())
-        .map(|b| {
-            value["source"]["neighbours"][b]
-                .as_array()
-                .map(|n| n.iter().filter_map(|x| rank(x.as_u64()?, &bases)).collect())
-                .unwrap_or_default()
-        })
+fn base_colours(rf: &ResultFile) -> impl Fn(u32) -> usize + '_ {
+    let bases = &rf.source.bases;
+    let rank: HashMap<u32, usize> = bases.iter().enumerate().map(|(k, &b)| (b, k)).collect();
+    let graph: Vec<Vec<usize>> = rf
+        .source
+        .neighbours
+        .iter()
+        .map(|w| w.iter().filter_map(|v| rank.get(v).copied()).collect())
         .collect();
     let idx = graph_colours(&graph, PALETTE);
     move |s: u32| {
-        rank(s as u64, &bases)
-            .map(|r| idx[r])
+        rank.get(&s)
+            .map(|&r| idx[r])
             .unwrap_or(s as usize % PALETTE)
     }
 }
 
+fn write_output(path: &Path, bytes: &[u8]) -> CliResult<()> {
+    write_atomic(path, bytes).map_err(|e| {
+        CliError::new(
+            Failure::Io,
+            anyhow::anyhow!("cannot write {}: {e}", path.display()),
+        )
+    })
+}
+
 /// Write the interactive page of every map of a result.
 pub fn render_html(
-    value: &serde_json::Value,
+    rf: &ResultFile,
     result_path: &Path,
     html: &Path,
     meshes: Option<(TriMesh, TriMesh)>,
 ) -> CliResult<()> {
-    let (source, target) = result_meshes(value, result_path, meshes)?;
-    let colour = base_colours(value);
-    let r = value["radius"].as_f64().unwrap_or(1.0);
-    let mut owned = Vec::new();
-    for (key, label) in [
-        ("one_to_one", "final one-to-one"),
-        ("many_to_one", "final many-to-one"),
-        ("initial_one_to_one", "initial one-to-one"),
-        ("spectral_baseline", "spectral baseline"),
-    ] {
-        if value["maps"][key].is_null() {
-            continue;
-        }
-        let pairs = result_pairs(value, result_path, key, &source, &target)?;
-        let d_iso: Vec<f64> = value["pair_errors"][key]["d_iso"]
-            .as_array()
-            .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(0.0) / r).collect())
-            .unwrap_or_else(|| vec![0.0; pairs.len()]);
-        let colours: Vec<usize> = pairs.iter().map(|p| colour(p.0)).collect();
-        owned.push((key, label, pairs, d_iso, colours));
-    }
+    let (source, target) = result_meshes(rf, result_path, meshes)?;
+    let colour = base_colours(rf);
+    let owned: Vec<(&ResultMap, Vec<f64>, Vec<usize>)> = rf
+        .maps
+        .iter()
+        .map(|m| {
+            let d_iso = m.d_iso.iter().map(|d| d / rf.radius).collect();
+            let colours = m.pairs.iter().map(|p| colour(p.0)).collect();
+            (m, d_iso, colours)
+        })
+        .collect();
     let maps: Vec<HtmlMap> = owned
         .iter()
-        .map(|(name, label, pairs, d_iso, colour)| HtmlMap {
-            name,
-            label,
-            pairs,
+        .map(|(m, d_iso, colour)| HtmlMap {
+            name: m.key,
+            label: m.label,
+            pairs: &m.pairs,
             d_iso_r: d_iso,
             colour,
         })
         .collect();
-    let title = format!(
-        "{} → {}",
-        value["source"]["path"].as_str().unwrap_or("source"),
-        value["target"]["path"].as_str().unwrap_or("target")
-    );
+    let title = format!("{} → {}", rf.source.path, rf.target.path);
     let page = pair_html(
         &title,
         &MeshRef {
@@ -231,18 +191,13 @@ pub fn render_html(
         },
         &maps,
     );
-    write_atomic(html, page.as_bytes()).map_err(|e| {
-        CliError::new(
-            Failure::Io,
-            anyhow::anyhow!("cannot write {}: {e}", html.display()),
-        )
-    })
+    write_output(html, page.as_bytes())
 }
 
-/// Draw `map` of the result `value` into `png`.
+/// Draw `map` of the result into `png`.
 #[allow(clippy::too_many_arguments)]
 pub fn render_result(
-    value: &serde_json::Value,
+    rf: &ResultFile,
     result_path: &Path,
     map: MapChoice,
     png: &Path,
@@ -251,30 +206,37 @@ pub fn render_result(
     error_panel: bool,
     meshes: Option<(TriMesh, TriMesh)>,
 ) -> CliResult<()> {
-    let (source, target) = result_meshes(value, result_path, meshes)?;
-    let pairs = result_pairs(value, result_path, map.key(), &source, &target)?;
-    let colour = base_colours(value);
+    let m = rf.map(map.key(), result_path)?;
+    if error_panel && m.d_grd.is_none() {
+        return Err(bad(
+            result_path,
+            "--error-panel needs a result with ground truth (per-pair d_grd)",
+        ));
+    }
+    let (source, target) = result_meshes(rf, result_path, meshes)?;
+    let pairs = &m.pairs;
+    let colour = base_colours(rf);
     let palette = spread_colours(PALETTE);
     let colour_of = |s: u32| palette[colour(s)];
-    let worst = |key: &str| -> Vec<usize> {
-        let e: Vec<Option<f64>> = value["pair_errors"][map.key()][key]
-            .as_array()
-            .map(|a| a.iter().map(|x| x.as_f64()).collect())
-            .unwrap_or_default();
+    // the worst twentieth (at least 3) of the pairs by an error
+    let worst = |e: &[Option<f64>]| -> Vec<usize> {
         let mut idx: Vec<usize> = (0..e.len()).filter(|&k| e[k].is_some()).collect();
         idx.sort_by(|&a, &b| e[b].unwrap_or(0.0).total_cmp(&e[a].unwrap_or(0.0)));
         idx.truncate((pairs.len() / 20).max(3).min(idx.len()));
         idx
     };
-    let mut lines: Vec<(u32, u32, [u8; 3])> = worst("d_iso")
+    let d_iso: Vec<Option<f64>> = m.d_iso.iter().copied().map(Some).collect();
+    let mut lines: Vec<(u32, u32, [u8; 3])> = worst(&d_iso)
         .into_iter()
         .map(|k| (pairs[k].0, pairs[k].1, [220, 30, 30]))
         .collect();
-    lines.extend(
-        worst("d_grd")
-            .into_iter()
-            .map(|k| (pairs[k].0, pairs[k].1, [30, 60, 220])),
-    );
+    if let Some(d_grd) = &m.d_grd {
+        lines.extend(
+            worst(d_grd)
+                .into_iter()
+                .map(|k| (pairs[k].0, pairs[k].1, [30, 60, 220])),
+        );
+    }
     let pic = PairPicture {
         source: MeshRef {
             positions: &source.positions,
@@ -288,10 +250,15 @@ pub fn render_result(
         lines,
         width: size.0,
         height: size.1,
-        error_panel: if error_panel {
-            Some(error_panel_of(value, result_path, map, &pairs, &target)?)
-        } else {
-            None
+        error_panel: match (&m.d_grd, error_panel) {
+            (Some(d_grd), true) => Some(error_panel_of(
+                rf.radius,
+                result_path,
+                pairs,
+                d_grd,
+                &target,
+            )?),
+            _ => None,
         },
         view: match view {
             ViewChoice::Auto => View::Auto,
@@ -301,36 +268,25 @@ pub fn render_result(
             ViewChoice::Back => View::Back,
         },
     };
-    write_pair_png(png, &pic).map_err(|e| CliError::new(Failure::Io, e))
+    let bytes = pair_png(&pic).map_err(|e| CliError::new(Failure::Internal, e))?;
+    write_output(png, &bytes)
 }
 
 /// Per target vertex, the ground-truth error (in r) of the matched target
 /// base nearest to it (Euclidean nearest: this is a picture); bases matched
 /// by several sources get the mean of their errors.
 fn error_panel_of(
-    value: &serde_json::Value,
+    radius: f64,
     result_path: &Path,
-    map: MapChoice,
     pairs: &[(u32, u32)],
+    d_grd: &[Option<f64>],
     target: &TriMesh,
 ) -> CliResult<ErrorPanel> {
-    let r = value["radius"].as_f64().unwrap_or(1.0);
-    let errors: Vec<Option<f64>> = value["pair_errors"][map.key()]["d_grd"]
-        .as_array()
-        .ok_or_else(|| {
-            bad(
-                result_path,
-                "--error-panel needs a result with ground truth (per-pair d_grd)",
-            )
-        })?
-        .iter()
-        .map(|x| x.as_f64().map(|e| e / r))
-        .collect();
     let mut per_base: std::collections::BTreeMap<u32, (f64, usize)> = Default::default();
-    for (&(_, t), e) in pairs.iter().zip(&errors) {
+    for (&(_, t), e) in pairs.iter().zip(d_grd) {
         if let Some(e) = e {
             let entry = per_base.entry(t).or_default();
-            entry.0 += e;
+            entry.0 += e / radius;
             entry.1 += 1;
         }
     }
@@ -366,13 +322,16 @@ fn error_panel_of(
 
 pub fn render_command(a: RenderArgs) -> CliResult<()> {
     let size = parse_size(&a.size)?;
+    let outputs: Vec<&Path> = a.png.iter().chain(&a.html).map(PathBuf::as_path).collect();
+    check_outputs(&outputs)?;
     let text = std::fs::read(&a.result).map_err(|e| bad(&a.result, format!("cannot read: {e}")))?;
     let value: serde_json::Value = serde_json::from_slice(&text)
         .map_err(|e| bad(&a.result, format!("not a result JSON: {e}")))?;
+    let rf = ResultFile::check(&value, &a.result)?;
     let meshes = match (&a.source, &a.target) {
         (Some(s), Some(t)) => Some((
-            mesh_at(&s.display().to_string())?,
-            mesh_at(&t.display().to_string())?,
+            named_mesh(&s.display().to_string(), s, &rf.load)?.0,
+            named_mesh(&t.display().to_string(), t, &rf.load)?.0,
         )),
         (None, None) => None,
         _ => {
@@ -383,12 +342,12 @@ pub fn render_command(a: RenderArgs) -> CliResult<()> {
         }
     };
     if let Some(html) = &a.html {
-        render_html(&value, &a.result, html, meshes.clone())?;
+        render_html(&rf, &a.result, html, meshes.clone())?;
         eprintln!("wrote {}", html.display());
     }
     if let Some(png) = &a.png {
         render_result(
-            &value,
+            &rf,
             &a.result,
             a.map,
             png,

@@ -136,10 +136,7 @@ fn mean_curve<'a>(ms: impl Iterator<Item = &'a MapMeasures>) -> Option<Vec<(f64,
 /// `princeton.png`: per group, the mean cumulative Princeton curve of the
 /// final many-to-one map (solid) and of the spectral baseline (dashed).
 /// `Ok(false)` when no pair had ground truth.
-pub fn princeton_plot(
-    path: &Path,
-    outcomes: &[PairOutcome],
-) -> Result<bool, isocorr_render::RenderError> {
+pub fn princeton_plot(path: &Path, outcomes: &[PairOutcome]) -> anyhow::Result<bool> {
     let mut groups: Vec<&str> = Vec::new();
     for o in outcomes {
         if !groups.contains(&o.group) {
@@ -171,13 +168,14 @@ pub fn princeton_plot(
     if series.is_empty() {
         return Ok(false);
     }
-    isocorr_render::princeton_plot(
-        path,
+    let png = isocorr_render::princeton_png(
         "Cumulative Princeton error, mean over each group's pairs",
         &series,
         900,
         600,
     )?;
+    isocorr::mesh::io::write_atomic(path, &png)
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
     Ok(true)
 }
 

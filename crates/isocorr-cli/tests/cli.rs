@@ -811,3 +811,379 @@ fn eval_killed_mid_run_leaves_whole_files_and_resumes() {
         1 + 12 * 4
     );
 }
+
+/// An OFF mesh of two components: the built-in creature and, far away, a
+/// small tetrahedron.
+fn two_components(path: &Path) {
+    let c = path.with_extension("creature.off");
+    assert!(isocorr(&["synth", "creature", "--out", s(&c)])
+        .status
+        .success());
+    let text = std::fs::read_to_string(&c).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("OFF"));
+    let counts: Vec<usize> = lines
+        .next()
+        .unwrap()
+        .split_whitespace()
+        .map(|x| x.parse().unwrap())
+        .collect();
+    let (nv, nf) = (counts[0], counts[1]);
+    let body: Vec<&str> = lines.collect();
+    let mut out = format!("OFF\n{} {} 0\n", nv + 4, nf + 4);
+    for l in &body[..nv] {
+        out += &format!("{l}\n");
+    }
+    for p in ["50 0 0", "51 0 0", "50 1 0", "50 0 1"] {
+        out += &format!("{p}\n");
+    }
+    for l in &body[nv..] {
+        out += &format!("{l}\n");
+    }
+    for f in [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]] {
+        out += &format!("3 {} {} {}\n", nv + f[0], nv + f[1], nv + f[2]);
+    }
+    std::fs::write(path, out).unwrap();
+}
+
+#[test]
+fn largest_component_is_recorded_and_honoured_by_png_and_render() {
+    let d = tmp("lc");
+    let two = d.join("two.off");
+    two_components(&two);
+    let t = d.join("t.off");
+    assert!(
+        isocorr(&["synth", "creature", "--pose", "3", "--out", s(&t)])
+            .status
+            .success()
+    );
+    let (res, png) = (d.join("lc.json"), d.join("lc.png"));
+    let out = isocorr(&[
+        "match",
+        s(&two),
+        s(&t),
+        "--out",
+        s(&res),
+        "--largest-component",
+        "--png",
+        s(&png),
+        "--bases",
+        "40",
+        "-q",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(png.is_file());
+    let v = json(&res);
+    assert_eq!(v["options"]["largest_component"], true);
+    // the dropped component is in the result's warnings too
+    assert!(
+        v["warnings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|w| w.as_str().unwrap().contains("dropped 1 other component")),
+        "{}",
+        v["warnings"]
+    );
+    for args in [vec!["--png", "again.png"], vec!["--html", "again.html"]] {
+        let o = d.join(args[1]);
+        let r = isocorr(&["render", s(&res), args[0], s(&o)]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        assert!(o.is_file());
+    }
+}
+
+/// Run the demo once into `dir` (quick: fewer bases).
+fn demo_result(dir: &Path) -> PathBuf {
+    let out = isocorr(&["demo", "--out", s(dir), "-q", "--bases", "40"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    dir.join("result.json")
+}
+
+#[test]
+fn render_refuses_a_corrupted_result_with_a_message() {
+    let d = tmp("corrupt");
+    let good = json(&demo_result(&d));
+    let nv = good["target"]["vertices"].as_u64().unwrap();
+    let some_non_base = (0..nv)
+        .find(|v| {
+            !good["target"]["bases"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|b| b.as_u64() == Some(*v))
+        })
+        .unwrap();
+    type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+    let cases: Vec<(&str, Edit, &str)> = vec![
+        (
+            "long-pair-errors",
+            Box::new(|v| {
+                let a = v["pair_errors"]["many_to_one"]["d_iso"]
+                    .as_array_mut()
+                    .unwrap();
+                let extra = a.clone();
+                a.extend(extra);
+            }),
+            "pair_errors.many_to_one.d_iso has",
+        ),
+        (
+            "short-d-grd",
+            Box::new(|v| {
+                v["pair_errors"]["one_to_one"]["d_grd"]
+                    .as_array_mut()
+                    .unwrap()
+                    .pop();
+            }),
+            "pair_errors.one_to_one.d_grd has",
+        ),
+        (
+            "non-base-target",
+            Box::new(move |v| v["maps"]["many_to_one"][0][1] = some_non_base.into()),
+            "does not join a source base to a target base",
+        ),
+        (
+            "vertex-outside",
+            Box::new(move |v| v["target"]["bases"][0] = (nv + 5).into()),
+            "is not a vertex",
+        ),
+        (
+            "neighbours",
+            Box::new(|v| {
+                v["source"]["neighbours"].as_array_mut().unwrap().pop();
+            }),
+            "neighbours has",
+        ),
+        (
+            "radius",
+            Box::new(|v| v["radius"] = (-1.0).into()),
+            "radius",
+        ),
+        (
+            "pair-shape",
+            Box::new(|v| v["maps"]["many_to_one"][3] = serde_json::json!([1])),
+            "is not two vertex ids",
+        ),
+        (
+            "vertex-count",
+            Box::new(|v| {
+                // more vertices than the mesh the file names has
+                let n = v["source"]["vertices"].as_u64().unwrap();
+                v["source"]["vertices"] = (n + 100).into();
+            }),
+            "is this the right result",
+        ),
+        (
+            "component-flag",
+            Box::new(|v| v["options"]["largest_component"] = "yes".into()),
+            "largest_component",
+        ),
+    ];
+    for (name, edit, needle) in cases {
+        let mut v = good.clone();
+        edit(&mut v);
+        let file = d.join(format!("{name}.json"));
+        std::fs::write(&file, serde_json::to_vec(&v).unwrap()).unwrap();
+        let png = d.join(format!("{name}.png"));
+        let r = isocorr(&["render", s(&file), "--png", s(&png), "--error-panel"]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(3), "{name}: {err}");
+        assert!(err.contains(&format!("{name}.json")), "{name}: {err}");
+        assert!(err.contains(needle), "{name}: expected {needle:?} in {err}");
+        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert!(!png.exists(), "{name}: a picture was written");
+    }
+}
+
+#[test]
+fn every_output_path_is_checked_before_the_work_starts() {
+    let d = tmp("outputs");
+    let a = d.join("a.off");
+    assert!(isocorr(&["synth", "creature", "--out", s(&a)])
+        .status
+        .success());
+    let (res, csv) = (d.join("r.json"), d.join("m.csv"));
+    let missing = d.join("no-such-folder");
+    for (flag, path) in [
+        ("--png", missing.join("x.png")),
+        ("--html", missing.join("x.html")),
+        ("--csv", missing.join("x.csv")),
+        ("--out", missing.join("x.json")),
+    ] {
+        let mut args = vec!["match", s(&a), s(&a), "-q", "--bases", "40"];
+        if flag != "--out" {
+            args.extend(["--out", s(&res)]);
+        }
+        if flag != "--csv" {
+            args.extend(["--csv", s(&csv)]);
+        }
+        args.extend([flag, s(&path)]);
+        let started = std::time::Instant::now();
+        let out = isocorr(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(4), "{flag}: {err}");
+        assert!(
+            err.contains(s(&path)) && err.contains("does not exist"),
+            "{flag}: {err}"
+        );
+        assert!(
+            !res.exists() && !csv.exists(),
+            "{flag}: an output was written"
+        );
+        eprintln!("{flag}: refused after {:?}", started.elapsed());
+    }
+    // an output that is a folder
+    let out = isocorr(&["match", s(&a), s(&a), "--out", s(&d)]);
+    assert_eq!(out.status.code(), Some(4));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is a folder"));
+    // render and eval check theirs too
+    let out = isocorr(&["render", "nowhere.json", "--png", s(&missing.join("p.png"))]);
+    assert_eq!(out.status.code(), Some(4));
+}
+
+#[test]
+fn eval_resume_redoes_a_row_whose_options_changed() {
+    let d = tmp("resume-opts");
+    let m = d.join("m.csv");
+    let row = |dims: u32| {
+        format!(
+            "name,source,target,ground_truth,bases,dims\np,builtin:creature:1,builtin:creature:4,identity,40,{dims}\nq,builtin:creature:2,builtin:creature:5,identity,40,4\n"
+        )
+    };
+    std::fs::write(&m, row(4)).unwrap();
+    let out = d.join("out");
+    let r = isocorr(&["eval", s(&m), "--out", s(&out), "-q"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(
+        json(&out.join("pairs/p.json"))["options"]["spectral"]["dims"],
+        4
+    );
+    let kept = std::fs::metadata(out.join("pairs/q.json"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    std::fs::write(&m, row(5)).unwrap();
+    let r = isocorr(&["eval", s(&m), "--out", s(&out), "-q", "--resume"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(
+        json(&out.join("pairs/p.json"))["options"]["spectral"]["dims"],
+        5,
+        "the changed row was not redone"
+    );
+    assert_eq!(
+        std::fs::metadata(out.join("pairs/q.json"))
+            .unwrap()
+            .modified()
+            .unwrap(),
+        kept,
+        "an unchanged row was redone"
+    );
+}
+
+#[test]
+fn group_defaults_to_the_source_folder_and_help_gives_the_manifest_format() {
+    let d = tmp("group");
+    std::fs::create_dir_all(d.join("horses")).unwrap();
+    let a = d.join("horses/h0.off");
+    assert!(isocorr(&["synth", "creature", "--out", s(&a)])
+        .status
+        .success());
+    std::fs::write(
+        d.join("m.csv"),
+        "name,source,target,ground_truth,bases\ncat0,horses/h0.off,builtin:creature:2,identity,40\n",
+    )
+    .unwrap();
+    let out = d.join("out");
+    let r = isocorr(&["eval", s(&d.join("m.csv")), "--out", s(&out), "-q"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert!(
+        csv.lines().skip(1).all(|l| l.starts_with("cat0,horses,")),
+        "{csv}"
+    );
+    let help = isocorr(&["help", "eval"]);
+    let text = String::from_utf8_lossy(&help.stdout);
+    assert!(
+        text.contains("name,source,target,ground_truth")
+            && text.contains("parent folder")
+            && !text.contains("see `isocorr help eval`"),
+        "{text}"
+    );
+}
+
+#[test]
+fn negative_radius_is_a_range_error_and_dims_follow_the_library() {
+    let d = tmp("neg");
+    let a = d.join("a.off");
+    assert!(isocorr(&["synth", "sphere", "--out", s(&a)])
+        .status
+        .success());
+    let res = d.join("r.json");
+    let out = isocorr(&["match", s(&a), s(&a), "--out", s(&res), "--radius", "-0.1"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--radius must be in (0, 1]"), "{err}");
+    let out = isocorr(&["sample", s(&a), "--out", s(&res), "--radius", "-0.1"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--radius must be in (0, 1]"));
+    // the CLI's limit is the library's (20), stated in the help
+    let out = isocorr(&["match", s(&a), s(&a), "--out", s(&res), "--dims", "21"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(err.contains("between 1 and 20"), "{err}");
+    let help = String::from_utf8_lossy(&isocorr(&["help", "match"]).stdout).to_string();
+    assert!(help.contains("at most 20"), "{help}");
+    assert!(!res.exists());
+}
+
+#[test]
+fn off_data_after_the_last_face_warns_on_stderr_and_in_the_result() {
+    let d = tmp("trailing");
+    let a = d.join("a.off");
+    assert!(isocorr(&["synth", "creature", "--out", s(&a)])
+        .status
+        .success());
+    let mut text = std::fs::read_to_string(&a).unwrap();
+    text += "3 0 1 2\n";
+    let b = d.join("extra.off");
+    std::fs::write(&b, text).unwrap();
+    let res = d.join("r.json");
+    let out = isocorr(&[
+        "match",
+        s(&b),
+        s(&a),
+        "--out",
+        s(&res),
+        "-q",
+        "--bases",
+        "40",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("warning")
+            && err.contains("extra.off")
+            && err.contains("after the last element"),
+        "{err}"
+    );
+    let v = json(&res);
+    assert!(
+        v["warnings"].as_array().unwrap().iter().any(|w| {
+            let w = w.as_str().unwrap();
+            w.contains("extra.off") && w.contains("after the last element")
+        }),
+        "{}",
+        v["warnings"]
+    );
+    assert!(v["source"]["warnings"][0]
+        .as_str()
+        .unwrap()
+        .contains("1 line(s)"));
+}

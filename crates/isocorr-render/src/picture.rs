@@ -6,8 +6,6 @@
 //! thousand triangles into one orthographic image, and the engines need a
 //! window or a GPU.
 
-use std::path::Path;
-
 type V3 = [f64; 3];
 
 /// How to look at each mesh.
@@ -444,7 +442,7 @@ fn render_error_panel(pic: &PairPicture, panel: &ErrorPanel) -> Vec<u8> {
         }
     }
     let mut bytes: Vec<u8> = frame.rgb.into_iter().flatten().collect();
-    // labels, when a font is there (the bar is drawn either way)
+    // labels (the font is embedded; were it unusable, the bar alone)
     if crate::ensure_font().is_ok() {
         use plotters::prelude::*;
         let root = BitMapBackend::with_buffer(&mut bytes, (w as u32, h as u32)).into_drawing_area();
@@ -473,8 +471,9 @@ fn render_error_panel(pic: &PairPicture, panel: &ErrorPanel) -> Vec<u8> {
     bytes
 }
 
-/// Render and write a PNG.
-pub fn write_pair_png(path: &Path, pic: &PairPicture) -> Result<(), crate::RenderError> {
+/// Render a picture as PNG bytes (`width × height`, plus half the height
+/// for the error panel).
+pub fn pair_png(pic: &PairPicture) -> Result<Vec<u8>, crate::RenderError> {
     let bytes = render_pair(pic);
     let height = pic.height
         + if pic.error_panel.is_some() {
@@ -482,17 +481,7 @@ pub fn write_pair_png(path: &Path, pic: &PairPicture) -> Result<(), crate::Rende
         } else {
             0
         };
-    let img = image::RgbImage::from_raw(pic.width, height, bytes).ok_or_else(|| {
-        crate::RenderError::Draw {
-            path: path.to_path_buf(),
-            message: "image buffer of the wrong size".into(),
-        }
-    })?;
-    img.save_with_format(path, image::ImageFormat::Png)
-        .map_err(|e| crate::RenderError::Draw {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })
+    crate::encode_png("the picture", pic.width, height, bytes)
 }
 
 /// `n` colours, spread so that consecutive ones differ strongly (hues by

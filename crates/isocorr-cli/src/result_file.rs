@@ -1,0 +1,310 @@
+//! A result file (`isocorr match`, `demo`, `eval`: RESULT.json) read back
+//! and checked once, whole, before anything indexes with it: every reader
+//! (render, the HTML page, `eval --resume`) takes a [`ResultFile`], so a
+//! corrupted or hand-edited file is refused with a message naming it
+//! (exit 3) instead of panicking deep inside a picture.
+
+use crate::{CliError, CliResult, Failure};
+use isocorr::mesh::{LoadOptions, TriMesh};
+use serde_json::Value;
+use std::collections::HashSet;
+use std::path::Path;
+
+/// The maps a result holds, in the order pages show them, with their labels.
+pub const MAPS: [(&str, &str); 4] = [
+    ("one_to_one", "final one-to-one"),
+    ("many_to_one", "final many-to-one"),
+    ("initial_one_to_one", "initial one-to-one"),
+    ("spectral_baseline", "spectral baseline"),
+];
+
+/// One mesh as the result records it.
+#[derive(Debug, Clone)]
+pub struct Side {
+    /// Its file, or a built-in name (`builtin:creature:N`).
+    pub path: String,
+    /// Its vertex count.
+    pub vertices: usize,
+    /// Base vertices (mesh vertex ids), in sampling order.
+    pub bases: Vec<u32>,
+    /// Per base, the other bases within its neighbourhood (mesh vertex
+    /// ids); empty lists when the result has none.
+    pub neighbours: Vec<Vec<u32>>,
+}
+
+/// One map of a result, with its per-pair errors.
+#[derive(Debug, Clone)]
+pub struct ResultMap {
+    /// Its key in `maps` (`many_to_one`, …).
+    pub key: &'static str,
+    /// Its label in pictures and pages.
+    pub label: &'static str,
+    /// `(source vertex, target vertex)` pairs; sources are source bases,
+    /// targets are target bases.
+    pub pairs: Vec<(u32, u32)>,
+    /// Per pair, d_iso normalised by the diameters (not yet by r).
+    pub d_iso: Vec<f64>,
+    /// Per pair, the ground-truth error normalised by the target diameter
+    /// (not yet by r), `None` where unknown; `None` as a whole without
+    /// ground truth.
+    pub d_grd: Option<Vec<Option<f64>>>,
+}
+
+/// A checked result file.
+#[derive(Debug, Clone)]
+pub struct ResultFile {
+    /// The source mesh as recorded.
+    pub source: Side,
+    /// The target mesh as recorded.
+    pub target: Side,
+    /// Sampling radius r, as a fraction of the diameter.
+    pub radius: f64,
+    /// How the meshes were loaded (`--largest-component`): readers load
+    /// them the same way, so that the vertex ids mean the same vertices.
+    pub load: LoadOptions,
+    /// The maps present, in [`MAPS`] order.
+    pub maps: Vec<ResultMap>,
+}
+
+fn bad(path: &Path, msg: impl std::fmt::Display) -> CliError {
+    CliError::new(
+        Failure::BadInput,
+        anyhow::anyhow!("{}: not a valid result file: {msg}", path.display()),
+    )
+}
+
+fn id(v: &Value) -> Option<u32> {
+    v.as_u64().and_then(|x| u32::try_from(x).ok())
+}
+
+fn side(value: &Value, name: &str, path: &Path) -> CliResult<Side> {
+    let v = &value[name];
+    let file = v["path"]
+        .as_str()
+        .ok_or_else(|| bad(path, format!("no {name}.path")))?
+        .to_string();
+    let vertices = v["vertices"]
+        .as_u64()
+        .filter(|&n| n > 0 && n <= u32::MAX as u64)
+        .ok_or_else(|| {
+            bad(
+                path,
+                format!("{name}.vertices is not a positive vertex count"),
+            )
+        })? as usize;
+    let ids = |list: &Value, what: &str| -> CliResult<Vec<u32>> {
+        let a = list
+            .as_array()
+            .ok_or_else(|| bad(path, format!("{what} is not a list of vertex ids")))?;
+        a.iter()
+            .enumerate()
+            .map(|(k, x)| match id(x) {
+                Some(i) if (i as usize) < vertices => Ok(i),
+                _ => Err(bad(
+                    path,
+                    format!(
+                        "{what}[{k}] = {x} is not a vertex of the {vertices}-vertex {name} mesh"
+                    ),
+                )),
+            })
+            .collect()
+    };
+    let bases = ids(&v["bases"], &format!("{name}.bases"))?;
+    if bases.is_empty() {
+        return Err(bad(path, format!("{name}.bases is empty")));
+    }
+    let neighbours = match &v["neighbours"] {
+        Value::Null => vec![Vec::new(); bases.len()],
+        Value::Array(n) if n.len() == bases.len() => n
+            .iter()
+            .enumerate()
+            .map(|(b, w)| ids(w, &format!("{name}.neighbours[{b}]")))
+            .collect::<CliResult<_>>()?,
+        Value::Array(n) => {
+            return Err(bad(
+                path,
+                format!(
+                    "{name}.neighbours has {} lists for {} bases",
+                    n.len(),
+                    bases.len()
+                ),
+            ))
+        }
+        _ => return Err(bad(path, format!("{name}.neighbours is not a list"))),
+    };
+    Ok(Side {
+        path: file,
+        vertices,
+        bases,
+        neighbours,
+    })
+}
+
+/// A per-pair error: a finite non-negative number.
+fn error_value(x: &Value) -> Option<f64> {
+    x.as_f64().filter(|e| e.is_finite() && *e >= 0.0)
+}
+
+impl ResultFile {
+    /// Check a result's JSON (`path` names it in messages): every map pair
+    /// joins a source base to a target base, every base is a vertex of its
+    /// mesh, every per-pair error list has one entry per pair, r is
+    /// positive. Exit code 3 otherwise.
+    pub fn check(value: &Value, path: &Path) -> CliResult<ResultFile> {
+        if !value.is_object() {
+            return Err(bad(path, "not a JSON object"));
+        }
+        let source = side(value, "source", path)?;
+        let target = side(value, "target", path)?;
+        let radius = value["radius"]
+            .as_f64()
+            .filter(|r| r.is_finite() && *r > 0.0)
+            .ok_or_else(|| bad(path, "radius is not a positive number"))?;
+        let largest_component = match &value["options"]["largest_component"] {
+            // results written before the option was recorded
+            Value::Null => false,
+            Value::Bool(b) => *b,
+            other => {
+                return Err(bad(
+                    path,
+                    format!("options.largest_component is {other}, not true or false"),
+                ))
+            }
+        };
+        let (sb, tb): (HashSet<u32>, HashSet<u32>) = (
+            source.bases.iter().copied().collect(),
+            target.bases.iter().copied().collect(),
+        );
+        let mut maps = Vec::new();
+        for (key, label) in MAPS {
+            let list = &value["maps"][key];
+            if list.is_null() {
+                continue;
+            }
+            let list = list
+                .as_array()
+                .ok_or_else(|| bad(path, format!("maps.{key} is not a list of pairs")))?;
+            let mut pairs = Vec::with_capacity(list.len());
+            for (k, p) in list.iter().enumerate() {
+                let pair = p
+                    .as_array()
+                    .filter(|a| a.len() == 2)
+                    .and_then(|a| Some((id(&a[0])?, id(&a[1])?)))
+                    .ok_or_else(|| {
+                        bad(path, format!("maps.{key}[{k}] = {p} is not two vertex ids"))
+                    })?;
+                if !sb.contains(&pair.0) || !tb.contains(&pair.1) {
+                    return Err(bad(
+                        path,
+                        format!(
+                            "maps.{key}[{k}] = [{}, {}] does not join a source base to a target base",
+                            pair.0, pair.1
+                        ),
+                    ));
+                }
+                pairs.push(pair);
+            }
+            let errors = &value["pair_errors"][key];
+            let fits = |what: &str, a: &[Value]| {
+                if a.len() == pairs.len() {
+                    Ok(())
+                } else {
+                    Err(bad(
+                        path,
+                        format!(
+                            "pair_errors.{key}.{what} has {} entries for the {} pairs of maps.{key}",
+                            a.len(),
+                            pairs.len()
+                        ),
+                    ))
+                }
+            };
+            let d_iso = errors["d_iso"]
+                .as_array()
+                .ok_or_else(|| bad(path, format!("pair_errors.{key}.d_iso is not a list")))?;
+            fits("d_iso", d_iso)?;
+            let d_iso = d_iso
+                .iter()
+                .enumerate()
+                .map(|(k, x)| {
+                    error_value(x).ok_or_else(|| {
+                        bad(
+                            path,
+                            format!("pair_errors.{key}.d_iso[{k}] = {x} is not a distortion"),
+                        )
+                    })
+                })
+                .collect::<CliResult<Vec<f64>>>()?;
+            let d_grd = match &errors["d_grd"] {
+                Value::Null => None,
+                Value::Array(a) => {
+                    fits("d_grd", a)?;
+                    Some(
+                        a.iter()
+                            .enumerate()
+                            .map(|(k, x)| match x {
+                                Value::Null => Ok(None),
+                                x => error_value(x).map(Some).ok_or_else(|| {
+                                    bad(
+                                        path,
+                                        format!(
+                                            "pair_errors.{key}.d_grd[{k}] = {x} is not an error"
+                                        ),
+                                    )
+                                }),
+                            })
+                            .collect::<CliResult<Vec<_>>>()?,
+                    )
+                }
+                _ => return Err(bad(path, format!("pair_errors.{key}.d_grd is not a list"))),
+            };
+            maps.push(ResultMap {
+                key,
+                label,
+                pairs,
+                d_iso,
+                d_grd,
+            });
+        }
+        if maps.is_empty() {
+            return Err(bad(path, "it holds no map"));
+        }
+        Ok(ResultFile {
+            source,
+            target,
+            radius,
+            load: LoadOptions { largest_component },
+            maps,
+        })
+    }
+
+    /// The map stored under `key`.
+    pub fn map(&self, key: &str, path: &Path) -> CliResult<&ResultMap> {
+        self.maps
+            .iter()
+            .find(|m| m.key == key)
+            .ok_or_else(|| bad(path, format!("no map '{key}'")))
+    }
+
+    /// Check that meshes are the ones the result was made on (by vertex
+    /// count: the ids index them).
+    pub fn check_meshes(&self, path: &Path, source: &TriMesh, target: &TriMesh) -> CliResult<()> {
+        for (name, side, mesh) in [
+            ("source", &self.source, source),
+            ("target", &self.target, target),
+        ] {
+            if mesh.n_vertices() != side.vertices {
+                return Err(CliError::new(
+                    Failure::BadInput,
+                    anyhow::anyhow!(
+                        "{}: made on a {name} mesh of {} vertices, but the {name} mesh given has {}: is this the right result for these meshes?",
+                        path.display(),
+                        side.vertices,
+                        mesh.n_vertices()
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
