@@ -247,10 +247,11 @@ fn check_binary_size(
     for (name, e) in &header.elements {
         for i in 0..e.count as u64 {
             for (prop, p) in &e.properties {
-                match &p.data_type {
-                    PropertyType::Scalar(t) => pos += scalar_size(t),
+                let step = match &p.data_type {
+                    PropertyType::Scalar(t) => scalar_size(t),
                     PropertyType::List(count_type, item) => {
                         let size = scalar_size(count_type);
+                        // pos + size <= len here: checked after every step
                         let n = (pos + size <= len)
                             .then(|| {
                                 list_length(
@@ -270,20 +271,19 @@ fn check_binary_size(
                             }
                             None => u64::MAX, // the count itself is cut off
                         };
-                        pos = pos
-                            .saturating_add(size)
-                            .saturating_add(n.saturating_mul(scalar_size(item)));
+                        size.saturating_add(n.saturating_mul(scalar_size(item)))
                     }
+                };
+                pos = pos.saturating_add(step);
+                if pos > len {
+                    return Err(MeshErrorKind::Truncated {
+                        message: format!(
+                            "the header announces {} {} but the file ends inside {name} {i}",
+                            e.count,
+                            plural(name)
+                        ),
+                    });
                 }
-            }
-            if pos > len {
-                return Err(MeshErrorKind::Truncated {
-                    message: format!(
-                        "the header announces {} {} but the file ends inside {name} {i}",
-                        e.count,
-                        plural(name)
-                    ),
-                });
             }
         }
     }

@@ -494,3 +494,24 @@ fn ply_negative_list_length_is_a_syntax_error() {
         other => panic!("{other:?}"),
     }
 }
+
+#[test]
+fn ply_cut_before_a_list_count_with_more_properties_after_it() {
+    // the face's list count is cut off and a property follows it: the size
+    // walk must stop there (it once overflowed adding the next size)
+    let head = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 2\nproperty list uchar int vertex_indices\nproperty int flags\nend_header\n";
+    let mut bytes = head.as_bytes().to_vec();
+    for v in [[0f32, 0., 0.], [1., 0., 0.], [0., 1., 0.]] {
+        for c in v {
+            bytes.extend(c.to_le_bytes());
+        }
+    }
+    bytes.push(3);
+    for i in [0i32, 1, 2, 7] {
+        bytes.extend(i.to_le_bytes()); // three indices, then the flags
+    }
+    // face 1 missing entirely: 53 bytes still pass the header's minimum
+    // (36 for the vertices, 5 a face)
+    let msg = truncated_message("cut_count.ply", &bytes);
+    assert!(msg.contains("inside face 1"), "{msg}");
+}
