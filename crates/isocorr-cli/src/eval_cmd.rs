@@ -228,11 +228,11 @@ fn run_row(
     let truth = match row.ground_truth.as_str() {
         "none" => None,
         "identity" => Some(
-            GroundTruth::check_identity(sm.n_vertices(), tm.n_vertices())
+            GroundTruth::check_identity(&sm, &tm)
                 .map_err(|e| e.to_string())?,
         ),
         file => Some(
-            GroundTruth::from_file(&res.path(file), sm.n_vertices(), tm.n_vertices())
+            GroundTruth::from_file(&res.path(file), &sm, &tm)
                 .map_err(|e| e.to_string())?,
         ),
     };

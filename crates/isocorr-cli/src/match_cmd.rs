@@ -381,11 +381,11 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
     let truth = match a.ground_truth.as_deref() {
         None => None,
         Some("identity") => Some(
-            GroundTruth::check_identity(source.n_vertices(), target.n_vertices())
+            GroundTruth::check_identity(&source, &target)
                 .map_err(|e| CliError::new(Failure::BadInput, e))?,
         ),
         Some(file) => Some(
-            GroundTruth::from_file(Path::new(file), source.n_vertices(), target.n_vertices())
+            GroundTruth::from_file(Path::new(file), &source, &target)
                 .map_err(|e| CliError::new(Failure::BadInput, e))?,
         ),
     };

@@ -171,6 +171,9 @@ pub fn flip_check(
         }
         let f = &fields[mapped[cell as usize].1];
         let d_own = f[true_pos[k].idx()] as f64;
+        if !d_own.is_finite() {
+            return None; // the truth lies in another component: no verdict, never ∞
+        }
         direct.push(d_own / target_geodesics.diameter);
         let m = landmarks.mirror[k];
         if m != k {
