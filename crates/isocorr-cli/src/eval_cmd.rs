@@ -227,14 +227,8 @@ fn run_row(
     let ((sm, sp), (tm, tp)) = (sm?, tm?);
     let truth = match row.ground_truth.as_str() {
         "none" => None,
-        "identity" => Some(
-            GroundTruth::check_identity(&sm, &tm)
-                .map_err(|e| e.to_string())?,
-        ),
-        file => Some(
-            GroundTruth::from_file(&res.path(file), &sm, &tm)
-                .map_err(|e| e.to_string())?,
-        ),
+        "identity" => Some(GroundTruth::check_identity(&sm, &tm).map_err(|e| e.to_string())?),
+        file => Some(GroundTruth::from_file(&res.path(file), &sm, &tm).map_err(|e| e.to_string())?),
     };
     let landmarks = match (&row.landmarks, &row.symmetry) {
         (Some(l), Some(y)) => Some(

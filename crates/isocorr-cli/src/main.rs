@@ -6,6 +6,7 @@ mod eval_cmd;
 mod match_cmd;
 mod render_cmd;
 mod report;
+mod truth;
 
 use clap::Parser;
 use std::process::ExitCode;

@@ -246,6 +246,13 @@ pub fn run_match(
         truth.as_ref(),
         landmarks,
     );
+    if let Some(w) = truth
+        .as_ref()
+        .and_then(|t| crate::truth::coverage_warning(t, &source.prepared.mesh, &measures))
+    {
+        eprintln!("isocorr: warning: {}: {w}", source.path.display());
+        warnings.push(w);
+    }
     let vmap = |b: &BaseMap| m.vertex_map(b);
     let t = &m.timings;
     let value = json!({
@@ -298,11 +305,13 @@ pub fn fmt_measures(name: &str, m: &MapMeasures) -> String {
     );
     if let Some(g) = &m.ground_truth {
         s += &format!(
-            "  D_grd {:.3} r  d_grd† {:.3} r  Princeton {:.4} (≤0.25: {:.0} %)",
+            "  D_grd {:.3} r  d_grd† {:.3} r  Princeton {:.4} (≤0.25: {:.0} %) over {} of {} pairs",
             g.D_grd_r,
             g.d_grd_max_r,
             g.princeton_mean,
-            100.0 * g.princeton_le_025
+            100.0 * g.princeton_le_025,
+            g.evaluated_pairs,
+            m.pairs
         );
     }
     if let Some(f) = &m.flip {

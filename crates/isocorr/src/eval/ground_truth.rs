@@ -360,7 +360,12 @@ mod tests {
     }
 
     /// Write `text` to a file of its own and read it as ground truth.
-    fn read(name: &str, text: &str, s: &TriMesh, t: &TriMesh) -> Result<GroundTruth, GroundTruthError> {
+    fn read(
+        name: &str,
+        text: &str,
+        s: &TriMesh,
+        t: &TriMesh,
+    ) -> Result<GroundTruth, GroundTruthError> {
         let dir = std::env::temp_dir().join(format!("isocorr-gt-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join(name);
@@ -373,7 +378,13 @@ mod tests {
     #[test]
     fn a_good_file_reads_with_header_comments_and_commas() {
         let m = grid_with_loose_vertex();
-        let g = read("good.txt", "source,target\n# a comment\n0,8\n\n3 5 # trailing\n", &m, &m).unwrap();
+        let g = read(
+            "good.txt",
+            "source,target\n# a comment\n0,8\n\n3 5 # trailing\n",
+            &m,
+            &m,
+        )
+        .unwrap();
         assert_eq!(g.target_of(VertexId(0)), Some(VertexId(8)));
         assert_eq!(g.target_of(VertexId(3)), Some(VertexId(5)));
         assert_eq!(g.target_of(VertexId(1)), None);
@@ -385,7 +396,9 @@ mod tests {
         let m = grid_with_loose_vertex();
         for (text, want_side) in [("0 1\n1 9\n", "target"), ("0 1\n9 2\n", "source")] {
             match read("loose.txt", text, &m, &m) {
-                Err(GroundTruthError::Unreferenced { line, side, vertex, .. }) => {
+                Err(GroundTruthError::Unreferenced {
+                    line, side, vertex, ..
+                }) => {
                     assert_eq!((line, side, vertex), (2, want_side, 9));
                 }
                 other => panic!("{text:?}: expected Unreferenced, got {other:?}"),
@@ -398,7 +411,10 @@ mod tests {
         let m = grid_with_loose_vertex();
         for text in ["", "# only a comment\n\n", "source target\n"] {
             assert!(
-                matches!(read("empty.txt", text, &m, &m), Err(GroundTruthError::Empty { .. })),
+                matches!(
+                    read("empty.txt", text, &m, &m),
+                    Err(GroundTruthError::Empty { .. })
+                ),
                 "{text:?}"
             );
         }
@@ -423,7 +439,12 @@ mod tests {
         let m = grid_with_loose_vertex();
         assert!(matches!(
             read("dup.txt", "0 1\n2 2\n0 3\n", &m, &m),
-            Err(GroundTruthError::Duplicate { line: 3, vertex: 0, first_line: 1, .. })
+            Err(GroundTruthError::Duplicate {
+                line: 3,
+                vertex: 0,
+                first_line: 1,
+                ..
+            })
         ));
     }
 
@@ -450,9 +471,14 @@ mod tests {
         let a = plane_grid(2, 2, 1.0, 1.0);
         let mut t = a.clone();
         let off = a.n_vertices() as u32;
-        t.positions.extend(a.positions.iter().map(|p| [p[0] + 3.0, p[1], p[2]]));
+        t.positions
+            .extend(a.positions.iter().map(|p| [p[0] + 3.0, p[1], p[2]]));
         t.faces.extend(a.faces.iter().map(|f| f.map(|v| v + off)));
-        let truth = GroundTruth::Table((0..a.n_vertices()).map(|v| Some(VertexId(v as u32 + off))).collect());
+        let truth = GroundTruth::Table(
+            (0..a.n_vertices())
+                .map(|v| Some(VertexId(v as u32 + off)))
+                .collect(),
+        );
         let sample = Sample {
             bases: vec![VertexId(0), VertexId(8)],
             radius: 0.5,
@@ -460,7 +486,13 @@ mod tests {
             neighbourhoods: vec![vec![BaseId(0), BaseId(1)]; 2],
         };
         let adj = Adjacency::from_mesh(&t);
-        let tg = BaseGeodesics::compute(&adj, &[VertexId(0), VertexId(8)], 2f64.sqrt(), true, crate::Parallelism::Sequential);
+        let tg = BaseGeodesics::compute(
+            &adj,
+            &[VertexId(0), VertexId(8)],
+            2f64.sqrt(),
+            true,
+            crate::Parallelism::Sequential,
+        );
         let map = BaseMap::new(vec![(BaseId(0), BaseId(0)), (BaseId(1), BaseId(1))]);
         let errors = pair_errors(&map, &sample, &tg, &truth);
         assert_eq!(errors, vec![None, None]);
