@@ -4,12 +4,14 @@
 //! numbers beside ours).
 //!
 //! Manifest: CSV with the header `name,source,target,ground_truth` and
-//! optional columns `group,landmarks,symmetry,radius,bases,dims,max_iters`
+//! optional columns `group,landmarks,symmetry,radius,bases,dims,max_iters,table3`
 //! (no quoting: paths must not contain commas). Paths are relative to the
 //! manifest's folder; a path starting with `$ISOCORR_DATA/` is resolved in
 //! the data folder (`--data`, else the `ISOCORR_DATA` variable, else
 //! `../shared/data`); `builtin:creature:N` is pose N of the built-in
 //! creature. `ground_truth` is `identity`, `none` or a file of vertex pairs.
+//! `table3` puts a pair in a category of the paper's Table 3
+//! (`within_humans`, `within_animals`, `across_humans`).
 
 use crate::commands::{named_mesh, print_stdout, SpacingArgs, BUILTIN_CREATURE};
 use crate::match_cmd::{fmt_measures, run_match, MethodArgs, Timing};
@@ -63,6 +65,7 @@ struct Row {
     bases: Option<usize>,
     dims: Option<usize>,
     max_iters: Option<usize>,
+    table3: Option<crate::report::Table3>,
 }
 
 fn bad(path: &Path, line: usize, msg: impl std::fmt::Display) -> CliError {
@@ -158,6 +161,10 @@ fn parse_manifest(path: &Path) -> CliResult<Vec<Row>> {
             bases: num(path, line, "bases", get("bases"))?,
             dims: num(path, line, "dims", get("dims"))?,
             max_iters: num(path, line, "max_iters", get("max_iters"))?,
+            table3: get("table3")
+                .map(crate::report::Table3::parse)
+                .transpose()
+                .map_err(|e| bad(path, line, e))?,
             name,
         });
     }
@@ -451,6 +458,7 @@ fn outcomes_view(outcomes: &[Outcome]) -> Vec<crate::report::PairOutcome<'_>> {
             name: &o.row.name,
             group: &o.row.group,
             bases: o.row.bases,
+            table3: o.row.table3,
             result: o
                 .result
                 .as_ref()

@@ -5,6 +5,8 @@ use std::process::{Command, Output};
 
 #[path = "cli/ground_truth.rs"]
 mod ground_truth;
+#[path = "cli/report.rs"]
+mod report;
 
 fn isocorr(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_isocorr"))
