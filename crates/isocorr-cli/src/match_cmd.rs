@@ -250,7 +250,7 @@ pub fn run_match(
         .as_ref()
         .and_then(|t| crate::truth::coverage_warning(t, &source.prepared.mesh, &measures))
     {
-        eprintln!("isocorr: warning: {}: {w}", source.path.display());
+        eprintln!("isocorr: warning: {truth_label}: {w}");
         warnings.push(w);
     }
     let vmap = |b: &BaseMap| m.vertex_map(b);
