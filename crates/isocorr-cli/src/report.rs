@@ -598,7 +598,8 @@ fn table3(s: &mut String, outcomes: &[PairOutcome]) {
          means are over the pairs that neither it nor GMDS matched with a symmetric flip (its method matched \
          about 40 % of its pairs free of flips, GMDS 27 %); ours leave out pairs with a landmark-detected flip or, where ground truth exists, a \
          gross error (D_grd > {GROSS} r); across humans there is no ground truth, so every pair counts. The last \
-         column is the distortion the paper finds inherent in each category (from 10 hand-matched vertices per pair).\n"
+         column is the isometric distortion the paper gives as inherent in each category (§9.4.2; 0.035, 0.028 and \
+         0.030 of the diameter, r = 0.07).\n"
     );
     let _ = writeln!(
         s,
