@@ -31,6 +31,8 @@ MANIFEST FORMAT
     radius,bases,dims,max_iters          optional per-row options, as --radius, --bases, --dims,
                                          --max-iters of `isocorr match` (empty cell: the default)
     largest_component                    optional; `true` keeps each mesh's largest component
+    table3                               optional; puts the pair in a category of the paper's
+                                         Table 3: within_humans, within_animals or across_humans
   No quoting: cells must not contain commas. Empty lines and lines starting with # are skipped.
   name: letters, digits, '-', '_' and '.', unique; the result goes to OUT/pairs/NAME.json.
   source, target: mesh files relative to the manifest's folder; `$ISOCORR_DATA/...` is resolved in
@@ -87,6 +89,7 @@ struct Row {
     dims: Option<usize>,
     max_iters: Option<usize>,
     largest_component: bool,
+    table3: Option<crate::report::Table3>,
 }
 
 impl Row {
@@ -229,6 +232,10 @@ fn parse_manifest(path: &Path) -> CliResult<Vec<Row>> {
             dims: num(path, line, "dims", get("dims"))?,
             max_iters: num(path, line, "max_iters", get("max_iters"))?,
             largest_component,
+            table3: get("table3")
+                .map(crate::report::Table3::parse)
+                .transpose()
+                .map_err(|e| bad(path, line, e))?,
             name,
         });
     }
@@ -314,14 +321,8 @@ fn run_row(
     let ((sm, sw, sp), (tm, tw, tp)) = (sm?, tm?);
     let truth = match row.ground_truth.as_str() {
         "none" => None,
-        "identity" => Some(
-            GroundTruth::check_identity(sm.n_vertices(), tm.n_vertices())
-                .map_err(|e| e.to_string())?,
-        ),
-        file => Some(
-            GroundTruth::from_file(&res.path(file), sm.n_vertices(), tm.n_vertices())
-                .map_err(|e| e.to_string())?,
-        ),
+        "identity" => Some(GroundTruth::check_identity(&sm, &tm).map_err(|e| e.to_string())?),
+        file => Some(GroundTruth::from_file(&res.path(file), &sm, &tm).map_err(|e| e.to_string())?),
     };
     let landmarks = match (&row.landmarks, &row.symmetry) {
         (Some(l), Some(y)) => Some(
@@ -554,6 +555,7 @@ fn outcomes_view(outcomes: &[Outcome]) -> Vec<crate::report::PairOutcome<'_>> {
             name: &o.row.name,
             group: &o.row.group,
             bases: o.row.bases,
+            table3: o.row.table3,
             result: o
                 .result
                 .as_ref()

@@ -7,6 +7,7 @@ mod match_cmd;
 mod render_cmd;
 mod report;
 mod result_file;
+mod truth;
 
 use clap::Parser;
 use std::process::ExitCode;

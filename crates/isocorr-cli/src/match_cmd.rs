@@ -301,6 +301,13 @@ pub fn run_match(
         truth.as_ref(),
         landmarks,
     );
+    if let Some(w) = truth
+        .as_ref()
+        .and_then(|t| crate::truth::coverage_warning(t, &source.prepared.mesh, &measures))
+    {
+        eprintln!("isocorr: warning: {truth_label}: {w}");
+        warnings.push(w);
+    }
     let vmap = |b: &BaseMap| m.vertex_map(b);
     let t = &m.timings;
     let value = json!({
@@ -354,11 +361,13 @@ pub fn fmt_measures(name: &str, m: &MapMeasures) -> String {
     );
     if let Some(g) = &m.ground_truth {
         s += &format!(
-            "  D_grd {:.3} r  d_grd† {:.3} r  Princeton {:.4} (≤0.25: {:.0} %)",
+            "  D_grd {:.3} r  d_grd† {:.3} r  Princeton {:.4} (≤0.25: {:.0} %) over {} of {} pairs",
             g.D_grd_r,
             g.d_grd_max_r,
             g.princeton_mean,
-            100.0 * g.princeton_le_025
+            100.0 * g.princeton_le_025,
+            g.evaluated_pairs,
+            m.pairs
         );
     }
     if let Some(f) = &m.flip {
@@ -447,11 +456,11 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
     let truth = match a.ground_truth.as_deref() {
         None => None,
         Some("identity") => Some(
-            GroundTruth::check_identity(source.n_vertices(), target.n_vertices())
+            GroundTruth::check_identity(&source, &target)
                 .map_err(|e| CliError::new(Failure::BadInput, e))?,
         ),
         Some(file) => Some(
-            GroundTruth::from_file(Path::new(file), source.n_vertices(), target.n_vertices())
+            GroundTruth::from_file(Path::new(file), &source, &target)
                 .map_err(|e| CliError::new(Failure::BadInput, e))?,
         ),
     };

@@ -6,6 +6,10 @@ use std::process::{Command, Output};
 // The library's data-test helpers (visible skips, ISOCORR_REQUIRE_DATA).
 #[path = "../../isocorr/tests/common/mod.rs"]
 mod common;
+#[path = "cli/ground_truth.rs"]
+mod ground_truth;
+#[path = "cli/report.rs"]
+mod report;
 
 fn isocorr(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_isocorr"))
