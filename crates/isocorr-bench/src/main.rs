@@ -3,6 +3,7 @@
 //! ```text
 //! cargo run --release -p isocorr-bench -- geodesics   # sampling + geodesics per real mesh
 //! cargo run --release -p isocorr-bench -- match       # the whole match, stage by stage
+//! cargo run --release -p isocorr-bench -- queues      # Dijkstra's priority queues
 //! ```
 //! Real meshes come from `ISOCORR_DATA` (default `../shared/data`).
 //! Times are the median of several runs, on the machine's thread pool.
@@ -104,6 +105,110 @@ fn geodesics() {
         );
     }
     println!("\n'1000 fields' keeps only the 1000×1000 base matrix (full fields would need 1000·V·8 bytes).");
+}
+
+/// Dijkstra's priority queues on meshes that stress them and on real
+/// meshes: ms per field (mean over three sources: the first, a middle and
+/// the last vertex), one thread, median of 9 runs; with how
+/// many times a vertex was processed per vertex reached (1.00: never twice).
+fn queues() {
+    use isocorr::geodesic::dijkstra::{DijkstraWorkspace, Queue};
+    use isocorr::geometry::Adjacency;
+    use isocorr::mesh::TriMesh;
+    use isocorr::synth;
+    let scaled = |mut m: TriMesh, s: f64| {
+        for p in m.positions.iter_mut() {
+            *p = p.map(|x| x * s);
+        }
+        m
+    };
+    let mut meshes: Vec<(String, TriMesh)> = vec![
+        (
+            "grid 100×100, cells 100:1".into(),
+            synth::plane_grid(100, 100, 100.0, 1.0),
+        ),
+        (
+            "grid 100×100, cells 10:1".into(),
+            synth::plane_grid(100, 100, 10.0, 1.0),
+        ),
+        (
+            "grid 1000×10, cells 1:100".into(),
+            synth::plane_grid(1000, 10, 1.0, 1.0),
+        ),
+        (
+            "thin torus 100×100, 1000:1".into(),
+            synth::torus(1.0, 0.001, 100, 100),
+        ),
+        (
+            "thin torus 200×200, 1000:1".into(),
+            synth::torus(1.0, 0.001, 200, 200),
+        ),
+        (
+            "grid 100×100 ×1e40".into(),
+            scaled(synth::plane_grid(100, 100, 1.0, 1.0), 1e40),
+        ),
+        ("creature".into(), synth::creature(&synth::Pose::rest())),
+    ];
+    for rel in MESHES {
+        let path = data_dir().join(rel);
+        if path.is_file() {
+            meshes.push((
+                rel.to_string(),
+                read_mesh(&path, &LoadOptions::default()).unwrap().mesh,
+            ));
+        } else {
+            eprintln!("skipped {} (not found)", path.display());
+        }
+    }
+    println!("| mesh | V | chosen | chosen ms | heap ms | heap, unscaled keys ms | buckets mean/5 ms | processed per vertex (chosen / heap / unscaled / mean/5) |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for (name, m) in &meshes {
+        let adj = Adjacency::from_mesh(m);
+        let mut ws = DijkstraWorkspace::new(adj.n_vertices());
+        let chosen = Queue::for_graph(&adj);
+        let qs = [
+            chosen,
+            Queue::heap(&adj),
+            Queue::Heap { scale: 1.0 },
+            Queue::Buckets {
+                width: 0.2 * adj.mean_edge_length(),
+            },
+        ];
+        let mut ms = Vec::new();
+        let mut per = Vec::new();
+        for q in qs {
+            let n = adj.n_vertices() as u32;
+            let sources = [0, n / 2 + 7, n - 1];
+            ms.push(
+                time_ms(9, || {
+                    sources
+                        .iter()
+                        .map(|&s| ws.field_with(&adj, s, q)[0])
+                        .sum::<f64>()
+                }) / sources.len() as f64,
+            );
+            let (mut done, mut reached) = (0, 0);
+            for s in sources {
+                reached += ws
+                    .field_with(&adj, s, q)
+                    .iter()
+                    .filter(|d| d.is_finite())
+                    .count();
+                done += ws.processed();
+            }
+            per.push(done as f64 / reached as f64);
+        }
+        let kind = match chosen {
+            Queue::Heap { .. } => "heap".to_string(),
+            Queue::Buckets { width } => {
+                format!("buckets {:.2}·mean", width / adj.mean_edge_length())
+            }
+        };
+        println!(
+            "| {name} | {} | {kind} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} / {:.2} / {:.2} / {:.2} |",
+            adj.n_vertices(), ms[0], ms[1], ms[2], ms[3], per[0], per[1], per[2], per[3]
+        );
+    }
 }
 
 /// The whole `match` on real pairs, stage by stage (median of 5 runs).
@@ -208,8 +313,9 @@ fn main() {
     match what.as_str() {
         "geodesics" => geodesics(),
         "match" => match_pairs(),
+        "queues" => queues(),
         other => {
-            eprintln!("unknown benchmark {other:?}; try: geodesics, match");
+            eprintln!("unknown benchmark {other:?}; try: geodesics, match, queues");
             std::process::exit(2);
         }
     }

@@ -7,39 +7,94 @@
 //! thousands of small searches), and deterministic tie-breaking of labels.
 
 use crate::geometry::Adjacency;
-use std::cmp::{Ordering, Reverse};
+use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
-/// Heap entry ordered so that `BinaryHeap` pops the smallest distance
-/// first; ties by label, then by vertex, so the order is deterministic.
-#[derive(Debug, Clone, Copy)]
-struct Entry {
-    dist: f64,
-    label: u32,
-    vertex: u32,
+/// Which priority queue a Dijkstra run uses. Every choice gives the same
+/// distances (and labels), bit for bit; they differ only in speed, which
+/// depends on the spread of edge lengths ([`Queue::for_graph`] chooses).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Queue {
+    /// Binary heap of packed keys: `(d · scale)` rounded to f32 in the high
+    /// half, the vertex in the low half. `scale` brings the distances into
+    /// f32's range (keys beyond it would all round to infinity and tie, and
+    /// the run would degrade to label-correcting in vertex order).
+    Heap {
+        /// Multiplier applied to distances before rounding them to f32.
+        scale: f64,
+    },
+    /// Cyclic bucket queue with buckets `width` wide (Dial's algorithm,
+    /// label-correcting within a bucket). A width that is not positive, or
+    /// that would need more than 4096 buckets per longest edge, runs as
+    /// [`Queue::heap`].
+    Buckets {
+        /// Bucket width, in the mesh's length unit (> 0).
+        width: f64,
+    },
 }
 
-impl PartialEq for Entry {
-    fn eq(&self, o: &Self) -> bool {
-        self.cmp(o) == Ordering::Equal
+/// A bucket queue whose buckets are at most this many times narrower than
+/// the shortest edge re-processes few vertices; measured on the anisotropic
+/// grid and real meshes (geodesics bench, `queues`), see [`Queue::for_graph`].
+const MAX_BUCKETS_PER_LONGEST_EDGE: f64 = 4096.0;
+
+impl Queue {
+    /// The heap, scaled so that the longest edge has key length 1: any
+    /// distance (at most #V longest edges) then has an f32 key far inside
+    /// f32's range, whatever the mesh's unit.
+    pub fn heap(adj: &Adjacency) -> Queue {
+        let max = adj.max_edge_length();
+        let scale = if max > 0.0 && (1.0 / max).is_finite() {
+            1.0 / max
+        } else {
+            1.0
+        };
+        Queue::Heap { scale }
     }
-}
-impl Eq for Entry {}
-impl PartialOrd for Entry {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Entry {
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.dist
-            .total_cmp(&self.dist)
-            .then(o.label.cmp(&self.label))
-            .then(o.vertex.cmp(&self.vertex))
+
+    /// The queue to use on `adj`, chosen from its edge statistics.
+    ///
+    /// Within a bucket vertices are processed in any order, so a vertex
+    /// can be processed before a neighbour in the same bucket lowers its
+    /// distance, and is then processed again. That cannot happen when the
+    /// width is at most the shortest edge (Dial's algorithm: every
+    /// relaxation lands in a later bucket), and rarely when it is close to
+    /// the shortest edges; a width of a fifth of the mean edge, used
+    /// before, re-processed every vertex several times on an anisotropic
+    /// grid (cells 100 : 1) and was 7× slower than the heap there. So the
+    /// width is a fifth of the mean edge but no more than the 5th
+    /// percentile of edge lengths (one edge in twenty may be shorter and
+    /// cause a re-processing), and the heap is used when the longest edge
+    /// would span more than 4096 buckets (too many empty buckets to scan).
+    pub fn for_graph(adj: &Adjacency) -> Queue {
+        let width = (0.2 * adj.mean_edge_length()).min(adj.short_edge_length());
+        if width > 0.0 && adj.max_edge_length() / width <= MAX_BUCKETS_PER_LONGEST_EDGE {
+            Queue::Buckets { width }
+        } else {
+            Queue::heap(adj)
+        }
     }
 }
 
-/// Heap key of vertex `v` at distance `d` ≥ 0: f32 bits high, vertex low.
+impl Queue {
+    /// `self`, or the heap when `self` is a bucket queue whose width is not
+    /// positive or would need too many buckets on `adj`.
+    fn usable(self, adj: &Adjacency) -> Queue {
+        match self {
+            Queue::Buckets { width }
+                if width > 0.0 && adj.max_edge_length() / width <= MAX_BUCKETS_PER_LONGEST_EDGE =>
+            {
+                self
+            }
+            Queue::Buckets { .. } => Queue::heap(adj),
+            Queue::Heap { scale } if !(scale > 0.0 && scale.is_finite()) => Queue::heap(adj),
+            Queue::Heap { .. } => self,
+        }
+    }
+}
+
+/// Heap key of vertex `v` at (scaled) distance `d` ≥ 0: f32 bits high,
+/// vertex low.
 #[inline]
 fn pack(d: f64, v: u32) -> u64 {
     (((d as f32).to_bits() as u64) << 32) | v as u64
@@ -51,18 +106,22 @@ fn pack(d: f64, v: u32) -> u64 {
 #[derive(Debug, Clone)]
 pub struct DijkstraWorkspace {
     dist: Vec<f64>,
+    /// Nearest-source label per vertex (multi-source runs only).
+    label: Vec<u32>,
     touched: Vec<u32>,
-    /// Entries packed in one u64: the distance rounded to f32 (whose bit
-    /// pattern orders like the value for non-negative numbers) in the high
-    /// half, the vertex in the low half. Half the size of an (f64, u32)
-    /// entry and one integer compare; measured faster than both that and
-    /// a radix heap or an indexed 4-ary heap. See `run` for why the
-    /// rounding keeps distances exact.
+    /// Entries packed in one u64 (see [`Queue::Heap`]): half the size of
+    /// an (f64, u32) entry and one integer compare; measured faster than
+    /// both that and a radix heap or an indexed 4-ary heap. See `run` for
+    /// why the rounding keeps distances exact.
     heap: BinaryHeap<Reverse<u64>>,
-    /// Cyclic bucket queue (see `run_buckets`).
+    /// Cyclic bucket queue (see [`Queue::Buckets`]).
     buckets: Vec<Vec<u32>>,
-    /// Distance at which each vertex was last processed (bucket queue).
+    /// Distance at which each vertex was last processed (bucket queue);
+    /// NaN when not processed since its last improvement.
     done: Vec<f64>,
+    /// How many times the last run processed (relaxed the edges of) a
+    /// vertex: #reached when no vertex was processed twice.
+    processed: usize,
 }
 
 impl DijkstraWorkspace {
@@ -70,10 +129,12 @@ impl DijkstraWorkspace {
     pub fn new(n: usize) -> Self {
         DijkstraWorkspace {
             dist: vec![f64::INFINITY; n],
+            label: Vec::new(),
             touched: Vec::new(),
             heap: BinaryHeap::new(),
             buckets: Vec::new(),
             done: vec![f64::NAN; n],
+            processed: 0,
         }
     }
 
@@ -89,41 +150,105 @@ impl DijkstraWorkspace {
         }
         self.touched.clear();
         self.heap.clear();
+        for b in &mut self.buckets {
+            b.clear();
+        }
+        self.processed = 0;
     }
 
-    /// Core loop: settle vertices up to `radius` from `source`; their
-    /// distances are in `dist`, the vertices reached in `touched`.
-    fn run(&mut self, adj: &Adjacency, source: u32, radius: f64) {
+    /// How many times the last run processed a vertex (equal to the number
+    /// of vertices reached when none was processed twice): a measure of the
+    /// queue's overhead that does not depend on the machine.
+    pub fn processed(&self) -> usize {
+        self.processed
+    }
+
+    /// Core loop: settle vertices up to `radius` from the sources; their
+    /// distances are in `dist`, the vertices reached in `touched`. With
+    /// `LABELS`, `sources[k]` starts with label `k` and `label[v]` ends as
+    /// the lowest label among the sources nearest to `v`.
+    fn run<const LABELS: bool>(
+        &mut self,
+        adj: &Adjacency,
+        sources: &[u32],
+        radius: f64,
+        queue: Queue,
+    ) {
         self.reset();
-        self.dist[source as usize] = 0.0;
-        self.touched.push(source);
-        let width = adj.bucket_width();
-        if width > 0.0 {
-            self.run_buckets(adj, source, radius, width);
-            return;
+        if LABELS {
+            self.label.clear();
+            self.label.resize(adj.n_vertices(), u32::MAX);
         }
-        // Entries with equal f32 keys may pop out of exact order; a vertex
-        // whose f64 distance later drops is pushed and processed again
-        // (label-correcting), so the final distances are the exact
-        // shortest-path fixpoint, as with a plain f64 heap.
-        self.heap.push(Reverse(pack(0.0, source)));
+        for (k, &s) in sources.iter().enumerate() {
+            if self.dist[s as usize] == f64::INFINITY {
+                self.touched.push(s);
+            }
+            self.dist[s as usize] = 0.0;
+            if LABELS {
+                let l = &mut self.label[s as usize];
+                *l = (*l).min(k as u32);
+            }
+        }
+        match queue.usable(adj) {
+            Queue::Heap { scale } => self.run_heap::<LABELS>(adj, radius, scale),
+            Queue::Buckets { width } => self.run_buckets::<LABELS>(adj, radius, width),
+        }
+    }
+
+    /// Relax the edges of `u` (at distance `d`), calling `push` for every
+    /// neighbour whose distance (or, with `LABELS`, label) improved.
+    #[inline(always)]
+    fn relax<const LABELS: bool>(
+        &mut self,
+        adj: &Adjacency,
+        u: u32,
+        d: f64,
+        radius: f64,
+        mut push: impl FnMut(&mut Self, u32, f64),
+    ) {
+        self.processed += 1;
+        let (nb, len) = adj.row(u as usize);
+        let l = if LABELS { self.label[u as usize] } else { 0 };
+        for (&v, &w) in nb.iter().zip(len) {
+            let nd = d + w;
+            let vi = v as usize;
+            if nd > radius {
+                continue;
+            }
+            let better = nd < self.dist[vi];
+            if better || (LABELS && nd == self.dist[vi] && l < self.label[vi]) {
+                if self.dist[vi] == f64::INFINITY {
+                    self.touched.push(v);
+                }
+                self.dist[vi] = nd;
+                if LABELS {
+                    self.label[vi] = l;
+                    // processed before at this distance, but with a worse
+                    // label: process again
+                    self.done[vi] = f64::NAN;
+                }
+                push(self, v, nd);
+            }
+        }
+    }
+
+    /// Entries with equal f32 keys may pop out of exact order; a vertex
+    /// whose f64 distance later drops is pushed and processed again
+    /// (label-correcting), so the final distances are the exact
+    /// shortest-path fixpoint, as with a plain f64 heap.
+    fn run_heap<const LABELS: bool>(&mut self, adj: &Adjacency, radius: f64, scale: f64) {
+        for &s in &self.touched {
+            self.heap.push(Reverse(pack(0.0, s)));
+        }
         while let Some(Reverse(entry)) = self.heap.pop() {
             let u = entry as u32;
             let d = self.dist[u as usize];
-            if pack(d, u) < entry {
+            if pack(d * scale, u) < entry {
                 continue; // stale: u was reached more cheaply since
             }
-            let (nb, len) = adj.row(u as usize);
-            for (&v, &w) in nb.iter().zip(len) {
-                let nd = d + w;
-                if nd <= radius && nd < self.dist[v as usize] {
-                    if self.dist[v as usize] == f64::INFINITY {
-                        self.touched.push(v);
-                    }
-                    self.dist[v as usize] = nd;
-                    self.heap.push(Reverse(pack(nd, v)));
-                }
-            }
+            self.relax::<LABELS>(adj, u, d, radius, |ws, v, nd| {
+                ws.heap.push(Reverse(pack(nd * scale, v)))
+            });
         }
     }
 
@@ -133,7 +258,7 @@ impl DijkstraWorkspace {
     /// drops (label-correcting). The fixpoint reached is the same as
     /// Dijkstra's, bit for bit: each final distance is the minimum over
     /// paths of the same floating-point path sums.
-    fn run_buckets(&mut self, adj: &Adjacency, source: u32, radius: f64, width: f64) {
+    fn run_buckets<const LABELS: bool>(&mut self, adj: &Adjacency, radius: f64, width: f64) {
         let inv = 1.0 / width;
         // an edge spans at most this many buckets, so a cyclic array of
         // them never wraps onto a bucket still in use
@@ -141,8 +266,8 @@ impl DijkstraWorkspace {
         if self.buckets.len() < n_buckets {
             self.buckets.resize_with(n_buckets, Vec::new);
         }
-        self.buckets[0].push(source);
-        let mut queued = 1usize;
+        let mut queued = self.touched.len();
+        self.buckets[0].extend_from_slice(&self.touched);
         let mut k = 0usize;
         while queued > 0 {
             let slot = k % n_buckets;
@@ -153,18 +278,10 @@ impl DijkstraWorkspace {
                     continue; // already processed at this distance
                 }
                 self.done[u as usize] = d;
-                let (nb, len) = adj.row(u as usize);
-                for (&v, &w) in nb.iter().zip(len) {
-                    let nd = d + w;
-                    if nd <= radius && nd < self.dist[v as usize] {
-                        if self.dist[v as usize] == f64::INFINITY {
-                            self.touched.push(v);
-                        }
-                        self.dist[v as usize] = nd;
-                        self.buckets[(nd * inv) as usize % n_buckets].push(v);
-                        queued += 1;
-                    }
-                }
+                self.relax::<LABELS>(adj, u, d, radius, |ws, v, nd| {
+                    ws.buckets[(nd * inv) as usize % n_buckets].push(v);
+                    queued += 1;
+                });
             }
             k += 1;
         }
@@ -173,14 +290,20 @@ impl DijkstraWorkspace {
     /// Distances from `source` to every vertex (`INFINITY` if unreachable).
     /// The slice is valid until the next call.
     pub fn field(&mut self, adj: &Adjacency, source: u32) -> &[f64] {
-        self.run(adj, source, f64::INFINITY);
+        self.field_with(adj, source, Queue::for_graph(adj))
+    }
+
+    /// [`field`](Self::field) with a given queue (the result is the same
+    /// for every queue; this is for tests and benchmarks).
+    pub fn field_with(&mut self, adj: &Adjacency, source: u32, queue: Queue) -> &[f64] {
+        self.run::<false>(adj, &[source], f64::INFINITY, queue);
         &self.dist
     }
 
     /// Every vertex within `radius` of `source` (inclusive), with its
     /// distance, in the order the search reached them.
     pub fn ball(&mut self, adj: &Adjacency, source: u32, radius: f64) -> Vec<(u32, f64)> {
-        self.run(adj, source, radius);
+        self.run::<false>(adj, &[source], radius, Queue::for_graph(adj));
         self.touched
             .iter()
             .map(|&v| (v, self.dist[v as usize]))
@@ -195,10 +318,22 @@ impl DijkstraWorkspace {
         radius: f64,
         mut f: impl FnMut(u32, f64),
     ) {
-        self.run(adj, source, radius);
+        self.run::<false>(adj, &[source], radius, Queue::for_graph(adj));
         for &v in &self.touched {
             f(v, self.dist[v as usize]);
         }
+    }
+
+    /// [`multi_source`] with a given queue, into this workspace's buffers:
+    /// `(dist, label)`, valid until the next call.
+    pub fn multi_source_with(
+        &mut self,
+        adj: &Adjacency,
+        sources: &[u32],
+        queue: Queue,
+    ) -> (&[f64], &[u32]) {
+        self.run::<true>(adj, sources, f64::INFINITY, queue);
+        (&self.dist, &self.label)
     }
 }
 
@@ -214,71 +349,39 @@ pub fn single_source(adj: &Adjacency, source: u32) -> Vec<f64> {
 /// nearest source (ties go to the lower index), `u32::MAX` if unreachable.
 /// The labels are the sources' geodesic Voronoi cells.
 pub fn multi_source(adj: &Adjacency, sources: &[u32]) -> (Vec<f64>, Vec<u32>) {
-    let n = adj.n_vertices();
-    let mut dist = vec![f64::INFINITY; n];
-    let mut label = vec![u32::MAX; n];
-    let mut heap = BinaryHeap::new();
-    for (k, &s) in sources.iter().enumerate() {
-        if dist[s as usize] > 0.0 || label[s as usize] > k as u32 {
-            dist[s as usize] = 0.0;
-            label[s as usize] = label[s as usize].min(k as u32);
-        }
-    }
-    for (k, &s) in sources.iter().enumerate() {
-        if label[s as usize] == k as u32 {
-            heap.push(Entry {
-                dist: 0.0,
-                label: k as u32,
-                vertex: s,
-            });
-        }
-    }
-    while let Some(Entry {
-        dist: d,
-        label: l,
-        vertex: u,
-    }) = heap.pop()
-    {
-        if d > dist[u as usize] || l != label[u as usize] {
-            continue;
-        }
-        let (nb, len) = adj.row(u as usize);
-        for (&v, &w) in nb.iter().zip(len) {
-            let nd = d + w;
-            let vi = v as usize;
-            if nd < dist[vi] || (nd == dist[vi] && l < label[vi]) {
-                dist[vi] = nd;
-                label[vi] = l;
-                heap.push(Entry {
-                    dist: nd,
-                    label: l,
-                    vertex: v,
-                });
-            }
-        }
-    }
-    (dist, label)
+    let mut ws = DijkstraWorkspace::new(adj.n_vertices());
+    let (d, l) = ws.multi_source_with(adj, sources, Queue::for_graph(adj));
+    (d.to_vec(), l.to_vec())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mesh::TriMesh;
     use crate::synth;
+    use std::cmp::Ordering;
 
-    /// Textbook Dijkstra with exact f64 keys, to check the packed-key heap.
+    /// Textbook Dijkstra with exact f64 keys (ties by vertex), to check the
+    /// packed-key heap and the bucket queue.
     fn reference(adj: &Adjacency, source: u32) -> Vec<f64> {
+        #[derive(PartialEq)]
+        struct Key(f64, u32);
+        impl Eq for Key {}
+        impl PartialOrd for Key {
+            fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+                Some(self.cmp(o))
+            }
+        }
+        impl Ord for Key {
+            fn cmp(&self, o: &Self) -> Ordering {
+                self.0.total_cmp(&o.0).then(self.1.cmp(&o.1))
+            }
+        }
         let mut dist = vec![f64::INFINITY; adj.n_vertices()];
         let mut heap = BinaryHeap::new();
         dist[source as usize] = 0.0;
-        heap.push(Entry {
-            dist: 0.0,
-            label: 0,
-            vertex: source,
-        });
-        while let Some(Entry {
-            dist: d, vertex: u, ..
-        }) = heap.pop()
-        {
+        heap.push(Reverse(Key(0.0, source)));
+        while let Some(Reverse(Key(d, u))) = heap.pop() {
             if d > dist[u as usize] {
                 continue;
             }
@@ -286,39 +389,121 @@ mod tests {
             for (&v, &w) in nb.iter().zip(len) {
                 if d + w < dist[v as usize] {
                     dist[v as usize] = d + w;
-                    heap.push(Entry {
-                        dist: d + w,
-                        label: 0,
-                        vertex: v,
-                    });
+                    heap.push(Reverse(Key(d + w, v)));
                 }
             }
         }
         dist
     }
 
-    #[test]
-    fn packed_heap_equals_textbook_dijkstra_bit_for_bit() {
-        // the creature, plus a mesh with zero-length edges (duplicate vertex
-        // positions), where f32 keys tie and vertices get re-processed
+    fn scaled(mut m: TriMesh, s: f64) -> TriMesh {
+        for p in m.positions.iter_mut() {
+            *p = p.map(|x| x * s);
+        }
+        m
+    }
+
+    /// An anisotropic mesh: a thin torus whose edges around the tube are
+    /// 1000 times shorter than those along it.
+    fn anisotropic() -> TriMesh {
+        synth::torus(1.0, 0.001, 100, 100)
+    }
+
+    /// Meshes that stress the queues: the creature; a grid with zero-length
+    /// edges (duplicate vertex positions), where f32 keys tie and vertices
+    /// get re-processed; the anisotropic grid; a grid so large that its
+    /// distances are beyond f32's range; one so small they underflow it.
+    fn queue_meshes() -> Vec<(&'static str, TriMesh)> {
         let mut dup = synth::plane_grid(30, 30, 1.0, 1.0);
         for p in dup.positions.iter_mut() {
             p[0] = (p[0] * 10.0).round() / 10.0;
         }
-        for m in [synth::creature(&synth::Pose::numbered(2)), dup] {
+        vec![
+            ("creature", synth::creature(&synth::Pose::numbered(2))),
+            ("duplicates", dup),
+            ("anisotropic", anisotropic()),
+            ("huge", scaled(synth::plane_grid(40, 30, 1.0, 0.7), 1e40)),
+            ("tiny", scaled(synth::plane_grid(40, 30, 1.0, 0.7), 1e-50)),
+        ]
+    }
+
+    #[test]
+    fn packed_heap_and_buckets_equal_textbook_dijkstra_bit_for_bit() {
+        for (name, m) in queue_meshes() {
             let adj = Adjacency::from_mesh(&m);
+            let mean = adj.mean_edge_length();
+            let queues = [
+                Queue::heap(&adj),
+                Queue::Heap { scale: 1.0 },
+                Queue::Buckets { width: 0.2 * mean },
+                Queue::Buckets {
+                    width: adj.short_edge_length(),
+                },
+                Queue::for_graph(&adj),
+            ];
             let mut ws = DijkstraWorkspace::new(adj.n_vertices());
             for s in (0..adj.n_vertices() as u32).step_by(97) {
-                let got = ws.field(&adj, s).to_vec();
                 let want = reference(&adj, s);
-                assert!(
-                    got.iter()
-                        .zip(&want)
-                        .all(|(a, b)| a.to_bits() == b.to_bits()),
-                    "source {s}"
-                );
+                for q in queues {
+                    let got = ws.field_with(&adj, s, q);
+                    assert!(
+                        got.iter()
+                            .zip(&want)
+                            .all(|(a, b)| a.to_bits() == b.to_bits()),
+                        "{name}, source {s}, {q:?}"
+                    );
+                }
             }
         }
+    }
+
+    #[test]
+    fn heap_key_scale_keeps_huge_and_tiny_meshes_from_reprocessing() {
+        // Unscaled f32 keys saturate to infinity (huge) or flush to zero
+        // (tiny): every key ties and vertices are processed many times over.
+        // (Zero-length edges tie whatever the scale, and f32 rounding makes
+        // near-equal distances tie on grids: a few re-processings remain.)
+        for (name, m) in queue_meshes().into_iter().filter(|c| c.0 != "duplicates") {
+            let adj = Adjacency::from_mesh(&m);
+            let n = adj.n_vertices();
+            let mut ws = DijkstraWorkspace::new(n);
+            let mid = n as u32 / 2 + 7;
+            ws.field_with(&adj, mid, Queue::heap(&adj));
+            let scaled = ws.processed();
+            assert!(
+                scaled <= n + n / 2,
+                "{name}: scaled heap processed {scaled} times for {n} vertices"
+            );
+            if name == "huge" || name == "tiny" {
+                ws.field_with(&adj, mid, Queue::Heap { scale: 1.0 });
+                assert!(ws.processed() > 4 * n, "{name}: unscaled keys do tie");
+            }
+        }
+    }
+
+    #[test]
+    fn chosen_queue_rarely_reprocesses() {
+        // (zero-length edges tie whatever the queue)
+        for (name, m) in queue_meshes().into_iter().filter(|c| c.0 != "duplicates") {
+            let adj = Adjacency::from_mesh(&m);
+            let n = adj.n_vertices();
+            let mut ws = DijkstraWorkspace::new(n);
+            for s in [0, n as u32 / 2 + 7, n as u32 - 1] {
+                ws.field(&adj, s);
+                let p = ws.processed();
+                assert!(p <= n + n / 10, "{name}: {p} for {n} vertices");
+            }
+        }
+        // the width used before (a fifth of the mean edge) does reprocess
+        // the anisotropic mesh, several times per vertex
+        let adj = Adjacency::from_mesh(&anisotropic());
+        let n = adj.n_vertices();
+        let mut ws = DijkstraWorkspace::new(n);
+        let old = Queue::Buckets {
+            width: 0.2 * adj.mean_edge_length(),
+        };
+        ws.field_with(&adj, n as u32 / 2 + 7, old);
+        assert!(ws.processed() > 2 * n, "{} for {n}", ws.processed());
     }
 
     #[test]
@@ -331,5 +516,34 @@ mod tests {
         let inside = full.iter().filter(|&&d| d <= 0.3).count();
         assert_eq!(ball.len(), inside);
         assert!(ball.iter().all(|&(v, d)| d == full[v as usize]));
+    }
+
+    #[test]
+    fn multi_source_labels_are_the_lowest_nearest_source_with_every_queue() {
+        // sources on a regular grid, so that many vertices are equally far
+        // from two of them and the tie rule matters; one source repeated
+        let m = synth::plane_grid(24, 24, 1.0, 1.0);
+        let adj = Adjacency::from_mesh(&m);
+        let sources: Vec<u32> = vec![0, 12, 24, 300, 312, 324, 600, 612, 624, 312];
+        let fields: Vec<Vec<f64>> = sources.iter().map(|&s| reference(&adj, s)).collect();
+        let mut ties = 0;
+        let mut ws = DijkstraWorkspace::new(adj.n_vertices());
+        for q in [
+            Queue::heap(&adj),
+            Queue::Buckets {
+                width: 0.2 * adj.mean_edge_length(),
+            },
+            Queue::for_graph(&adj),
+        ] {
+            let (dist, label) = ws.multi_source_with(&adj, &sources, q);
+            for v in 0..adj.n_vertices() {
+                let best = fields.iter().map(|f| f[v]).fold(f64::INFINITY, f64::min);
+                let first = fields.iter().position(|f| f[v] == best).unwrap();
+                ties += fields.iter().filter(|f| f[v] == best).count() - 1;
+                assert_eq!(dist[v].to_bits(), best.to_bits(), "{q:?} vertex {v}");
+                assert_eq!(label[v] as usize, first, "{q:?} vertex {v}");
+            }
+        }
+        assert!(ties > 100, "the case has ties ({ties})");
     }
 }

@@ -42,8 +42,10 @@ pub struct Adjacency {
     pub lengths: Vec<f64>,
     /// Longest edge.
     max_edge: f64,
-    /// Bucket width for the geodesic bucket queue (0: use the heap).
-    bucket_width: f64,
+    /// Mean edge length.
+    mean_edge: f64,
+    /// 5th percentile of edge lengths.
+    short_edge: f64,
 }
 
 impl Adjacency {
@@ -58,24 +60,22 @@ impl Adjacency {
             .map(|(a, b)| norm(sub(mesh.positions[a], mesh.positions[b as usize])))
             .collect::<Vec<f64>>();
         let max_edge = lengths.iter().copied().fold(0.0, f64::max);
-        let mean = lengths.iter().sum::<f64>() / lengths.len().max(1) as f64;
-        // Buckets a fifth of the mean edge wide: measured on TOSCA, Horse
-        // Gallop and the creature (geodesics bench, one thread), widths of
-        // 1/4–1/8 of the mean edge beat the binary heap by 20–30 %, a whole
-        // mean edge did not (too many re-relaxations on uneven meshes). A
-        // mesh whose longest edge spans more than 4096 buckets uses the heap.
-        let width = 0.2 * mean;
-        let bucket_width = if width > 0.0 && max_edge / width <= 4096.0 {
-            width
-        } else {
+        let mean_edge = lengths.iter().sum::<f64>() / lengths.len().max(1) as f64;
+        // the geodesic module chooses its priority queue from these
+        let mut sorted = lengths.clone();
+        let short_edge = if sorted.is_empty() {
             0.0
+        } else {
+            let k = sorted.len() / 20;
+            *sorted.select_nth_unstable_by(k, f64::total_cmp).1
         };
         Adjacency {
             offsets,
             neighbours,
             lengths,
             max_edge,
-            bucket_width,
+            mean_edge,
+            short_edge,
         }
     }
 
@@ -84,9 +84,9 @@ impl Adjacency {
         self.max_edge
     }
 
-    /// Width of the geodesic bucket queue's buckets; 0 selects the heap.
-    pub fn bucket_width(&self) -> f64 {
-        self.bucket_width
+    /// The 5th percentile of edge lengths (one edge in twenty is shorter).
+    pub fn short_edge_length(&self) -> f64 {
+        self.short_edge
     }
 
     /// Number of vertices.
@@ -103,7 +103,7 @@ impl Adjacency {
 
     /// Mean edge length.
     pub fn mean_edge_length(&self) -> f64 {
-        self.lengths.iter().sum::<f64>() / self.lengths.len().max(1) as f64
+        self.mean_edge
     }
 }
 
