@@ -4,11 +4,12 @@
 //! cargo run --release -p isocorr-bench -- geodesics   # sampling + geodesics per real mesh
 //! cargo run --release -p isocorr-bench -- match       # the whole match, stage by stage
 //! cargo run --release -p isocorr-bench -- queues      # Dijkstra's priority queues
+//! cargo run --release -p isocorr-bench -- fmm         # fast marching vs Dijkstra per field
 //! ```
 //! Real meshes come from `ISOCORR_DATA` (default `../shared/data`).
 //! Times are the median of several runs, on the machine's thread pool.
 
-use isocorr::geodesic::{distance_fields, BaseGeodesics};
+use isocorr::geodesic::{distance_fields, distance_fields_with, BaseGeodesics};
 use isocorr::mesh::io::read_mesh;
 use isocorr::mesh::{LoadOptions, VertexId};
 use isocorr::pipeline::PreparedMesh;
@@ -211,6 +212,72 @@ fn queues() {
     }
 }
 
+/// Fast marching against Dijkstra per field on real meshes: one thread, ms
+/// per field (median over 9 runs of 8 sources spread over the mesh), the
+/// one-off table build, how much shorter fast-marching distances are, and
+/// the obtuse corners split by unfolding.
+fn fmm() {
+    use isocorr::geodesic::{GeodesicSolver, Method};
+    use isocorr::pipeline::PreparedMesh;
+    println!("| mesh | V | F | Dijkstra ms/field | FMM ms/field | FMM / Dijkstra | FMM tables ms | FMM shorter: mean / max % | obtuse corners | split by unfolding |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for rel in MESHES {
+        let path = data_dir().join(rel);
+        if !path.is_file() {
+            eprintln!("skipped {} (not found)", path.display());
+            continue;
+        }
+        let p = PreparedMesh::new(read_mesh(&path, &LoadOptions::default()).unwrap().mesh);
+        let nv = p.mesh.n_vertices();
+        let sources: Vec<VertexId> = (0..8).map(|k| VertexId((k * nv / 8) as u32)).collect();
+        let t_tables = time_ms(5, || {
+            GeodesicSolver::new(Method::FastMarching, &p.mesh, &p.adjacency)
+        });
+        let mut ms = Vec::new();
+        let mut fields = Vec::new();
+        for method in Method::ALL {
+            let solver = GeodesicSolver::new(method, &p.mesh, &p.adjacency);
+            let mut ws = solver.workspace();
+            ms.push(
+                time_ms(9, || {
+                    sources
+                        .iter()
+                        .map(|&s| solver.field(&mut ws, s)[0])
+                        .sum::<f64>()
+                }) / sources.len() as f64,
+            );
+            fields.push(distance_fields_with(
+                &solver,
+                &sources,
+                Parallelism::Sequential,
+            ));
+        }
+        let (mut sum, mut count, mut max) = (0.0, 0usize, 0.0f64);
+        for (fd, ff) in fields[0].iter().zip(&fields[1]) {
+            for (&d, &f) in fd.iter().zip(ff) {
+                if d > 0.0 && d.is_finite() {
+                    let r = 1.0 - f / d;
+                    sum += r;
+                    count += 1;
+                    max = max.max(r);
+                }
+            }
+        }
+        let (obtuse, split) = isocorr::geodesic::FastMarching::new(&p.mesh).obtuse_corners();
+        println!(
+            "| {rel} | {nv} | {} | {:.2} | {:.2} | {:.2} | {t_tables:.1} | {:.1} / {:.1} | {obtuse} ({:.1} %) | {split} ({:.0} %) |",
+            p.mesh.n_faces(),
+            ms[0],
+            ms[1],
+            ms[1] / ms[0],
+            100.0 * sum / count as f64,
+            100.0 * max,
+            100.0 * obtuse as f64 / (3 * p.mesh.n_faces()) as f64,
+            100.0 * split as f64 / obtuse.max(1) as f64,
+        );
+    }
+}
+
 /// The whole `match` on real pairs, stage by stage (median of 5 runs).
 fn match_pairs() {
     use isocorr::eval::GroundTruth;
@@ -314,8 +381,9 @@ fn main() {
         "geodesics" => geodesics(),
         "match" => match_pairs(),
         "queues" => queues(),
+        "fmm" => fmm(),
         other => {
-            eprintln!("unknown benchmark {other:?}; try: geodesics, match, queues");
+            eprintln!("unknown benchmark {other:?}; try: geodesics, match, queues, fmm");
             std::process::exit(2);
         }
     }

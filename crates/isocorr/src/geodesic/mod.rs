@@ -1,50 +1,181 @@
 //! Geodesic distances on a mesh (SPEC §3, §5).
 //!
-//! The reference solver is Dijkstra on the edge graph ([`dijkstra`]), as in
-//! the paper; it over-estimates true surface geodesics. A more accurate
-//! solver (fast marching, exact) will sit beside it as another [`Method`]
-//! variant; everything above this module asks for distances through
-//! [`distance_fields`] and [`BaseGeodesics`], never through Dijkstra itself.
+//! Two solvers, chosen by [`Method`]: Dijkstra on the edge graph
+//! ([`dijkstra`]), as in the paper, which over-estimates surface geodesics
+//! (by up to √2 on a grid), and fast marching ([`fast_marching`]), which
+//! follows the surface across triangles. Everything above this module asks
+//! for distances through a [`GeodesicSolver`] (or the Dijkstra-only
+//! [`distance_fields`] and [`BaseGeodesics::compute`]), never through a
+//! solver's internals.
 
 pub mod dijkstra;
+pub mod fast_marching;
 
 use crate::geometry::Adjacency;
-use crate::mesh::VertexId;
+use crate::mesh::{TriMesh, VertexId};
 use crate::Parallelism;
 use rayon::prelude::*;
 
 pub use dijkstra::DijkstraWorkspace;
+pub use fast_marching::{FastMarching, FmmWorkspace};
 
-/// Which geodesic solver to use.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
+/// Which geodesic solver to use. Names (CLI, JSON): `"dijkstra"`, `"fmm"`.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
 pub enum Method {
     /// Dijkstra on the edge graph, edge length = Euclidean length (the paper).
     #[default]
+    #[serde(rename = "dijkstra")]
     EdgeDijkstra,
+    /// Fast marching across the triangles (Kimmel & Sethian 1998), obtuse
+    /// corners split by unfolding; never above `EdgeDijkstra`.
+    #[serde(rename = "fmm")]
+    FastMarching,
+}
+
+impl Method {
+    /// Every method, the default first.
+    pub const ALL: [Method; 2] = [Method::EdgeDijkstra, Method::FastMarching];
+
+    /// The short name used on the command line and in JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::EdgeDijkstra => "dijkstra",
+            Method::FastMarching => "fmm",
+        }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A geodesic method name that is not one of [`Method::ALL`]'s.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown geodesic method {0:?}; expected \"dijkstra\" or \"fmm\"")]
+pub struct UnknownMethod(pub String);
+
+impl std::str::FromStr for Method {
+    type Err = UnknownMethod;
+    /// Parse a [`Method::name`].
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| UnknownMethod(s.to_string()))
+    }
+}
+
+/// One mesh's geodesic solver, built once and used for any number of
+/// sources (from any number of threads: it is read-only; each thread has
+/// its own [`GeodesicWorkspace`]).
+#[derive(Debug, Clone)]
+pub struct GeodesicSolver<'a> {
+    adj: &'a Adjacency,
+    fmm: Option<FastMarching>,
+}
+
+/// Reusable buffers for one thread's runs of a [`GeodesicSolver`].
+#[derive(Debug, Clone)]
+pub enum GeodesicWorkspace {
+    /// For [`Method::EdgeDijkstra`].
+    Dijkstra(DijkstraWorkspace),
+    /// For [`Method::FastMarching`].
+    FastMarching(FmmWorkspace),
+}
+
+impl<'a> GeodesicSolver<'a> {
+    /// The solver for `method` on `mesh`, whose edge graph is `adj`.
+    /// Fast marching precomputes its triangle updates here (linear in the
+    /// number of faces); Dijkstra needs only `adj`.
+    pub fn new(method: Method, mesh: &TriMesh, adj: &'a Adjacency) -> Self {
+        let fmm = match method {
+            Method::EdgeDijkstra => None,
+            Method::FastMarching => Some(FastMarching::new(mesh)),
+        };
+        GeodesicSolver { adj, fmm }
+    }
+
+    /// Edge-graph Dijkstra on `adj` (no mesh needed).
+    pub fn dijkstra(adj: &'a Adjacency) -> Self {
+        GeodesicSolver { adj, fmm: None }
+    }
+
+    /// Which method this solver runs.
+    pub fn method(&self) -> Method {
+        if self.fmm.is_some() {
+            Method::FastMarching
+        } else {
+            Method::EdgeDijkstra
+        }
+    }
+
+    /// The edge graph.
+    pub fn adjacency(&self) -> &'a Adjacency {
+        self.adj
+    }
+
+    /// Number of vertices.
+    pub fn n_vertices(&self) -> usize {
+        self.adj.n_vertices()
+    }
+
+    /// Fresh buffers for this solver.
+    pub fn workspace(&self) -> GeodesicWorkspace {
+        match self.fmm {
+            None => GeodesicWorkspace::Dijkstra(DijkstraWorkspace::new(self.adj.n_vertices())),
+            Some(_) => GeodesicWorkspace::FastMarching(FmmWorkspace::new()),
+        }
+    }
+
+    /// Distances from `source` to every vertex (#V values, in the mesh's
+    /// length unit, `INFINITY` when unreachable); valid until the next call
+    /// with `ws`. A workspace of the other method is replaced.
+    pub fn field<'w>(&self, ws: &'w mut GeodesicWorkspace, source: VertexId) -> &'w [f64] {
+        let matches = matches!(
+            (&self.fmm, &*ws),
+            (None, GeodesicWorkspace::Dijkstra(_)) | (Some(_), GeodesicWorkspace::FastMarching(_))
+        );
+        if !matches {
+            *ws = self.workspace();
+        }
+        match (&self.fmm, ws) {
+            (Some(f), GeodesicWorkspace::FastMarching(w)) => f.field(self.adj, w, source.0),
+            (_, GeodesicWorkspace::Dijkstra(w)) => w.field(self.adj, source.0),
+            (None, GeodesicWorkspace::FastMarching(_)) => unreachable!("workspace replaced above"),
+        }
+    }
 }
 
 /// Full distance field from each source, in order: `fields[k][v]` is the
 /// distance from `sources[k]` to vertex `v` (`f64::INFINITY` when
 /// unreachable). Identical results for any thread count.
-pub fn distance_fields(adj: &Adjacency, sources: &[VertexId], par: Parallelism) -> Vec<Vec<f64>> {
-    let n = adj.n_vertices();
+pub fn distance_fields_with(
+    solver: &GeodesicSolver,
+    sources: &[VertexId],
+    par: Parallelism,
+) -> Vec<Vec<f64>> {
     match par {
         Parallelism::Sequential => {
-            let mut ws = DijkstraWorkspace::new(n);
+            let mut ws = solver.workspace();
             sources
                 .iter()
-                .map(|&s| ws.field(adj, s.0).to_vec())
+                .map(|&s| solver.field(&mut ws, s).to_vec())
                 .collect()
         }
         Parallelism::Rayon => sources
             .par_iter()
-            .map_init(
-                || DijkstraWorkspace::new(n),
-                |ws, &s| ws.field(adj, s.0).to_vec(),
-            )
+            .map_init(|| solver.workspace(), |ws, &s| solver.field(ws, s).to_vec())
             .collect(),
     }
+}
+
+/// [`distance_fields_with`] edge-graph Dijkstra.
+pub fn distance_fields(adj: &Adjacency, sources: &[VertexId], par: Parallelism) -> Vec<Vec<f64>> {
+    distance_fields_with(&GeodesicSolver::dijkstra(adj), sources, par)
 }
 
 /// Estimate of the geodesic diameter by two sweeps (SPEC §3): the farthest
@@ -100,9 +231,28 @@ impl BaseGeodesics {
         keep_fields: bool,
         par: Parallelism,
     ) -> Self {
+        Self::compute_with(
+            &GeodesicSolver::dijkstra(adj),
+            bases,
+            diameter_estimate,
+            keep_fields,
+            par,
+        )
+    }
+
+    /// Compute from one run of `solver` per base. `diameter_estimate` is
+    /// the two-sweep estimate (it is refined upward by every field's
+    /// maximum). Identical results for any thread count.
+    pub fn compute_with(
+        solver: &GeodesicSolver,
+        bases: &[VertexId],
+        diameter_estimate: f64,
+        keep_fields: bool,
+        par: Parallelism,
+    ) -> Self {
         let n = bases.len();
-        let run = |ws: &mut DijkstraWorkspace, s: VertexId| {
-            let f = ws.field(adj, s.0);
+        let run = |ws: &mut GeodesicWorkspace, s: VertexId| {
+            let f = solver.field(ws, s);
             let row: Vec<f64> = bases.iter().map(|b| f[b.idx()]).collect();
             let max = f
                 .iter()
@@ -114,15 +264,12 @@ impl BaseGeodesics {
         };
         let per_base: Vec<(Vec<f64>, f64, Option<Vec<f32>>)> = match par {
             Parallelism::Sequential => {
-                let mut ws = DijkstraWorkspace::new(adj.n_vertices());
+                let mut ws = solver.workspace();
                 bases.iter().map(|&s| run(&mut ws, s)).collect()
             }
             Parallelism::Rayon => bases
                 .par_iter()
-                .map_init(
-                    || DijkstraWorkspace::new(adj.n_vertices()),
-                    |ws, &s| run(ws, s),
-                )
+                .map_init(|| solver.workspace(), |ws, &s| run(ws, s))
                 .collect(),
         };
         let diameter = per_base
@@ -132,8 +279,9 @@ impl BaseGeodesics {
         let mut normalised = vec![0.0; n * n];
         for i in 0..n {
             for j in i + 1..n {
-                // Dijkstra from i and from j may differ in the last bits;
-                // take the one from the lower index so the matrix is symmetric.
+                // the runs from i and from j may differ in the last bits
+                // (and fast marching is not symmetric): take the one from
+                // the lower index so the matrix is symmetric
                 let d = per_base[i].0[j] / diameter;
                 normalised[i * n + j] = d;
                 normalised[j * n + i] = d;
@@ -252,25 +400,86 @@ mod tests {
         let m = synth::creature(&synth::Pose::numbered(1));
         let adj = Adjacency::from_mesh(&m);
         let sources: Vec<VertexId> = (0..40).map(|k| VertexId(k * 97)).collect();
-        let seq = distance_fields(&adj, &sources, Parallelism::Sequential);
-        for threads in [1, 2, 3] {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            let par = pool.install(|| distance_fields(&adj, &sources, Parallelism::Rayon));
-            assert!(seq
-                .iter()
-                .flatten()
-                .zip(par.iter().flatten())
-                .all(|(a, b)| a.to_bits() == b.to_bits()));
-            let g1 = BaseGeodesics::compute(&adj, &sources, 1.0, true, Parallelism::Sequential);
-            let g2 = pool
-                .install(|| BaseGeodesics::compute(&adj, &sources, 1.0, true, Parallelism::Rayon));
-            assert_eq!(g1.normalised, g2.normalised);
-            assert_eq!(g1.fields, g2.fields);
-            assert_eq!(g1.diameter.to_bits(), g2.diameter.to_bits());
+        for method in Method::ALL {
+            let solver = GeodesicSolver::new(method, &m, &adj);
+            assert_eq!(solver.method(), method);
+            let seq = distance_fields_with(&solver, &sources, Parallelism::Sequential);
+            if method == Method::EdgeDijkstra {
+                assert_eq!(
+                    seq,
+                    distance_fields(&adj, &sources, Parallelism::Sequential)
+                );
+            }
+            let g1 =
+                BaseGeodesics::compute_with(&solver, &sources, 1.0, true, Parallelism::Sequential);
+            for threads in [1, 2, 3] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let par =
+                    pool.install(|| distance_fields_with(&solver, &sources, Parallelism::Rayon));
+                assert!(
+                    seq.iter()
+                        .flatten()
+                        .zip(par.iter().flatten())
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "{method}, {threads} threads"
+                );
+                let g2 = pool.install(|| {
+                    BaseGeodesics::compute_with(&solver, &sources, 1.0, true, Parallelism::Rayon)
+                });
+                assert_eq!(g1.normalised, g2.normalised);
+                assert_eq!(g1.fields, g2.fields);
+                assert_eq!(g1.diameter.to_bits(), g2.diameter.to_bits());
+            }
         }
+    }
+
+    #[test]
+    fn fast_marching_base_geodesics_are_shorter_and_consistent() {
+        let m = synth::creature(&synth::Pose::numbered(2));
+        let adj = Adjacency::from_mesh(&m);
+        let bases: Vec<VertexId> = (0..30).map(|k| VertexId(k * 131)).collect();
+        let (_, _, est) = two_sweep_diameter(&adj, VertexId(0));
+        let solver = GeodesicSolver::new(Method::FastMarching, &m, &adj);
+        let g = BaseGeodesics::compute_with(&solver, &bases, est, true, Parallelism::Rayon);
+        let d = BaseGeodesics::compute(&adj, &bases, est, false, Parallelism::Rayon);
+        let fields = g.fields.as_ref().unwrap();
+        let mut ws = solver.workspace();
+        for i in 0..g.n {
+            let f = solver.field(&mut ws, bases[i]);
+            assert_eq!(fields[i], f.iter().map(|&x| x as f32).collect::<Vec<_>>());
+            for j in 0..g.n {
+                assert_eq!(g.get(i, j), g.get(j, i));
+                assert!(g.get(i, j) * g.diameter <= d.get(i, j) * d.diameter);
+                let lower = i.min(j);
+                let from_lower = solver.field(&mut ws, bases[lower])[bases[i + j - lower].idx()];
+                assert_eq!(g.get(i, j), from_lower / g.diameter);
+            }
+        }
+        // a workspace of the other method is replaced, not misused
+        let mut dws = GeodesicSolver::dijkstra(&adj).workspace();
+        assert_eq!(
+            solver.field(&mut dws, bases[3]).to_vec(),
+            solver.field(&mut ws, bases[3]).to_vec()
+        );
+    }
+
+    #[test]
+    fn method_names_parse_and_serialise() {
+        for m in Method::ALL {
+            assert_eq!(m.name().parse::<Method>(), Ok(m));
+            assert_eq!(m.to_string(), m.name());
+            let json = serde_json::to_string(&m).unwrap();
+            assert_eq!(json, format!("\"{}\"", m.name()));
+            assert_eq!(serde_json::from_str::<Method>(&json).unwrap(), m);
+        }
+        assert_eq!(Method::EdgeDijkstra.name(), "dijkstra");
+        assert_eq!(Method::FastMarching.name(), "fmm");
+        assert_eq!(Method::default(), Method::EdgeDijkstra);
+        let err = "heat".parse::<Method>().unwrap_err();
+        assert!(err.to_string().contains("\"heat\""), "{err}");
     }
 
     #[test]
