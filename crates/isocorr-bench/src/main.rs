@@ -202,7 +202,7 @@ fn queues() {
         let kind = match chosen {
             Queue::Heap { .. } => "heap".to_string(),
             Queue::Buckets { width } => {
-                format!("buckets {:.2}·mean", width / adj.mean_edge_length())
+                format!("buckets {:.3}·mean", width / adj.mean_edge_length())
             }
         };
         println!(
