@@ -32,9 +32,12 @@
 //! extra edge: accepting d relaxes c by d(d) + |dc|. The search stops after
 //! [`MAX_UNFOLD_STEPS`] triangles, at a boundary, or when the unfolded
 //! vertex is farther than [`MAX_UNFOLD_REACH`] times the longer edge at c; c
-//! then keeps the update across (p, q, c) (still subject to the check
-//! above) and the edge updates, which keep the result an upper bound of
-//! the fast-marching value by at most the edge-graph factor.
+//! then keeps only the update across (p, q, c) (still subject to the check
+//! above) and the edge updates: locally no better than Dijkstra, never
+//! worse. On the TOSCA, FAUST, SCAPE and Horse Gallop meshes 4–19 % of the
+//! corners are obtuse and 97–100 % of those are split (geodesics bench,
+//! `fmm`); on a sheared grid whose every triangle is obtuse the result is
+//! exact to rounding.
 //!
 //! Hand-written: no maintained Rust crate computes geodesics on triangle
 //! meshes by fast marching (on crates.io, `geodesic` builds ray-tracing
