@@ -218,7 +218,7 @@ fn queues() {
 /// the obtuse corners split by unfolding.
 fn fmm() {
     use isocorr::geodesic::{GeodesicSolver, Method};
-    use isocorr::pipeline::PreparedMesh;
+    use isocorr::geometry::Adjacency;
     println!("| mesh | V | F | Dijkstra ms/field | FMM ms/field | FMM / Dijkstra | FMM tables ms | FMM shorter: mean / max % | obtuse corners | split by unfolding |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for rel in MESHES {
@@ -227,16 +227,15 @@ fn fmm() {
             eprintln!("skipped {} (not found)", path.display());
             continue;
         }
-        let p = PreparedMesh::new(read_mesh(&path, &LoadOptions::default()).unwrap().mesh);
-        let nv = p.mesh.n_vertices();
+        let mesh = read_mesh(&path, &LoadOptions::default()).unwrap().mesh;
+        let adj = Adjacency::from_mesh(&mesh);
+        let nv = mesh.n_vertices();
         let sources: Vec<VertexId> = (0..8).map(|k| VertexId((k * nv / 8) as u32)).collect();
-        let t_tables = time_ms(5, || {
-            GeodesicSolver::new(Method::FastMarching, &p.mesh, &p.adjacency)
-        });
+        let t_tables = time_ms(5, || GeodesicSolver::new(Method::FastMarching, &mesh, &adj));
         let mut ms = Vec::new();
         let mut fields = Vec::new();
         for method in Method::ALL {
-            let solver = GeodesicSolver::new(method, &p.mesh, &p.adjacency);
+            let solver = GeodesicSolver::new(method, &mesh, &adj);
             let mut ws = solver.workspace();
             ms.push(
                 time_ms(9, || {
@@ -263,16 +262,16 @@ fn fmm() {
                 }
             }
         }
-        let (obtuse, split) = isocorr::geodesic::FastMarching::new(&p.mesh).obtuse_corners();
+        let (obtuse, split) = isocorr::geodesic::FastMarching::new(&mesh).obtuse_corners();
         println!(
             "| {rel} | {nv} | {} | {:.2} | {:.2} | {:.2} | {t_tables:.1} | {:.1} / {:.1} | {obtuse} ({:.1} %) | {split} ({:.0} %) |",
-            p.mesh.n_faces(),
+            mesh.n_faces(),
             ms[0],
             ms[1],
             ms[1] / ms[0],
             100.0 * sum / count as f64,
             100.0 * max,
-            100.0 * obtuse as f64 / (3 * p.mesh.n_faces()) as f64,
+            100.0 * obtuse as f64 / (3 * mesh.n_faces()) as f64,
             100.0 * split as f64 / obtuse.max(1) as f64,
         );
     }
