@@ -13,16 +13,20 @@
 //! | adjacency, areas, curvature, topology | [`geometry`] |
 //! | geodesic distances (edge-graph Dijkstra), diameter | [`geodesic`] |
 //! | COES base sampling, base neighbourhoods | [`sampling`] |
+//! | isometric distortion d_iso, D_iso of a base map | [`distortion`] |
+//! | dense cost matrix between two index sets | [`cost`] |
 //! | spectral (MDS) initialisation | [`spectral`] |
 //! | linear assignment on a cost matrix | [`assign`] |
-//! | measures of a map: D_iso, D_grd, Princeton error | [`eval`] |
 //! | EM iterations: E-step, matching, greedy refinement | [`em`] |
+//! | measures of a map: D_iso, D_grd, Princeton error | [`eval`] |
 //! | procedural shapes with known ground truth | [`synth`] |
 //!
 //! [`pipeline`] strings the stages together for the common case.
 #![warn(missing_docs)]
 
 pub mod assign;
+pub mod cost;
+pub mod distortion;
 pub mod em;
 pub mod eval;
 #[doc(hidden)]

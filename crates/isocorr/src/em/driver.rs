@@ -2,8 +2,9 @@
 //! E-step and M-step while D_iso of the many-to-one map decreases.
 
 use super::{distortion_cost, refine, EmOptions};
-use crate::assign::{min_cost_assignment, AssignError, CostMatrix};
-use crate::eval::total_distortion;
+use crate::assign::{min_cost_assignment, AssignError};
+use crate::cost::CostMatrix;
+use crate::distortion::total_distortion;
 use crate::geodesic::BaseGeodesics;
 use crate::mesh::{BaseId, BaseMap};
 use crate::Parallelism;

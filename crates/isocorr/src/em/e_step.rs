@@ -1,7 +1,7 @@
 //! E-step (SPEC §7): `C[i][j] = d_iso(s_i, t_j | φ)` for every source base i
 //! and target base j — O(|S|·|T|·|φ|), the hot loop of the method.
 
-use crate::assign::CostMatrix;
+use crate::cost::CostMatrix;
 use crate::geodesic::BaseGeodesics;
 use crate::Parallelism;
 use rayon::prelude::*;
@@ -98,7 +98,7 @@ pub fn distortion_cost(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::eval::d_iso;
+    use crate::distortion::d_iso;
 
     fn random_geodesics(n: usize, seed: u64) -> BaseGeodesics {
         let mut s = seed;

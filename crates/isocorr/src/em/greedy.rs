@@ -1,6 +1,6 @@
 //! Greedy many-to-one refinement (SPEC §7, M-step part 2).
 
-use crate::eval::d_iso;
+use crate::distortion::d_iso;
 use crate::geodesic::BaseGeodesics;
 use crate::mesh::BaseId;
 

@@ -1,7 +1,8 @@
 //! Measures of a map (SPEC §8): isometric distortion D_iso and d_iso†, and
 //! with ground truth D_grd, d_grd† and the Princeton (Kim–Lipman–
 //! Funkhouser) error curve. Everything here scores the map that comes out;
-//! the EM stage minimises the same [`d_iso`].
+//! the EM stage minimises the same [`d_iso`] (from [`crate::distortion`],
+//! the layer both share).
 
 mod ground_truth;
 mod symmetry;
@@ -12,53 +13,9 @@ pub use ground_truth::{
 };
 pub use symmetry::{flip_check, FlipVerdict, LandmarkError, Landmarks};
 
+pub use crate::distortion::{d_iso, pair_distortions, total_distortion};
 use crate::geodesic::BaseGeodesics;
 use crate::mesh::BaseMap;
-
-/// Isometric distortion of pairing source base `s` with target base `t`
-/// under the map `pairs` (paper eq. 2): the mean over the other pairs
-/// `(l, m)`, `l ≠ s`, of `|g_S(s, l) − g_T(t, m)|` (normalised geodesics).
-/// `pairs` are `(source base, target base)`; 0 when there is no other pair.
-pub fn d_iso(
-    gs: &BaseGeodesics,
-    gt: &BaseGeodesics,
-    pairs: &[(usize, usize)],
-    s: usize,
-    t: usize,
-) -> f64 {
-    let (rs, rt) = (gs.row(s), gt.row(t));
-    let mut sum = 0.0;
-    let mut count = 0usize;
-    for &(l, m) in pairs {
-        if l != s {
-            sum += (rs[l] - rt[m]).abs();
-            count += 1;
-        }
-    }
-    if count == 0 {
-        0.0
-    } else {
-        sum / count as f64
-    }
-}
-
-/// d_iso of every pair of the map, in the map's order.
-pub fn pair_distortions(
-    gs: &BaseGeodesics,
-    gt: &BaseGeodesics,
-    pairs: &[(usize, usize)],
-) -> Vec<f64> {
-    pairs
-        .iter()
-        .map(|&(s, t)| d_iso(gs, gt, pairs, s, t))
-        .collect()
-}
-
-/// D_iso (paper eq. 1): the mean of d_iso over the map's pairs.
-pub fn total_distortion(gs: &BaseGeodesics, gt: &BaseGeodesics, pairs: &[(usize, usize)]) -> f64 {
-    let d = pair_distortions(gs, gt, pairs);
-    d.iter().sum::<f64>() / d.len().max(1) as f64
-}
 
 /// Plain index pairs of a [`BaseMap`].
 pub fn index_pairs(map: &BaseMap) -> Vec<(usize, usize)> {

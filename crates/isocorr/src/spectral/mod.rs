@@ -3,7 +3,7 @@
 //! (Jain & Zhang), the eigenvector signs of the source are aligned to the
 //! target, and the embedding distance is the initial cost d⁰.
 
-use crate::assign::CostMatrix;
+use crate::cost::CostMatrix;
 use crate::geodesic::BaseGeodesics;
 use faer::Mat;
 
