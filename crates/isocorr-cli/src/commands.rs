@@ -366,6 +366,7 @@ fn sample(path: &Path, spacing: &SpacingArgs, out: &Path, la: &LoadArgs) -> CliR
         .sample_and_measure(
             "mesh",
             spacing,
+            isocorr::geodesic::Method::EdgeDijkstra,
             false,
             isocorr::Parallelism::Rayon,
             &mut |_| Ok(()),

@@ -10,6 +10,7 @@ use crate::{CliError, CliResult, Failure};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use isocorr::eval::{GroundTruth, Landmarks, MapMeasures};
+use isocorr::geodesic::Method;
 use isocorr::mesh::io::write_atomic;
 use isocorr::mesh::{LoadOptions, MeshWarning, TriMesh};
 use isocorr::pipeline::MatchMeasures;
@@ -71,6 +72,16 @@ pub struct EvalArgs {
     /// cells changed are run again.
     #[arg(long)]
     resume: bool,
+    /// Geodesics of the method for every pair: `dijkstra` (the paper) or `fmm`.
+    #[arg(long, default_value = "dijkstra", value_parser = parse_method)]
+    geodesics: Method,
+    /// Geodesics of the ground-truth measures: `fmm` (default) or `dijkstra`.
+    #[arg(long, default_value = "fmm", value_parser = parse_method)]
+    truth_geodesics: Method,
+}
+
+fn parse_method(s: &str) -> Result<Method, String> {
+    s.parse::<Method>().map_err(|e| e.to_string())
 }
 
 /// One manifest row, as written.
@@ -89,6 +100,11 @@ struct Row {
     dims: Option<usize>,
     max_iters: Option<usize>,
     largest_component: bool,
+    /// From the command line (`--geodesics`, `--truth-geodesics`), the
+    /// same for every row; part of the key so `--resume` redoes rows run
+    /// with other solvers.
+    geodesics: Method,
+    truth_geodesics: Method,
     table3: Option<crate::report::Table3>,
 }
 
@@ -108,6 +124,8 @@ impl Row {
             "dims": self.dims,
             "max_iters": self.max_iters,
             "largest_component": self.largest_component,
+            "geodesics": self.geodesics,
+            "truth_geodesics": self.truth_geodesics,
         })
     }
 }
@@ -232,6 +250,8 @@ fn parse_manifest(path: &Path) -> CliResult<Vec<Row>> {
             dims: num(path, line, "dims", get("dims"))?,
             max_iters: num(path, line, "max_iters", get("max_iters"))?,
             largest_component,
+            geodesics: Method::default(),
+            truth_geodesics: Method::FastMarching,
             table3: get("table3")
                 .map(crate::report::Table3::parse)
                 .transpose()
@@ -340,6 +360,8 @@ fn run_row(
         },
         dims: row.dims.unwrap_or(6),
         max_iters: row.max_iters.unwrap_or(20),
+        geodesics: row.geodesics,
+        truth_geodesics: row.truth_geodesics,
         quiet: true,
         memory_limit_mib: 16384,
     };
@@ -419,7 +441,11 @@ fn csv_row(
 }
 
 pub fn eval_command(a: EvalArgs) -> CliResult<()> {
-    let rows = parse_manifest(&a.manifest)?;
+    let mut rows = parse_manifest(&a.manifest)?;
+    for r in &mut rows {
+        r.geodesics = a.geodesics;
+        r.truth_geodesics = a.truth_geodesics;
+    }
     if a.jobs == 0 {
         return Err(CliError::new(
             Failure::BadOptions,

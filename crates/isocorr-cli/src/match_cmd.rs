@@ -8,6 +8,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use isocorr::em::EmOptions;
 use isocorr::eval::{GroundTruth, Landmarks, MapMeasures};
+use isocorr::geodesic::Method;
 use isocorr::mesh::io::{write_atomic, write_mesh};
 use isocorr::mesh::{BaseMap, LoadOptions, MeshWarning, TriMesh, VertexMap};
 use isocorr::pipeline::{
@@ -31,6 +32,14 @@ pub struct MethodArgs {
     /// Most EM iterations after the spectral start.
     #[arg(long, default_value_t = 20)]
     pub(crate) max_iters: usize,
+    /// Geodesics of the method itself: `dijkstra` (edge graph, the paper)
+    /// or `fmm` (fast marching: closer to surface geodesics, slower).
+    #[arg(long, default_value = "dijkstra", value_parser = parse_method)]
+    pub(crate) geodesics: Method,
+    /// Geodesics of the ground-truth measures (D_grd, Princeton error, flip
+    /// check): `fmm` (default, as published curves use) or `dijkstra`.
+    #[arg(long, default_value = "fmm", value_parser = parse_method)]
+    pub(crate) truth_geodesics: Method,
     /// No progress display.
     #[arg(long, short)]
     pub(crate) quiet: bool,
@@ -89,6 +98,10 @@ pub struct DemoArgs {
     method: MethodArgs,
 }
 
+fn parse_method(s: &str) -> Result<Method, String> {
+    s.parse::<Method>().map_err(|e| e.to_string())
+}
+
 impl MethodArgs {
     pub(crate) fn options(&self, keep_target_fields: bool) -> CliResult<MatchOptions> {
         if self.dims == 0 || self.dims > MAX_DIMS {
@@ -110,9 +123,10 @@ impl MethodArgs {
                 max_iters: self.max_iters,
                 ..Default::default()
             },
+            geodesic: self.geodesics,
+            truth_geodesic: self.truth_geodesics,
             keep_target_fields,
             memory_limit: Some(self.memory_limit_mib << 20),
-            ..Default::default()
         })
     }
 }
@@ -172,10 +186,10 @@ fn pairs_json(map: &VertexMap) -> serde_json::Value {
 fn pair_errors_json(m: &Match, map: &BaseMap, truth: Option<&GroundTruth>) -> serde_json::Value {
     let pairs = isocorr::eval::index_pairs(map);
     let d_iso = isocorr::eval::pair_distortions(&m.source_geodesics, &m.target_geodesics, &pairs);
-    let d_grd: Option<Vec<Option<f64>>> = truth.map(|t| {
-        isocorr::eval::pair_errors(map, &m.source_sample, &m.target_geodesics, t)
+    let d_grd: Option<Vec<Option<f64>>> = truth.zip(m.truth_geodesics.as_ref()).map(|(t, g)| {
+        isocorr::eval::pair_errors(map, &m.source_sample, g, t)
             .into_iter()
-            .map(|e| e.map(|e| e / m.target_geodesics.diameter))
+            .map(|e| e.map(|e| e / g.diameter))
             .collect()
     });
     json!({ "d_iso": d_iso, "d_grd": d_grd })
@@ -316,9 +330,14 @@ pub fn run_match(
         "target": side_json(&target, &m.target_sample, m.target_geodesics.diameter, m.sampling_rounds[1]),
         "radius": m.radius(),
         "ground_truth": truth_label,
+        // the target's diameter under the truth solver: d_grd and D_grd are
+        // divided by it (then by r)
+        "ground_truth_diameter": m.truth_geodesics.as_ref().map(|g| g.diameter),
         "options": {
             "spacing": opts.spacing,
             "geodesic": opts.geodesic,
+            // the solver of D_grd, the Princeton error and the flip check
+            "truth_geodesic": opts.truth_geodesic,
             "spectral": opts.spectral,
             "em": opts.em,
             "largest_component": load.largest_component,
@@ -348,6 +367,7 @@ pub fn run_match(
             "geodesics": t.geodesics,
             "spectral": t.spectral,
             "em": t.em,
+            "truth_fields": t.truth_fields,
             "total": timing.total.elapsed().as_secs_f64() * 1e3,
         },
     });
@@ -405,14 +425,21 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
     s += &fmt_measures("spectral baseline", &measures.spectral_baseline);
     let t = &value["timings_ms"];
     s += &format!(
-        "  time                 {:.0} ms (load {:.0}, prepare {:.0}, sampling {:.0}, geodesics {:.0}, spectral {:.0}, EM {:.0})\n",
+        "  time                 {:.0} ms (load {:.0}, prepare {:.0}, sampling {:.0}, geodesics {:.0}, spectral {:.0}, EM {:.0}{})\n",
         t["total"].as_f64().unwrap_or(0.0),
         t["load"].as_f64().unwrap_or(0.0),
         t["prepare"].as_f64().unwrap_or(0.0),
         t["sampling"].as_f64().unwrap_or(0.0),
         t["geodesics"].as_f64().unwrap_or(0.0),
         t["spectral"].as_f64().unwrap_or(0.0),
-        t["em"].as_f64().unwrap_or(0.0)
+        t["em"].as_f64().unwrap_or(0.0),
+        match t["truth_fields"].as_f64() {
+            Some(f) if f > 0.0 => format!(
+                "; ground-truth fields by {} {f:.0}",
+                value["options"]["truth_geodesic"].as_str().unwrap_or("?")
+            ),
+            _ => String::new(),
+        }
     );
     for w in value["warnings"].as_array().into_iter().flatten() {
         s += &format!("  WARNING              {}\n", w.as_str().unwrap_or(""));
@@ -651,6 +678,8 @@ mod tests {
             },
             dims,
             max_iters: 20,
+            geodesics: Method::EdgeDijkstra,
+            truth_geodesics: Method::FastMarching,
             quiet: true,
             memory_limit_mib: 16384,
         };

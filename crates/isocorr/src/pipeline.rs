@@ -7,7 +7,9 @@ use crate::em::{EmOptions, EmResult};
 use crate::eval::{
     distortion_measures, flip_check, ground_truth_measures, GroundTruth, Landmarks, MapMeasures,
 };
-use crate::geodesic::{first_connected_vertex, two_sweep_diameter, BaseGeodesics};
+use crate::geodesic::{
+    first_connected_vertex, two_sweep_diameter, BaseGeodesics, GeodesicSolver, Method,
+};
 use crate::geometry::{Adjacency, SurfaceMeasures};
 use crate::mesh::BaseMap;
 use crate::mesh::TriMesh;
@@ -83,9 +85,10 @@ impl PreparedMesh {
         )
     }
 
-    /// Base-to-base geodesics for `sample` (SPEC §5), keeping the full
-    /// field from each base when `keep_fields`. Normalised by the larger of
-    /// `sample.diameter` and the longest distance any base's field saw.
+    /// Base-to-base edge-graph geodesics for `sample` (SPEC §5), keeping
+    /// the full field from each base when `keep_fields`. Normalised by the
+    /// larger of `sample.diameter` and the longest distance any base's
+    /// field saw.
     pub fn base_geodesics(
         &self,
         sample: &Sample,
@@ -99,6 +102,37 @@ impl PreparedMesh {
             keep_fields,
             par,
         )
+    }
+
+    /// A geodesic solver for this mesh (fast marching builds its per-face
+    /// tables here, once per call).
+    pub fn solver(&self, method: Method) -> GeodesicSolver<'_> {
+        GeodesicSolver::new(method, &self.mesh, &self.adjacency)
+    }
+
+    /// Two-sweep diameter estimate under `method` (SPEC §3): the stored
+    /// edge-graph one for Dijkstra; two fast-marching sweeps otherwise.
+    pub fn diameter_estimate_with(&self, solver: &GeodesicSolver) -> f64 {
+        match solver.method() {
+            Method::EdgeDijkstra => self.diameter_estimate,
+            Method::FastMarching => {
+                let Some(start) = first_connected_vertex(&self.adjacency) else {
+                    return 0.0;
+                };
+                let mut ws = solver.workspace();
+                let far = |f: &[f64]| {
+                    let mut best = (0u32, 0.0);
+                    for (v, &d) in f.iter().enumerate() {
+                        if d.is_finite() && d > best.1 {
+                            best = (v as u32, d);
+                        }
+                    }
+                    best
+                };
+                let (a, _) = far(solver.field(&mut ws, start));
+                far(solver.field(&mut ws, crate::mesh::VertexId(a))).1
+            }
+        }
     }
 
     /// Sample and measure with **one diameter** for both (SPEC §3–§5): r is
@@ -116,11 +150,13 @@ impl PreparedMesh {
         &self,
         mesh: &'static str,
         spacing: Spacing,
+        method: Method,
         keep_fields: bool,
         par: Parallelism,
         before_measuring: &mut dyn FnMut(&Sample) -> Result<(), MatchError>,
     ) -> Result<SampledMesh, MatchError> {
-        let mut diameter = self.diameter_estimate;
+        let solver = self.solver(method);
+        let mut diameter = self.diameter_estimate_with(&solver);
         let (mut rounds, mut sampling_ms, mut geodesics_ms) = (0, 0.0, 0.0);
         loop {
             rounds += 1;
@@ -131,7 +167,13 @@ impl PreparedMesh {
             sampling_ms += ms(t);
             before_measuring(&sample)?;
             let t = Instant::now();
-            let geodesics = self.base_geodesics(&sample, keep_fields, par);
+            let geodesics = BaseGeodesics::compute_with(
+                &solver,
+                &sample.bases,
+                sample.diameter,
+                keep_fields,
+                par,
+            );
             geodesics_ms += ms(t);
             // A cap on rounds guards against a pathological sequence of
             // ever-longer fields: the last sample then keeps its absolute
@@ -174,13 +216,20 @@ pub struct SampledMesh {
 }
 
 /// Every option of a match, with the paper's defaults.
-#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct MatchOptions {
     /// Sampling density. With a target N, r is searched on the source and
     /// the target is sampled at the same r (so both are in units of one r).
     pub spacing: Spacing,
-    /// Geodesic solver.
-    pub geodesic: crate::geodesic::Method,
+    /// Geodesic solver of the method itself (base-to-base distances; the
+    /// paper: Dijkstra on the edge graph). COES always samples with
+    /// edge-graph balls, as in the paper.
+    pub geodesic: Method,
+    /// Geodesic solver of the ground-truth measures (D_grd, Princeton
+    /// error, flip check). Default fast marching: published Princeton
+    /// curves use (near-)exact surface geodesics, which edge-graph Dijkstra
+    /// over-estimates (by up to √2 on a grid).
+    pub truth_geodesic: Method,
     /// Spectral initialisation.
     pub spectral: SpectralOptions,
     /// EM iterations.
@@ -191,6 +240,20 @@ pub struct MatchOptions {
     /// Refuse a run whose distance fields and base matrices would need more
     /// than this many bytes (`None`: no limit).
     pub memory_limit: Option<usize>,
+}
+
+impl Default for MatchOptions {
+    fn default() -> Self {
+        MatchOptions {
+            spacing: Spacing::default(),
+            geodesic: Method::EdgeDijkstra,
+            truth_geodesic: Method::FastMarching,
+            spectral: SpectralOptions::default(),
+            em: EmOptions::default(),
+            keep_target_fields: false,
+            memory_limit: None,
+        }
+    }
 }
 
 /// Why a match could not run.
@@ -263,6 +326,10 @@ pub struct StageTimings {
     pub spectral: f64,
     /// EM iterations.
     pub em: f64,
+    /// Ground-truth fields from the target bases under the truth solver,
+    /// when it differs from the method's (0 otherwise): measurement, not
+    /// part of the method.
+    pub truth_fields: f64,
 }
 
 /// Everything a match computed.
@@ -274,8 +341,12 @@ pub struct Match {
     pub target_sample: Sample,
     /// Source base geodesics.
     pub source_geodesics: BaseGeodesics,
-    /// Target base geodesics (with fields if asked).
+    /// Target base geodesics (the method's; no fields).
     pub target_geodesics: BaseGeodesics,
+    /// The target bases' full fields under the ground-truth solver
+    /// (`MatchOptions::truth_geodesic`), normalised by that solver's
+    /// diameter of the target, when `keep_target_fields` was asked.
+    pub truth_geodesics: Option<BaseGeodesics>,
     /// The sign pattern chosen (±1 per embedding coordinate) and its cost.
     pub signs: Vec<f64>,
     /// Cost of the chosen sign pattern, `Σ_i min_j ‖ŝ_i − t̂_j‖`.
@@ -362,16 +433,24 @@ pub fn match_meshes(
     // (see `sample_and_measure`): one stage for both.
     progress(Stage::Sampling);
     let nv = target.mesh.n_vertices();
-    let source_side = source.sample_and_measure("source", opts.spacing, false, par, &mut |s| {
-        // the source's own matrices, before the target's size is known
-        opts.memory_limit
-            .map_or(Ok(()), |limit| check_memory(s.len(), 0, 0, opts, limit))
-    })?;
+    let source_side = source.sample_and_measure(
+        "source",
+        opts.spacing,
+        opts.geodesic,
+        false,
+        par,
+        &mut |s| {
+            // the source's own matrices, before the target's size is known
+            opts.memory_limit
+                .map_or(Ok(()), |limit| check_memory(s.len(), 0, 0, opts, limit))
+        },
+    )?;
     let ns = source_side.sample.len();
     let target_side = target.sample_and_measure(
         "target",
         Spacing::Radius(source_side.sample.radius),
-        opts.keep_target_fields,
+        opts.geodesic,
+        opts.keep_target_fields && opts.truth_geodesic == opts.geodesic,
         par,
         &mut |s| {
             opts.memory_limit
@@ -382,7 +461,23 @@ pub fn match_meshes(
     let t_geodesics = source_side.geodesics_ms + target_side.geodesics_ms;
     let sampling_rounds = [source_side.rounds, target_side.rounds];
     let (source_sample, source_geodesics) = (source_side.sample, source_side.geodesics);
-    let (target_sample, target_geodesics) = (target_side.sample, target_side.geodesics);
+    let (target_sample, mut target_geodesics) = (target_side.sample, target_side.geodesics);
+    // Ground-truth fields from every target base, under the truth method:
+    // the method's own fields when the solvers agree, else computed here.
+    let t = Instant::now();
+    let truth_geodesics = opts.keep_target_fields.then(|| {
+        if opts.truth_geodesic == opts.geodesic {
+            BaseGeodesics {
+                fields: target_geodesics.fields.take(),
+                ..target_geodesics.clone()
+            }
+        } else {
+            let solver = target.solver(opts.truth_geodesic);
+            let estimate = target.diameter_estimate_with(&solver);
+            BaseGeodesics::compute_with(&solver, &target_sample.bases, estimate, true, par)
+        }
+    });
+    let t_truth = ms(t);
 
     progress(Stage::Spectral);
     let t = Instant::now();
@@ -416,6 +511,7 @@ pub fn match_meshes(
         target_sample,
         source_geodesics,
         target_geodesics,
+        truth_geodesics,
         signs: alignment.signs,
         sign_cost: alignment.cost,
         em,
@@ -426,6 +522,7 @@ pub fn match_meshes(
             geodesics: t_geodesics,
             spectral: t_spectral,
             em: t_em,
+            truth_fields: t_truth,
         },
     })
 }
@@ -459,11 +556,11 @@ impl Match {
             map,
             self.radius(),
         );
-        if let Some(truth) = truth {
+        if let (Some(truth), Some(truth_fields)) = (truth, self.truth_geodesics.as_ref()) {
             m.ground_truth = ground_truth_measures(
                 map,
                 &self.source_sample,
-                &self.target_geodesics,
+                truth_fields,
                 truth,
                 self.radius(),
                 target.area,
@@ -473,7 +570,7 @@ impl Match {
                     map,
                     &source.adjacency,
                     &self.source_sample,
-                    &self.target_geodesics,
+                    truth_fields,
                     truth,
                     l,
                 )

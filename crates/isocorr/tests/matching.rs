@@ -7,7 +7,7 @@ use isocorr::assign::{assignment_cost, min_cost_assignment, CostMatrix};
 use isocorr::em::{EmOptions, EmResult};
 use isocorr::eval::{index_pairs, total_distortion, GroundTruth};
 use isocorr::geodesic::dijkstra::single_source;
-use isocorr::geodesic::BaseGeodesics;
+use isocorr::geodesic::{fast_marching, BaseGeodesics};
 use isocorr::mesh::io::read_mesh;
 use isocorr::mesh::BaseId;
 use isocorr::mesh::LoadOptions;
@@ -226,6 +226,12 @@ fn identical_output_for_one_and_two_threads() {
         .unwrap()
         .install(|| run(&ps, &pt));
     assert_eq!(one.em, two.em);
+    let fields = |m: &Match| m.truth_geodesics.as_ref().unwrap().fields.clone();
+    assert_eq!(
+        fields(&one),
+        fields(&two),
+        "ground-truth (fast-marching) fields differ"
+    );
     assert_eq!(one.source_sample, two.source_sample);
     assert_eq!(
         one.target_geodesics.normalised,
@@ -243,7 +249,10 @@ fn identical_output_for_one_and_two_threads() {
 }
 
 /// D_grd and D_iso recomputed from the output vertex map alone, with fresh
-/// Dijkstra runs (not the pipeline's fields or matrices).
+/// solver runs (not the pipeline's fields or matrices): D_iso with Dijkstra
+/// (the method's geodesics), D_grd with fast marching (the default
+/// ground-truth geodesics), each normalised by the longest distance seen or
+/// a two-sweep estimate under the same solver.
 fn independent_measures(ps: &PreparedMesh, pt: &PreparedMesh, m: &Match) -> (f64, f64) {
     let vm = m.vertex_map(&m.em.many_to_one);
     let fs: Vec<Vec<f64>> = vm
@@ -267,6 +276,20 @@ fn independent_measures(ps: &PreparedMesh, pt: &PreparedMesh, m: &Match) -> (f64
         diam(&fs).max(ps.diameter_estimate),
         diam(&ft).max(pt.diameter_estimate),
     );
+    let fmm = |v: u32| fast_marching::single_source(&pt.mesh, &pt.adjacency, v);
+    let ft_fmm: Vec<Vec<f64>> = vm.pairs.iter().map(|p| fmm(p.1 .0)).collect();
+    let far = |f: &[f64]| {
+        (0..f.len())
+            .filter(|&v| f[v].is_finite())
+            .max_by(|&a, &b| f[a].total_cmp(&f[b]))
+            .unwrap()
+    };
+    let start = (0..pt.mesh.n_vertices())
+        .find(|&v| pt.referenced[v])
+        .unwrap() as u32;
+    let a = far(&fmm(start));
+    let sweep = fmm(a as u32);
+    let dt_fmm = diam(&ft_fmm).max(sweep[far(&sweep)]);
     let n = vm.pairs.len();
     let mut d_iso = 0.0;
     let mut d_grd = 0.0;
@@ -278,7 +301,7 @@ fn independent_measures(ps: &PreparedMesh, pt: &PreparedMesh, m: &Match) -> (f64
             }
         }
         d_iso += s / (n - 1) as f64;
-        d_grd += ft[i][vm.pairs[i].0.idx()] / dt; // identity truth: true target = source index
+        d_grd += ft_fmm[i][vm.pairs[i].0.idx()] / dt_fmm; // identity truth: true target = source index
     }
     (d_iso / n as f64, d_grd / n as f64)
 }
