@@ -538,3 +538,35 @@ fn one_diameter_per_mesh_for_radius_and_geodesics() {
         2 * cases.len()
     );
 }
+
+/// The same maps, bit for bit, for 1 and 2 threads on real pairs (cat0 is
+/// where the eigen-solve used to differ between thread counts).
+#[test]
+fn real_pairs_give_identical_maps_for_one_and_two_threads() {
+    for (a, b) in [
+        ("tosca/cat0.off", "tosca/cat2.off"),
+        ("tosca/wolf0.off", "tosca/wolf1.off"),
+    ] {
+        let (Some(pa), Some(pb)) = (common::data_file(a), common::data_file(b)) else {
+            continue;
+        };
+        let load = |p: &std::path::Path| {
+            PreparedMesh::new(
+                read_mesh(p, &LoadOptions::default()).unwrap().mesh,
+                Parallelism::Rayon,
+            )
+        };
+        let (ps, pt) = (load(&pa), load(&pb));
+        let in_pool = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| run(&ps, &pt))
+        };
+        let (one, two) = (in_pool(1), in_pool(2));
+        assert_eq!(one.em, two.em, "{a} → {b}");
+        assert_eq!(one.signs, two.signs, "{a} → {b}");
+        assert_eq!(one.spectral_baseline, two.spectral_baseline, "{a} → {b}");
+    }
+}
