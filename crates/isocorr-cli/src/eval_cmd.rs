@@ -80,6 +80,13 @@ pub struct EvalArgs {
     truth_geodesics: Method,
 }
 
+fn solver_name(m: Method) -> &'static str {
+    match m {
+        Method::EdgeDijkstra => "edge-graph Dijkstra (`dijkstra`)",
+        Method::FastMarching => "fast marching (`fmm`)",
+    }
+}
+
 fn parse_method(s: &str) -> Result<Method, String> {
     s.parse::<Method>().map_err(|e| e.to_string())
 }
@@ -538,7 +545,17 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
         }
     };
     let md =
-        crate::report::summary_markdown(&a.manifest, &view, started.elapsed().as_secs_f64(), plot);
+        crate::report::summary_markdown(
+            &a.manifest,
+            &view,
+            started.elapsed().as_secs_f64(),
+            plot,
+            &format!(
+                "the method's base-to-base distances by {}, the ground-truth errors (D_grd, Princeton, flip check) by {} on the target",
+                solver_name(a.geodesics),
+                solver_name(a.truth_geodesics)
+            ),
+        );
     write("summary.md", &md)?;
     let failed = outcomes.iter().filter(|o| o.result.is_err()).count();
     let mut text = format!(

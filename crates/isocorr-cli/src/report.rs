@@ -269,12 +269,14 @@ pub fn princeton_plot(path: &Path, outcomes: &[PairOutcome]) -> anyhow::Result<b
     Ok(true)
 }
 
-/// The whole `summary.md`; `plot` names the Princeton plot beside it.
+/// The whole `summary.md`; `plot` names the Princeton plot beside it;
+/// `geodesics` says which solvers made the distances (a sentence).
 pub fn summary_markdown(
     manifest: &Path,
     outcomes: &[PairOutcome],
     seconds: f64,
     plot: Option<&str>,
+    geodesics: &str,
 ) -> String {
     let mut s = String::new();
     let failed = outcomes.iter().filter(|o| o.result.is_err()).count();
@@ -293,6 +295,7 @@ pub fn summary_markdown(
         "- {} pair(s), {failed} failed, {seconds:.1} s in all",
         outcomes.len()
     );
+    let _ = writeln!(s, "- geodesics: {geodesics}");
     let _ = writeln!(
         s,
         "\nErrors are in multiples of the sampling radius r (geodesic distances divided by the diameter); \
@@ -770,7 +773,7 @@ mod tests {
             .zip(names)
             .map(|(m, n)| outcome(n, "horse_gallop", None, m))
             .collect();
-        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None);
+        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
         let line = line_with(&md, "the paper's 0.35 r");
         assert!(line.contains("2 of 5 pair(s)"), "{line}");
         assert!(line.contains("at or below"), "{line}");
@@ -789,7 +792,7 @@ mod tests {
             outcome("jd1", "jump_dance", None, &ms[0]),
             outcome("dw1", "dog_wolf", None, &ms[1]),
         ];
-        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None);
+        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
         assert!(
             !md.contains("D_grd initial 1-1"),
             "no ground truth, no D_grd table:\n{md}"
@@ -825,7 +828,7 @@ mod tests {
     fn a_group_without_ground_truth_or_paper_row_gets_the_distortion_table() {
         let m = measures(0.5, None, None);
         let outs = vec![outcome("dm", "tosca_across_humans", None, &m)];
-        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None);
+        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
         assert!(!md.contains("D_grd initial 1-1"), "{md}");
         assert!(!md.contains("*paper:"), "{md}");
         let ours = line_with(&md, "| dm |");
@@ -841,7 +844,7 @@ mod tests {
     fn ground_truth_groups_show_the_papers_baseline_and_distortion_figures_too() {
         let m = measures(0.3, Some(0.3), None);
         let outs = vec![outcome("p", "pjump", None, &m)];
-        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None);
+        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
         let grd = line_with(&md, "*paper: Jumping Man* | ≈80 | *0.57*");
         assert!(
             grd.contains("*0.57* | *0.52* | *0.40* | *0.52* | *1.92* | *0.24* | *0.38*"),
@@ -874,7 +877,7 @@ mod tests {
                 result: Err("no such file"),
             },
         ];
-        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None);
+        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
         assert!(md.contains("## Table 3"), "{md}");
         let animals = line_with(&md, "| Within animals");
         // mean of 0.40 and 0.60 (d_iso† = 3×): 0.5, 1.5; median of all four: (0.4+0.6)/2
@@ -903,6 +906,7 @@ mod tests {
             &[outcome("p", "g", None, &m)],
             1.0,
             None,
+            "test",
         );
         assert!(!md.contains("Table 3"));
         assert_eq!(Table3::parse("within_humans"), Ok(Table3::WithinHumans));
