@@ -8,7 +8,8 @@ use crate::eval::{
     distortion_measures, flip_check, ground_truth_measures, GroundTruth, Landmarks, MapMeasures,
 };
 use crate::geodesic::{
-    first_connected_vertex, two_sweep_diameter, BaseGeodesics, GeodesicSolver, Method,
+    first_connected_vertex, two_sweep_diameter, two_sweep_diameter_with, BaseGeodesics,
+    GeodesicSolver, Method,
 };
 use crate::geometry::{Adjacency, SurfaceMeasures};
 use crate::mesh::BaseMap;
@@ -115,23 +116,9 @@ impl PreparedMesh {
     pub fn diameter_estimate_with(&self, solver: &GeodesicSolver) -> f64 {
         match solver.method() {
             Method::EdgeDijkstra => self.diameter_estimate,
-            Method::FastMarching => {
-                let Some(start) = first_connected_vertex(&self.adjacency) else {
-                    return 0.0;
-                };
-                let mut ws = solver.workspace();
-                let far = |f: &[f64]| {
-                    let mut best = (0u32, 0.0);
-                    for (v, &d) in f.iter().enumerate() {
-                        if d.is_finite() && d > best.1 {
-                            best = (v as u32, d);
-                        }
-                    }
-                    best
-                };
-                let (a, _) = far(solver.field(&mut ws, start));
-                far(solver.field(&mut ws, crate::mesh::VertexId(a))).1
-            }
+            Method::FastMarching => first_connected_vertex(&self.adjacency)
+                .map(|s| two_sweep_diameter_with(solver, s).2)
+                .unwrap_or(0.0),
         }
     }
 

@@ -182,7 +182,16 @@ pub fn distance_fields(adj: &Adjacency, sources: &[VertexId], par: Parallelism) 
 /// vertex `a` from `start`, then the farthest `b` from `a`; returns
 /// `(a, b, d(a, b))`. A lower bound on the true diameter of the edge graph.
 pub fn two_sweep_diameter(adj: &Adjacency, start: VertexId) -> (VertexId, VertexId, f64) {
-    let mut ws = DijkstraWorkspace::new(adj.n_vertices());
+    two_sweep_diameter_with(&GeodesicSolver::dijkstra(adj), start)
+}
+
+/// [`two_sweep_diameter`] under any solver: a lower bound on the largest
+/// distance that solver gives.
+pub fn two_sweep_diameter_with(
+    solver: &GeodesicSolver,
+    start: VertexId,
+) -> (VertexId, VertexId, f64) {
+    let mut ws = solver.workspace();
     let far = |field: &[f64]| {
         let mut best = (0u32, 0.0);
         for (v, &d) in field.iter().enumerate() {
@@ -192,8 +201,8 @@ pub fn two_sweep_diameter(adj: &Adjacency, start: VertexId) -> (VertexId, Vertex
         }
         best
     };
-    let (a, _) = far(ws.field(adj, start.0));
-    let (b, d) = far(ws.field(adj, a));
+    let (a, _) = far(solver.field(&mut ws, start));
+    let (b, d) = far(solver.field(&mut ws, VertexId(a)));
     (VertexId(a), VertexId(b), d)
 }
 
