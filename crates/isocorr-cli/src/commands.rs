@@ -180,6 +180,9 @@ pub fn check_output(path: &Path) -> CliResult<()> {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
+    if dir.exists() && !dir.is_dir() {
+        return Err(fail(format!("{} is a file, not a folder", dir.display())));
+    }
     if !dir.is_dir() {
         return Err(fail(format!("the folder {} does not exist", dir.display())));
     }

@@ -199,6 +199,7 @@ fn side_json(
     side: &Side,
     sample: &isocorr::sampling::Sample,
     diameter: f64,
+    diameter_estimate: f64,
     sampling_rounds: usize,
 ) -> serde_json::Value {
     json!({
@@ -210,7 +211,7 @@ fn side_json(
         // one diameter for r and for every normalised distance; when the
         // bases' fields saw farther than the two-sweep estimate, the mesh
         // was sampled again at the refined diameter (sampling_rounds > 1)
-        "diameter_two_sweep": side.prepared.diameter_estimate,
+        "diameter_two_sweep": diameter_estimate,
         "sampling_rounds": sampling_rounds,
         "warnings": side.warnings,
         "bases": sample.bases,
@@ -326,13 +327,10 @@ pub fn run_match(
     let t = &m.timings;
     let value = json!({
         "isocorr_version": env!("CARGO_PKG_VERSION"),
-        "source": side_json(&source, &m.source_sample, m.source_geodesics.diameter, m.sampling_rounds[0]),
-        "target": side_json(&target, &m.target_sample, m.target_geodesics.diameter, m.sampling_rounds[1]),
+        "source": side_json(&source, &m.source_sample, m.source_geodesics.diameter, m.diameter_estimates[0], m.sampling_rounds[0]),
+        "target": side_json(&target, &m.target_sample, m.target_geodesics.diameter, m.diameter_estimates[1], m.sampling_rounds[1]),
         "radius": m.radius(),
         "ground_truth": truth_label,
-        // the target's diameter under the truth solver: d_grd and D_grd are
-        // divided by it (then by r)
-        "ground_truth_diameter": m.truth_geodesics.as_ref().map(|g| g.diameter),
         "options": {
             "spacing": opts.spacing,
             "geodesic": opts.geodesic,

@@ -143,7 +143,8 @@ impl PreparedMesh {
         before_measuring: &mut dyn FnMut(&Sample) -> Result<(), MatchError>,
     ) -> Result<SampledMesh, MatchError> {
         let solver = self.solver(method);
-        let mut diameter = self.diameter_estimate_with(&solver);
+        let diameter_estimate = self.diameter_estimate_with(&solver);
+        let mut diameter = diameter_estimate;
         let (mut rounds, mut sampling_ms, mut geodesics_ms) = (0, 0.0, 0.0);
         loop {
             rounds += 1;
@@ -175,6 +176,7 @@ impl PreparedMesh {
                     sample,
                     geodesics,
                     rounds,
+                    diameter_estimate,
                     sampling_ms,
                     geodesics_ms,
                 });
@@ -196,6 +198,9 @@ pub struct SampledMesh {
     pub geodesics: BaseGeodesics,
     /// Sampling rounds run (1 when the two-sweep estimate was the diameter).
     pub rounds: usize,
+    /// The two-sweep estimate the first round started from, under the
+    /// method's solver.
+    pub diameter_estimate: f64,
     /// Wall time of the sampling rounds, ms.
     pub sampling_ms: f64,
     /// Wall time of the geodesic rounds, ms.
@@ -331,8 +336,9 @@ pub struct Match {
     /// Target base geodesics (the method's; no fields).
     pub target_geodesics: BaseGeodesics,
     /// The target bases' full fields under the ground-truth solver
-    /// (`MatchOptions::truth_geodesic`), normalised by that solver's
-    /// diameter of the target, when `keep_target_fields` was asked.
+    /// (`MatchOptions::truth_geodesic`), when `keep_target_fields` was
+    /// asked; normalised by the target's one diameter (that of
+    /// `target_geodesics`), so ground-truth errors are in units of it.
     pub truth_geodesics: Option<BaseGeodesics>,
     /// The sign pattern chosen (±1 per embedding coordinate) and its cost.
     pub signs: Vec<f64>,
@@ -349,6 +355,9 @@ pub struct Match {
     /// fields showed the two-sweep diameter estimate short, and the mesh
     /// was sampled again at the refined diameter.
     pub sampling_rounds: [usize; 2],
+    /// Two-sweep diameter estimates (source, target) under the method's
+    /// solver, where the sampling rounds started.
+    pub diameter_estimates: [f64; 2],
 }
 
 /// Measures of the three maps of a match.
@@ -447,6 +456,7 @@ pub fn match_meshes(
     let t_sampling = source_side.sampling_ms + target_side.sampling_ms;
     let t_geodesics = source_side.geodesics_ms + target_side.geodesics_ms;
     let sampling_rounds = [source_side.rounds, target_side.rounds];
+    let diameter_estimates = [source_side.diameter_estimate, target_side.diameter_estimate];
     let (source_sample, source_geodesics) = (source_side.sample, source_side.geodesics);
     let (target_sample, mut target_geodesics) = (target_side.sample, target_side.geodesics);
     // Ground-truth fields from every target base, under the truth method:
@@ -459,9 +469,15 @@ pub fn match_meshes(
                 ..target_geodesics.clone()
             }
         } else {
+            // The truth solver measures the errors; the mesh keeps its one
+            // diameter (the method's), so that D_grd / r is in units of the
+            // same r the bases were spaced with.
             let solver = target.solver(opts.truth_geodesic);
-            let estimate = target.diameter_estimate_with(&solver);
-            BaseGeodesics::compute_with(&solver, &target_sample.bases, estimate, true, par)
+            let mut g = BaseGeodesics::compute_with(&solver, &target_sample.bases, 0.0, true, par);
+            let scale = g.diameter / target_geodesics.diameter;
+            g.normalised.iter_mut().for_each(|d| *d *= scale);
+            g.diameter = target_geodesics.diameter;
+            g
         }
     });
     let t_truth = ms(t);
@@ -504,6 +520,7 @@ pub fn match_meshes(
         em,
         spectral_baseline,
         sampling_rounds,
+        diameter_estimates,
         timings: StageTimings {
             sampling: t_sampling,
             geodesics: t_geodesics,

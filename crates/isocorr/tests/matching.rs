@@ -251,8 +251,9 @@ fn identical_output_for_one_and_two_threads() {
 /// D_grd and D_iso recomputed from the output vertex map alone, with fresh
 /// solver runs (not the pipeline's fields or matrices): D_iso with Dijkstra
 /// (the method's geodesics), D_grd with fast marching (the default
-/// ground-truth geodesics), each normalised by the longest distance seen or
-/// a two-sweep estimate under the same solver.
+/// ground-truth geodesics); both normalised by each mesh's one diameter,
+/// the method's (longest Dijkstra distance seen or the two-sweep estimate),
+/// so that D_grd / r counts the radius the bases were spaced with.
 fn independent_measures(ps: &PreparedMesh, pt: &PreparedMesh, m: &Match) -> (f64, f64) {
     let vm = m.vertex_map(&m.em.many_to_one);
     let fs: Vec<Vec<f64>> = vm
@@ -278,18 +279,6 @@ fn independent_measures(ps: &PreparedMesh, pt: &PreparedMesh, m: &Match) -> (f64
     );
     let fmm = |v: u32| fast_marching::single_source(&pt.mesh, &pt.adjacency, v);
     let ft_fmm: Vec<Vec<f64>> = vm.pairs.iter().map(|p| fmm(p.1 .0)).collect();
-    let far = |f: &[f64]| {
-        (0..f.len())
-            .filter(|&v| f[v].is_finite())
-            .max_by(|&a, &b| f[a].total_cmp(&f[b]))
-            .unwrap()
-    };
-    let start = (0..pt.mesh.n_vertices())
-        .find(|&v| pt.referenced[v])
-        .unwrap() as u32;
-    let a = far(&fmm(start));
-    let sweep = fmm(a as u32);
-    let dt_fmm = diam(&ft_fmm).max(sweep[far(&sweep)]);
     let n = vm.pairs.len();
     let mut d_iso = 0.0;
     let mut d_grd = 0.0;
@@ -301,7 +290,7 @@ fn independent_measures(ps: &PreparedMesh, pt: &PreparedMesh, m: &Match) -> (f64
             }
         }
         d_iso += s / (n - 1) as f64;
-        d_grd += ft_fmm[i][vm.pairs[i].0.idx()] / dt_fmm; // identity truth: true target = source index
+        d_grd += ft_fmm[i][vm.pairs[i].0.idx()] / dt; // identity truth: true target = source index
     }
     (d_iso / n as f64, d_grd / n as f64)
 }
