@@ -5,6 +5,9 @@
 use crate::mesh::TriMesh;
 use std::f64::consts::PI;
 
+mod orientation;
+pub use orientation::{orient_faces, oriented_vertex_normals, OrientationReport};
+
 type V3 = [f64; 3];
 
 #[inline]
