@@ -146,14 +146,40 @@ pub fn named_mesh(
         return Ok((synth::creature(&synth::Pose::numbered(pose)), Vec::new()));
     }
     read_mesh(file, opts)
-        .map(|l| (l.mesh, l.warnings))
+        .map(|mut l| {
+            orient(&mut l.mesh, &mut l.warnings);
+            (l.mesh, l.warnings)
+        })
         .map_err(|e| CliError::new(Failure::BadInput, e))
+}
+
+/// Orient the faces of a loaded mesh consistently (outward where closed)
+/// and say so: the match's left/right criterion reads normals of oriented
+/// faces, and the pictures shade by them. Replaces the loader's
+/// inconsistent-orientation warning, which the repair makes stale, unless
+/// a component could not be oriented.
+pub fn orient(mesh: &mut TriMesh, warnings: &mut Vec<MeshWarning>) {
+    let r = isocorr::geometry::orient_faces(mesh);
+    if r.flipped.is_empty() && r.non_orientable == 0 {
+        return;
+    }
+    if r.non_orientable == 0 {
+        warnings.retain(|w| !matches!(w, MeshWarning::InconsistentOrientation { .. }));
+    }
+    warnings.push(MeshWarning::FacesReoriented {
+        count: r.flipped.len(),
+        first: r.flipped.iter().take(10).copied().collect(),
+        non_orientable: r.non_orientable,
+    });
 }
 
 /// Read and validate a mesh; warnings are not printed (see [`warn`]), so
 /// that two meshes can load in parallel and still report in order.
 pub fn read(path: &Path, args: &LoadArgs) -> CliResult<LoadedMesh> {
-    read_mesh(path, &args.options()).map_err(|e| CliError::new(Failure::BadInput, e))
+    let mut l =
+        read_mesh(path, &args.options()).map_err(|e| CliError::new(Failure::BadInput, e))?;
+    orient(&mut l.mesh, &mut l.warnings);
+    Ok(l)
 }
 
 /// Refuse an output path that cannot be written, before any work: its

@@ -31,6 +31,9 @@ MANIFEST FORMAT
     radius,bases,dims,max_iters          optional per-row options, as --radius, --bases, --dims,
                                          --max-iters of `isocorr match` (empty cell: the default)
     largest_component                    optional; `true` keeps each mesh's largest component
+    allow_reflection                     optional; `true` accepts mirror-image maps, as
+                                         --allow-reflection of `isocorr match`
+    starts                               optional; EM starts, as --starts (1: the paper's single start)
     table3                               optional; puts the pair in a category of the paper's
                                          Table 3: within_humans, within_animals or across_humans
   No quoting: cells must not contain commas. Empty lines and lines starting with # are skipped.
@@ -89,6 +92,8 @@ struct Row {
     dims: Option<usize>,
     max_iters: Option<usize>,
     largest_component: bool,
+    allow_reflection: bool,
+    starts: Option<usize>,
     table3: Option<crate::report::Table3>,
 }
 
@@ -108,6 +113,8 @@ impl Row {
             "dims": self.dims,
             "max_iters": self.max_iters,
             "largest_component": self.largest_component,
+            "allow_reflection": self.allow_reflection,
+            "starts": self.starts,
         })
     }
 }
@@ -204,6 +211,17 @@ fn parse_manifest(path: &Path) -> CliResult<Vec<Row>> {
         let source = get("source")
             .ok_or_else(|| bad(path, line, "empty source"))?
             .to_string();
+        let allow_reflection = match get("allow_reflection") {
+            None | Some("false") => false,
+            Some("true") => true,
+            Some(other) => {
+                return Err(bad(
+                    path,
+                    line,
+                    format!("'allow_reflection' is true or false, not {other:?}"),
+                ))
+            }
+        };
         let largest_component = match get("largest_component") {
             None | Some("false") => false,
             Some("true") => true,
@@ -232,6 +250,8 @@ fn parse_manifest(path: &Path) -> CliResult<Vec<Row>> {
             dims: num(path, line, "dims", get("dims"))?,
             max_iters: num(path, line, "max_iters", get("max_iters"))?,
             largest_component,
+            allow_reflection,
+            starts: num(path, line, "starts", get("starts"))?,
             table3: get("table3")
                 .map(crate::report::Table3::parse)
                 .transpose()
@@ -340,6 +360,8 @@ fn run_row(
         },
         dims: row.dims.unwrap_or(6),
         max_iters: row.max_iters.unwrap_or(20),
+        allow_reflection: row.allow_reflection,
+        starts: row.starts.unwrap_or(64),
         quiet: true,
         memory_limit_mib: 16384,
     };

@@ -31,6 +31,16 @@ pub struct MethodArgs {
     /// Most EM iterations after the spectral start.
     #[arg(long, default_value_t = 20)]
     pub(crate) max_iters: usize,
+    /// Accept mirror-image (orientation-reversing) maps: choose among the
+    /// EM hypotheses by D_iso alone. By default orientation-preserving maps
+    /// come first, so that left stays left.
+    #[arg(long)]
+    pub(crate) allow_reflection: bool,
+    /// EM starts from sign patterns of the spectral alignment, best-ranked
+    /// first (at most 2^dims; exchanges of close eigenvectors come on top).
+    /// 1 is the paper's single start.
+    #[arg(long, default_value_t = 64)]
+    pub(crate) starts: usize,
     /// No progress display.
     #[arg(long, short)]
     pub(crate) quiet: bool,
@@ -53,7 +63,8 @@ pub struct MatchArgs {
     /// `source_vertex target_vertex` lines (0-based).
     #[arg(long)]
     ground_truth: Option<String>,
-    /// Also write the many-to-one map as `source_vertex,target_vertex` lines.
+    /// Also write the result map (see `result_map` in the JSON) as
+    /// `source_vertex,target_vertex` lines.
     #[arg(long)]
     csv: Option<PathBuf>,
     /// Also draw the many-to-one map as a PNG (like `isocorr render`).
@@ -100,8 +111,21 @@ impl MethodArgs {
                 ),
             ));
         }
+        if self.starts == 0 {
+            return Err(CliError::new(
+                Failure::BadOptions,
+                anyhow::anyhow!("--starts must be at least 1 (1 is the paper's single start)"),
+            ));
+        }
         Ok(MatchOptions {
             spacing: self.spacing.validated()?,
+            hypotheses: isocorr::hypotheses::HypothesisOptions {
+                sign_patterns: self.starts,
+                // the paper's single start means no exchange starts either
+                exchange_patterns: if self.starts == 1 { 0 } else { 8 },
+                allow_reflection: self.allow_reflection,
+                ..Default::default()
+            },
             spectral: SpectralOptions {
                 dims: self.dims,
                 ..Default::default()
@@ -179,6 +203,26 @@ fn pair_errors_json(m: &Match, map: &BaseMap, truth: Option<&GroundTruth>) -> se
             .collect()
     });
     json!({ "d_iso": d_iso, "d_grd": d_grd })
+}
+
+/// The map a match gives as its answer: the chosen hypothesis's
+/// many-to-one map (a key of `maps`).
+pub const RESULT_MAP: &str = "many_to_one";
+
+/// One line per EM hypothesis, in start order.
+fn hypotheses_json(m: &Match) -> serde_json::Value {
+    let r = m.radius();
+    json!(m
+        .hypotheses
+        .iter()
+        .map(|h| json!({
+            "start": h.start,
+            "sign_cost": h.sign_cost,
+            "D_iso_r": h.D_iso / r,
+            "handedness": h.handedness,
+            "iterations": h.em.iterations.len(),
+        }))
+        .collect::<Vec<_>>())
 }
 
 fn side_json(
@@ -321,11 +365,17 @@ pub fn run_match(
             "geodesic": opts.geodesic,
             "spectral": opts.spectral,
             "em": opts.em,
+            "hypotheses": opts.hypotheses,
             "largest_component": load.largest_component,
             "threads": rayon::current_num_threads(),
             "memory_limit_bytes": opts.memory_limit,
         },
         "signs": m.signs,
+        // the map to use; the others are kept for study
+        "result_map": RESULT_MAP,
+        "confidence": m.confidence,
+        "hypotheses": hypotheses_json(&m),
+        "orientation": { "source": m.orientation[0], "target": m.orientation[1] },
         "maps": {
             "initial_one_to_one": pairs_json(&vmap(&m.em.initial_one_to_one)),
             "one_to_one": pairs_json(&vmap(&m.em.one_to_one)),
@@ -389,6 +439,40 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
         m.target_sample.len(),
         m.radius()
     );
+    let c = &m.confidence;
+    s += &format!(
+        "  RESULT               the many-to-one map (\"result_map\": \"{RESULT_MAP}\"): {} — {}\n",
+        match c.verdict {
+            isocorr::hypotheses::Verdict::Confident => "confident",
+            isocorr::hypotheses::Verdict::Ambiguous => "AMBIGUOUS",
+        },
+        c.reason
+    );
+    s += &fmt_measures("result (many-to-one)", &measures.many_to_one);
+    s += &format!(
+        "  hypotheses           {} EM start(s), {} distinct map(s), {} orientation-preserving; chosen #{} (D_iso {:.3} r, handedness {}); {}\n",
+        c.hypotheses,
+        c.distinct_maps,
+        c.orientation_preserving,
+        c.chosen,
+        c.D_iso_r,
+        c.handedness.map_or("n/a".into(), |h| format!("{h:.2}")),
+        match &c.runner_up {
+            Some(ru) => format!(
+                "runner-up #{} D_iso {:.3} r, handedness {}, {:.1} r away",
+                ru.index,
+                ru.D_iso_r,
+                ru.handedness.map_or("n/a".into(), |h| format!("{h:.2}")),
+                ru.distance_r
+            ),
+            None => "no substantially different runner-up".into(),
+        }
+    );
+    let shaky = c.base_margins_r.iter().filter(|&&x| x < 0.1).count();
+    s += &format!(
+        "  per-base confidence  {shaky} of {} base(s) have an alternative target within 0.1 r of d_iso (base_margins_r in the result)\n",
+        c.base_margins_r.len()
+    );
     let tried = m.em.iterations.len() - 1;
     let kept =
         m.em.iterations
@@ -399,13 +483,14 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
     s += &format!(
         "  EM                   {tried} iteration(s) after the spectral start, {kept} kept (EM stops when D_iso of the many-to-one map no longer falls)\n"
     );
+    s += "  other maps (for study):\n";
     s += &fmt_measures("initial one-to-one", &measures.initial_one_to_one);
     s += &fmt_measures("final one-to-one", &measures.one_to_one);
     s += &fmt_measures("final many-to-one", &measures.many_to_one);
     s += &fmt_measures("spectral baseline", &measures.spectral_baseline);
     let t = &value["timings_ms"];
     s += &format!(
-        "  time                 {:.0} ms (load {:.0}, prepare {:.0}, sampling {:.0}, geodesics {:.0}, spectral {:.0}, EM {:.0})\n",
+        "  time                 {:.0} ms (load {:.0}, prepare {:.0}, sampling {:.0}, geodesics {:.0}, spectral {:.0}, EM {:.0} for all starts)\n",
         t["total"].as_f64().unwrap_or(0.0),
         t["load"].as_f64().unwrap_or(0.0),
         t["prepare"].as_f64().unwrap_or(0.0),
@@ -651,6 +736,8 @@ mod tests {
             },
             dims,
             max_iters: 20,
+            allow_reflection: false,
+            starts: 64,
             quiet: true,
             memory_limit_mib: 16384,
         };

@@ -18,6 +18,7 @@
 //! | spectral (MDS) initialisation | [`spectral`] |
 //! | linear assignment on a cost matrix | [`assign`] |
 //! | EM iterations: E-step, matching, greedy refinement | [`em`] |
+//! | EM from many starts, handedness, choice and confidence | [`hypotheses`] |
 //! | measures of a map: D_iso, D_grd, Princeton error | [`eval`] |
 //! | procedural shapes with known ground truth | [`synth`] |
 //!
@@ -33,6 +34,7 @@ pub mod eval;
 pub mod fuzzing;
 pub mod geodesic;
 pub mod geometry;
+pub mod hypotheses;
 pub mod mesh;
 pub mod pipeline;
 pub mod sampling;

@@ -185,6 +185,8 @@ pub struct MatchOptions {
     pub spectral: SpectralOptions,
     /// EM iterations.
     pub em: EmOptions,
+    /// EM from many starts and the choice among them (issue 10).
+    pub hypotheses: crate::hypotheses::HypothesisOptions,
     /// Keep the full geodesic field from every target base (needed for the
     /// ground-truth measures; N × V × 4 bytes).
     pub keep_target_fields: bool,
@@ -280,8 +282,15 @@ pub struct Match {
     pub signs: Vec<f64>,
     /// Cost of the chosen sign pattern, `Σ_i min_j ‖ŝ_i − t̂_j‖`.
     pub sign_cost: f64,
-    /// The maps and the iteration history.
+    /// The chosen hypothesis's maps and iteration history (its many-to-one
+    /// map is the result).
     pub em: EmResult,
+    /// Every EM run, in start order (see [`crate::hypotheses`]).
+    pub hypotheses: Vec<crate::hypotheses::Hypothesis>,
+    /// Which one was chosen, and how sure the choice is.
+    pub confidence: crate::hypotheses::Confidence,
+    /// What orienting each mesh's faces for the normals did (source, target).
+    pub orientation: [crate::geometry::OrientationReport; 2],
     /// The spectral baseline of Jain & Zhang: each source base to its
     /// nearest target base in the aligned embedding (many-to-one).
     pub spectral_baseline: BaseMap,
@@ -401,24 +410,39 @@ pub fn match_meshes(
 
     progress(Stage::Em);
     let t = Instant::now();
-    let em = crate::em::run(
-        &source_geodesics,
-        &target_geodesics,
-        &source_sample.neighbourhoods,
-        &target_sample.neighbourhoods,
-        &d0,
-        &opts.em,
+    // ---- issue 10: EM from many starts, chosen by orientation and D_iso ----
+    let multi = multi_start(
+        source,
+        target,
+        MultiStartInput {
+            source_sample: &source_sample,
+            target_sample: &target_sample,
+            source_geodesics: &source_geodesics,
+            target_geodesics: &target_geodesics,
+            es: &es,
+            et: &et,
+        },
+        opts,
         par,
     )?;
+    let em = multi.hypotheses[multi.confidence.chosen].em.clone();
+    let signs = {
+        let st = multi.confidence.chosen_start;
+        crate::spectral::pattern_signs(st.pattern, alignment.signs.len())
+    };
+    // ---- end of issue 10's call site ----
     let t_em = ms(t);
     Ok(Match {
         source_sample,
         target_sample,
         source_geodesics,
         target_geodesics,
-        signs: alignment.signs,
-        sign_cost: alignment.cost,
+        signs,
+        sign_cost: multi.hypotheses[multi.confidence.chosen].sign_cost,
         em,
+        hypotheses: multi.hypotheses,
+        confidence: multi.confidence,
+        orientation: multi.orientation,
         spectral_baseline,
         sampling_rounds,
         timings: StageTimings {
@@ -427,6 +451,67 @@ pub fn match_meshes(
             spectral: t_spectral,
             em: t_em,
         },
+    })
+}
+
+/// The samples, geodesics and embeddings the starts share.
+struct MultiStartInput<'a> {
+    source_sample: &'a Sample,
+    target_sample: &'a Sample,
+    source_geodesics: &'a BaseGeodesics,
+    target_geodesics: &'a BaseGeodesics,
+    es: &'a crate::spectral::Embedding,
+    et: &'a crate::spectral::Embedding,
+}
+
+/// What [`multi_start`] gives back.
+struct MultiStart {
+    hypotheses: Vec<crate::hypotheses::Hypothesis>,
+    confidence: crate::hypotheses::Confidence,
+    orientation: [crate::geometry::OrientationReport; 2],
+}
+
+/// EM from every start of [`crate::hypotheses::starts`], each result scored
+/// by handedness against normals of consistently oriented faces, and the
+/// choice among them (issue 10).
+fn multi_start(
+    source: &PreparedMesh,
+    target: &PreparedMesh,
+    input: MultiStartInput,
+    opts: &MatchOptions,
+    par: Parallelism,
+) -> Result<MultiStart, MatchError> {
+    use crate::hypotheses::{choose, run_all, starts, BaseFrames, Problem};
+    let frames = |mesh: &TriMesh, sample: &Sample| {
+        let (normals, report) = crate::geometry::oriented_vertex_normals(mesh);
+        let f = BaseFrames {
+            points: sample.bases.iter().map(|b| mesh.positions[b.idx()]).collect(),
+            normals: sample.bases.iter().map(|b| normals[b.idx()]).collect(),
+        };
+        (f, report)
+    };
+    let ((sf, so), (tf, to)) = par.join(
+        || frames(&source.mesh, input.source_sample),
+        || frames(&target.mesh, input.target_sample),
+    );
+    let problem = Problem {
+        gs: input.source_geodesics,
+        gt: input.target_geodesics,
+        source_nbhd: &input.source_sample.neighbourhoods,
+        target_nbhd: &input.target_sample.neighbourhoods,
+        es: input.es,
+        et: input.et,
+        source_frames: &sf,
+        target_frames: &tf,
+        radius: input.source_sample.radius,
+    };
+    let list = starts(input.es, input.et, &opts.hypotheses);
+    let hypotheses = run_all(&problem, &list, &opts.em, par)?;
+    let choice = choose(&problem, &hypotheses, opts.hypotheses.allow_reflection, par);
+    Ok(MultiStart {
+        hypotheses,
+        confidence: choice.confidence,
+        orientation: [so, to],
     })
 }
 

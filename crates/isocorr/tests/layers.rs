@@ -58,6 +58,7 @@ const LAYERS: &[&str] = &[
     "spectral",
     "assign",
     "em",
+    "hypotheses",
     "eval",
     "pipeline",
     "fuzzing",

@@ -50,6 +50,17 @@ pub enum MeshWarning {
         /// How many edges.
         edges: usize,
     },
+    /// Faces whose vertex order was reversed so that every component is
+    /// consistently oriented, outward where closed (done after loading,
+    /// by `geometry::orient_faces`; this type only carries the message).
+    FacesReoriented {
+        /// How many faces.
+        count: usize,
+        /// The first few (0-based triangle indices).
+        first: Vec<u32>,
+        /// Components that cannot be oriented at all (non-orientable).
+        non_orientable: usize,
+    },
     /// The file goes on after everything its header announced (OFF: lines
     /// after the last face; PLY: lines or bytes after the last element).
     /// They are ignored, but often mean the header's counts are wrong.
@@ -87,6 +98,13 @@ impl fmt::Display for MeshWarning {
                 f,
                 "face orientation is inconsistent across {edges} edge(s); normals may point both ways"
             ),
+            MeshWarning::FacesReoriented { count, first, non_orientable } => {
+                write!(f, "{count} face(s) reversed to orient the surface consistently and outward (first: {first:?})")?;
+                if *non_orientable > 0 {
+                    write!(f, "; {non_orientable} component(s) cannot be oriented (non-orientable): their normals, and the left/right test of the match, are unreliable")?;
+                }
+                Ok(())
+            }
             MeshWarning::TrailingData { amount, unit, first_line } => {
                 write!(f, "{amount} {unit} of data after the last element the header announces")?;
                 if let Some(l) = first_line {

@@ -1,0 +1,482 @@
+//! EM from many starts, and the choice among them (issue 10, SPEC §10).
+//!
+//! Isometry alone cannot tell left from right on a bilaterally symmetric
+//! shape, and the spectral start's single best sign pattern often lands on
+//! the mirror-image map. Orientation can tell them apart: a reflection
+//! reverses the surface's handedness, an articulated pose change keeps it.
+//! So EM runs from every start in [`starts`] (the ranked sign patterns, plus
+//! exchanges of eigenvectors whose eigenvalues are close), each result is
+//! scored by [`handedness`], and [`choose`] keeps the orientation-preserving
+//! map with the lowest D_iso. Ground truth is never looked at.
+//!
+//! Units: D_iso and geodesics are normalised by the mesh diameter; `r` is
+//! the sampling radius as a fraction of the same diameter.
+
+use crate::assign::AssignError;
+use crate::distortion::total_distortion;
+use crate::em::{distortion_cost, EmOptions, EmResult};
+use crate::geodesic::BaseGeodesics;
+use crate::geometry::{cross, dot, sub};
+use crate::mesh::{BaseId, BaseMap};
+use crate::spectral::{align_signs, initial_cost, pattern_signs, Embedding};
+use crate::Parallelism;
+use rayon::prelude::*;
+
+/// Options of the multi-start search.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct HypothesisOptions {
+    /// Sign patterns tried, best-ranked first (`align_signs(..).ranked`);
+    /// capped at 2^M. Default 64: all of them at M = 6 (measured on the
+    /// real pairs, see docs/bench: fewer leave flips that all 64 fix).
+    pub sign_patterns: usize,
+    /// Two consecutive eigenvectors count as exchangeable when their
+    /// eigenvalues differ by less than this fraction of the larger, on
+    /// either mesh (default 0.05).
+    pub exchange_gap: f64,
+    /// Sign patterns tried for each exchange, best-ranked first (default 8).
+    pub exchange_patterns: usize,
+    /// Accept orientation-reversing (mirror) maps: choose by D_iso alone
+    /// (default `false`).
+    pub allow_reflection: bool,
+}
+
+impl Default for HypothesisOptions {
+    fn default() -> Self {
+        HypothesisOptions {
+            sign_patterns: 64,
+            exchange_gap: 0.05,
+            exchange_patterns: 8,
+            allow_reflection: false,
+        }
+    }
+}
+
+/// Where one EM run started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct Start {
+    /// Sign pattern (bit k set: source coordinate k negated).
+    pub pattern: u32,
+    /// `Some(k)`: source coordinates k and k + 1 exchanged before the signs.
+    pub exchange: Option<usize>,
+}
+
+/// One EM run's result and its scores.
+#[derive(Debug, Clone, PartialEq)]
+#[allow(non_snake_case)]
+pub struct Hypothesis {
+    /// Its start.
+    pub start: Start,
+    /// The start's sign cost `Σ_i min_j ‖ŝ_i − t̂_j‖`.
+    pub sign_cost: f64,
+    /// The EM maps from that start.
+    pub em: EmResult,
+    /// D_iso of its many-to-one map (normalised).
+    pub D_iso: f64,
+    /// Share of source base triangles whose image keeps its orientation
+    /// (see [`handedness`]); `None` when no triangle could be scored.
+    pub handedness: Option<f64>,
+}
+
+impl Hypothesis {
+    /// Orientation-preserving: handedness above one half.
+    pub fn preserves_orientation(&self) -> bool {
+        self.handedness.is_some_and(|h| h > 0.5)
+    }
+}
+
+/// Positions and unit normals (from consistently oriented faces) of one
+/// mesh's bases: `points[b]`, `normals[b]` for base b.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BaseFrames {
+    /// Base positions, mesh units.
+    pub points: Vec<[f64; 3]>,
+    /// Unit vertex normals at the bases.
+    pub normals: Vec<[f64; 3]>,
+}
+
+/// Everything the starts share.
+#[derive(Debug, Clone, Copy)]
+pub struct Problem<'a> {
+    /// Source base geodesics.
+    pub gs: &'a BaseGeodesics,
+    /// Target base geodesics.
+    pub gt: &'a BaseGeodesics,
+    /// Source base neighbourhoods W.
+    pub source_nbhd: &'a [Vec<BaseId>],
+    /// Target base neighbourhoods W.
+    pub target_nbhd: &'a [Vec<BaseId>],
+    /// Source embedding.
+    pub es: &'a Embedding,
+    /// Target embedding.
+    pub et: &'a Embedding,
+    /// Source base frames.
+    pub source_frames: &'a BaseFrames,
+    /// Target base frames.
+    pub target_frames: &'a BaseFrames,
+    /// Sampling radius r (fraction of the diameter).
+    pub radius: f64,
+}
+
+/// The starts to try, in order: the best `sign_patterns` sign patterns,
+/// then for each exchangeable pair of coordinates (see
+/// [`HypothesisOptions::exchange_gap`]) its best `exchange_patterns`.
+/// Each comes with its sign cost.
+pub fn starts(es: &Embedding, et: &Embedding, opts: &HypothesisOptions) -> Vec<(Start, f64)> {
+    let al = align_signs(es, et);
+    let mut out: Vec<(Start, f64)> = al
+        .ranked
+        .iter()
+        .take(opts.sign_patterns.max(1))
+        .map(|&(pattern, cost)| {
+            (
+                Start {
+                    pattern,
+                    exchange: None,
+                },
+                cost,
+            )
+        })
+        .collect();
+    let m = es.dims.min(et.dims);
+    let close = |l: &[f64], k: usize| (l[k] - l[k + 1]).abs() < opts.exchange_gap * l[k].abs();
+    for k in 0..m.saturating_sub(1) {
+        if opts.exchange_patterns == 0 || !(close(&es.eigenvalues, k) || close(&et.eigenvalues, k))
+        {
+            continue;
+        }
+        let swapped = exchange(es, k);
+        let al = align_signs(&swapped, et);
+        for &(pattern, cost) in al.ranked.iter().take(opts.exchange_patterns) {
+            out.push((
+                Start {
+                    pattern,
+                    exchange: Some(k),
+                },
+                cost,
+            ));
+        }
+    }
+    out
+}
+
+/// The embedding with coordinates k and k + 1 exchanged.
+fn exchange(e: &Embedding, k: usize) -> Embedding {
+    let mut s = e.clone();
+    for i in 0..s.n {
+        s.coords.swap(i * s.dims + k, i * s.dims + k + 1);
+    }
+    s.eigenvalues.swap(k, k + 1);
+    s
+}
+
+/// Triangles (a, b, c), a < b < c, of mutually neighbouring source bases
+/// (each in the others' W).
+pub fn base_triangles(nbhd: &[Vec<BaseId>]) -> Vec<[usize; 3]> {
+    let has = |x: usize, y: usize| nbhd[x].binary_search(&BaseId(y as u32)).is_ok();
+    let mut out = Vec::new();
+    for (a, w) in nbhd.iter().enumerate() {
+        for &b in w.iter().filter(|b| b.idx() > a) {
+            for &c in w.iter().filter(|c| c.idx() > b.idx()) {
+                if has(b.idx(), c.idx()) {
+                    out.push([a, b.idx(), c.idx()]);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Sign of the triangle's orientation about its mean normal: +1, −1, or 0
+/// when degenerate.
+fn orientation(f: &BaseFrames, t: [usize; 3]) -> f64 {
+    let [a, b, c] = t.map(|i| f.points[i]);
+    let n = [0, 1, 2].map(|k| f.normals[t[0]][k] + f.normals[t[1]][k] + f.normals[t[2]][k]);
+    let v = dot(cross(sub(b, a), sub(c, a)), n);
+    if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// Handedness of a many-to-one map `target_of` (target base of each source
+/// base): over the source `triangles` whose three images are distinct and
+/// neither triangle is degenerate, the share whose image has the same
+/// orientation (triple product of its edge vectors with the mean vertex
+/// normal) as the source triangle. ≈ 0.8 for correct maps, ≈ 0.1–0.2 for
+/// mirror images (SPEC §10). `None` when no triangle counts.
+pub fn handedness(
+    triangles: &[[usize; 3]],
+    source: &BaseFrames,
+    target: &BaseFrames,
+    target_of: &[usize],
+) -> Option<f64> {
+    let (mut kept, mut counted) = (0usize, 0usize);
+    for &t in triangles {
+        let img = t.map(|i| target_of[i]);
+        if img[0] == img[1] || img[1] == img[2] || img[0] == img[2] {
+            continue;
+        }
+        let (so, to) = (orientation(source, t), orientation(target, img));
+        if so == 0.0 || to == 0.0 {
+            continue;
+        }
+        counted += 1;
+        kept += usize::from(so == to);
+    }
+    (counted > 0).then(|| kept as f64 / counted as f64)
+}
+
+/// Run EM from every start (in parallel under `par`; each run is itself
+/// sequential) and score each result. The list is in start order and is the
+/// same for any thread count.
+pub fn run_all(
+    p: &Problem,
+    starts: &[(Start, f64)],
+    em: &EmOptions,
+    par: Parallelism,
+) -> Result<Vec<Hypothesis>, AssignError> {
+    let triangles = base_triangles(p.source_nbhd);
+    let one = |&(start, sign_cost): &(Start, f64)| -> Result<Hypothesis, AssignError> {
+        let es = match start.exchange {
+            Some(k) => exchange(p.es, k),
+            None => p.es.clone(),
+        };
+        let signs = pattern_signs(start.pattern, es.dims.min(p.et.dims));
+        let d0 = initial_cost(&es, p.et, &signs);
+        let em = crate::em::run(
+            p.gs,
+            p.gt,
+            p.source_nbhd,
+            p.target_nbhd,
+            &d0,
+            em,
+            Parallelism::Sequential,
+        )?;
+        let target_of: Vec<usize> = em.many_to_one.pairs.iter().map(|q| q.1.idx()).collect();
+        let pairs: Vec<(usize, usize)> = target_of.iter().copied().enumerate().collect();
+        Ok(Hypothesis {
+            start,
+            sign_cost,
+            D_iso: total_distortion(p.gs, p.gt, &pairs),
+            handedness: handedness(&triangles, p.source_frames, p.target_frames, &target_of),
+            em,
+        })
+    };
+    match par {
+        Parallelism::Sequential => starts.iter().map(one).collect(),
+        Parallelism::Rayon => starts.par_iter().map(one).collect(),
+    }
+}
+
+/// Hypothesis indices, best first: orientation-preserving before the rest
+/// (unless `allow_reflection`), then by D_iso, then by start index. A total
+/// order, so the choice does not depend on the order runs finished in.
+pub fn ranking(hyps: &[Hypothesis], allow_reflection: bool) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..hyps.len()).collect();
+    idx.sort_by(|&a, &b| {
+        let pa = !allow_reflection && !hyps[a].preserves_orientation();
+        let pb = !allow_reflection && !hyps[b].preserves_orientation();
+        pa.cmp(&pb)
+            .then(hyps[a].D_iso.total_cmp(&hyps[b].D_iso))
+            .then(a.cmp(&b))
+    });
+    idx
+}
+
+/// Mean normalised target geodesic between the targets two many-to-one maps
+/// give each source base.
+pub fn map_distance(gt: &BaseGeodesics, a: &BaseMap, b: &BaseMap) -> f64 {
+    let n = a.pairs.len().max(1);
+    a.pairs
+        .iter()
+        .zip(&b.pairs)
+        .map(|(x, y)| gt.get(x.1.idx(), y.1.idx()))
+        .sum::<f64>()
+        / n as f64
+}
+
+/// Two maps are "substantially different" when their targets lie on average
+/// more than this many r apart: beyond the spacing of the bases, so not a
+/// local reshuffle of neighbouring bases but another placement of parts.
+pub const DIFFERENT_MAPS_R: f64 = 1.0;
+
+/// A runner-up whose D_iso exceeds the chosen one's by less than this many
+/// r makes the choice `ambiguous`.
+pub const AMBIGUOUS_MARGIN_R: f64 = 0.05;
+
+/// A chosen map whose handedness is below this is `ambiguous` (correct maps
+/// score ≈ 0.8, mirror images ≈ 0.1–0.2).
+pub const CONFIDENT_HANDEDNESS: f64 = 0.65;
+
+/// The runner-up's scores.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[allow(non_snake_case)]
+pub struct RunnerUp {
+    /// Its index in the hypothesis list.
+    pub index: usize,
+    /// Its start.
+    pub start: Start,
+    /// Its many-to-one D_iso / r.
+    pub D_iso_r: f64,
+    /// Its handedness.
+    pub handedness: Option<f64>,
+    /// Mean target geodesic between its map and the chosen one, / r.
+    pub distance_r: f64,
+}
+
+/// `confident` or `ambiguous`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// No competitor comes close and the orientation is clear.
+    Confident,
+    /// The reason says why not.
+    Ambiguous,
+}
+
+/// How sure the choice is (issue 10, item 3).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[allow(non_snake_case)]
+pub struct Confidence {
+    /// Hypotheses (EM runs) tried.
+    pub hypotheses: usize,
+    /// Distinct many-to-one maps among them.
+    pub distinct_maps: usize,
+    /// How many preserve orientation.
+    pub orientation_preserving: usize,
+    /// The chosen one's index in the hypothesis list.
+    pub chosen: usize,
+    /// Its start.
+    pub chosen_start: Start,
+    /// Its many-to-one D_iso / r.
+    pub D_iso_r: f64,
+    /// Its handedness.
+    pub handedness: Option<f64>,
+    /// The best-ranked hypothesis whose map lies more than
+    /// [`DIFFERENT_MAPS_R`] r (mean target geodesic) from the chosen one.
+    pub runner_up: Option<RunnerUp>,
+    /// The verdict.
+    pub verdict: Verdict,
+    /// Why.
+    pub reason: String,
+    /// Per source base, in r: how much higher d_iso is at the base's best
+    /// alternative target (the cheapest target more than r from its own,
+    /// under the chosen map) than at its own. Small or negative: shaky.
+    pub base_margins_r: Vec<f64>,
+}
+
+/// The choice and its confidence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Choice {
+    /// Index of the chosen hypothesis.
+    pub chosen: usize,
+    /// The report.
+    pub confidence: Confidence,
+}
+
+/// Choose among `hyps` (see [`ranking`]) and say how sure the choice is.
+/// `hyps` must not be empty.
+pub fn choose(
+    p: &Problem,
+    hyps: &[Hypothesis],
+    allow_reflection: bool,
+    par: Parallelism,
+) -> Choice {
+    let order = ranking(hyps, allow_reflection);
+    let c = order[0];
+    let h = &hyps[c];
+    let r = p.radius;
+    let runner_up = order.iter().skip(1).find_map(|&i| {
+        let d = map_distance(p.gt, &h.em.many_to_one, &hyps[i].em.many_to_one);
+        (d > DIFFERENT_MAPS_R * r).then(|| RunnerUp {
+            index: i,
+            start: hyps[i].start,
+            D_iso_r: hyps[i].D_iso / r,
+            handedness: hyps[i].handedness,
+            distance_r: d / r,
+        })
+    });
+    let mut maps: Vec<&BaseMap> = hyps.iter().map(|h| &h.em.many_to_one).collect();
+    maps.sort_by(|a, b| a.pairs.cmp(&b.pairs));
+    maps.dedup();
+    let preserving = hyps.iter().filter(|h| h.preserves_orientation()).count();
+    let hand = h.handedness.unwrap_or(0.0);
+    let (verdict, reason) = if !allow_reflection && !h.preserves_orientation() {
+        (
+            Verdict::Ambiguous,
+            format!("no hypothesis preserves orientation (the chosen map's handedness is {hand:.2}); the result may be a mirror image"),
+        )
+    } else if !allow_reflection && hand < CONFIDENT_HANDEDNESS {
+        (
+            Verdict::Ambiguous,
+            format!("the chosen map's handedness {hand:.2} is below {CONFIDENT_HANDEDNESS}: parts may be swapped"),
+        )
+    } else if let Some(ru) = runner_up.as_ref().filter(|ru| {
+        (allow_reflection || ru.handedness.is_some_and(|x| x > 0.5))
+            && ru.D_iso_r - h.D_iso / r < AMBIGUOUS_MARGIN_R
+    }) {
+        (
+            Verdict::Ambiguous,
+            format!(
+                "a different map ({:.2} r away on average) distorts about as little: D_iso {:.3} r against {:.3} r",
+                ru.distance_r,
+                ru.D_iso_r,
+                h.D_iso / r
+            ),
+        )
+    } else {
+        (
+            Verdict::Confident,
+            match &runner_up {
+                Some(ru) => format!(
+                    "handedness {hand:.2}; the best different map distorts more (D_iso {:.3} r against {:.3} r){}",
+                    ru.D_iso_r,
+                    h.D_iso / r,
+                    if allow_reflection || ru.handedness.is_some_and(|x| x > 0.5) { "" } else { " or is a mirror image" }
+                ),
+                None => format!("handedness {hand:.2}; every hypothesis found this map"),
+            },
+        )
+    };
+    Choice {
+        chosen: c,
+        confidence: Confidence {
+            hypotheses: hyps.len(),
+            distinct_maps: maps.len(),
+            orientation_preserving: preserving,
+            chosen: c,
+            chosen_start: h.start,
+            D_iso_r: h.D_iso / r,
+            handedness: h.handedness,
+            runner_up,
+            verdict,
+            reason,
+            base_margins_r: base_margins(p, &h.em.many_to_one, par),
+        },
+    }
+}
+
+/// Per source base: (d_iso at its best target more than r from its own −
+/// d_iso at its own) / r, under `map` (many-to-one). One E-step's work.
+pub fn base_margins(p: &Problem, map: &BaseMap, par: Parallelism) -> Vec<f64> {
+    let pairs: Vec<(usize, usize)> = map.pairs.iter().map(|q| (q.0.idx(), q.1.idx())).collect();
+    let cost = distortion_cost(p.gs, p.gt, &pairs, par);
+    pairs
+        .iter()
+        .map(|&(s, t)| {
+            let own = cost.get(s, t);
+            let alt = (0..cost.cols)
+                .filter(|&j| p.gt.get(t, j) > p.radius)
+                .map(|j| cost.get(s, j))
+                .fold(f64::INFINITY, f64::min);
+            if alt.is_finite() {
+                (alt - own) / p.radius
+            } else {
+                f64::INFINITY
+            }
+        })
+        .collect()
+}
