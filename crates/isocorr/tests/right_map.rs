@@ -1,0 +1,198 @@
+//! Issue 10: the right map. A mirror image is matched without a flip by
+//! default and with one under `allow_reflection`; a pair whose single start
+//! flips comes out right from many starts; the choice is the same for any
+//! thread count.
+
+mod common;
+
+use common::data_file;
+use isocorr::eval::GroundTruth;
+use isocorr::hypotheses::HypothesisOptions;
+use isocorr::mesh::io::read_mesh;
+use isocorr::mesh::{LoadOptions, TriMesh, VertexId};
+use isocorr::pipeline::{match_meshes, Match, MatchOptions, PreparedMesh};
+use isocorr::synth::{creature, Pose};
+use isocorr::Parallelism;
+
+/// x → −x with every face's order reversed: the same surface seen in a
+/// mirror, still facing outward, same vertex ids.
+fn mirrored(m: &TriMesh) -> TriMesh {
+    TriMesh {
+        positions: m.positions.iter().map(|p| [-p[0], p[1], p[2]]).collect(),
+        faces: m.faces.iter().map(|f| [f[0], f[2], f[1]]).collect(),
+    }
+}
+
+fn options(hypotheses: HypothesisOptions) -> MatchOptions {
+    MatchOptions {
+        keep_target_fields: true,
+        hypotheses,
+        ..Default::default()
+    }
+}
+
+fn run(ps: &PreparedMesh, pt: &PreparedMesh, opts: &MatchOptions, par: Parallelism) -> Match {
+    match_meshes(ps, pt, opts, par, &mut |_| {}).unwrap()
+}
+
+/// D_grd of the result map, in r, against the identity ground truth.
+fn d_grd_r(m: &Match, ps: &PreparedMesh, pt: &PreparedMesh) -> f64 {
+    let meas = m.measures(ps, pt, Some(&GroundTruth::Identity), None);
+    meas.many_to_one.ground_truth.unwrap().D_grd_r
+}
+
+/// Matching a mesh to its mirror image: the identity vertex map is an exact
+/// isometry but reverses orientation. By default the result must preserve
+/// orientation, so it is the shape's left/right symmetry (far from the
+/// identity); with `allow_reflection` it is the identity.
+fn check_mirror(source: TriMesh, what: &str) {
+    let target = mirrored(&source);
+    let ps = PreparedMesh::new(source, Parallelism::Rayon);
+    let pt = PreparedMesh::new(target, Parallelism::Rayon);
+    let default = run(&ps, &pt, &options(Default::default()), Parallelism::Rayon);
+    let chosen = &default.hypotheses[default.confidence.chosen];
+    assert!(
+        chosen.preserves_orientation(),
+        "{what}: default choice has handedness {:?}",
+        chosen.handedness
+    );
+    let flip_default = d_grd_r(&default, &ps, &pt);
+    assert!(
+        flip_default > 1.5,
+        "{what}: default map is {flip_default:.2} r from the mirror identity: it reflects"
+    );
+    let refl = run(
+        &ps,
+        &pt,
+        &options(HypothesisOptions {
+            allow_reflection: true,
+            ..Default::default()
+        }),
+        Parallelism::Rayon,
+    );
+    let h = &refl.hypotheses[refl.confidence.chosen];
+    assert!(
+        !h.preserves_orientation(),
+        "{what}: allow_reflection chose handedness {:?}",
+        h.handedness
+    );
+    let d = d_grd_r(&refl, &ps, &pt);
+    assert!(
+        d < 0.5,
+        "{what}: allow_reflection map is {d:.2} r from the identity"
+    );
+}
+
+#[test]
+fn a_creature_is_matched_to_its_mirror_image_without_a_flip_unless_reflection_is_allowed() {
+    check_mirror(creature(&Pose::numbered(0)), "creature");
+}
+
+#[test]
+fn a_real_mesh_is_matched_to_its_mirror_image_without_a_flip_unless_reflection_is_allowed() {
+    let Some(p) = data_file("tosca/wolf0.off") else {
+        return;
+    };
+    let m = read_mesh(&p, &LoadOptions::default()).unwrap().mesh;
+    check_mirror(m, "tosca/wolf0");
+}
+
+/// y → −y with every face's order reversed: the same surface seen in a
+/// mirror across the creature's plane of symmetry (y = 0 in its frame).
+fn mirrored_y(m: &TriMesh) -> TriMesh {
+    TriMesh {
+        positions: m.positions.iter().map(|p| [p[0], -p[1], p[2]]).collect(),
+        faces: m.faces.iter().map(|f| [f[0], f[2], f[1]]).collect(),
+    }
+}
+
+/// The creature's left/right symmetry as a vertex map, from the rest pose
+/// (symmetric about y = 0 up to its triangulation, which marching
+/// tetrahedra need not make symmetric): vertex i to the vertex nearest to
+/// i mirrored.
+fn creature_symmetry() -> Vec<u32> {
+    let rest = creature(&Pose::rest());
+    let p = &rest.positions;
+    let (lo, hi) = rest.bounding_box();
+    let diag = (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt();
+    (0..p.len())
+        .map(|i| {
+            let q = [p[i][0], -p[i][1], p[i][2]];
+            let d = |j: usize| (0..3).map(|k| (p[j][k] - q[k]).powi(2)).sum::<f64>();
+            let j = (0..p.len()).min_by(|&a, &b| d(a).total_cmp(&d(b))).unwrap();
+            // within a few edge lengths: far below r
+            assert!(d(j).sqrt() < 0.02 * diag, "rest pose not symmetric at vertex {i}");
+            j as u32
+        })
+        .collect()
+}
+
+#[test]
+fn a_pair_whose_single_start_flips_comes_out_right() {
+    // Pose 1 against pose 4 seen in a mirror (faces reversed, so still
+    // outward). The mirrored target is intrinsically the same surface as
+    // pose 4, so the paper's single start finds what it finds on 1 → 4:
+    // the identity vertex map, which here is a reflection. The true
+    // (orientation-preserving) map sends vertex i to sym(i).
+    let sym = creature_symmetry();
+    let truth = GroundTruth::Table(sym.iter().map(|&j| Some(VertexId(j))).collect());
+    let ps = PreparedMesh::new(creature(&Pose::numbered(1)), Parallelism::Rayon);
+    let pt = PreparedMesh::new(
+        mirrored_y(&creature(&Pose::numbered(4))),
+        Parallelism::Rayon,
+    );
+    let d_grd = |m: &Match| {
+        let meas = m.measures(&ps, &pt, Some(&truth), None);
+        meas.many_to_one.ground_truth.unwrap().D_grd_r
+    };
+    let single = run(
+        &ps,
+        &pt,
+        &options(HypothesisOptions {
+            sign_patterns: 1,
+            exchange_patterns: 0,
+            ..Default::default()
+        }),
+        Parallelism::Rayon,
+    );
+    let before = d_grd(&single);
+    assert!(before > 1.5, "the single start does not flip: {before:.2} r");
+    let many = run(&ps, &pt, &options(Default::default()), Parallelism::Rayon);
+    let after = d_grd(&many);
+    assert!(
+        after < 1.0 && after < before / 2.0,
+        "many starts: D_grd {after:.2} r (single start: {before:.2} r)"
+    );
+    assert_eq!(
+        many.confidence.verdict,
+        isocorr::hypotheses::Verdict::Confident,
+        "{}",
+        many.confidence.reason
+    );
+}
+
+#[test]
+fn the_choice_and_its_report_are_identical_for_one_and_two_threads() {
+    let ps = PreparedMesh::new(creature(&Pose::numbered(1)), Parallelism::Rayon);
+    let pt = PreparedMesh::new(creature(&Pose::numbered(4)), Parallelism::Rayon);
+    let opts = options(Default::default());
+    let pool = |n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+    };
+    let one = pool(1).install(|| run(&ps, &pt, &opts, Parallelism::Rayon));
+    let two = pool(2).install(|| run(&ps, &pt, &opts, Parallelism::Rayon));
+    let seq = run(&ps, &pt, &opts, Parallelism::Sequential);
+    for other in [&two, &seq] {
+        assert_eq!(one.hypotheses, other.hypotheses);
+        assert_eq!(one.confidence, other.confidence);
+        assert_eq!(one.em, other.em);
+    }
+    let c = &one.confidence;
+    assert_eq!(c.hypotheses, one.hypotheses.len());
+    assert!(c.hypotheses >= 64);
+    assert_eq!(c.base_margins_r.len(), one.source_sample.len());
+    assert!(c.handedness.is_some() && !c.reason.is_empty());
+}
