@@ -10,6 +10,8 @@ mod common;
 mod ground_truth;
 #[path = "cli/report.rs"]
 mod report;
+#[path = "cli/right_map.rs"]
+mod right_map;
 
 fn isocorr(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_isocorr"))

@@ -304,8 +304,10 @@ pub fn map_distance(gt: &BaseGeodesics, a: &BaseMap, b: &BaseMap) -> f64 {
 pub const DIFFERENT_MAPS_R: f64 = 1.0;
 
 /// A runner-up whose D_iso exceeds the chosen one's by less than this many
-/// r makes the choice `ambiguous`.
-pub const AMBIGUOUS_MARGIN_R: f64 = 0.05;
+/// r makes the choice `ambiguous`. One constant for every dataset: on the
+/// 48 real pairs of manifests/paper.csv the two that still end in a gross
+/// error have runner-ups within 0.01 r, correct maps mostly beyond 0.03 r.
+pub const AMBIGUOUS_MARGIN_R: f64 = 0.02;
 
 /// A chosen map whose handedness is below this is `ambiguous` (correct maps
 /// score ≈ 0.8, mirror images ≈ 0.1–0.2).
