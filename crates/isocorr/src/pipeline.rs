@@ -485,7 +485,11 @@ fn multi_start(
     let frames = |mesh: &TriMesh, sample: &Sample| {
         let (normals, report) = crate::geometry::oriented_vertex_normals(mesh);
         let f = BaseFrames {
-            points: sample.bases.iter().map(|b| mesh.positions[b.idx()]).collect(),
+            points: sample
+                .bases
+                .iter()
+                .map(|b| mesh.positions[b.idx()])
+                .collect(),
             normals: sample.bases.iter().map(|b| normals[b.idx()]).collect(),
         };
         (f, report)

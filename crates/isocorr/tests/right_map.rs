@@ -121,7 +121,10 @@ fn creature_symmetry() -> Vec<u32> {
             let d = |j: usize| (0..3).map(|k| (p[j][k] - q[k]).powi(2)).sum::<f64>();
             let j = (0..p.len()).min_by(|&a, &b| d(a).total_cmp(&d(b))).unwrap();
             // within a few edge lengths: far below r
-            assert!(d(j).sqrt() < 0.02 * diag, "rest pose not symmetric at vertex {i}");
+            assert!(
+                d(j).sqrt() < 0.02 * diag,
+                "rest pose not symmetric at vertex {i}"
+            );
             j as u32
         })
         .collect()
@@ -156,7 +159,10 @@ fn a_pair_whose_single_start_flips_comes_out_right() {
         Parallelism::Rayon,
     );
     let before = d_grd(&single);
-    assert!(before > 1.5, "the single start does not flip: {before:.2} r");
+    assert!(
+        before > 1.5,
+        "the single start does not flip: {before:.2} r"
+    );
     let many = run(&ps, &pt, &options(Default::default()), Parallelism::Rayon);
     let after = d_grd(&many);
     assert!(

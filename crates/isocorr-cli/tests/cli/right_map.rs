@@ -8,9 +8,16 @@ use std::path::Path;
 /// Write pose `pose` of the creature as OFF, every third face reversed when
 /// `scramble`.
 fn creature_off(path: &Path, pose: u32, scramble: bool) {
-    assert!(isocorr(&["synth", "creature", "--pose", &pose.to_string(), "--out", s(path)])
-        .status
-        .success());
+    assert!(isocorr(&[
+        "synth",
+        "creature",
+        "--pose",
+        &pose.to_string(),
+        "--out",
+        s(path)
+    ])
+    .status
+    .success());
     if !scramble {
         return;
     }
@@ -97,12 +104,26 @@ fn the_report_names_the_result_map_and_is_the_same_for_one_and_two_threads() {
         &["--threads", "1", "--csv", s(&csv)],
     );
     let two = run_match(&a, &b, &d.join("two.json"), &["--threads", "2"]);
-    for key in ["confidence", "hypotheses", "maps", "result_map", "orientation"] {
+    for key in [
+        "confidence",
+        "hypotheses",
+        "maps",
+        "result_map",
+        "orientation",
+    ] {
         assert!(!one[key].is_null(), "{key} missing");
         assert_eq!(one[key], two[key], "{key} differs between 1 and 2 threads");
     }
     let c = &one["confidence"];
-    for key in ["hypotheses", "chosen", "D_iso_r", "handedness", "runner_up", "verdict", "reason"] {
+    for key in [
+        "hypotheses",
+        "chosen",
+        "D_iso_r",
+        "handedness",
+        "runner_up",
+        "verdict",
+        "reason",
+    ] {
         assert!(c.get(key).is_some(), "confidence.{key} missing");
     }
     assert!(c["handedness"].as_f64().unwrap() > 0.5);
