@@ -19,10 +19,12 @@ pub enum GroundTruth {
 #[derive(Debug, thiserror::Error)]
 pub enum GroundTruthError {
     /// Unreadable file.
-    #[error("{}: cannot read ground-truth file: {source}", path.display())]
+    #[error("{}: cannot read {kind} file: {source}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
+        /// What file it is ("ground-truth", "init map", "anchors").
+        kind: &'static str,
         /// Why.
         source: std::io::Error,
     },
@@ -75,10 +77,12 @@ pub enum GroundTruthError {
         first_line: usize,
     },
     /// No pair at all.
-    #[error("{}: the ground-truth file holds no 'source_vertex target_vertex' pair", path.display())]
+    #[error("{}: the {kind} file holds no 'source_vertex target_vertex' pair", path.display())]
     Empty {
         /// The file.
         path: PathBuf,
+        /// What file it is ("ground-truth", "init map", "anchors").
+        kind: &'static str,
     },
     /// Identity names target vertices no face uses.
     #[error("identity ground truth: {count} source vertex/vertices used by faces are used by no face on the target (first: vertex {first}), so they have no geodesic distances there; the meshes do not share their vertex order, or --largest-component dropped different parts")]
@@ -99,97 +103,17 @@ pub enum GroundTruthError {
 }
 
 impl GroundTruth {
-    /// Read a file of `source_vertex target_vertex` lines (0-based; commas
-    /// or whitespace between; `#` comments, blank lines and a non-numeric
-    /// header line are skipped). `source` and `target` are the meshes the
-    /// indices refer to (as loaded, after any `largest_component`).
-    ///
-    /// Refused, with the file and line: a line that is not exactly two
-    /// vertex indices (a stray third column is more likely a wrong file
-    /// than a comment), an index beyond its mesh, an index no face uses
-    /// (its distances would be infinite), a source vertex given twice, and
-    /// a file without any pair.
+    /// Read a file of `source_vertex target_vertex` lines with
+    /// [`read_vertex_pairs`] (its rules and refusals).
     pub fn from_file(
         path: &Path,
         source: &TriMesh,
         target: &TriMesh,
     ) -> Result<Self, GroundTruthError> {
-        let text = std::fs::read_to_string(path).map_err(|source| GroundTruthError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let (n_source, n_target) = (source.n_vertices(), target.n_vertices());
-        let (used_source, used_target) = (source.referenced(), target.referenced());
-        let mut table = vec![None; n_source];
-        // line of the first pair naming each source vertex
-        let mut first_line = vec![0usize; n_source];
-        let mut header_allowed = true;
-        let mut pairs = 0usize;
-        for (i, l) in text.lines().enumerate() {
-            let line = i + 1;
-            let content = l.split('#').next().unwrap_or("").replace(',', " ");
-            let toks: Vec<&str> = content.split_whitespace().collect();
-            if toks.is_empty() {
-                continue;
-            }
-            let numeric = toks.iter().all(|t| t.parse::<u64>().is_ok());
-            if header_allowed && !toks.iter().any(|t| t.parse::<u64>().is_ok()) {
-                header_allowed = false;
-                continue; // a header line such as `source,target`
-            }
-            header_allowed = false;
-            let (s, t) = match (numeric, toks.as_slice()) {
-                (true, [a, b]) => (
-                    a.parse::<u64>().expect("checked numeric"),
-                    b.parse::<u64>().expect("checked numeric"),
-                ),
-                _ => {
-                    return Err(GroundTruthError::BadLine {
-                        path: path.to_path_buf(),
-                        line,
-                        text: l.to_string(),
-                    })
-                }
-            };
-            for (side, v, n, used) in [
-                ("source", s, n_source, &used_source),
-                ("target", t, n_target, &used_target),
-            ] {
-                if v >= n as u64 {
-                    return Err(GroundTruthError::OutOfRange {
-                        path: path.to_path_buf(),
-                        line,
-                        side,
-                        vertex: v,
-                        n,
-                    });
-                }
-                if !used[v as usize] {
-                    return Err(GroundTruthError::Unreferenced {
-                        path: path.to_path_buf(),
-                        line,
-                        side,
-                        vertex: v,
-                    });
-                }
-            }
-            let s = s as usize;
-            if table[s].is_some() {
-                return Err(GroundTruthError::Duplicate {
-                    path: path.to_path_buf(),
-                    line,
-                    vertex: s,
-                    first_line: first_line[s],
-                });
-            }
-            table[s] = Some(VertexId(t as u32));
-            first_line[s] = line;
-            pairs += 1;
-        }
-        if pairs == 0 {
-            return Err(GroundTruthError::Empty {
-                path: path.to_path_buf(),
-            });
+        let pairs = read_vertex_pairs(path, source, target, "ground-truth")?;
+        let mut table = vec![None; source.n_vertices()];
+        for p in pairs {
+            table[p.source.idx()] = Some(p.target);
         }
         Ok(GroundTruth::Table(table))
     }
@@ -243,6 +167,120 @@ impl GroundTruth {
             .count();
         (covered, total)
     }
+}
+
+/// One `source_vertex target_vertex` line of a vertex-pair file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct VertexPair {
+    /// 1-based line it came from (for error messages).
+    pub line: usize,
+    /// Source vertex.
+    pub source: VertexId,
+    /// Target vertex.
+    pub target: VertexId,
+}
+
+/// Read a file of `source_vertex target_vertex` lines, in file order: the
+/// one parser of ground-truth, `--init` and `--anchors` files, so that all
+/// three take and refuse the same things. `kind` names the file in errors
+/// ("ground-truth", "init map", "anchors").
+///
+/// Indices are 0-based; commas or whitespace between; `#` comments, blank
+/// lines and a non-numeric header line are skipped. `source` and `target`
+/// are the meshes the indices refer to (as loaded, after any
+/// `largest_component`). Refused, with the file and line: a line that is
+/// not exactly two vertex indices (a stray third column is more likely a
+/// wrong file than a comment), an index beyond its mesh, an index no face
+/// uses (its distances would be infinite), a source vertex given twice, and
+/// a file without any pair.
+pub fn read_vertex_pairs(
+    path: &Path,
+    source: &TriMesh,
+    target: &TriMesh,
+    kind: &'static str,
+) -> Result<Vec<VertexPair>, GroundTruthError> {
+    let text = std::fs::read_to_string(path).map_err(|source| GroundTruthError::Io {
+        path: path.to_path_buf(),
+        kind,
+        source,
+    })?;
+    let (n_source, n_target) = (source.n_vertices(), target.n_vertices());
+    let (used_source, used_target) = (source.referenced(), target.referenced());
+    // line of the first pair naming each source vertex (0: none yet)
+    let mut first_line = vec![0usize; n_source];
+    let mut header_allowed = true;
+    let mut pairs = Vec::new();
+    for (i, l) in text.lines().enumerate() {
+        let line = i + 1;
+        let content = l.split('#').next().unwrap_or("").replace(',', " ");
+        let toks: Vec<&str> = content.split_whitespace().collect();
+        if toks.is_empty() {
+            continue;
+        }
+        let numeric = toks.iter().all(|t| t.parse::<u64>().is_ok());
+        if header_allowed && !toks.iter().any(|t| t.parse::<u64>().is_ok()) {
+            header_allowed = false;
+            continue; // a header line such as `source,target`
+        }
+        header_allowed = false;
+        let (s, t) = match (numeric, toks.as_slice()) {
+            (true, [a, b]) => (
+                a.parse::<u64>().expect("checked numeric"),
+                b.parse::<u64>().expect("checked numeric"),
+            ),
+            _ => {
+                return Err(GroundTruthError::BadLine {
+                    path: path.to_path_buf(),
+                    line,
+                    text: l.to_string(),
+                })
+            }
+        };
+        for (side, v, n, used) in [
+            ("source", s, n_source, &used_source),
+            ("target", t, n_target, &used_target),
+        ] {
+            if v >= n as u64 {
+                return Err(GroundTruthError::OutOfRange {
+                    path: path.to_path_buf(),
+                    line,
+                    side,
+                    vertex: v,
+                    n,
+                });
+            }
+            if !used[v as usize] {
+                return Err(GroundTruthError::Unreferenced {
+                    path: path.to_path_buf(),
+                    line,
+                    side,
+                    vertex: v,
+                });
+            }
+        }
+        let s = s as usize;
+        if first_line[s] != 0 {
+            return Err(GroundTruthError::Duplicate {
+                path: path.to_path_buf(),
+                line,
+                vertex: s,
+                first_line: first_line[s],
+            });
+        }
+        first_line[s] = line;
+        pairs.push(VertexPair {
+            line,
+            source: VertexId(s as u32),
+            target: VertexId(t as u32),
+        });
+    }
+    if pairs.is_empty() {
+        return Err(GroundTruthError::Empty {
+            path: path.to_path_buf(),
+            kind,
+        });
+    }
+    Ok(pairs)
 }
 
 /// Largest x of the Princeton curve.

@@ -8,8 +8,8 @@ mod ground_truth;
 mod symmetry;
 
 pub use ground_truth::{
-    ground_truth_measures, pair_errors, GroundTruth, GroundTruthError, GroundTruthMeasures,
-    PRINCETON_CURVE_MAX,
+    ground_truth_measures, pair_errors, read_vertex_pairs, GroundTruth, GroundTruthError,
+    GroundTruthMeasures, VertexPair, PRINCETON_CURVE_MAX,
 };
 pub use symmetry::{flip_check, FlipVerdict, LandmarkError, Landmarks};
 
