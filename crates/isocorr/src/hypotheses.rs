@@ -9,12 +9,22 @@
 //! scored by [`handedness`], and [`choose`] keeps the orientation-preserving
 //! map with the lowest D_iso. Ground truth is never looked at.
 //!
+//! Users can steer the search ([`steer`]): a map of their own (`--init`)
+//! runs as one more hypothesis, from that map, and competes in the same
+//! choice; anchors (`--anchors`) are held fixed in every EM run, and a
+//! hypothesis whose map contradicts them (see [`anchor_conflicts`]) is
+//! discarded from the choice.
+//!
 //! Units: D_iso and geodesics are normalised by the mesh diameter; `r` is
 //! the sampling radius as a fraction of the same diameter.
 
+pub mod steer;
+pub use steer::{carry_anchors, carry_init, Steering, SteeringError};
+
 use crate::assign::AssignError;
 use crate::distortion::total_distortion;
-use crate::em::{distortion_cost, EmOptions, EmResult};
+use crate::em::{distortion_cost, EmOptions, EmResult, EmStart};
+use crate::eval::VertexPair;
 use crate::geodesic::BaseGeodesics;
 use crate::geometry::{cross, dot, sub};
 use crate::mesh::{BaseId, BaseMap};
@@ -38,6 +48,16 @@ pub struct HypothesisOptions {
     /// Accept orientation-reversing (mirror) maps: choose by D_iso alone
     /// (default `false`).
     pub allow_reflection: bool,
+    /// A user's map (vertex pairs, e.g. another tool's output; need not
+    /// cover every vertex) to refine: carried to the bases
+    /// ([`carry_init`]), it is one more EM start ([`StartFrom::Init`]).
+    /// Not serialised (it may hold a pair per vertex): record its file.
+    #[serde(skip)]
+    pub init: Option<Vec<VertexPair>>,
+    /// User landmark pairs, carried to the nearest bases
+    /// ([`carry_anchors`]) and held fixed in every EM run; they also give
+    /// one more start ([`StartFrom::Anchors`]). Empty: none.
+    pub anchors: Vec<VertexPair>,
 }
 
 impl Default for HypothesisOptions {
@@ -47,14 +67,34 @@ impl Default for HypothesisOptions {
             exchange_gap: 0.05,
             exchange_patterns: 8,
             allow_reflection: false,
+            init: None,
+            anchors: Vec::new(),
         }
     }
+}
+
+/// What an EM start comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartFrom {
+    /// A sign pattern of the spectral alignment (the paper's start).
+    Spectral,
+    /// The user's `--init` map carried to the bases: EM starts from that
+    /// map itself.
+    Init,
+    /// The user's anchors alone: EM starts from the cost of d_iso under the
+    /// partial map of the anchors (each base placed by its geodesic
+    /// distances to the landmarks).
+    Anchors,
 }
 
 /// Where one EM run started.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub struct Start {
-    /// Sign pattern (bit k set: source coordinate k negated).
+    /// What it comes from.
+    pub from: StartFrom,
+    /// Sign pattern (bit k set: source coordinate k negated); 0 unless
+    /// `from` is [`StartFrom::Spectral`].
     pub pattern: u32,
     /// `Some(k)`: source coordinates k and k + 1 exchanged before the signs.
     pub exchange: Option<usize>,
@@ -66,7 +106,8 @@ pub struct Start {
 pub struct Hypothesis {
     /// Its start.
     pub start: Start,
-    /// The start's sign cost `Σ_i min_j ‖ŝ_i − t̂_j‖`.
+    /// The start's sign cost `Σ_i min_j ‖ŝ_i − t̂_j‖` (0 for starts not
+    /// from the spectral alignment).
     pub sign_cost: f64,
     /// The EM maps from that start.
     pub em: EmResult,
@@ -75,6 +116,9 @@ pub struct Hypothesis {
     /// Share of source base triangles whose image keeps its orientation
     /// (see [`handedness`]); `None` when no triangle could be scored.
     pub handedness: Option<f64>,
+    /// How many anchors its map contradicts (see [`anchor_conflicts`]); a
+    /// hypothesis with any is discarded from the choice. 0 without anchors.
+    pub anchor_conflicts: usize,
 }
 
 impl Hypothesis {
@@ -115,6 +159,8 @@ pub struct Problem<'a> {
     pub target_frames: &'a BaseFrames,
     /// Sampling radius r (fraction of the diameter).
     pub radius: f64,
+    /// The user's init map and anchors on the bases (default: none).
+    pub steering: &'a Steering,
 }
 
 /// The starts to try, in order: the best `sign_patterns` sign patterns,
@@ -130,6 +176,7 @@ pub fn starts(es: &Embedding, et: &Embedding, opts: &HypothesisOptions) -> Vec<(
         .map(|&(pattern, cost)| {
             (
                 Start {
+                    from: StartFrom::Spectral,
                     pattern,
                     exchange: None,
                 },
@@ -149,6 +196,7 @@ pub fn starts(es: &Embedding, et: &Embedding, opts: &HypothesisOptions) -> Vec<(
         for &(pattern, cost) in al.ranked.iter().take(opts.exchange_patterns) {
             out.push((
                 Start {
+                    from: StartFrom::Spectral,
                     pattern,
                     exchange: Some(k),
                 },
@@ -157,6 +205,60 @@ pub fn starts(es: &Embedding, et: &Embedding, opts: &HypothesisOptions) -> Vec<(
         }
     }
     out
+}
+
+/// The starts of [`starts`], then one from the init map and one from the
+/// anchors when the steering has them (sign cost 0).
+pub fn all_starts(
+    es: &Embedding,
+    et: &Embedding,
+    opts: &HypothesisOptions,
+    steering: &Steering,
+) -> Vec<(Start, f64)> {
+    let mut out = starts(es, et, opts);
+    let extra = |from| Start {
+        from,
+        pattern: 0,
+        exchange: None,
+    };
+    if steering.init.is_some() {
+        out.push((extra(StartFrom::Init), 0.0));
+    }
+    if !steering.anchors.is_empty() {
+        out.push((extra(StartFrom::Anchors), 0.0));
+    }
+    out
+}
+
+/// An anchor's base is contradicted by a map when the target the map
+/// itself prefers for it — the cheapest in its row of the E-step cost
+/// under the map, i.e. where the rest of the map would put it were it not
+/// held fixed — lies farther than this many r from the anchor's target.
+/// Two r, not one: neighbouring bases lie about 1–2 r apart, so a
+/// preference for the next base over is agreement up to the sampling, and a
+/// mirror image or a swapped limb puts the preference many r away.
+pub const ANCHOR_TOLERANCE_R: f64 = 2.0;
+
+/// How many `anchors` ((source base, target base)) the many-to-one map
+/// `target_of` contradicts (see [`ANCHOR_TOLERANCE_R`]).
+pub fn anchor_conflicts(
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    target_of: &[usize],
+    anchors: &[(usize, usize)],
+    radius: f64,
+) -> usize {
+    let pairs: Vec<(usize, usize)> = target_of.iter().copied().enumerate().collect();
+    anchors
+        .iter()
+        .filter(|&&(s, t)| {
+            let preferred = (0..gt.n)
+                .map(|j| (crate::distortion::d_iso(gs, gt, &pairs, s, j), j))
+                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+                .map_or(t, |(_, j)| j);
+            gt.get(preferred, t) > ANCHOR_TOLERANCE_R * radius
+        })
+        .count()
 }
 
 /// The embedding with coordinates k and k + 1 exchanged.
@@ -239,22 +341,40 @@ pub fn run_all(
     par: Parallelism,
 ) -> Result<Vec<Hypothesis>, AssignError> {
     let triangles = base_triangles(p.source_nbhd);
+    let anchors = &p.steering.anchors;
     let one = |&(start, sign_cost): &(Start, f64)| -> Result<Hypothesis, AssignError> {
-        let es = match start.exchange {
-            Some(k) => exchange(p.es, k),
-            None => p.es.clone(),
+        let run = |from: EmStart| {
+            crate::em::run_steered(
+                p.gs,
+                p.gt,
+                p.source_nbhd,
+                p.target_nbhd,
+                from,
+                anchors,
+                em,
+                Parallelism::Sequential,
+            )
         };
-        let signs = pattern_signs(start.pattern, es.dims.min(p.et.dims));
-        let d0 = initial_cost(&es, p.et, &signs);
-        let em = crate::em::run(
-            p.gs,
-            p.gt,
-            p.source_nbhd,
-            p.target_nbhd,
-            &d0,
-            em,
-            Parallelism::Sequential,
-        )?;
+        let em = match start.from {
+            StartFrom::Spectral => {
+                let es = match start.exchange {
+                    Some(k) => exchange(p.es, k),
+                    None => p.es.clone(),
+                };
+                let signs = pattern_signs(start.pattern, es.dims.min(p.et.dims));
+                run(EmStart::Cost(&initial_cost(&es, p.et, &signs)))?
+            }
+            StartFrom::Init => match &p.steering.init {
+                Some(map) => run(EmStart::Map(map))?,
+                None => unreachable!("an init start comes only with an init map"),
+            },
+            StartFrom::Anchors => run(EmStart::Cost(&distortion_cost(
+                p.gs,
+                p.gt,
+                anchors,
+                Parallelism::Sequential,
+            )))?,
+        };
         let target_of: Vec<usize> = em.many_to_one.pairs.iter().map(|q| q.1.idx()).collect();
         let pairs: Vec<(usize, usize)> = target_of.iter().copied().enumerate().collect();
         Ok(Hypothesis {
@@ -262,6 +382,7 @@ pub fn run_all(
             sign_cost,
             D_iso: total_distortion(p.gs, p.gt, &pairs),
             handedness: handedness(&triangles, p.source_frames, p.target_frames, &target_of),
+            anchor_conflicts: anchor_conflicts(p.gs, p.gt, &target_of, anchors, p.radius),
             em,
         })
     };
@@ -271,15 +392,19 @@ pub fn run_all(
     }
 }
 
-/// Hypothesis indices, best first: orientation-preserving before the rest
-/// (unless `allow_reflection`), then by D_iso, then by start index. A total
-/// order, so the choice does not depend on the order runs finished in.
+/// Hypothesis indices, best first: those that contradict no anchor before
+/// the rest (the discarded, ranked only for when every hypothesis is),
+/// then orientation-preserving before the rest (unless `allow_reflection`),
+/// then by D_iso, then by start index. A total order, so the choice does
+/// not depend on the order runs finished in.
 pub fn ranking(hyps: &[Hypothesis], allow_reflection: bool) -> Vec<usize> {
     let mut idx: Vec<usize> = (0..hyps.len()).collect();
     idx.sort_by(|&a, &b| {
         let pa = !allow_reflection && !hyps[a].preserves_orientation();
         let pb = !allow_reflection && !hyps[b].preserves_orientation();
-        pa.cmp(&pb)
+        (hyps[a].anchor_conflicts > 0)
+            .cmp(&(hyps[b].anchor_conflicts > 0))
+            .then(pa.cmp(&pb))
             .then(hyps[a].D_iso.total_cmp(&hyps[b].D_iso))
             .then(a.cmp(&b))
     });
@@ -353,6 +478,14 @@ pub struct Confidence {
     pub chosen: usize,
     /// Its start.
     pub chosen_start: Start,
+    /// Index of the hypothesis from the user's `--init` map, if given.
+    pub init_hypothesis: Option<usize>,
+    /// Whether that hypothesis was chosen (`None` without an init map).
+    pub init_won: Option<bool>,
+    /// Anchors held fixed (on distinct bases).
+    pub anchors: usize,
+    /// Hypotheses discarded for contradicting an anchor.
+    pub discarded_by_anchors: usize,
     /// Its many-to-one D_iso / r.
     pub D_iso_r: f64,
     /// Its handedness.
@@ -391,7 +524,10 @@ pub fn choose(
     let c = order[0];
     let h = &hyps[c];
     let r = p.radius;
-    let runner_up = order.iter().skip(1).find_map(|&i| {
+    let discarded = hyps.iter().filter(|h| h.anchor_conflicts > 0).count();
+    // a discarded hypothesis is no competitor (unless the chosen one is too)
+    let competes = |i: usize| hyps[i].anchor_conflicts == 0 || h.anchor_conflicts > 0;
+    let runner_up = order.iter().skip(1).filter(|&&i| competes(i)).find_map(|&i| {
         let d = map_distance(p.gt, &h.em.many_to_one, &hyps[i].em.many_to_one);
         (d > DIFFERENT_MAPS_R * r).then(|| RunnerUp {
             index: i,
@@ -406,12 +542,21 @@ pub fn choose(
     maps.dedup();
     let preserving = hyps.iter().filter(|h| h.preserves_orientation()).count();
     let hand = h.handedness.unwrap_or(0.0);
-    let (verdict, reason) = if !allow_reflection && !h.preserves_orientation() {
+    let (verdict, reason) = if h.anchor_conflicts > 0 {
+        (
+            Verdict::Ambiguous,
+            format!(
+                "every hypothesis contradicts the anchors (the chosen map, {} of {} anchors); check the anchor pairs",
+                h.anchor_conflicts,
+                p.steering.anchors.len()
+            ),
+        )
+    } else if !allow_reflection && !h.preserves_orientation() && p.steering.anchors.is_empty() {
         (
             Verdict::Ambiguous,
             format!("no hypothesis preserves orientation (the chosen map's handedness is {hand:.2}); the result may be a mirror image"),
         )
-    } else if !allow_reflection && hand < CONFIDENT_HANDEDNESS {
+    } else if !allow_reflection && hand < CONFIDENT_HANDEDNESS && p.steering.anchors.is_empty() {
         (
             Verdict::Ambiguous,
             format!("the chosen map's handedness {hand:.2} is below {CONFIDENT_HANDEDNESS}: parts may be swapped"),
@@ -451,6 +596,13 @@ pub fn choose(
             orientation_preserving: preserving,
             chosen: c,
             chosen_start: h.start,
+            init_hypothesis: hyps.iter().position(|h| h.start.from == StartFrom::Init),
+            init_won: hyps
+                .iter()
+                .any(|h| h.start.from == StartFrom::Init)
+                .then_some(h.start.from == StartFrom::Init),
+            anchors: p.steering.anchors.len(),
+            discarded_by_anchors: discarded,
             D_iso_r: h.D_iso / r,
             handedness: h.handedness,
             runner_up,

@@ -270,6 +270,9 @@ pub enum MatchError {
         /// Why.
         source: SpectralError,
     },
+    /// The user's init map or anchors cannot be carried to the bases.
+    #[error("{0}")]
+    Steering(#[from] crate::hypotheses::SteeringError),
     /// The assignment failed (a non-finite cost).
     #[error("assignment: {0}")]
     Assign(#[from] crate::assign::AssignError),
@@ -583,7 +586,9 @@ fn multi_start(
     opts: &MatchOptions,
     par: Parallelism,
 ) -> Result<MultiStart, MatchError> {
-    use crate::hypotheses::{choose, run_all, starts, BaseFrames, Problem};
+    use crate::hypotheses::{
+        all_starts, carry_anchors, carry_init, choose, run_all, BaseFrames, Problem, Steering,
+    };
     let frames = |mesh: &TriMesh, sample: &Sample| {
         let (normals, report) = crate::geometry::oriented_vertex_normals(mesh);
         let f = BaseFrames {
@@ -600,6 +605,30 @@ fn multi_start(
         || frames(&source.mesh, input.source_sample),
         || frames(&target.mesh, input.target_sample),
     );
+    let (source_bases, target_bases) = (&input.source_sample.bases, &input.target_sample.bases);
+    let h = &opts.hypotheses;
+    let steering = Steering {
+        init: h
+            .init
+            .as_deref()
+            .map(|m| {
+                carry_init(
+                    &source.adjacency,
+                    &target.adjacency,
+                    source_bases,
+                    target_bases,
+                    m,
+                )
+            })
+            .transpose()?,
+        anchors: carry_anchors(
+            &source.adjacency,
+            &target.adjacency,
+            source_bases,
+            target_bases,
+            &h.anchors,
+        )?,
+    };
     let problem = Problem {
         gs: input.source_geodesics,
         gt: input.target_geodesics,
@@ -610,8 +639,9 @@ fn multi_start(
         source_frames: &sf,
         target_frames: &tf,
         radius: input.source_sample.radius,
+        steering: &steering,
     };
-    let list = starts(input.es, input.et, &opts.hypotheses);
+    let list = all_starts(input.es, input.et, &opts.hypotheses, &steering);
     let hypotheses = run_all(&problem, &list, &opts.em, par)?;
     let choice = choose(&problem, &hypotheses, opts.hypotheses.allow_reflection, par);
     Ok(MultiStart {

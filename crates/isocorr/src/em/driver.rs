@@ -1,7 +1,7 @@
 //! The EM loop (SPEC §7): start from the spectral cost d⁰, then alternate
 //! E-step and M-step while D_iso of the many-to-one map decreases.
 
-use super::{distortion_cost, refine, EmOptions};
+use super::{distortion_cost, refine_fixed, EmOptions};
 use crate::assign::{min_cost_assignment, AssignError};
 use crate::cost::CostMatrix;
 use crate::distortion::total_distortion;
@@ -61,27 +61,68 @@ struct MStep {
     sweeps: usize,
 }
 
-/// The M-step on a cost: assignment, completion, greedy refinement.
+/// Minimum-cost assignment with the `fixed` (source, target) pairs imposed:
+/// they are taken as given and the rest is solved on the cost without
+/// their rows and columns, so no other source takes a fixed target. Pairs
+/// sorted by row. `fixed` must name each row and each column at most once.
+pub fn assign_fixed(
+    cost: &CostMatrix,
+    fixed: &[(usize, usize)],
+) -> Result<Vec<(usize, usize)>, AssignError> {
+    if fixed.is_empty() {
+        return min_cost_assignment(cost);
+    }
+    let (mut row_taken, mut col_taken) = (vec![false; cost.rows], vec![false; cost.cols]);
+    for &(s, t) in fixed {
+        row_taken[s] = true;
+        col_taken[t] = true;
+    }
+    let rows: Vec<usize> = (0..cost.rows).filter(|&i| !row_taken[i]).collect();
+    let cols: Vec<usize> = (0..cost.cols).filter(|&j| !col_taken[j]).collect();
+    let mut pairs = fixed.to_vec();
+    if !rows.is_empty() && !cols.is_empty() {
+        let reduced = CostMatrix {
+            rows: rows.len(),
+            cols: cols.len(),
+            data: rows
+                .iter()
+                .flat_map(|&i| cols.iter().map(move |&j| cost.get(i, j)))
+                .collect(),
+        };
+        pairs.extend(
+            min_cost_assignment(&reduced)?
+                .into_iter()
+                .map(|(a, b)| (rows[a], cols[b])),
+        );
+    }
+    pairs.sort_unstable();
+    Ok(pairs)
+}
+
+/// The M-step on a cost: assignment, completion, greedy refinement, with
+/// the `fixed` pairs held where they are.
 fn m_step(
     cost: &CostMatrix,
     gs: &BaseGeodesics,
     gt: &BaseGeodesics,
     source_nbhd: &[Vec<BaseId>],
     target_nbhd: &[Vec<BaseId>],
+    fixed: &Fixed,
     opts: &EmOptions,
 ) -> Result<MStep, AssignError> {
-    let one_to_one = min_cost_assignment(cost)?;
+    let one_to_one = assign_fixed(cost, &fixed.pairs)?;
     // Sources left unmatched (|S| > |T|) get their cheapest target.
     let mut target_of: Vec<usize> = (0..cost.rows).map(|i| cost.argmin_in_row(i)).collect();
     for &(s, t) in &one_to_one {
         target_of[s] = t;
     }
-    let sweeps = refine(
+    let sweeps = refine_fixed(
         gs,
         gt,
         source_nbhd,
         target_nbhd,
         &mut target_of,
+        &fixed.rows,
         opts.max_greedy_sweeps,
     );
     Ok(MStep {
@@ -89,6 +130,25 @@ fn m_step(
         target_of,
         sweeps,
     })
+}
+
+/// Pairs held fixed through EM, and the same as a per-source flag.
+struct Fixed {
+    pairs: Vec<(usize, usize)>,
+    rows: Vec<bool>,
+}
+
+/// Where EM starts.
+#[derive(Debug, Clone, Copy)]
+pub enum EmStart<'a> {
+    /// From an initial cost (|S| × |T|, e.g. the spectral d⁰): iteration 0
+    /// is the M-step on it.
+    Cost(&'a CostMatrix),
+    /// From a complete many-to-one map (`target_of[s]` for every source
+    /// base, e.g. a user's map carried to the bases): iteration 0 is that
+    /// map itself (its `D_iso_one_to_one` that of the assignment on its
+    /// E-step cost, which is also φ₀⁽⁰⁾), so EM can only lower its D_iso.
+    Map(&'a [usize]),
 }
 
 /// Run EM from the initial cost `d0` (|S| × |T|, row = source base).
@@ -103,11 +163,61 @@ pub fn run(
     opts: &EmOptions,
     par: Parallelism,
 ) -> Result<EmResult, AssignError> {
-    let MStep {
-        one_to_one: o2o,
-        target_of: m2o,
-        sweeps,
-    } = m_step(d0, gs, gt, source_nbhd, target_nbhd, opts)?;
+    run_steered(
+        gs,
+        gt,
+        source_nbhd,
+        target_nbhd,
+        EmStart::Cost(d0),
+        &[],
+        opts,
+        par,
+    )
+}
+
+/// [`run`] from any [`EmStart`], with the `fixed` (source base, target
+/// base) pairs (user anchors; each source and each target at most once)
+/// kept in every map: the assignment takes them as given and the greedy
+/// refinement never moves them. A start map's entries for fixed sources
+/// are overridden by them.
+#[allow(clippy::too_many_arguments)]
+pub fn run_steered(
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    source_nbhd: &[Vec<BaseId>],
+    target_nbhd: &[Vec<BaseId>],
+    start: EmStart,
+    fixed: &[(usize, usize)],
+    opts: &EmOptions,
+    par: Parallelism,
+) -> Result<EmResult, AssignError> {
+    let mut rows = vec![false; gs.n];
+    for &(s, _) in fixed {
+        rows[s] = true;
+    }
+    let fixed = Fixed {
+        pairs: fixed.to_vec(),
+        rows,
+    };
+    let (o2o, m2o, sweeps) = match start {
+        EmStart::Cost(d0) => {
+            let MStep {
+                one_to_one,
+                target_of,
+                sweeps,
+            } = m_step(d0, gs, gt, source_nbhd, target_nbhd, &fixed, opts)?;
+            (one_to_one, target_of, sweeps)
+        }
+        EmStart::Map(map) => {
+            let mut m2o = map.to_vec();
+            for &(s, t) in &fixed.pairs {
+                m2o[s] = t;
+            }
+            let pairs: Vec<(usize, usize)> = m2o.iter().copied().enumerate().collect();
+            let o2o = assign_fixed(&distortion_cost(gs, gt, &pairs, par), &fixed.pairs)?;
+            (o2o, m2o, 0)
+        }
+    };
     let mut best_m2o_pairs: Vec<(usize, usize)> = m2o.iter().copied().enumerate().collect();
     let mut best_d = total_distortion(gs, gt, &best_m2o_pairs);
     let initial = to_map(&o2o);
@@ -126,7 +236,7 @@ pub fn run(
             one_to_one: o2o,
             target_of: m2o,
             sweeps,
-        } = m_step(&cost, gs, gt, source_nbhd, target_nbhd, opts)?;
+        } = m_step(&cost, gs, gt, source_nbhd, target_nbhd, &fixed, opts)?;
         let pairs: Vec<(usize, usize)> = m2o.iter().copied().enumerate().collect();
         let d = total_distortion(gs, gt, &pairs);
         let accepted = d < best_d;
@@ -147,7 +257,10 @@ pub fn run(
     let final_o2o = match final_o2o {
         Some(o2o) => o2o,
         // Stopped at the cap (or max_iters = 0): the bipartite step on φ*'s cost.
-        None => min_cost_assignment(&distortion_cost(gs, gt, &best_m2o_pairs, par))?,
+        None => assign_fixed(
+            &distortion_cost(gs, gt, &best_m2o_pairs, par),
+            &fixed.pairs,
+        )?,
     };
     Ok(EmResult {
         initial_one_to_one: initial,

@@ -22,6 +22,23 @@ pub fn refine(
     target_of: &mut [usize],
     max_sweeps: usize,
 ) -> usize {
+    refine_fixed(gs, gt, source_nbhd, target_nbhd, target_of, &[], max_sweeps)
+}
+
+/// [`refine`] that never moves a source s with `fixed[s]` (user anchors):
+/// it is neither refined itself nor handed a freed target by the swap-back
+/// rule, though it still shapes everyone else's d_iso. `fixed` may be
+/// shorter than the map (missing entries: free).
+pub fn refine_fixed(
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    source_nbhd: &[Vec<BaseId>],
+    target_nbhd: &[Vec<BaseId>],
+    target_of: &mut [usize],
+    fixed: &[bool],
+    max_sweeps: usize,
+) -> usize {
+    let is_fixed = |s: usize| fixed.get(s).copied().unwrap_or(false);
     let ns = target_of.len();
     let mut pairs: Vec<(usize, usize)> = target_of.iter().copied().enumerate().collect();
     let mut candidates: Vec<usize> = Vec::new();
@@ -32,6 +49,9 @@ pub fn refine(
         sweeps += 1;
         let mut changed = false;
         for i in 0..ns {
+            if is_fixed(i) {
+                continue;
+            }
             let tj = pairs[i].1;
             candidates.clear();
             for sp in &source_nbhd[i] {
@@ -56,6 +76,7 @@ pub fn refine(
             changed = true;
             for sp in 0..ns {
                 if sp != i
+                    && !is_fixed(sp)
                     && pairs[sp].1 == tn
                     && d_iso(gs, gt, &pairs, sp, tj) < d_iso(gs, gt, &pairs, sp, tn) - EPS
                 {

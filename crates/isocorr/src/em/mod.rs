@@ -7,9 +7,9 @@ mod driver;
 mod e_step;
 mod greedy;
 
-pub use driver::{run, EmResult, Iteration};
+pub use driver::{assign_fixed, run, run_steered, EmResult, EmStart, Iteration};
 pub use e_step::distortion_cost;
-pub use greedy::refine;
+pub use greedy::{refine, refine_fixed};
 
 /// Options of the EM iterations.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]

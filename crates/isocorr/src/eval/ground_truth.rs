@@ -170,7 +170,7 @@ impl GroundTruth {
 }
 
 /// One `source_vertex target_vertex` line of a vertex-pair file.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub struct VertexPair {
     /// 1-based line it came from (for error messages).
     pub line: usize,
