@@ -395,8 +395,10 @@ pub fn run_all(
 /// Hypothesis indices, best first: those that contradict no anchor before
 /// the rest (the discarded, ranked only for when every hypothesis is),
 /// then orientation-preserving before the rest (unless `allow_reflection`),
-/// then by D_iso, then by start index. A total order, so the choice does
-/// not depend on the order runs finished in.
+/// then by D_iso, then the user's init start before the others (so that
+/// when EM from the init map reaches the best map, the report credits the
+/// init), then by start index. A total order, so the choice does not
+/// depend on the order runs finished in.
 pub fn ranking(hyps: &[Hypothesis], allow_reflection: bool) -> Vec<usize> {
     let mut idx: Vec<usize> = (0..hyps.len()).collect();
     idx.sort_by(|&a, &b| {
@@ -406,6 +408,7 @@ pub fn ranking(hyps: &[Hypothesis], allow_reflection: bool) -> Vec<usize> {
             .cmp(&(hyps[b].anchor_conflicts > 0))
             .then(pa.cmp(&pb))
             .then(hyps[a].D_iso.total_cmp(&hyps[b].D_iso))
+            .then((hyps[a].start.from != StartFrom::Init).cmp(&(hyps[b].start.from != StartFrom::Init)))
             .then(a.cmp(&b))
     });
     idx
@@ -584,6 +587,7 @@ pub fn choose(
                     h.D_iso / r,
                     if allow_reflection || ru.handedness.is_some_and(|x| x > 0.5) { "" } else { " or is a mirror image" }
                 ),
+                None if discarded > 0 => format!("handedness {hand:.2}; every hypothesis that agrees with the anchors found this map ({discarded} contradicting them discarded)"),
                 None => format!("handedness {hand:.2}; every hypothesis found this map"),
             },
         )
