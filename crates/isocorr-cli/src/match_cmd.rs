@@ -7,7 +7,7 @@ use crate::{CliError, CliResult, Failure};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use isocorr::em::EmOptions;
-use isocorr::eval::{GroundTruth, Landmarks, MapMeasures};
+use isocorr::eval::{read_vertex_pairs, GroundTruth, Landmarks, MapMeasures};
 use isocorr::geodesic::Method;
 use isocorr::mesh::io::{write_atomic, write_mesh};
 use isocorr::mesh::{BaseMap, LoadOptions, MeshWarning, TriMesh, VertexMap};
@@ -88,6 +88,17 @@ pub struct MatchArgs {
     /// Their left/right symmetry (`.sym.info`: `i j` lines swap landmarks i and j).
     #[arg(long, requires = "landmarks")]
     symmetry: Option<PathBuf>,
+    /// Refine this map (`source_vertex target_vertex` lines, as for
+    /// --ground-truth; e.g. another tool's output): carried to the bases, it
+    /// is one more EM start competing with the others; the result says
+    /// whether it won (`confidence.init_won`).
+    #[arg(long)]
+    init: Option<PathBuf>,
+    /// Landmark pairs to hold fixed (`source_vertex target_vertex` lines,
+    /// e.g. nose, hands, feet): carried to the nearest bases, never moved
+    /// by EM; hypotheses that contradict them are discarded.
+    #[arg(long)]
+    anchors: Option<PathBuf>,
     #[command(flatten)]
     method: MethodArgs,
     #[command(flatten)]
@@ -175,6 +186,8 @@ pub(crate) fn failure_of(e: &MatchError) -> Failure {
         // costs come from finite geodesics: a NaN is a bug
         MatchError::Assign(AssignError::NonFinite { .. }) => Failure::Internal,
         MatchError::ResourceLimit { .. } => Failure::ResourceLimit,
+        // the user's init map or anchors do not fit these meshes' bases
+        MatchError::Steering { .. } => Failure::BadInput,
     }
 }
 
@@ -234,6 +247,7 @@ fn hypotheses_json(m: &Match) -> serde_json::Value {
             "sign_cost": h.sign_cost,
             "D_iso_r": h.D_iso / r,
             "handedness": h.handedness,
+            "anchor_conflicts": h.anchor_conflicts,
             "iterations": h.em.iterations.len(),
         }))
         .collect::<Vec<_>>())
@@ -486,6 +500,23 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
             None => "no substantially different runner-up".into(),
         }
     );
+    if let Some(won) = c.init_won {
+        s += &format!(
+            "  init map             hypothesis #{}: {}\n",
+            c.init_hypothesis.unwrap_or(0),
+            if won {
+                "chosen (EM from it found the best map)"
+            } else {
+                "not chosen (another hypothesis ranked better)"
+            }
+        );
+    }
+    if c.anchors > 0 {
+        s += &format!(
+            "  anchors              {} held fixed; {} of {} hypotheses discarded for contradicting them\n",
+            c.anchors, c.discarded_by_anchors, c.hypotheses
+        );
+    }
     let shaky = c.base_margins_r.iter().filter(|&&x| x < 0.1).count();
     s += &format!(
         "  per-base confidence  {shaky} of {} base(s) have an alternative target within 0.1 r of d_iso (base_margins_r in the result)\n",
@@ -575,8 +606,22 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
         ),
     };
     let load_ms = start.elapsed().as_secs_f64() * 1e3;
+    let pairs = |file: &Option<PathBuf>, kind| {
+        file.as_deref()
+            .map(|f| read_vertex_pairs(f, &source, &target, kind))
+            .transpose()
+            .map_err(|e| CliError::new(Failure::BadInput, e))
+    };
+    let (init, anchors) = (pairs(&a.init, "init map")?, pairs(&a.anchors, "anchors")?);
     let opts = MatchOptions {
         keep_target_fields: truth.is_some(),
+        hypotheses: isocorr::hypotheses::HypothesisOptions {
+            init,
+            init_file: a.init.clone(),
+            anchors: anchors.unwrap_or_default(),
+            anchors_file: a.anchors.clone(),
+            ..opts_probe.hypotheses
+        },
         ..opts_probe
     };
     let label = a.ground_truth.clone().unwrap_or_else(|| "none".into());

@@ -12,6 +12,8 @@ mod ground_truth;
 mod report;
 #[path = "cli/right_map.rs"]
 mod right_map;
+#[path = "cli/steering.rs"]
+mod steering;
 
 fn isocorr(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_isocorr"))

@@ -54,10 +54,14 @@ pub struct HypothesisOptions {
     /// Not serialised (it may hold a pair per vertex): record its file.
     #[serde(skip)]
     pub init: Option<Vec<VertexPair>>,
+    /// The file `init` came from, named in errors and recorded.
+    pub init_file: Option<std::path::PathBuf>,
     /// User landmark pairs, carried to the nearest bases
     /// ([`carry_anchors`]) and held fixed in every EM run; they also give
     /// one more start ([`StartFrom::Anchors`]). Empty: none.
     pub anchors: Vec<VertexPair>,
+    /// The file `anchors` came from, named in errors and recorded.
+    pub anchors_file: Option<std::path::PathBuf>,
 }
 
 impl Default for HypothesisOptions {
@@ -68,7 +72,9 @@ impl Default for HypothesisOptions {
             exchange_patterns: 8,
             allow_reflection: false,
             init: None,
+            init_file: None,
             anchors: Vec::new(),
+            anchors_file: None,
         }
     }
 }
@@ -408,7 +414,10 @@ pub fn ranking(hyps: &[Hypothesis], allow_reflection: bool) -> Vec<usize> {
             .cmp(&(hyps[b].anchor_conflicts > 0))
             .then(pa.cmp(&pb))
             .then(hyps[a].D_iso.total_cmp(&hyps[b].D_iso))
-            .then((hyps[a].start.from != StartFrom::Init).cmp(&(hyps[b].start.from != StartFrom::Init)))
+            .then(
+                (hyps[a].start.from != StartFrom::Init)
+                    .cmp(&(hyps[b].start.from != StartFrom::Init)),
+            )
             .then(a.cmp(&b))
     });
     idx
@@ -530,16 +539,20 @@ pub fn choose(
     let discarded = hyps.iter().filter(|h| h.anchor_conflicts > 0).count();
     // a discarded hypothesis is no competitor (unless the chosen one is too)
     let competes = |i: usize| hyps[i].anchor_conflicts == 0 || h.anchor_conflicts > 0;
-    let runner_up = order.iter().skip(1).filter(|&&i| competes(i)).find_map(|&i| {
-        let d = map_distance(p.gt, &h.em.many_to_one, &hyps[i].em.many_to_one);
-        (d > DIFFERENT_MAPS_R * r).then(|| RunnerUp {
-            index: i,
-            start: hyps[i].start,
-            D_iso_r: hyps[i].D_iso / r,
-            handedness: hyps[i].handedness,
-            distance_r: d / r,
-        })
-    });
+    let runner_up = order
+        .iter()
+        .skip(1)
+        .filter(|&&i| competes(i))
+        .find_map(|&i| {
+            let d = map_distance(p.gt, &h.em.many_to_one, &hyps[i].em.many_to_one);
+            (d > DIFFERENT_MAPS_R * r).then(|| RunnerUp {
+                index: i,
+                start: hyps[i].start,
+                D_iso_r: hyps[i].D_iso / r,
+                handedness: hyps[i].handedness,
+                distance_r: d / r,
+            })
+        });
     let mut maps: Vec<&BaseMap> = hyps.iter().map(|h| &h.em.many_to_one).collect();
     maps.sort_by(|a, b| a.pairs.cmp(&b.pairs));
     maps.dedup();

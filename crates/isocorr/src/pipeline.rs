@@ -271,8 +271,13 @@ pub enum MatchError {
         source: SpectralError,
     },
     /// The user's init map or anchors cannot be carried to the bases.
-    #[error("{0}")]
-    Steering(#[from] crate::hypotheses::SteeringError),
+    #[error("{file}: {source}")]
+    Steering {
+        /// The file they came from (or "init map" / "anchors").
+        file: String,
+        /// Why.
+        source: crate::hypotheses::SteeringError,
+    },
     /// The assignment failed (a non-finite cost).
     #[error("assignment: {0}")]
     Assign(#[from] crate::assign::AssignError),
@@ -607,6 +612,12 @@ fn multi_start(
     );
     let (source_bases, target_bases) = (&input.source_sample.bases, &input.target_sample.bases);
     let h = &opts.hypotheses;
+    let named = |file: &Option<std::path::PathBuf>, what: &str| {
+        let file = file
+            .as_ref()
+            .map_or(what.to_string(), |f| f.display().to_string());
+        move |source| MatchError::Steering { file, source }
+    };
     let steering = Steering {
         init: h
             .init
@@ -620,14 +631,16 @@ fn multi_start(
                     m,
                 )
             })
-            .transpose()?,
+            .transpose()
+            .map_err(named(&h.init_file, "init map"))?,
         anchors: carry_anchors(
             &source.adjacency,
             &target.adjacency,
             source_bases,
             target_bases,
             &h.anchors,
-        )?,
+        )
+        .map_err(named(&h.anchors_file, "anchors"))?,
     };
     let problem = Problem {
         gs: input.source_geodesics,

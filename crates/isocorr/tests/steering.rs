@@ -46,7 +46,14 @@ fn extreme_identity_pairs(m: &TriMesh, n: usize) -> Vec<VertexPair> {
     let used = m.referenced();
     let p = &m.positions;
     let mut out: Vec<VertexPair> = Vec::new();
-    for (k, sign) in [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0)] {
+    for (k, sign) in [
+        (0, 1.0),
+        (0, -1.0),
+        (1, 1.0),
+        (1, -1.0),
+        (2, 1.0),
+        (2, -1.0),
+    ] {
         let v = (0..p.len())
             .filter(|&v| used[v])
             .max_by(|&a, &b| (sign * p[a][k]).total_cmp(&(sign * p[b][k])))
@@ -63,7 +70,12 @@ fn extreme_identity_pairs(m: &TriMesh, n: usize) -> Vec<VertexPair> {
 }
 
 /// The anchors on the bases, as the match carried them.
-fn anchor_bases(m: &Match, ps: &PreparedMesh, pt: &PreparedMesh, a: &[VertexPair]) -> Vec<(usize, usize)> {
+fn anchor_bases(
+    m: &Match,
+    ps: &PreparedMesh,
+    pt: &PreparedMesh,
+    a: &[VertexPair],
+) -> Vec<(usize, usize)> {
     carry_anchors(
         &ps.adjacency,
         &pt.adjacency,
@@ -77,9 +89,16 @@ fn anchor_bases(m: &Match, ps: &PreparedMesh, pt: &PreparedMesh, a: &[VertexPair
 /// Every anchor is in the result's maps, exactly.
 fn assert_anchors_fixed(m: &Match, anchors: &[(usize, usize)], what: &str) {
     for &(s, t) in anchors {
-        assert_eq!(m.em.many_to_one.pairs[s].1.idx(), t, "{what}: many-to-one moved anchor base {s}");
+        assert_eq!(
+            m.em.many_to_one.pairs[s].1.idx(),
+            t,
+            "{what}: many-to-one moved anchor base {s}"
+        );
         assert!(
-            m.em.one_to_one.pairs.iter().any(|q| q.0.idx() == s && q.1.idx() == t),
+            m.em.one_to_one
+                .pairs
+                .iter()
+                .any(|q| q.0.idx() == s && q.1.idx() == t),
             "{what}: one-to-one lost anchor base {s}"
         );
     }
@@ -103,7 +122,10 @@ fn check_anchors_fix_a_wrong_pair(ps: &PreparedMesh, pt: &PreparedMesh, n: usize
         "{what}: D_grd default {before:.2} r, with {n} anchors {after:.2} r; chosen #{} {:?}, {} of {} discarded; {:?}: {}",
         c.chosen, c.chosen_start.from, c.discarded_by_anchors, c.hypotheses, c.verdict, c.reason
     ));
-    assert!(before > 1.5, "{what}: the default is not wrong ({before:.2} r)");
+    assert!(
+        before > 1.5,
+        "{what}: the default is not wrong ({before:.2} r)"
+    );
     assert!(after < 1.0, "{what}: with anchors D_grd is {after:.2} r");
     assert_anchors_fixed(&steered, &anchor_bases(&steered, ps, pt, &anchors), what);
 }

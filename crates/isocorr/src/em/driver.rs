@@ -257,10 +257,7 @@ pub fn run_steered(
     let final_o2o = match final_o2o {
         Some(o2o) => o2o,
         // Stopped at the cap (or max_iters = 0): the bipartite step on φ*'s cost.
-        None => assign_fixed(
-            &distortion_cost(gs, gt, &best_m2o_pairs, par),
-            &fixed.pairs,
-        )?,
+        None => assign_fixed(&distortion_cost(gs, gt, &best_m2o_pairs, par), &fixed.pairs)?,
     };
     Ok(EmResult {
         initial_one_to_one: initial,

@@ -75,7 +75,10 @@ pub fn carry_anchors(
     if anchors.is_empty() {
         return Ok(Vec::new());
     }
-    let (cs, ct) = (cells(source_adj, source_bases), cells(target_adj, target_bases));
+    let (cs, ct) = (
+        cells(source_adj, source_bases),
+        cells(target_adj, target_bases),
+    );
     // (source base, target base, line), in file order
     let mut out: Vec<(usize, usize, usize)> = Vec::new();
     for a in anchors {
@@ -183,7 +186,13 @@ mod tests {
     fn anchors_go_to_the_nearest_bases_and_may_not_pin_a_base_twice() {
         let (adj, bases) = grid();
         // vertex 1 is next to base 0 (vertex 0); 23 next to base 1 (24)
-        let a = carry_anchors(&adj, &adj, &bases, &bases, &[pair(3, 23, 1), pair(4, 1, 23)]);
+        let a = carry_anchors(
+            &adj,
+            &adj,
+            &bases,
+            &bases,
+            &[pair(3, 23, 1), pair(4, 1, 23)],
+        );
         assert_eq!(a, Ok(vec![(0, 1), (1, 0)]));
         // the same base pair twice is one anchor
         let a = carry_anchors(&adj, &adj, &bases, &bases, &[pair(1, 1, 1), pair(2, 5, 5)]);
@@ -191,12 +200,28 @@ mod tests {
         // source vertices 1 and 5 share base 0 but ask for different targets
         let e = carry_anchors(&adj, &adj, &bases, &bases, &[pair(2, 1, 1), pair(7, 5, 23)]);
         assert!(
-            matches!(e, Err(SteeringError::AnchorsCollide { first_line: 2, line: 7, side: "source", .. })),
+            matches!(
+                e,
+                Err(SteeringError::AnchorsCollide {
+                    first_line: 2,
+                    line: 7,
+                    side: "source",
+                    ..
+                })
+            ),
             "{e:?}"
         );
         let e = carry_anchors(&adj, &adj, &bases, &bases, &[pair(2, 1, 1), pair(9, 23, 5)]);
         assert!(
-            matches!(e, Err(SteeringError::AnchorsCollide { first_line: 2, line: 9, side: "target", .. })),
+            matches!(
+                e,
+                Err(SteeringError::AnchorsCollide {
+                    first_line: 2,
+                    line: 9,
+                    side: "target",
+                    ..
+                })
+            ),
             "{e:?}"
         );
     }
