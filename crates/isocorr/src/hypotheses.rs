@@ -19,12 +19,11 @@
 //! the sampling radius as a fraction of the same diameter.
 
 pub mod steer;
-pub use steer::{carry_anchors, carry_init, Steering, SteeringError};
+pub use steer::{carry_anchors, carry_init, Steering, SteeringError, VertexPair};
 
 use crate::assign::AssignError;
 use crate::distortion::total_distortion;
 use crate::em::{distortion_cost, EmOptions, EmResult, EmStart};
-use crate::eval::VertexPair;
 use crate::geodesic::BaseGeodesics;
 use crate::geometry::{cross, dot, sub};
 use crate::mesh::{BaseId, BaseMap};

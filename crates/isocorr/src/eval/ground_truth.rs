@@ -2,6 +2,8 @@
 //! to, and the errors of a map against it.
 
 use crate::geodesic::BaseGeodesics;
+// the pair type lives with its main user, the steering (a lower layer)
+pub use crate::hypotheses::steer::VertexPair;
 use crate::mesh::{BaseMap, TriMesh, VertexId};
 use crate::sampling::Sample;
 use std::path::{Path, PathBuf};
@@ -167,17 +169,6 @@ impl GroundTruth {
             .count();
         (covered, total)
     }
-}
-
-/// One `source_vertex target_vertex` line of a vertex-pair file.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-pub struct VertexPair {
-    /// 1-based line it came from (for error messages).
-    pub line: usize,
-    /// Source vertex.
-    pub source: VertexId,
-    /// Target vertex.
-    pub target: VertexId,
 }
 
 /// Read a file of `source_vertex target_vertex` lines, in file order: the

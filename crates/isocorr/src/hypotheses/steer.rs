@@ -5,10 +5,21 @@
 //! "Nearest" is geodesic on the edge graph (the sampling's own metric):
 //! geodesic Voronoi cells from one multi-source Dijkstra per mesh.
 
-use crate::eval::VertexPair;
 use crate::geodesic::dijkstra::multi_source;
 use crate::geometry::Adjacency;
 use crate::mesh::VertexId;
+
+/// One `source_vertex target_vertex` line of a vertex-pair file (see
+/// [`crate::eval::read_vertex_pairs`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct VertexPair {
+    /// 1-based line it came from (for error messages).
+    pub line: usize,
+    /// Source vertex.
+    pub source: VertexId,
+    /// Target vertex.
+    pub target: VertexId,
+}
 
 /// A user's steering carried to the bases.
 #[derive(Debug, Clone, Default, PartialEq)]
