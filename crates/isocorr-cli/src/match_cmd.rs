@@ -791,6 +791,18 @@ mod tests {
                 },
                 Failure::ResourceLimit,
             ),
+            (
+                MatchError::Steering {
+                    file: "marks.txt".into(),
+                    source: isocorr::hypotheses::SteeringError::AnchorsCollide {
+                        first_line: 1,
+                        line: 2,
+                        side: "source",
+                        base_vertex: 7,
+                    },
+                },
+                Failure::BadInput,
+            ),
         ];
         for (e, want) in cases {
             assert_eq!(failure_of(&e) as u8, want as u8, "{e}");
