@@ -11,9 +11,11 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use isocorr::eval::{GroundTruth, Landmarks, MapMeasures};
 use isocorr::geodesic::Method;
+use isocorr::hypotheses::Verdict;
 use isocorr::mesh::io::write_atomic;
 use isocorr::mesh::{LoadOptions, MeshWarning, TriMesh};
-use isocorr::pipeline::MatchMeasures;
+use isocorr::pipeline::{Match, MatchMeasures, PreparedMesh};
+use isocorr::Parallelism;
 use std::fmt::Write as _;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -321,36 +323,93 @@ impl Resolver {
     }
 }
 
-/// What one pair produced: its measures and time, or why it failed.
+/// What one finished pair gives the summary.
+#[derive(Debug, Clone)]
+struct PairResult {
+    /// Measures of the result (the chosen hypothesis's maps).
+    measures: MatchMeasures,
+    /// Measures of the maps EM reached from the first start alone: the
+    /// paper's single start, what `--starts 1` gives (see [`single_start`]).
+    single_start: MatchMeasures,
+    /// The confidence verdict of the result.
+    verdict: Verdict,
+    /// EM hypotheses (starts) tried.
+    hypotheses: usize,
+    /// |S|, |T|.
+    bases: (usize, usize),
+    /// Wall time of the pair (from its result file under `--resume`), s.
+    seconds: f64,
+}
+
+/// What one pair produced: its result, or why it failed.
 struct Outcome {
     row: Row,
-    result: Result<(MatchMeasures, usize, usize, f64), String>,
+    result: Result<PairResult, String>,
+}
+
+fn verdict_of(v: &serde_json::Value) -> Option<Verdict> {
+    match v.as_str()? {
+        "confident" => Some(Verdict::Confident),
+        "ambiguous" => Some(Verdict::Ambiguous),
+        _ => None,
+    }
 }
 
 /// A finished pair's result file, if complete, readable and made from
 /// this very row.
-fn finished(file: &Path, row: &Row) -> Option<(MatchMeasures, usize, usize, f64)> {
+fn finished(file: &Path, row: &Row) -> Option<PairResult> {
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(file).ok()?).ok()?;
     if v.get("eval_row")? != &row.key() {
         return None;
     }
     ResultFile::check(&v, file).ok()?;
-    let measures: MatchMeasures = serde_json::from_value(v.get("measures")?.clone()).ok()?;
+    let measures = |x: &serde_json::Value| serde_json::from_value::<MatchMeasures>(x.clone()).ok();
     let n = |side: &str| v[side]["bases"].as_array().map(Vec::len);
-    Some((
-        measures,
-        n("source")?,
-        n("target")?,
-        v["timings_ms"]["total"].as_f64()? / 1e3,
-    ))
+    Some(PairResult {
+        measures: measures(v.get("measures")?)?,
+        single_start: measures(v.get("single_start")?.get("measures")?)?,
+        verdict: verdict_of(&v["confidence"]["verdict"])?,
+        hypotheses: v["confidence"]["hypotheses"].as_u64()? as usize,
+        bases: (n("source")?, n("target")?),
+        seconds: v["timings_ms"]["total"].as_f64()? / 1e3,
+    })
 }
 
-fn run_row(
-    row: &Row,
-    res: &Resolver,
-    out_dir: &Path,
-    resume: bool,
-) -> Result<(MatchMeasures, usize, usize, f64), String> {
+/// Measures of the maps from the first start, the paper's single start:
+/// [`isocorr::hypotheses::starts`] puts the best-ranked sign pattern
+/// (no exchange) first, the one start that `--starts 1` runs, and EM from
+/// it is deterministic, so its maps are those of a `--starts 1` run
+/// (a test compares the two) without a second match. The spectral
+/// baseline does not depend on the start. When the first start was
+/// chosen its maps are the result's, so its measures are too; otherwise
+/// they are measured here, on the meshes prepared again (`run_match`
+/// does not hand its prepared meshes back; preparing costs a few ms per
+/// mesh against seconds for the match).
+fn single_start(
+    m: &Match,
+    measures: &MatchMeasures,
+    meshes: (TriMesh, TriMesh),
+    truth: Option<&GroundTruth>,
+    landmarks: Option<&Landmarks>,
+) -> MatchMeasures {
+    if m.confidence.chosen == 0 {
+        return measures.clone();
+    }
+    let (ps, pt) = rayon::join(
+        || PreparedMesh::new(meshes.0, Parallelism::Rayon),
+        || PreparedMesh::new(meshes.1, Parallelism::Rayon),
+    );
+    let em = &m.hypotheses[0].em;
+    let f = |map| m.measure(map, &ps, &pt, truth, landmarks);
+    MatchMeasures {
+        initial_one_to_one: f(&em.initial_one_to_one),
+        one_to_one: f(&em.one_to_one),
+        many_to_one: f(&em.many_to_one),
+        spectral_baseline: measures.spectral_baseline.clone(),
+    }
+}
+
+fn run_row(row: &Row, res: &Resolver, out_dir: &Path, resume: bool) -> Result<PairResult, String> {
     let file = out_dir.join("pairs").join(format!("{}.json", row.name));
     if resume {
         if let Some(done) = finished(&file, row) {
@@ -398,6 +457,8 @@ fn run_row(
         .options(truth.is_some())
         .map_err(|e| format!("{}", e.error))?;
     let (sp, tp) = (PathBuf::from(sp), PathBuf::from(tp));
+    let meshes = (sm.clone(), tm.clone());
+    let truth_kept = truth.clone();
     let (mut value, m, measures) = run_match(
         Input {
             path: &sp,
@@ -418,53 +479,80 @@ fn run_row(
         Timing { load, total: start },
     )
     .map_err(|e| format!("{}", e.error))?;
+    let single = single_start(
+        &m,
+        &measures,
+        meshes,
+        truth_kept.as_ref(),
+        landmarks.as_ref(),
+    );
+    value["single_start"] = serde_json::json!({
+        "hypothesis": 0,
+        "start": m.hypotheses[0].start,
+        "measures": single,
+    });
     value["eval_row"] = row.key();
     let mut bytes = serde_json::to_vec_pretty(&value).map_err(|e| e.to_string())?;
     bytes.push(b'\n');
     write_atomic(&file, &bytes).map_err(|e| format!("cannot write {}: {e}", file.display()))?;
-    Ok((
+    Ok(PairResult {
         measures,
-        m.source_sample.len(),
-        m.target_sample.len(),
-        start.elapsed().as_secs_f64(),
-    ))
+        single_start: single,
+        verdict: m.confidence.verdict,
+        hypotheses: m.confidence.hypotheses,
+        bases: (m.source_sample.len(), m.target_sample.len()),
+        seconds: start.elapsed().as_secs_f64(),
+    })
 }
 
 fn cell(x: Option<f64>) -> String {
     x.map(|v| format!("{v:.6}")).unwrap_or_default()
 }
 
-/// One summary.csv line; `m` is (measures, |S|, |T|, seconds) of a
-/// successful pair, `None` for a failed one.
+/// The summary.csv header; [`csv_row`] writes its lines.
+const CSV_HEADER: &str = "name,group,stage,source_bases,target_bases,D_iso_r,d_iso_max_r,D_grd_r,d_grd_max_r,princeton_mean,princeton_le_0.25,flip,verdict,hypotheses,single_start_D_iso_r,single_start_D_grd_r,single_start_flip,seconds,error\n";
+
+/// One summary.csv line: of stage `stage` of a finished pair (`Some`:
+/// the result's measures of that stage and the single start's), or of a
+/// failed one (`None`, with its error).
 fn csv_row(
     s: &mut String,
     row: &Row,
     stage: &str,
-    m: Option<(&MapMeasures, usize, usize, f64)>,
+    m: Option<(&PairResult, &MapMeasures, &MapMeasures)>,
     err: &str,
 ) {
-    let opt = |f: &dyn Fn(&MapMeasures) -> Option<f64>| cell(m.and_then(|m| f(m.0)));
-    let known = |f: &dyn Fn(usize, usize, f64) -> String| {
-        m.map(|(_, ns, nt, secs)| f(ns, nt, secs))
+    let of =
+        |mm: Option<&MapMeasures>, f: &dyn Fn(&MapMeasures) -> Option<f64>| cell(mm.and_then(f));
+    let opt = |f: &dyn Fn(&MapMeasures) -> Option<f64>| of(m.map(|m| m.1), f);
+    let single = |f: &dyn Fn(&MapMeasures) -> Option<f64>| of(m.map(|m| m.2), f);
+    let known = |f: &dyn Fn(&PairResult) -> String| m.map(|m| f(m.0)).unwrap_or_default();
+    let flip = |mm: Option<&MapMeasures>| {
+        mm.and_then(|m| m.flip.as_ref())
+            .map(|f| f.flip.to_string())
             .unwrap_or_default()
     };
+    let d_grd = |m: &MapMeasures| m.ground_truth.as_ref().map(|g| g.D_grd_r);
     let _ = writeln!(
         s,
-        "{},{},{stage},{},{},{},{},{},{},{},{},{},{},{}",
+        "{},{},{stage},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
         row.name,
         row.group,
-        known(&|ns, _, _| ns.to_string()),
-        known(&|_, nt, _| nt.to_string()),
+        known(&|r| r.bases.0.to_string()),
+        known(&|r| r.bases.1.to_string()),
         opt(&|m| Some(m.D_iso_r)),
         opt(&|m| Some(m.d_iso_max_r)),
-        opt(&|m| m.ground_truth.as_ref().map(|g| g.D_grd_r)),
+        opt(&d_grd),
         opt(&|m| m.ground_truth.as_ref().map(|g| g.d_grd_max_r)),
         opt(&|m| m.ground_truth.as_ref().map(|g| g.princeton_mean)),
         opt(&|m| m.ground_truth.as_ref().map(|g| g.princeton_le_025)),
-        m.and_then(|m| m.0.flip.as_ref())
-            .map(|f| f.flip.to_string())
-            .unwrap_or_default(),
-        known(&|_, _, secs| format!("{secs:.3}")),
+        flip(m.map(|m| m.1)),
+        known(&|r| crate::report::verdict_name(r.verdict).to_string()),
+        known(&|r| r.hypotheses.to_string()),
+        single(&|m| Some(m.D_iso_r)),
+        single(&d_grd),
+        flip(m.map(|m| m.2)),
+        known(&|r| format!("{:.3}", r.seconds)),
         err.replace([',', '\n'], ";"),
     );
 }
@@ -535,14 +623,14 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
             .collect()
     });
     bar.finish_and_clear();
-    let mut csv = String::from(
-        "name,group,stage,source_bases,target_bases,D_iso_r,d_iso_max_r,D_grd_r,d_grd_max_r,princeton_mean,princeton_le_0.25,flip,seconds,error\n",
-    );
+    let mut csv = String::from(CSV_HEADER);
     for o in &outcomes {
         match &o.result {
-            Ok((m, ns, nt, secs)) => {
-                for (stage, mm) in m.stages() {
-                    csv_row(&mut csv, &o.row, stage, Some((mm, *ns, *nt, *secs)), "");
+            Ok(r) => {
+                for ((stage, mm), (_, single)) in
+                    r.measures.stages().into_iter().zip(r.single_start.stages())
+                {
+                    csv_row(&mut csv, &o.row, stage, Some((r, mm, single)), "");
                 }
             }
             Err(e) => csv_row(&mut csv, &o.row, "failed", None, e),
@@ -589,7 +677,7 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
     );
     for o in &outcomes {
         match &o.result {
-            Ok((m, _, _, _)) => text += &fmt_measures(&o.row.name, &m.many_to_one),
+            Ok(r) => text += &fmt_measures(&o.row.name, &r.measures.many_to_one),
             Err(e) => {
                 text += &format!(
                     "  {:<20} FAILED (manifest line {}): {e}\n",
@@ -621,10 +709,12 @@ fn outcomes_view(outcomes: &[Outcome]) -> Vec<crate::report::PairOutcome<'_>> {
             group: &o.row.group,
             bases: o.row.bases,
             table3: o.row.table3,
+            single_start: o.result.as_ref().ok().map(|r| &r.single_start),
+            verdict: o.result.as_ref().ok().map(|r| r.verdict),
             result: o
                 .result
                 .as_ref()
-                .map(|(m, ns, nt, s)| (m, *ns, *nt, *s))
+                .map(|r| (&r.measures, r.bases.0, r.bases.1, r.seconds))
                 .map_err(|e| e.as_str()),
         })
         .collect()

@@ -6,6 +6,7 @@
 //! says how many of how many it kept, with the all-pairs median beside it.
 
 use isocorr::eval::MapMeasures;
+use isocorr::hypotheses::Verdict;
 use isocorr::pipeline::MatchMeasures;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -20,6 +21,28 @@ pub struct PairOutcome<'a> {
     pub table3: Option<Table3>,
     /// (measures, |S|, |T|, seconds) or the error.
     pub result: Result<(&'a MatchMeasures, usize, usize, f64), &'a str>,
+    /// Measures of the maps from the paper's single start (EM from the
+    /// best-ranked sign pattern alone), when the pair ran.
+    pub single_start: Option<&'a MatchMeasures>,
+    /// The result's confidence verdict, when the pair ran.
+    pub verdict: Option<Verdict>,
+}
+
+/// The verdict as result.json spells it.
+pub fn verdict_name(v: Verdict) -> &'static str {
+    match v {
+        Verdict::Confident => "confident",
+        Verdict::Ambiguous => "ambiguous",
+    }
+}
+
+/// The verdict cell of a pair: `**ambiguous**` stands out.
+fn verdict_cell(v: Option<Verdict>) -> &'static str {
+    match v {
+        Some(Verdict::Confident) => "confident",
+        Some(Verdict::Ambiguous) => "**ambiguous**",
+        None => "–",
+    }
 }
 
 /// One row of the paper's Table 2 (N ≈ 80, r ≈ 0.07, multiples of r), per
@@ -307,6 +330,7 @@ pub fn summary_markdown(
     if let Some(p) = plot {
         let _ = writeln!(s, "\n![Cumulative Princeton error per group]({p})");
     }
+    right_map_table(&mut s, outcomes);
     let mut groups: Vec<&str> = outcomes.iter().map(|o| o.group).collect();
     groups.dedup();
     let mut seen = std::collections::BTreeSet::new();
@@ -333,6 +357,135 @@ pub fn summary_markdown(
     }
     table3(&mut s, outcomes);
     s
+}
+
+/// The paper's share of TOSCA (Nonrigid World) pairs it matched free of
+/// symmetric flips (§9.4.2: "about 40 %"; GMDS 27 %).
+const PAPER_TOSCA_FLIP_FREE: &str = "≈ 40 %";
+
+/// Whether a pair's final many-to-one map can be judged right or wrong:
+/// it has ground truth or a landmark flip verdict.
+fn checkable(m: &MatchMeasures) -> bool {
+    m.many_to_one.ground_truth.is_some() || m.many_to_one.flip.is_some()
+}
+
+/// Counts of one group (or of all) for [`right_map_table`].
+#[derive(Default, Clone, Copy)]
+struct RightMap {
+    /// Pairs that ran.
+    run: usize,
+    /// Of those, pairs with ground truth or landmarks.
+    checked: usize,
+    /// Checked pairs right from the single start.
+    single_right: usize,
+    /// Checked pairs right with the default options (the result).
+    right: usize,
+    /// [verdict][right]: checked pairs by (confident, ambiguous) × (right, wrong).
+    by_verdict: [[usize; 2]; 2],
+    /// Unchecked pairs by verdict (confident, ambiguous).
+    unchecked: [usize; 2],
+}
+
+impl RightMap {
+    fn add(&mut self, o: &PairOutcome) {
+        let Ok((m, ..)) = o.result else { return };
+        self.run += 1;
+        let v = usize::from(o.verdict == Some(Verdict::Ambiguous));
+        if !checkable(m) {
+            self.unchecked[v] += 1;
+            return;
+        }
+        self.checked += 1;
+        self.single_right += usize::from(o.single_start.is_some_and(clean));
+        let right = clean(m);
+        self.right += usize::from(right);
+        self.by_verdict[v][usize::from(!right)] += 1;
+    }
+}
+
+fn share(k: usize, n: usize) -> String {
+    if n == 0 {
+        "–".into()
+    } else {
+        format!("{k}/{n} ({:.0} %)", 100.0 * k as f64 / n as f64)
+    }
+}
+
+/// The table that leads the summary (issue 10): per group and overall, the
+/// share of checkable pairs whose final many-to-one map is free of flips and
+/// gross errors from the paper's single start and with the default options
+/// (many starts), the paper's share on TOSCA beside it, and how the
+/// confidence verdict lines up with right and wrong maps. The Table 1 sweep
+/// (one pair at several N) is left out.
+fn right_map_table(s: &mut String, outcomes: &[PairOutcome]) {
+    let mut groups: Vec<&str> = Vec::new();
+    for o in outcomes {
+        if !groups.contains(&o.group) && !o.group.eq_ignore_ascii_case("table1") {
+            groups.push(o.group);
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\n## The right map: pairs free of flips and gross errors, and the confidence verdict\n\n\
+         A pair counts as right when its final many-to-one map has no landmark-detected flip and, where ground truth \
+         exists, D_grd ≤ {GROSS} r; pairs with neither ground truth nor landmarks cannot be judged and are \
+         counted apart. *Single start* is EM from the best-ranked sign pattern alone, the paper's method \
+         (`--starts 1`; its maps are those of the first start of the same run); *default* is the result with \
+         the default options (many starts, orientation first). The verdict is the result's `confidence.verdict`; \
+         the aim is a `confident` that is never wrong.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| group | pairs checked / run | right, single start | right, default | paper | confident & right | confident & wrong | ambiguous & right | ambiguous & wrong | not checkable: confident / ambiguous |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    let row = |s: &mut String, label: &str, c: &RightMap, paper: &str| {
+        let _ = writeln!(
+            s,
+            "| {label} | {} / {} | {} | {} | {paper} | {} | {} | {} | {} | {} / {} |",
+            c.checked,
+            c.run,
+            share(c.single_right, c.checked),
+            share(c.right, c.checked),
+            c.by_verdict[0][0],
+            if c.by_verdict[0][1] > 0 {
+                format!("**{}**", c.by_verdict[0][1])
+            } else {
+                "0".into()
+            },
+            c.by_verdict[1][0],
+            c.by_verdict[1][1],
+            c.unchecked[0],
+            c.unchecked[1],
+        );
+    };
+    let mut total = RightMap::default();
+    for g in &groups {
+        let mut c = RightMap::default();
+        for o in outcomes.iter().filter(|o| o.group == *g) {
+            c.add(o);
+            total.add(o);
+        }
+        let paper = if g.to_ascii_lowercase().contains("tosca") && c.checked > 0 {
+            format!("*{PAPER_TOSCA_FLIP_FREE}*")
+        } else {
+            "–".into()
+        };
+        row(s, g, &c, &paper);
+    }
+    row(s, "**all**", &total, "–");
+    let wrong = total.checked - total.right;
+    if wrong > 0 {
+        let _ = writeln!(
+            s,
+            "\n- of the {wrong} wrong map(s), {} said `ambiguous`",
+            total.by_verdict[1][1]
+        );
+    }
+    let _ = writeln!(
+        s,
+        "- the paper's share is that of its TOSCA (Nonrigid World) pairs free of symmetric flips (GMDS: 27 %)"
+    );
 }
 
 fn mean(xs: &[f64]) -> f64 {
@@ -373,9 +526,12 @@ fn iso(m: &MapMeasures) -> (f64, f64) {
 fn grd_table(s: &mut String, rows: &[&PairOutcome], paper: Option<&PaperRow>) {
     let _ = writeln!(
         s,
-        "| pair | N (S/T) | D_grd initial 1-1 | D_grd final 1-1 | D_grd final many-1 | D_grd baseline | d_grd† many-1 | D_iso many-1 | D_iso baseline | Princeton mean many-1 | flip 1-1 / many-1 / baseline | s |"
+        "| pair | N (S/T) | D_grd initial 1-1 | D_grd final 1-1 | D_grd final many-1 | D_grd baseline | d_grd† many-1 | D_iso many-1 | D_iso baseline | Princeton mean many-1 | flip 1-1 / many-1 / baseline | single start: D_grd many-1, flip | verdict | s |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     let mut good = Vec::new();
     let mut all = Vec::new();
     let mut partial = Vec::new();
@@ -388,7 +544,7 @@ fn grd_table(s: &mut String, rows: &[&PairOutcome], paper: Option<&PaperRow>) {
                 let mm = &m.many_to_one;
                 let _ = writeln!(
                     s,
-                    "| {} | {ns}/{nt} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} / {} / {} | {secs:.2} |",
+                    "| {} | {ns}/{nt} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {} | {} / {} / {} | {} | {} | {secs:.2} |",
                     o.name,
                     f2(d_grd(&m.initial_one_to_one)),
                     f2(d_grd(&m.one_to_one)),
@@ -401,6 +557,12 @@ fn grd_table(s: &mut String, rows: &[&PairOutcome], paper: Option<&PaperRow>) {
                     flip(&m.one_to_one),
                     flip(mm),
                     flip(&m.spectral_baseline),
+                    o.single_start.map_or("–".into(), |ss| format!(
+                        "{}, {}",
+                        f2(d_grd(&ss.many_to_one)),
+                        flip(&ss.many_to_one)
+                    )),
+                    verdict_cell(o.verdict),
                 );
                 if let Some(f) = &mm.flip {
                     checked += 1;
@@ -427,7 +589,7 @@ fn grd_table(s: &mut String, rows: &[&PairOutcome], paper: Option<&PaperRow>) {
             Err(e) => {
                 let _ = writeln!(
                     s,
-                    "| {} | **failed**: {} | | | | | | | | | | |",
+                    "| {} | **failed**: {} | | | | | | | | | | | | |",
                     o.name,
                     e.replace('|', "/")
                 );
@@ -438,7 +600,7 @@ fn grd_table(s: &mut String, rows: &[&PairOutcome], paper: Option<&PaperRow>) {
     if let Some((p, g)) = paper_grd {
         let _ = writeln!(
             s,
-            "| *paper: {}* | ≈80 | *{:.2}* | *{:.2}* | *{:.2}* | *{:.2}* | *{:.2}* | *{:.2}* | *{:.2}* | – | – | – |",
+            "| *paper: {}* | ≈80 | *{:.2}* | *{:.2}* | *{:.2}* | *{:.2}* | *{:.2}* | *{:.2}* | *{:.2}* | – | – | – | – | – |",
             p.label, g[0].0, g[1].0, g[2].0, g[3].0, g[2].1, p.iso[2].0, p.iso[3].0
         );
     }
@@ -512,10 +674,10 @@ fn iso_table(s: &mut String, rows: &[&PairOutcome], paper: Option<&PaperRow>, fa
     }
     let _ = writeln!(
         s,
-        "| pair | N (S/T) | {} | flip many-1 | s |",
+        "| pair | N (S/T) | {} | flip many-1 | verdict | s |",
         STAGES.map(|st| format!("D_iso, d_iso† {st}")).join(" | ")
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
     let mut used: Vec<(f64, f64)> = Vec::new();
     let mut all: Vec<f64> = Vec::new();
     let mut truth = false;
@@ -525,10 +687,11 @@ fn iso_table(s: &mut String, rows: &[&PairOutcome], paper: Option<&PaperRow>, fa
                 let cells = m.stages().map(|(_, mm)| pair_cell(iso(mm)));
                 let _ = writeln!(
                     s,
-                    "| {} | {ns}/{nt} | {} | {} | {secs:.2} |",
+                    "| {} | {ns}/{nt} | {} | {} | {} | {secs:.2} |",
                     o.name,
                     cells.join(" | "),
-                    flip(&m.many_to_one)
+                    flip(&m.many_to_one),
+                    verdict_cell(o.verdict)
                 );
                 truth |= m.many_to_one.ground_truth.is_some() || m.many_to_one.flip.is_some();
                 all.push(m.many_to_one.D_iso_r);
@@ -539,7 +702,7 @@ fn iso_table(s: &mut String, rows: &[&PairOutcome], paper: Option<&PaperRow>, fa
             Err(e) if failures => {
                 let _ = writeln!(
                     s,
-                    "| {} | **failed**: {} | | | | | | |",
+                    "| {} | **failed**: {} | | | | | | | |",
                     o.name,
                     e.replace('|', "/")
                 );
@@ -550,7 +713,7 @@ fn iso_table(s: &mut String, rows: &[&PairOutcome], paper: Option<&PaperRow>, fa
     if let Some(p) = paper {
         let _ = writeln!(
             s,
-            "| *paper: {}* | ≈80 | {} | – | – |",
+            "| *paper: {}* | ≈80 | {} | – | – | – |",
             p.label,
             p.iso.map(|x| format!("*{}*", pair_cell(x))).join(" | ")
         );
@@ -751,6 +914,8 @@ mod tests {
             bases: None,
             table3,
             result: Ok((m, 80, 80, 1.0)),
+            single_start: Some(m),
+            verdict: Some(Verdict::Confident),
         }
     }
 
@@ -875,6 +1040,8 @@ mod tests {
                 bases: None,
                 table3: Some(Table3::AcrossHumans),
                 result: Err("no such file"),
+                single_start: None,
+                verdict: None,
             },
         ];
         let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
@@ -913,5 +1080,85 @@ mod tests {
         assert!(Table3::parse("within_cats")
             .unwrap_err()
             .contains("within_cats"));
+    }
+
+    #[test]
+    fn the_right_map_table_counts_before_and_after_and_the_verdicts_per_group_and_overall() {
+        fn pair<'a>(
+            name: &'a str,
+            group: &'a str,
+            after: &'a MatchMeasures,
+            before: &'a MatchMeasures,
+            v: Verdict,
+        ) -> PairOutcome<'a> {
+            PairOutcome {
+                single_start: Some(before),
+                verdict: Some(v),
+                ..outcome(name, group, None, after)
+            }
+        }
+        let right = &measures(0.3, Some(0.5), Some(false));
+        let flipped = &measures(0.3, Some(2.5), Some(true));
+        let gross = &measures(0.3, Some(7.0), None);
+        let unchecked = &measures(0.4, None, None);
+        use Verdict::{Ambiguous as A, Confident as C};
+        let outs = vec![
+            // tosca: a flip fixed, a right pair kept, a flip left and said ambiguous,
+            // a gross error called confident
+            pair("t1", "tosca", right, flipped, C),
+            pair("t2", "tosca", right, right, C),
+            pair("t3", "tosca", flipped, flipped, A),
+            pair("t4", "tosca", gross, right, C),
+            // no ground truth, no landmarks: not checkable
+            pair("x1", "tosca_across_humans", unchecked, unchecked, A),
+            // faust: right but ambiguous
+            pair("f1", "faust", right, gross, A),
+            // the N sweep stays out of the table
+            pair("s1", "table1", gross, gross, A),
+            PairOutcome {
+                name: "broken",
+                group: "faust",
+                bases: None,
+                table3: None,
+                result: Err("no such file"),
+                single_start: None,
+                verdict: None,
+            },
+        ];
+        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
+        let tosca = line_with(&md, "| tosca | ");
+        assert_eq!(
+            tosca,
+            "| tosca | 4 / 4 | 2/4 (50 %) | 2/4 (50 %) | *≈ 40 %* | 2 | **1** | 0 | 1 | 0 / 0 |"
+        );
+        let across = line_with(&md, "| tosca_across_humans | ");
+        assert_eq!(
+            across,
+            "| tosca_across_humans | 0 / 1 | – | – | – | 0 | 0 | 0 | 0 | 0 / 1 |"
+        );
+        let faust = line_with(&md, "| faust | ");
+        assert_eq!(
+            faust,
+            "| faust | 1 / 1 | 0/1 (0 %) | 1/1 (100 %) | – | 0 | 0 | 1 | 0 | 0 / 0 |"
+        );
+        let all = line_with(&md, "| **all** | ");
+        assert_eq!(
+            all,
+            "| **all** | 5 / 6 | 2/5 (40 %) | 3/5 (60 %) | – | 2 | **1** | 1 | 1 | 0 / 1 |"
+        );
+        assert!(!md.contains("| table1 | "), "{md}");
+        assert!(
+            line_with(&md, "wrong map(s)").contains("of the 2 wrong map(s), 1 said `ambiguous`")
+        );
+        // the right-map table leads: before the first group's table
+        assert!(md.find("## The right map").unwrap() < md.find("## tosca").unwrap());
+        // and each pair's row shows the single start and the verdict
+        let t1 = line_with(&md, "| t1 |");
+        assert!(
+            t1.ends_with("| 2.50, **flip** | confident | 1.00 |"),
+            "{t1}"
+        );
+        let x1 = line_with(&md, "| x1 |");
+        assert!(x1.ends_with("| – | **ambiguous** | 1.00 |"), "{x1}");
     }
 }

@@ -222,7 +222,7 @@ fn data_dir() -> PathBuf {
     common::data_dir()
 }
 
-const CSV_COLUMNS: &str = "name,group,stage,source_bases,target_bases,D_iso_r,d_iso_max_r,D_grd_r,d_grd_max_r,princeton_mean,princeton_le_0.25,flip,seconds,error";
+const CSV_COLUMNS: &str = "name,group,stage,source_bases,target_bases,D_iso_r,d_iso_max_r,D_grd_r,d_grd_max_r,princeton_mean,princeton_le_0.25,flip,verdict,hypotheses,single_start_D_iso_r,single_start_D_grd_r,single_start_flip,seconds,error";
 
 #[test]
 fn eval_on_the_creature_manifest_writes_every_file() {
@@ -240,7 +240,7 @@ fn eval_on_the_creature_manifest_writes_every_file() {
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     assert_eq!(rows.len(), 5 * 4, "5 pairs × 4 stages");
     for r in &rows {
-        assert_eq!(r.len(), 14);
+        assert_eq!(r.len(), 19);
         let d_grd: f64 = r[7].parse().unwrap();
         assert!(d_grd.is_finite() && d_grd >= 0.0);
     }
@@ -580,7 +580,7 @@ fn eval_resume_keeps_finished_pairs_and_reruns_missing_ones() {
         t.lines()
             .map(|l| {
                 let c: Vec<&str> = l.split(',').collect();
-                [&c[..12], &c[13..]].concat().join(",")
+                [&c[..17], &c[18..]].concat().join(",")
             })
             .collect::<Vec<_>>()
     };
