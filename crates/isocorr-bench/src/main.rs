@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! cargo run --release -p isocorr-bench -- geodesics   # sampling + geodesics per real mesh
-//! cargo run --release -p isocorr-bench -- match       # the whole match, stage by stage
+//! cargo run --release -p isocorr-bench -- match       # the whole match, stage by stage; EM from 1 start vs the default
 //! cargo run --release -p isocorr-bench -- queues      # Dijkstra's priority queues
 //! cargo run --release -p isocorr-bench -- fmm         # fast marching vs Dijkstra per field
 //! ```
@@ -284,8 +284,8 @@ fn match_pairs() {
     use isocorr::eval::GroundTruth;
     use isocorr::pipeline::{match_meshes, MatchOptions};
     println!("threads: {}", rayon::current_num_threads());
-    println!("| pair | V | N (S/T) | load ms | prepare ms | sampling ms | geodesics ms | spectral ms | EM ms | total ms | EM iters | D_iso r (init 1-1 / 1-1 / many-1) | D_grd r (init 1-1 / 1-1 / many-1) | d_grd† r many-1 |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| pair | V | N (S/T) | load ms | prepare ms | sampling ms | geodesics ms | spectral ms | EM ms | total ms | starts | EM ms, 1 start | total ms, 1 start | EM iters | D_iso r (init 1-1 / 1-1 / many-1) | D_grd r (init 1-1 / 1-1 / many-1) | d_grd† r many-1 | D_grd r many-1, 1 start | verdict |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (a, b) in PAIRS {
         let (pa, pb) = (data_dir().join(a), data_dir().join(b));
         if !pa.is_file() || !pb.is_file() {
@@ -318,6 +318,39 @@ fn match_pairs() {
         };
         runs.sort_by(|x, y| total(x).total_cmp(&total(y)));
         let m = &runs[2];
+        // the paper's single start (as `--starts 1`), timed alone; its maps
+        // are those of the default run's first start, measured from there
+        let single_opts = MatchOptions {
+            keep_target_fields: false,
+            hypotheses: isocorr::hypotheses::HypothesisOptions {
+                sign_patterns: 1,
+                exchange_patterns: 0,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let mut single: Vec<_> = (0..5)
+            .map(|_| {
+                match_meshes(&ps, &pt, &single_opts, Parallelism::Rayon, &mut |_| {})
+                    .unwrap()
+                    .timings
+            })
+            .collect();
+        single.sort_by(|x, y| x.em.total_cmp(&y.em));
+        let em_single = single[2].em;
+        single.sort_by(|x, y| {
+            (x.sampling + x.geodesics + x.spectral + x.em)
+                .total_cmp(&(y.sampling + y.geodesics + y.spectral + y.em))
+        });
+        let ts = &single[2];
+        let total_single = t_load + t_prep + ts.sampling + ts.geodesics + ts.spectral + ts.em;
+        let first = m.measure(
+            &m.hypotheses[0].em.many_to_one,
+            &ps,
+            &pt,
+            Some(&GroundTruth::Identity),
+            None,
+        );
         let t = &m.timings;
         let all = m.measures(&ps, &pt, Some(&GroundTruth::Identity), None);
         let g = |x: &isocorr::eval::MapMeasures| {
@@ -328,7 +361,7 @@ fn match_pairs() {
         };
         let meas = &all.many_to_one;
         println!(
-            "| {a} → {b} | {} | {}/{} | {t_load:.0} | {t_prep:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {} | {:.2} / {:.2} / {:.2} | {:.2} / {:.2} / {:.2} | {:.2} |",
+            "| {a} → {b} | {} | {}/{} | {t_load:.0} | {t_prep:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0} | {} | {em_single:.1} | {total_single:.0} | {} | {:.2} / {:.2} / {:.2} | {:.2} / {:.2} / {:.2} | {:.2} | {:.2} | {} |",
             ps.mesh.n_vertices(),
             m.source_sample.len(),
             m.target_sample.len(),
@@ -337,6 +370,7 @@ fn match_pairs() {
             t.spectral,
             t.em,
             t_load + t_prep + total(m),
+            m.hypotheses.len(),
             m.em.iterations.iter().filter(|i| i.accepted).count() - 1,
             all.initial_one_to_one.D_iso_r,
             all.one_to_one.D_iso_r,
@@ -344,7 +378,12 @@ fn match_pairs() {
             g(&all.initial_one_to_one),
             g(&all.one_to_one),
             g(meas),
-            meas.ground_truth.as_ref().map(|g| g.d_grd_max_r).unwrap_or(f64::NAN)
+            meas.ground_truth.as_ref().map(|g| g.d_grd_max_r).unwrap_or(f64::NAN),
+            g(&first),
+            match m.confidence.verdict {
+                isocorr::hypotheses::Verdict::Confident => "confident",
+                isocorr::hypotheses::Verdict::Ambiguous => "ambiguous",
+            }
         );
     }
 }

@@ -26,6 +26,8 @@ pub struct PairOutcome<'a> {
     pub single_start: Option<&'a MatchMeasures>,
     /// The result's confidence verdict, when the pair ran.
     pub verdict: Option<Verdict>,
+    /// (EM starts tried, EM time for all of them in ms), when the pair ran.
+    pub em: Option<(usize, f64)>,
 }
 
 /// The verdict as result.json spells it.
@@ -474,6 +476,30 @@ fn right_map_table(s: &mut String, outcomes: &[PairOutcome]) {
         row(s, g, &c, &paper);
     }
     row(s, "**all**", &total, "–");
+    let em: Vec<(usize, f64)> = outcomes
+        .iter()
+        .filter(|o| o.result.is_ok())
+        .filter_map(|o| o.em)
+        .collect();
+    if !em.is_empty() {
+        let (lo, hi) = (
+            em.iter().map(|x| x.0).min().unwrap_or(0),
+            em.iter().map(|x| x.0).max().unwrap_or(0),
+        );
+        let ms: Vec<f64> = em.iter().map(|x| x.1).collect();
+        let secs: Vec<f64> = outcomes
+            .iter()
+            .filter_map(|o| o.result.as_ref().ok().map(|r| r.3))
+            .collect();
+        let _ = writeln!(
+            s,
+            "\n- cost of the starts: {} EM start(s) per pair, EM over all of them {:.0} ms per pair (median; most {:.0} ms), {:.0} % of all pairs' time (`isocorr-bench match` times 1 start against the default)",
+            if lo == hi { lo.to_string() } else { format!("{lo}–{hi}") },
+            median(&ms),
+            ms.iter().copied().fold(0.0, f64::max),
+            100.0 * ms.iter().sum::<f64>() / (1e3 * secs.iter().sum::<f64>()).max(f64::MIN_POSITIVE),
+        );
+    }
     let wrong = total.checked - total.right;
     if wrong > 0 {
         let _ = writeln!(
@@ -916,6 +942,7 @@ mod tests {
             result: Ok((m, 80, 80, 1.0)),
             single_start: Some(m),
             verdict: Some(Verdict::Confident),
+            em: Some((64, 100.0)),
         }
     }
 
@@ -1042,6 +1069,7 @@ mod tests {
                 result: Err("no such file"),
                 single_start: None,
                 verdict: None,
+                em: None,
             },
         ];
         let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
@@ -1123,6 +1151,7 @@ mod tests {
                 result: Err("no such file"),
                 single_start: None,
                 verdict: None,
+                em: None,
             },
         ];
         let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
@@ -1147,6 +1176,12 @@ mod tests {
             "| **all** | 5 / 6 | 2/5 (40 %) | 3/5 (60 %) | – | 2 | **1** | 1 | 1 | 0 / 1 |"
         );
         assert!(!md.contains("| table1 | "), "{md}");
+        // 7 pairs ran, 64 starts and 100 ms of EM each, 1 s per pair
+        let cost = line_with(&md, "cost of the starts");
+        assert!(
+            cost.contains("64 EM start(s) per pair, EM over all of them 100 ms per pair (median; most 100 ms), 10 % of all pairs' time"),
+            "{cost}"
+        );
         assert!(
             line_with(&md, "wrong map(s)").contains("of the 2 wrong map(s), 1 said `ambiguous`")
         );
