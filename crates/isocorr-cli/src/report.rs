@@ -476,35 +476,12 @@ fn right_map_table(s: &mut String, outcomes: &[PairOutcome]) {
         row(s, g, &c, &paper);
     }
     row(s, "**all**", &total, "–");
-    let em: Vec<(usize, f64)> = outcomes
-        .iter()
-        .filter(|o| o.result.is_ok())
-        .filter_map(|o| o.em)
-        .collect();
-    if !em.is_empty() {
-        let (lo, hi) = (
-            em.iter().map(|x| x.0).min().unwrap_or(0),
-            em.iter().map(|x| x.0).max().unwrap_or(0),
-        );
-        let ms: Vec<f64> = em.iter().map(|x| x.1).collect();
-        let secs: Vec<f64> = outcomes
-            .iter()
-            .filter_map(|o| o.result.as_ref().ok().map(|r| r.3))
-            .collect();
-        let _ = writeln!(
-            s,
-            "\n- cost of the starts: {} EM start(s) per pair, EM over all of them {:.0} ms per pair (median; most {:.0} ms), {:.0} % of all pairs' time (`isocorr-bench match` times 1 start against the default)",
-            if lo == hi { lo.to_string() } else { format!("{lo}–{hi}") },
-            median(&ms),
-            ms.iter().copied().fold(0.0, f64::max),
-            100.0 * ms.iter().sum::<f64>() / (1e3 * secs.iter().sum::<f64>()).max(f64::MIN_POSITIVE),
-        );
-    }
+    s.push('\n');
     let wrong = total.checked - total.right;
     if wrong > 0 {
         let _ = writeln!(
             s,
-            "\n- of the {wrong} wrong map(s), {} said `ambiguous`",
+            "- of the {wrong} wrong map(s), {} said `ambiguous`",
             total.by_verdict[1][1]
         );
     }
@@ -512,6 +489,27 @@ fn right_map_table(s: &mut String, outcomes: &[PairOutcome]) {
         s,
         "- the paper's share is that of its TOSCA (Nonrigid World) pairs free of symmetric flips (GMDS: 27 %)"
     );
+    // (name, starts, EM ms, pair seconds) of every pair that ran
+    let em: Vec<(&str, usize, f64, f64)> = outcomes
+        .iter()
+        .filter_map(|o| Some((o.name, o.em?, o.result.as_ref().ok()?.3)))
+        .map(|(n, (k, ms), secs)| (n, k, ms, secs))
+        .collect();
+    if let Some(slowest) = em.iter().max_by(|a, b| a.2.total_cmp(&b.2)) {
+        let lo = em.iter().map(|x| x.1).min().unwrap_or(0);
+        let hi = em.iter().map(|x| x.1).max().unwrap_or(0);
+        let ms: Vec<f64> = em.iter().map(|x| x.2).collect();
+        let secs: f64 = em.iter().map(|x| x.3).sum();
+        let _ = writeln!(
+            s,
+            "- cost of the starts: {} EM start(s) per pair; EM over all of them {:.0} ms per pair (median; most {:.0} ms, on {}), {:.0} % of all pairs' time (`isocorr-bench match` times 1 start against the default)",
+            if lo == hi { lo.to_string() } else { format!("{lo}–{hi}") },
+            median(&ms),
+            slowest.2,
+            slowest.0,
+            100.0 * ms.iter().sum::<f64>() / (1e3 * secs).max(f64::MIN_POSITIVE),
+        );
+    }
 }
 
 fn mean(xs: &[f64]) -> f64 {
@@ -1140,7 +1138,10 @@ mod tests {
             // no ground truth, no landmarks: not checkable
             pair("x1", "tosca_across_humans", unchecked, unchecked, A),
             // faust: right but ambiguous
-            pair("f1", "faust", right, gross, A),
+            PairOutcome {
+                em: Some((72, 400.0)),
+                ..pair("f1", "faust", right, gross, A)
+            },
             // the N sweep stays out of the table
             pair("s1", "table1", gross, gross, A),
             PairOutcome {
@@ -1176,10 +1177,11 @@ mod tests {
             "| **all** | 5 / 6 | 2/5 (40 %) | 3/5 (60 %) | – | 2 | **1** | 1 | 1 | 0 / 1 |"
         );
         assert!(!md.contains("| table1 | "), "{md}");
-        // 7 pairs ran, 64 starts and 100 ms of EM each, 1 s per pair
+        // 7 pairs ran, 1 s each: six with 64 starts and 100 ms of EM, f1
+        // with 72 starts and 400 ms: 1000 ms of EM in 7 s
         let cost = line_with(&md, "cost of the starts");
         assert!(
-            cost.contains("64 EM start(s) per pair, EM over all of them 100 ms per pair (median; most 100 ms), 10 % of all pairs' time"),
+            cost.contains("64–72 EM start(s) per pair; EM over all of them 100 ms per pair (median; most 400 ms, on f1), 14 % of all pairs' time"),
             "{cost}"
         );
         assert!(
