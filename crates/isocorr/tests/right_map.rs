@@ -14,15 +14,6 @@ use isocorr::pipeline::{match_meshes, Match, MatchOptions, PreparedMesh};
 use isocorr::synth::{creature, Pose};
 use isocorr::Parallelism;
 
-/// x → −x with every face's order reversed: the same surface seen in a
-/// mirror, still facing outward, same vertex ids.
-fn mirrored(m: &TriMesh) -> TriMesh {
-    TriMesh {
-        positions: m.positions.iter().map(|p| [-p[0], p[1], p[2]]).collect(),
-        faces: m.faces.iter().map(|f| [f[0], f[2], f[1]]).collect(),
-    }
-}
-
 fn options(hypotheses: HypothesisOptions) -> MatchOptions {
     MatchOptions {
         keep_target_fields: true,
@@ -46,7 +37,7 @@ fn d_grd_r(m: &Match, ps: &PreparedMesh, pt: &PreparedMesh) -> f64 {
 /// orientation, so it is the shape's left/right symmetry (far from the
 /// identity); with `allow_reflection` it is the identity.
 fn check_mirror(source: TriMesh, what: &str) {
-    let target = mirrored(&source);
+    let target = isocorr::synth::mirrored(&source, 0);
     let ps = PreparedMesh::new(source, Parallelism::Rayon);
     let pt = PreparedMesh::new(target, Parallelism::Rayon);
     let default = run(&ps, &pt, &options(Default::default()), Parallelism::Rayon);
@@ -97,15 +88,6 @@ fn a_real_mesh_is_matched_to_its_mirror_image_without_a_flip_unless_reflection_i
     check_mirror(m, "tosca/wolf0");
 }
 
-/// y → −y with every face's order reversed: the same surface seen in a
-/// mirror across the creature's plane of symmetry (y = 0 in its frame).
-fn mirrored_y(m: &TriMesh) -> TriMesh {
-    TriMesh {
-        positions: m.positions.iter().map(|p| [p[0], -p[1], p[2]]).collect(),
-        faces: m.faces.iter().map(|f| [f[0], f[2], f[1]]).collect(),
-    }
-}
-
 /// The creature's left/right symmetry as a vertex map, from the rest pose
 /// (symmetric about y = 0 up to its triangulation, which marching
 /// tetrahedra need not make symmetric): vertex i to the vertex nearest to
@@ -141,7 +123,7 @@ fn a_pair_whose_single_start_flips_comes_out_right() {
     let truth = GroundTruth::Table(sym.iter().map(|&j| Some(VertexId(j))).collect());
     let ps = PreparedMesh::new(creature(&Pose::numbered(1)), Parallelism::Rayon);
     let pt = PreparedMesh::new(
-        mirrored_y(&creature(&Pose::numbered(4))),
+        isocorr::synth::mirrored(&creature(&Pose::numbered(4)), 1),
         Parallelism::Rayon,
     );
     let d_grd = |m: &Match| {

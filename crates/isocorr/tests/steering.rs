@@ -13,15 +13,6 @@ use isocorr::pipeline::{match_meshes, Match, MatchOptions, PreparedMesh};
 use isocorr::synth::{creature, Pose};
 use isocorr::Parallelism;
 
-/// x → −x with every face's order reversed: the same surface in a mirror,
-/// still facing outward, same vertex ids.
-fn mirrored(m: &TriMesh) -> TriMesh {
-    TriMesh {
-        positions: m.positions.iter().map(|p| [-p[0], p[1], p[2]]).collect(),
-        faces: m.faces.iter().map(|f| [f[0], f[2], f[1]]).collect(),
-    }
-}
-
 fn options(hypotheses: HypothesisOptions) -> MatchOptions {
     MatchOptions {
         keep_target_fields: true,
@@ -136,7 +127,7 @@ fn anchors_turn_a_creature_matched_to_its_mirror_into_the_mirror_identity() {
     // shape's left/right symmetry, far from the identity; three anchors on
     // the identity overrule that.
     let source = creature(&Pose::numbered(0));
-    let target = mirrored(&source);
+    let target = isocorr::synth::mirrored(&source, 0);
     let ps = PreparedMesh::new(source, Parallelism::Rayon);
     let pt = PreparedMesh::new(target, Parallelism::Rayon);
     check_anchors_fix_a_wrong_pair(&ps, &pt, 3, "creature → mirror");

@@ -127,6 +127,26 @@ pub fn torus(big: f64, small: f64, nu: usize, nv: usize) -> TriMesh {
     TriMesh { positions, faces }
 }
 
+/// The mirror image of `m` across the plane where coordinate `axis` (0, 1
+/// or 2) is zero: that coordinate negated and every face's corner order
+/// reversed, so the copy still faces outward. Vertex ids are kept, so the
+/// ground truth of `m` → mirror is the identity — a pair that only an
+/// orientation-aware matcher tells from the mirror-image match.
+pub fn mirrored(m: &TriMesh, axis: usize) -> TriMesh {
+    TriMesh {
+        positions: m
+            .positions
+            .iter()
+            .map(|p| {
+                let mut q = *p;
+                q[axis] = -q[axis];
+                q
+            })
+            .collect(),
+        faces: m.faces.iter().map(|f| [f[0], f[2], f[1]]).collect(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -165,5 +185,21 @@ mod tests {
         assert_eq!((t.boundary_loops, t.genus), (1, Some(0)));
         let (_, _, t) = validate(cylinder(1.0, 2.0, 12, 5), &LoadOptions::default()).unwrap();
         assert_eq!((t.boundary_loops, t.genus), (2, Some(0)));
+    }
+
+    #[test]
+    fn mirror_image_faces_outward_and_twice_is_the_original() {
+        let m = creature(&Pose::numbered(2));
+        for axis in 0..3 {
+            let w = mirrored(&m, axis);
+            assert!(signed_volume(&m) > 0.0);
+            assert!((signed_volume(&w) - signed_volume(&m)).abs() < 1e-9 * signed_volume(&m));
+            assert!(w
+                .positions
+                .iter()
+                .zip(&m.positions)
+                .all(|(p, q)| p[axis] == -q[axis]));
+            assert_eq!(mirrored(&w, axis), m);
+        }
     }
 }
