@@ -96,7 +96,9 @@ pub struct MatchArgs {
     init: Option<PathBuf>,
     /// Landmark pairs to hold fixed (`source_vertex target_vertex` lines,
     /// e.g. nose, hands, feet): carried to the nearest bases, never moved
-    /// by EM; hypotheses that contradict them are discarded.
+    /// by EM; hypotheses that contradict them are discarded. Anchors
+    /// overrule handedness: with them, a low-handedness (e.g. mirror-image)
+    /// map is not called ambiguous, since the anchors chose it.
     #[arg(long)]
     anchors: Option<PathBuf>,
     #[command(flatten)]
@@ -530,7 +532,7 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
             .filter(|i| i.accepted)
             .count();
     s += &format!(
-        "  EM                   {tried} iteration(s) after the spectral start, {kept} kept (EM stops when D_iso of the many-to-one map no longer falls)\n"
+        "  EM (chosen start)    {tried} iteration(s) after its start, {kept} kept (EM stops when D_iso of the many-to-one map no longer falls)\n"
     );
     s += "  other maps (for study):\n";
     s += &fmt_measures("initial one-to-one", &measures.initial_one_to_one);

@@ -576,6 +576,13 @@ pub fn choose(
             Verdict::Ambiguous,
             format!("the chosen map's handedness {hand:.2} is below {CONFIDENT_HANDEDNESS}: parts may be swapped"),
         )
+    } else if hyps.len() < 2 {
+        // One start gives no evidence either way: a wrong map that keeps
+        // orientation would look exactly like this.
+        (
+            Verdict::Ambiguous,
+            format!("only one hypothesis was tried (--starts 1), so no other map was compared (handedness {hand:.2})"),
+        )
     } else if let Some(ru) = runner_up.as_ref().filter(|ru| {
         (allow_reflection || ru.handedness.is_some_and(|x| x > 0.5))
             && ru.D_iso_r - h.D_iso / r < AMBIGUOUS_MARGIN_R

@@ -184,3 +184,30 @@ fn the_choice_and_its_report_are_identical_for_one_and_two_threads() {
     assert_eq!(c.base_margins_r.len(), one.source_sample.len());
     assert!(c.handedness.is_some() && !c.reason.is_empty());
 }
+
+/// One start is no evidence: even an orientation-preserving map (creature
+/// 1 → 4, no mirror) must not read `confident` when nothing was compared.
+#[test]
+fn a_single_start_is_never_confident() {
+    let ps = PreparedMesh::new(creature(&Pose::numbered(1)), Parallelism::Rayon);
+    let pt = PreparedMesh::new(creature(&Pose::numbered(4)), Parallelism::Rayon);
+    let single = run(
+        &ps,
+        &pt,
+        &options(HypothesisOptions {
+            sign_patterns: 1,
+            exchange_patterns: 0,
+            ..Default::default()
+        }),
+        Parallelism::Rayon,
+    );
+    let c = &single.confidence;
+    assert_eq!(c.hypotheses, 1);
+    assert!(c.handedness.is_some_and(|h| h > 0.5), "{c:?}");
+    assert_eq!(
+        c.verdict,
+        isocorr::hypotheses::Verdict::Ambiguous,
+        "{}",
+        c.reason
+    );
+}
