@@ -309,6 +309,17 @@ pub fn run_match(
     let t_prep = Instant::now();
     let texts = |w: &[MeshWarning]| w.iter().map(|w| w.to_string()).collect::<Vec<_>>();
     let (sw, tw) = (texts(&source.warnings), texts(&target.warnings));
+    // faces the loader reversed (`commands::orient`), before the pipeline
+    // saw the mesh: the pipeline's own orientation record starts after it
+    let reoriented = |w: &[MeshWarning]| {
+        w.iter()
+            .map(|w| match w {
+                MeshWarning::FacesReoriented { count, .. } => *count,
+                _ => 0,
+            })
+            .sum::<usize>()
+    };
+    let reoriented_on_load = [reoriented(&source.warnings), reoriented(&target.warnings)];
     let (ps, pt) = rayon::join(
         || PreparedMesh::new(source.mesh, isocorr::Parallelism::Rayon),
         || PreparedMesh::new(target.mesh, isocorr::Parallelism::Rayon),
@@ -408,7 +419,13 @@ pub fn run_match(
         "result_map": RESULT_MAP,
         "confidence": m.confidence,
         "hypotheses": hypotheses_json(&m),
-        "orientation": { "source": m.orientation[0], "target": m.orientation[1] },
+        // `faces_reversed_on_load`: what the loader repaired; the rest is the
+        // pipeline's check of the mesh it was given (already repaired)
+        "orientation": {
+            "source": m.orientation[0],
+            "target": m.orientation[1],
+            "faces_reversed_on_load": { "source": reoriented_on_load[0], "target": reoriented_on_load[1] },
+        },
         "maps": {
             "initial_one_to_one": pairs_json(&vmap(&m.em.initial_one_to_one)),
             "one_to_one": pairs_json(&vmap(&m.em.one_to_one)),

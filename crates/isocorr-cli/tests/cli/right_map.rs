@@ -85,6 +85,15 @@ fn inconsistent_face_orientation_is_repaired_and_named() {
         "{warnings:?}"
     );
     assert!(good["source"]["warnings"].as_array().unwrap().is_empty());
+    // and result.json's orientation record says what the loader repaired
+    let on_load = |v: &serde_json::Value, side: &str| {
+        v["orientation"]["faces_reversed_on_load"][side]
+            .as_u64()
+            .unwrap()
+    };
+    assert!(on_load(&bad, "source") > 0);
+    assert_eq!(on_load(&bad, "target"), 0);
+    assert_eq!(on_load(&good, "source"), 0);
     // repaired, the scrambled mesh gives the clean mesh's answer
     assert_eq!(bad["confidence"], good["confidence"]);
     assert_eq!(bad["maps"], good["maps"]);
