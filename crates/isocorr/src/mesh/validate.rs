@@ -243,6 +243,9 @@ pub fn validate(
         ds
     };
     let mut ds = comps(&mesh.faces);
+    // Vertices no face used in the input (dropped components' vertices are
+    // counted in their own warning, not again as unreferenced).
+    let unreferenced_in_input = mesh.referenced().iter().filter(|&&u| !u).count();
     let mut face_count = std::collections::BTreeMap::<u32, (usize, usize)>::new();
     let referenced = mesh.referenced();
     for (v, &used) in referenced.iter().enumerate() {
@@ -276,10 +279,11 @@ pub fn validate(
         });
         ds = comps(&mesh.faces);
     }
-    let referenced = mesh.referenced();
-    let n_ref = referenced.iter().filter(|&&u| u).count();
-    if n_ref < nv {
-        warnings.push(MeshWarning::UnreferencedVertices { count: nv - n_ref });
+    let n_ref = mesh.referenced().iter().filter(|&&u| u).count();
+    if unreferenced_in_input > 0 {
+        warnings.push(MeshWarning::UnreferencedVertices {
+            count: unreferenced_in_input,
+        });
     }
 
     // Zero-area faces.

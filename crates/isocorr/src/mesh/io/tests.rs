@@ -287,6 +287,15 @@ fn several_components_refused_unless_asked() {
             vertices: 3
         }
     )));
+    // the dropped component's vertices are not named a second time as
+    // "used by no face": faces used them in the input
+    assert!(
+        !l.warnings
+            .iter()
+            .any(|w| matches!(w, MeshWarning::UnreferencedVertices { .. })),
+        "{:?}",
+        l.warnings
+    );
 }
 
 #[test]
