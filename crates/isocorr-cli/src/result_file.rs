@@ -132,6 +132,16 @@ fn side(value: &Value, name: &str, path: &Path) -> CliResult<Side> {
         }
         _ => return Err(bad(path, format!("{name}.neighbours is not a list"))),
     };
+    // neighbours are bases of the same mesh (W(s) in mesh vertex ids)
+    let base_set: HashSet<u32> = bases.iter().copied().collect();
+    for (b, w) in neighbours.iter().enumerate() {
+        if let Some(x) = w.iter().find(|x| !base_set.contains(x)) {
+            return Err(bad(
+                path,
+                format!("{name}.neighbours[{b}] holds vertex {x}, which is not a base of the {name} mesh"),
+            ));
+        }
+    }
     Ok(Side {
         path: file,
         vertices,

@@ -970,6 +970,21 @@ fn render_refuses_a_corrupted_result_with_a_message() {
             "neighbours has",
         ),
         (
+            "neighbour-not-a-base",
+            Box::new(|v| {
+                // a vertex of the mesh, but not one of its bases
+                let bases: Vec<u64> = v["source"]["bases"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|b| b.as_u64().unwrap())
+                    .collect();
+                let other = (0..).find(|x| !bases.contains(x)).unwrap();
+                v["source"]["neighbours"][0] = serde_json::json!([other]);
+            }),
+            "which is not a base",
+        ),
+        (
             "radius",
             Box::new(|v| v["radius"] = (-1.0).into()),
             "radius",
