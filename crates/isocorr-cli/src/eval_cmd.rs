@@ -238,28 +238,18 @@ fn parse_manifest(path: &Path) -> CliResult<Vec<Row>> {
         let source = get("source")
             .ok_or_else(|| bad(path, line, "empty source"))?
             .to_string();
-        let allow_reflection = match get("allow_reflection") {
-            None | Some("false") => false,
-            Some("true") => true,
-            Some(other) => {
-                return Err(bad(
-                    path,
-                    line,
-                    format!("'allow_reflection' is true or false, not {other:?}"),
-                ))
-            }
+        // an optional true/false cell (empty: false)
+        let flag = |col: &str| match get(col) {
+            None | Some("false") => Ok(false),
+            Some("true") => Ok(true),
+            Some(other) => Err(bad(
+                path,
+                line,
+                format!("'{col}' is true or false, not {other:?}"),
+            )),
         };
-        let largest_component = match get("largest_component") {
-            None | Some("false") => false,
-            Some("true") => true,
-            Some(other) => {
-                return Err(bad(
-                    path,
-                    line,
-                    format!("'largest_component' is true or false, not {other:?}"),
-                ))
-            }
-        };
+        let allow_reflection = flag("allow_reflection")?;
+        let largest_component = flag("largest_component")?;
         rows.push(Row {
             line,
             group: get("group")

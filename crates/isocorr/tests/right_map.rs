@@ -14,6 +14,15 @@ use isocorr::pipeline::{match_meshes, Match, MatchOptions, PreparedMesh};
 use isocorr::synth::{creature, Pose};
 use isocorr::Parallelism;
 
+/// The paper's single start (`--starts 1`).
+fn single_start() -> MatchOptions {
+    options(HypothesisOptions {
+        sign_patterns: 1,
+        exchange_patterns: 0,
+        ..Default::default()
+    })
+}
+
 fn options(hypotheses: HypothesisOptions) -> MatchOptions {
     MatchOptions {
         keep_target_fields: true,
@@ -130,16 +139,7 @@ fn a_pair_whose_single_start_flips_comes_out_right() {
         let meas = m.measures(&ps, &pt, Some(&truth), None);
         meas.many_to_one.ground_truth.unwrap().D_grd_r
     };
-    let single = run(
-        &ps,
-        &pt,
-        &options(HypothesisOptions {
-            sign_patterns: 1,
-            exchange_patterns: 0,
-            ..Default::default()
-        }),
-        Parallelism::Rayon,
-    );
+    let single = run(&ps, &pt, &single_start(), Parallelism::Rayon);
     let before = d_grd(&single);
     assert!(
         before > 1.5,
@@ -191,16 +191,7 @@ fn the_choice_and_its_report_are_identical_for_one_and_two_threads() {
 fn a_single_start_is_never_confident() {
     let ps = PreparedMesh::new(creature(&Pose::numbered(1)), Parallelism::Rayon);
     let pt = PreparedMesh::new(creature(&Pose::numbered(4)), Parallelism::Rayon);
-    let single = run(
-        &ps,
-        &pt,
-        &options(HypothesisOptions {
-            sign_patterns: 1,
-            exchange_patterns: 0,
-            ..Default::default()
-        }),
-        Parallelism::Rayon,
-    );
+    let single = run(&ps, &pt, &single_start(), Parallelism::Rayon);
     let c = &single.confidence;
     assert_eq!(c.hypotheses, 1);
     assert!(c.handedness.is_some_and(|h| h > 0.5), "{c:?}");

@@ -2,7 +2,7 @@
 //! confidence report and the result map in result.json, `--allow-reflection`
 //! recorded, and the same report for one and two threads.
 
-use super::{isocorr, json, s, tmp};
+use super::{isocorr, s, tmp};
 use std::path::Path;
 
 /// Write pose `pose` of the creature as OFF, every third face reversed when
@@ -37,27 +37,10 @@ fn creature_off(path: &Path, pose: u32, scramble: bool) {
     std::fs::write(path, lines.join("\n") + "\n").unwrap();
 }
 
+/// `isocorr match a b --out res` on the creature's usual options (the
+/// steering tests' argument list), expected to succeed.
 fn run_match(a: &Path, b: &Path, res: &Path, extra: &[&str]) -> serde_json::Value {
-    let mut args = vec![
-        "match",
-        s(a),
-        s(b),
-        "--out",
-        s(res),
-        "--ground-truth",
-        "identity",
-        "--bases",
-        "50",
-        "-q",
-    ];
-    args.extend_from_slice(extra);
-    let out = isocorr(&args);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    json(res)
+    super::steering::run_ok(&super::steering::match_args(a, b, res, extra))
 }
 
 #[test]

@@ -18,7 +18,12 @@ fn synth(path: &Path, pose: u32) {
     .success());
 }
 
-fn match_args<'a>(a: &'a Path, b: &'a Path, res: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+pub(crate) fn match_args<'a>(
+    a: &'a Path,
+    b: &'a Path,
+    res: &'a Path,
+    extra: &[&'a str],
+) -> Vec<&'a str> {
     let mut args = vec![
         "match",
         s(a),
@@ -35,7 +40,7 @@ fn match_args<'a>(a: &'a Path, b: &'a Path, res: &'a Path, extra: &[&'a str]) ->
     args
 }
 
-fn run_ok(args: &[&str]) -> serde_json::Value {
+pub(crate) fn run_ok(args: &[&str]) -> serde_json::Value {
     let out = isocorr(args);
     assert!(
         out.status.success(),
