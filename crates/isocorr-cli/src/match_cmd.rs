@@ -679,7 +679,7 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
     }
     let rf = ResultFile::check(&value, &a.out)?;
     if let Some(png) = &a.png {
-        use crate::render_cmd::{render_result, MapChoice, ViewChoice};
+        use crate::render_cmd::{render_result, MapChoice, UpChoice, ViewChoice};
         // with ground truth, the error panel too
         let truth = value["pair_errors"]["many_to_one"]["d_grd"].is_array();
         render_result(
@@ -689,6 +689,7 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
             png,
             (1600, 800),
             ViewChoice::Auto,
+            UpChoice::Auto,
             truth,
             None,
         )?;
@@ -738,7 +739,7 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
     let out = a.out.join("result.json");
     write_json(&out, &value)?;
     {
-        use crate::render_cmd::{render_result, MapChoice, ViewChoice};
+        use crate::render_cmd::{render_result, MapChoice, UpChoice, ViewChoice};
         let rf = ResultFile::check(&value, &out)?;
         render_result(
             &rf,
@@ -747,6 +748,7 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
             &a.out.join("result.png"),
             (1600, 800),
             ViewChoice::Auto,
+            UpChoice::Auto,
             true,
             None,
         )?;

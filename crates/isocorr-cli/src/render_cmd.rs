@@ -1,5 +1,8 @@
 //! `isocorr render RESULT.json --png OUT.png`: both meshes side by side,
-//! matched bases in shared colours, the worst matches as bold lines.
+//! the target rigidly moved onto the source by the map's pairs and seen
+//! through one camera; matched bases in shared colours with numbers, the
+//! worst matches as bold lines, a legend; or, for a dense map, the source
+//! coloured by position and the target coloured through the map.
 
 use crate::commands::{check_outputs, named_mesh};
 use crate::result_file::{ResultFile, ResultMap};
@@ -8,7 +11,8 @@ use clap::{Args, ValueEnum};
 use isocorr::mesh::io::write_atomic;
 use isocorr::mesh::TriMesh;
 use isocorr_render::{
-    graph_colours, pair_html, pair_png, spread_colours, ErrorPanel, HtmlMap, MeshRef, PairPicture,
+    align_target, camera, dense_colours, graph_colours, pair_html, pair_png, spread_colours,
+    up_axis, ErrorPanel, HtmlDense, HtmlMap, HtmlPage, MeshRef, PairPicture, PanelMesh, Rigid,
     View,
 };
 use std::collections::HashMap;
@@ -30,9 +34,15 @@ pub struct RenderArgs {
     /// Image size, WIDTHxHEIGHT.
     #[arg(long, default_value = "1600x800")]
     size: String,
-    /// Camera: auto (principal axes), front, side, top, back.
+    /// Camera, one for both shapes (the target is first moved onto the
+    /// source by the map's pairs): auto (a standing figure from the front,
+    /// a long one in profile), front, side (profile), top, back.
     #[arg(long, value_enum, default_value_t = ViewChoice::Auto)]
     view: ViewChoice,
+    /// The source's up axis in its file: auto (the rule in the README:
+    /// +Y for a standing figure, else by the extents), x, y or z.
+    #[arg(long, value_enum, default_value_t = UpChoice::Auto)]
+    up: UpChoice,
     /// Add a panel below: the target coloured by ground-truth error (needs
     /// a result with ground truth); the image grows by half its height.
     #[arg(long)]
@@ -55,6 +65,10 @@ pub enum MapChoice {
     ManyToOne,
     /// The spectral baseline.
     SpectralBaseline,
+    /// The vertex-level refined map (`maps.refined`).
+    Refined,
+    /// The dense map (`maps.dense`): a picture in colours.
+    Dense,
 }
 
 impl MapChoice {
@@ -64,6 +78,8 @@ impl MapChoice {
             MapChoice::OneToOne => "one_to_one",
             MapChoice::ManyToOne => "many_to_one",
             MapChoice::SpectralBaseline => "spectral_baseline",
+            MapChoice::Refined => "refined",
+            MapChoice::Dense => "dense",
         }
     }
 }
@@ -75,6 +91,38 @@ pub enum ViewChoice {
     Side,
     Top,
     Back,
+}
+
+impl ViewChoice {
+    fn view(self) -> View {
+        match self {
+            ViewChoice::Auto => View::Auto,
+            ViewChoice::Front => View::Front,
+            ViewChoice::Side => View::Side,
+            ViewChoice::Top => View::Top,
+            ViewChoice::Back => View::Back,
+        }
+    }
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, Default)]
+pub enum UpChoice {
+    #[default]
+    Auto,
+    X,
+    Y,
+    Z,
+}
+
+impl UpChoice {
+    fn up(self, positions: &[[f64; 3]]) -> [f64; 3] {
+        match self {
+            UpChoice::Auto => up_axis(positions),
+            UpChoice::X => [1.0, 0.0, 0.0],
+            UpChoice::Y => [0.0, 1.0, 0.0],
+            UpChoice::Z => [0.0, 0.0, 1.0],
+        }
+    }
 }
 
 fn bad(path: &Path, msg: impl std::fmt::Display) -> CliError {
@@ -150,6 +198,81 @@ fn write_output(path: &Path, bytes: &[u8]) -> CliResult<()> {
     })
 }
 
+/// The target moved onto the source by `pairs` (Kabsch: rotation and
+/// translation, never a mirror), and a legend line saying so.
+fn aligned_target(
+    source: &TriMesh,
+    target: &TriMesh,
+    pairs: &[(u32, u32)],
+    what: &str,
+) -> (Vec<[f64; 3]>, String) {
+    match align_target(&source.positions, &target.positions, pairs) {
+        Some(fit) => {
+            let moved = target.positions.iter().map(|&p| fit.apply(p)).collect();
+            (
+                moved,
+                format!(
+                    "target rigidly moved onto the source by the {} pairs of {what} (Kabsch, no mirror); one camera for both",
+                    pairs.len()
+                ),
+            )
+        }
+        None => (
+            target.positions.iter().map(|&p| Rigid::IDENTITY.apply(p)).collect(),
+            format!("target as in its file ({what} has too few pairs to fit a rotation); one camera for both"),
+        ),
+    }
+}
+
+/// The dense map's pairs (every source vertex), for the alignment.
+fn dense_pairs(target_of: &[u32]) -> Vec<(u32, u32)> {
+    target_of
+        .iter()
+        .enumerate()
+        .map(|(s, &t)| (s as u32, t))
+        .collect()
+}
+
+/// The worst twentieth (at least 3) of the pairs by an error, worst first.
+fn worst(e: &[Option<f64>], n_pairs: usize) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..e.len()).filter(|&k| e[k].is_some()).collect();
+    idx.sort_by(|&a, &b| e[b].unwrap_or(0.0).total_cmp(&e[a].unwrap_or(0.0)));
+    idx.truncate((n_pairs / 20).max(3).min(idx.len()));
+    idx
+}
+
+/// The source base number (index among the source bases) of each pair.
+fn base_numbers(rf: &ResultFile, pairs: &[(u32, u32)]) -> Vec<u32> {
+    let rank: HashMap<u32, u32> = rf
+        .source
+        .bases
+        .iter()
+        .enumerate()
+        .map(|(k, &b)| (b, k as u32))
+        .collect();
+    pairs
+        .iter()
+        .map(|p| rank.get(&p.0).copied().unwrap_or(p.0))
+        .collect()
+}
+
+/// The legend line of the dense colours.
+fn dense_legend(unhit: usize, unreached: usize, n_target: usize) -> Vec<String> {
+    let mut l = vec![
+        "left: the source coloured by position (red grows to the right, green upwards, blue towards you); right: the target coloured through the map".into(),
+        format!(
+            "each target vertex: mean colour of the source vertices sent to it; {unhit} of {n_target} ({:.1} %) receive none and take the colour of the nearest hit vertex along the surface",
+            100.0 * unhit as f64 / n_target.max(1) as f64
+        ),
+    ];
+    if unreached > 0 {
+        l.push(format!(
+            "{unreached} target vertices on components no source vertex reaches are grey"
+        ));
+    }
+    l
+}
+
 /// Write the interactive page of every map of a result.
 pub fn render_html(
     rf: &ResultFile,
@@ -159,38 +282,97 @@ pub fn render_html(
 ) -> CliResult<()> {
     let (source, target) = result_meshes(rf, result_path, meshes)?;
     let colour = base_colours(rf);
-    let owned: Vec<(&ResultMap, Vec<f64>, Vec<usize>)> = rf
+    // align by the dense map when there is one, else by the reported map
+    let (align_pairs, align_what) = match (&rf.dense, rf.result_map.as_deref()) {
+        (Some(d), _) => (dense_pairs(&d.target_of), "the dense map".to_string()),
+        (None, key) => {
+            let m = key
+                .and_then(|k| rf.maps.iter().find(|m| m.key == k))
+                .or(rf.maps.first())
+                .ok_or_else(|| bad(result_path, "it holds no map"))?;
+            (m.pairs.clone(), format!("the {} map", m.label))
+        }
+    };
+    let (moved, alignment) = aligned_target(&source, &target, &align_pairs, &align_what);
+    let axes = camera(&source.positions, up_axis(&source.positions), View::Auto);
+    let owned: Vec<(&ResultMap, Vec<f64>, Vec<Option<f64>>, Vec<usize>, Vec<u32>)> = rf
         .maps
         .iter()
         .map(|m| {
             let d_iso = m.d_iso.iter().map(|d| d / rf.radius).collect();
+            let d_grd = m
+                .d_grd
+                .iter()
+                .flatten()
+                .map(|d| d.map(|d| d / rf.radius))
+                .collect();
             let colours = m.pairs.iter().map(|p| colour(p.0)).collect();
-            (m, d_iso, colours)
+            (m, d_iso, d_grd, colours, base_numbers(rf, &m.pairs))
         })
         .collect();
-    let maps: Vec<HtmlMap> = owned
+    // the reported map first
+    let mut order: Vec<usize> = (0..owned.len()).collect();
+    if let Some(k) = rf.result_map.as_deref() {
+        order.sort_by_key(|&i| owned[i].0.key != k);
+    }
+    let maps: Vec<HtmlMap> = order
         .iter()
-        .map(|(m, d_iso, colour)| HtmlMap {
-            name: m.key,
-            label: m.label,
-            pairs: &m.pairs,
-            d_iso_r: d_iso,
-            colour,
+        .map(|&i| {
+            let (m, d_iso, d_grd, colour, number) = &owned[i];
+            HtmlMap {
+                name: m.key,
+                label: m.label,
+                pairs: &m.pairs,
+                d_iso_r: d_iso,
+                d_grd_r: d_grd,
+                colour,
+                number,
+                headline: m.headline.text(),
+            }
         })
         .collect();
+    let source_ref = MeshRef {
+        positions: &source.positions,
+        faces: &source.faces,
+    };
+    let target_ref = MeshRef {
+        positions: &moved,
+        faces: &target.faces,
+    };
+    let dense = rf.dense.as_ref().map(|d| {
+        (
+            d,
+            dense_colours(&source_ref, &target_ref, &d.target_of, axes),
+        )
+    });
+    let dense_errors: Vec<f64> = rf
+        .dense
+        .as_ref()
+        .and_then(|d| d.d_grd.as_ref())
+        .map(|e| {
+            e.iter()
+                .map(|x| x.map_or(f64::NAN, |x| x / rf.radius))
+                .collect()
+        })
+        .unwrap_or_default();
     let title = format!("{} → {}", rf.source.path, rf.target.path);
-    let page = pair_html(
-        &title,
-        &MeshRef {
-            positions: &source.positions,
-            faces: &source.faces,
-        },
-        &MeshRef {
-            positions: &target.positions,
+    let page = pair_html(&HtmlPage {
+        title: &title,
+        source: source_ref,
+        target: MeshRef {
+            positions: &moved,
             faces: &target.faces,
         },
-        &maps,
-    );
+        camera: axes,
+        alignment,
+        maps,
+        dense: dense.as_ref().map(|(d, c)| HtmlDense {
+            colours: &c.colours,
+            error_r: &dense_errors,
+            headline: d.headline.text(),
+            legend: dense_legend(c.unhit, c.unreached, target.n_vertices()).join(". "),
+        }),
+    });
     write_output(html, page.as_bytes())
 }
 
@@ -203,9 +385,13 @@ pub fn render_result(
     png: &Path,
     size: (u32, u32),
     view: ViewChoice,
+    up: UpChoice,
     error_panel: bool,
     meshes: Option<(TriMesh, TriMesh)>,
 ) -> CliResult<()> {
+    if let MapChoice::Dense = map {
+        return render_dense(rf, result_path, png, size, view, up, error_panel, meshes);
+    }
     let m = rf.map(map.key(), result_path)?;
     if error_panel && m.d_grd.is_none() {
         return Err(bad(
@@ -218,55 +404,174 @@ pub fn render_result(
     let colour = base_colours(rf);
     let palette = spread_colours(PALETTE);
     let colour_of = |s: u32| palette[colour(s)];
-    // the worst twentieth (at least 3) of the pairs by an error
-    let worst = |e: &[Option<f64>]| -> Vec<usize> {
-        let mut idx: Vec<usize> = (0..e.len()).filter(|&k| e[k].is_some()).collect();
-        idx.sort_by(|&a, &b| e[b].unwrap_or(0.0).total_cmp(&e[a].unwrap_or(0.0)));
-        idx.truncate((pairs.len() / 20).max(3).min(idx.len()));
-        idx
-    };
     let d_iso: Vec<Option<f64>> = m.d_iso.iter().copied().map(Some).collect();
-    let mut lines: Vec<(u32, u32, [u8; 3])> = worst(&d_iso)
-        .into_iter()
-        .map(|k| (pairs[k].0, pairs[k].1, [220, 30, 30]))
+    let red = worst(&d_iso, pairs.len());
+    let mut lines: Vec<(u32, u32, [u8; 3])> = red
+        .iter()
+        .map(|&k| (pairs[k].0, pairs[k].1, [220, 30, 30]))
         .collect();
-    if let Some(d_grd) = &m.d_grd {
+    let blue = m.d_grd.as_ref().map(|d| worst(d, pairs.len()));
+    if let Some(blue) = &blue {
         lines.extend(
-            worst(d_grd)
-                .into_iter()
-                .map(|k| (pairs[k].0, pairs[k].1, [30, 60, 220])),
+            blue.iter()
+                .map(|&k| (pairs[k].0, pairs[k].1, [30, 60, 220])),
         );
     }
+    let (moved, alignment) = aligned_target(&source, &target, pairs, "this map");
+    let up_dir = up.up(&source.positions);
+    let mut legend = vec![
+        format!(
+            "map: {} ({} pairs) · {}",
+            m.label,
+            pairs.len(),
+            m.headline.text()
+        ),
+        "discs: matched bases; a source base and its partner share a colour and a number (a target disc lists every source sent to it; pale: hidden behind the surface)".to_string(),
+        match &blue {
+            Some(b) => format!(
+                "red lines: the {} worst pairs by d_iso (isometric distortion); blue lines: the {} worst by ground-truth error",
+                red.len(),
+                b.len()
+            ),
+            None => format!(
+                "red lines: the {} worst pairs by d_iso (isometric distortion); no ground truth, so no blue lines",
+                red.len()
+            ),
+        },
+        format!("view: {} · {alignment}", format!("{view:?}").to_lowercase()),
+    ];
+    if error_panel {
+        legend.push("below: the target coloured by the ground-truth error of the matched target base nearest each vertex".into());
+    }
+    let panel = match (&m.d_grd, error_panel) {
+        (Some(d_grd), true) => Some(error_panel_of(
+            rf.radius,
+            result_path,
+            pairs,
+            d_grd,
+            &target,
+        )?),
+        _ => None,
+    };
     let pic = PairPicture {
         source: MeshRef {
             positions: &source.positions,
             faces: &source.faces,
         },
         target: MeshRef {
-            positions: &target.positions,
+            positions: &moved,
             faces: &target.faces,
         },
         pairs: pairs.iter().map(|&(s, t)| (s, t, colour_of(s))).collect(),
+        pair_labels: base_numbers(rf, pairs),
         lines,
+        surface_colours: None,
         width: size.0,
         height: size.1,
-        error_panel: match (&m.d_grd, error_panel) {
-            (Some(d_grd), true) => Some(error_panel_of(
-                rf.radius,
-                result_path,
-                pairs,
-                d_grd,
-                &target,
-            )?),
-            _ => None,
-        },
-        view: match view {
-            ViewChoice::Auto => View::Auto,
-            ViewChoice::Front => View::Front,
-            ViewChoice::Side => View::Side,
-            ViewChoice::Top => View::Top,
-            ViewChoice::Back => View::Back,
-        },
+        error_panel: panel,
+        view: view.view(),
+        up: Some(up_dir),
+        legend,
+    };
+    let bytes = pair_png(&pic).map_err(|e| CliError::new(Failure::Internal, e))?;
+    write_output(png, &bytes)
+}
+
+/// The dense map's picture: source coloured by position, target through
+/// the map; with `error_panel` and per-vertex errors in the result, the
+/// source coloured by each vertex's ground-truth error below.
+#[allow(clippy::too_many_arguments)]
+fn render_dense(
+    rf: &ResultFile,
+    result_path: &Path,
+    png: &Path,
+    size: (u32, u32),
+    view: ViewChoice,
+    up: UpChoice,
+    error_panel: bool,
+    meshes: Option<(TriMesh, TriMesh)>,
+) -> CliResult<()> {
+    let d = rf.dense.as_ref().ok_or_else(|| {
+        bad(
+            result_path,
+            "no map 'dense' (maps.dense): run match with --dense",
+        )
+    })?;
+    let (source, target) = result_meshes(rf, result_path, meshes)?;
+    let (moved, alignment) = aligned_target(
+        &source,
+        &target,
+        &dense_pairs(&d.target_of),
+        "the dense map",
+    );
+    let up_dir = up.up(&source.positions);
+    let axes = camera(&source.positions, up_dir, view.view());
+    let source_ref = MeshRef {
+        positions: &source.positions,
+        faces: &source.faces,
+    };
+    let target_ref = MeshRef {
+        positions: &moved,
+        faces: &target.faces,
+    };
+    let colours = dense_colours(&source_ref, &target_ref, &d.target_of, axes);
+    let mut legend = vec![format!(
+        "map: dense (every one of the {} source vertices → a target vertex) · {}",
+        d.target_of.len(),
+        d.headline.text()
+    )];
+    legend.extend(dense_legend(
+        colours.unhit,
+        colours.unreached,
+        target.n_vertices(),
+    ));
+    legend.push(format!(
+        "view: {} · {alignment}",
+        format!("{view:?}").to_lowercase()
+    ));
+    let panel = match (&d.d_grd, error_panel) {
+        (Some(e), true) => {
+            let vertex_error: Vec<f64> = e
+                .iter()
+                .map(|x| x.map_or(f64::NAN, |x| x / rf.radius))
+                .collect();
+            let max = vertex_error
+                .iter()
+                .copied()
+                .filter(|x| x.is_finite())
+                .fold(0.0, f64::max);
+            legend.push("below: the source coloured by the ground-truth geodesic error of each vertex's match (grey: unknown)".into());
+            Some(ErrorPanel {
+                vertex_error,
+                mesh: PanelMesh::Source,
+                max,
+                label: "r".into(),
+                title: "ground-truth error of each source vertex's match (dense map)".into(),
+            })
+        }
+        (None, true) => {
+            eprintln!(
+                "note: {} has no per-vertex errors of the dense map (pair_errors.dense.d_grd): no error panel",
+                result_path.display()
+            );
+            legend.push("no error panel: the result holds no per-vertex ground-truth errors of the dense map (pair_errors.dense.d_grd)".into());
+            None
+        }
+        _ => None,
+    };
+    let pic = PairPicture {
+        source: source_ref,
+        target: target_ref,
+        pairs: Vec::new(),
+        pair_labels: Vec::new(),
+        lines: Vec::new(),
+        surface_colours: Some(colours.colours),
+        width: size.0,
+        height: size.1,
+        view: view.view(),
+        up: Some(up_dir),
+        legend,
+        error_panel: panel,
     };
     let bytes = pair_png(&pic).map_err(|e| CliError::new(Failure::Internal, e))?;
     write_output(png, &bytes)
@@ -315,8 +620,10 @@ fn error_panel_of(
     let max = bases.iter().map(|b| b.1).fold(0.0, f64::max);
     Ok(ErrorPanel {
         vertex_error,
+        mesh: PanelMesh::Target,
         max,
         label: "r".into(),
+        title: "ground-truth error of the matched base nearest each vertex".into(),
     })
 }
 
@@ -353,13 +660,11 @@ pub fn render_command(a: RenderArgs) -> CliResult<()> {
             png,
             size,
             a.view,
+            a.up,
             a.error_panel,
             meshes,
         )?;
-        eprintln!(
-            "wrote {} (red lines: worst d_iso; blue: worst ground-truth error)",
-            png.display()
-        );
+        eprintln!("wrote {}", png.display());
     }
     Ok(())
 }

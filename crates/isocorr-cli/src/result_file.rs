@@ -11,7 +11,8 @@ use std::collections::HashSet;
 use std::path::Path;
 
 /// The maps a result holds, in the order pages show them, with their labels.
-pub const MAPS: [(&str, &str); 4] = [
+pub const MAPS: [(&str, &str); 5] = [
+    ("refined", "refined"),
     ("one_to_one", "final one-to-one"),
     ("many_to_one", "final many-to-one"),
     ("initial_one_to_one", "initial one-to-one"),
@@ -40,14 +41,71 @@ pub struct ResultMap {
     /// Its label in pictures and pages.
     pub label: &'static str,
     /// `(source vertex, target vertex)` pairs; sources are source bases,
-    /// targets are target bases.
+    /// targets are target bases (any target vertex for `refined`).
     pub pairs: Vec<(u32, u32)>,
-    /// Per pair, d_iso normalised by the diameters (not yet by r).
+    /// Per pair, d_iso normalised by the diameters (not yet by r); empty
+    /// when the result gives none (allowed for `refined` only).
     pub d_iso: Vec<f64>,
     /// Per pair, the ground-truth error normalised by the target diameter
     /// (not yet by r), `None` where unknown; `None` as a whole without
     /// ground truth.
     pub d_grd: Option<Vec<Option<f64>>>,
+    /// Its headline measures (`measures.KEY`), where recorded.
+    pub headline: Headline,
+}
+
+/// A map's headline measures as `measures.KEY` records them.
+#[derive(Debug, Clone, Default)]
+pub struct Headline {
+    /// D_iso in multiples of r.
+    pub d_iso_r: Option<f64>,
+    /// D_grd in multiples of r.
+    pub d_grd_r: Option<f64>,
+    /// Princeton mean error (geodesic / sqrt(target area)).
+    pub princeton_mean: Option<f64>,
+}
+
+impl Headline {
+    fn read(v: &Value) -> Headline {
+        let f = |k: &str| v[k].as_f64().filter(|x| x.is_finite());
+        Headline {
+            d_iso_r: f("D_iso_r"),
+            d_grd_r: f("D_grd_r"),
+            princeton_mean: f("princeton_mean"),
+        }
+    }
+
+    /// `D_iso 0.378 r · D_grd 0.294 r · Princeton 0.0272`, the known ones.
+    pub fn text(&self) -> String {
+        let mut parts = Vec::new();
+        if let Some(x) = self.d_iso_r {
+            parts.push(format!("D_iso {x:.3} r"));
+        }
+        if let Some(x) = self.d_grd_r {
+            parts.push(format!("D_grd {x:.3} r"));
+        }
+        if let Some(x) = self.princeton_mean {
+            parts.push(format!("Princeton {x:.4}"));
+        }
+        if parts.is_empty() {
+            "no measures recorded".into()
+        } else {
+            parts.join(" · ")
+        }
+    }
+}
+
+/// The dense map of a result (`maps.dense`): a target vertex for every
+/// source vertex.
+#[derive(Debug, Clone)]
+pub struct DenseResult {
+    /// `target_of[source vertex] = target vertex`, length = source vertices.
+    pub target_of: Vec<u32>,
+    /// Per source vertex, the ground-truth error normalised by the target
+    /// diameter (`pair_errors.dense.d_grd`; `None` unknown), when given.
+    pub d_grd: Option<Vec<Option<f64>>>,
+    /// Its headline measures (`measures.dense`).
+    pub headline: Headline,
 }
 
 /// A checked result file.
@@ -64,6 +122,10 @@ pub struct ResultFile {
     pub load: LoadOptions,
     /// The maps present, in [`MAPS`] order.
     pub maps: Vec<ResultMap>,
+    /// The dense map, when present.
+    pub dense: Option<DenseResult>,
+    /// The key of the map the result reports (`result_map`), when given.
+    pub result_map: Option<String>,
 }
 
 fn bad(path: &Path, msg: impl std::fmt::Display) -> CliError {
@@ -155,6 +217,81 @@ fn error_value(x: &Value) -> Option<f64> {
     x.as_f64().filter(|e| e.is_finite() && *e >= 0.0)
 }
 
+/// A per-vertex or per-pair error list: numbers ≥ 0 or null (unknown).
+fn errors_list(a: &[Value], key: &str, path: &Path) -> CliResult<Vec<Option<f64>>> {
+    a.iter()
+        .enumerate()
+        .map(|(k, x)| match x {
+            Value::Null => Ok(None),
+            x => error_value(x).map(Some).ok_or_else(|| {
+                bad(
+                    path,
+                    format!("pair_errors.{key}.d_grd[{k}] = {x} is not an error"),
+                )
+            }),
+        })
+        .collect()
+}
+
+/// `maps.dense` (an array indexed by source vertex, each a target vertex)
+/// and its per-vertex errors, checked.
+fn dense_map(
+    value: &Value,
+    source: &Side,
+    target: &Side,
+    path: &Path,
+) -> CliResult<Option<DenseResult>> {
+    let list = match &value["maps"]["dense"] {
+        Value::Null => return Ok(None),
+        Value::Array(a) => a,
+        _ => return Err(bad(path, "maps.dense is not a list of target vertices")),
+    };
+    if list.len() != source.vertices {
+        return Err(bad(
+            path,
+            format!(
+                "maps.dense has {} entries for the {} source vertices",
+                list.len(),
+                source.vertices
+            ),
+        ));
+    }
+    let target_of = list
+        .iter()
+        .enumerate()
+        .map(|(v, x)| match id(x) {
+            Some(t) if (t as usize) < target.vertices => Ok(t),
+            _ => Err(bad(
+                path,
+                format!(
+                    "maps.dense[{v}] = {x} is not a vertex of the {}-vertex target mesh",
+                    target.vertices
+                ),
+            )),
+        })
+        .collect::<CliResult<Vec<u32>>>()?;
+    let d_grd = match &value["pair_errors"]["dense"]["d_grd"] {
+        Value::Null => None,
+        Value::Array(a) if a.len() == source.vertices => Some(errors_list(a, "dense", path)?),
+        Value::Array(a) => {
+            return Err(bad(
+                path,
+                format!(
+                    "pair_errors.dense.d_grd has {} entries for the {} source vertices",
+                    a.len(),
+                    source.vertices
+                ),
+            ))
+        }
+        _ => return Err(bad(path, "pair_errors.dense.d_grd is not a list")),
+    };
+    Ok(Some(DenseResult {
+        target_of,
+        d_grd,
+        headline: Headline::read(&value["measures"]["dense"]),
+    }))
+}
+
 impl ResultFile {
     /// Check a result's JSON (`path` names it in messages): every map pair
     /// joins a source base to a target base, every base is a vertex of its
@@ -203,7 +340,21 @@ impl ResultFile {
                     .ok_or_else(|| {
                         bad(path, format!("maps.{key}[{k}] = {p} is not two vertex ids"))
                     })?;
-                if !sb.contains(&pair.0) || !tb.contains(&pair.1) {
+                let target_ok = if key == "refined" {
+                    (pair.1 as usize) < target.vertices
+                } else {
+                    tb.contains(&pair.1)
+                };
+                if key == "refined" && !(sb.contains(&pair.0) && target_ok) {
+                    return Err(bad(
+                        path,
+                        format!(
+                            "maps.refined[{k}] = [{}, {}] does not join a source base to a vertex of the {}-vertex target mesh",
+                            pair.0, pair.1, target.vertices
+                        ),
+                    ));
+                }
+                if !sb.contains(&pair.0) || !target_ok {
                     return Err(bad(
                         path,
                         format!(
@@ -229,10 +380,17 @@ impl ResultFile {
                     ))
                 }
             };
-            let d_iso = errors["d_iso"]
-                .as_array()
-                .ok_or_else(|| bad(path, format!("pair_errors.{key}.d_iso is not a list")))?;
-            fits("d_iso", d_iso)?;
+            let empty = Vec::new();
+            let d_iso = match &errors["d_iso"] {
+                // the refined map's per-pair distortions are optional
+                Value::Null if key == "refined" => &empty,
+                v => v
+                    .as_array()
+                    .ok_or_else(|| bad(path, format!("pair_errors.{key}.d_iso is not a list")))?,
+            };
+            if !d_iso.is_empty() || key != "refined" {
+                fits("d_iso", d_iso)?;
+            }
             let d_iso = d_iso
                 .iter()
                 .enumerate()
@@ -249,22 +407,7 @@ impl ResultFile {
                 Value::Null => None,
                 Value::Array(a) => {
                     fits("d_grd", a)?;
-                    Some(
-                        a.iter()
-                            .enumerate()
-                            .map(|(k, x)| match x {
-                                Value::Null => Ok(None),
-                                x => error_value(x).map(Some).ok_or_else(|| {
-                                    bad(
-                                        path,
-                                        format!(
-                                            "pair_errors.{key}.d_grd[{k}] = {x} is not an error"
-                                        ),
-                                    )
-                                }),
-                            })
-                            .collect::<CliResult<Vec<_>>>()?,
-                    )
+                    Some(errors_list(a, key, path)?)
                 }
                 _ => return Err(bad(path, format!("pair_errors.{key}.d_grd is not a list"))),
             };
@@ -274,9 +417,11 @@ impl ResultFile {
                 pairs,
                 d_iso,
                 d_grd,
+                headline: Headline::read(&value["measures"][key]),
             });
         }
-        if maps.is_empty() {
+        let dense = dense_map(value, &source, &target, path)?;
+        if maps.is_empty() && dense.is_none() {
             return Err(bad(path, "it holds no map"));
         }
         Ok(ResultFile {
@@ -285,6 +430,8 @@ impl ResultFile {
             radius,
             load: LoadOptions { largest_component },
             maps,
+            dense,
+            result_map: value["result_map"].as_str().map(str::to_string),
         })
     }
 

@@ -6,15 +6,34 @@
 //! font. PNGs are returned as bytes: the caller writes them (atomically).
 #![warn(missing_docs)]
 
+mod dense;
+mod frame;
 mod html;
 mod picture;
 
-pub use html::{pair_html, HtmlMap};
-
+pub use dense::{dense_colours, position_colours, DenseColours};
+pub use frame::{camera, kabsch, up_axis, Rigid, View};
+pub use html::{pair_html, HtmlDense, HtmlMap, HtmlPage};
 pub use picture::{
-    camera, graph_colours, pair_png, render_pair, spread_colours, ErrorPanel, MeshRef, PairPicture,
-    View,
+    graph_colours, pair_png, render_pair, spread_colours, ErrorPanel, MeshRef, PairPicture,
+    PanelMesh, SurfaceColours,
 };
+
+/// The rigid motion (rotation and translation, no mirror) that moves the
+/// target onto the source by matched points: a Kabsch fit of the target
+/// vertices of `pairs` (source vertex, target vertex) to their source
+/// vertices. Pictures apply it to the target so that one camera shows both
+/// shapes from the same side. `None` when the pairs do not fix a rotation
+/// (fewer than 3, or all on a line); ids must index the positions.
+pub fn align_target(
+    source: &[[f64; 3]],
+    target: &[[f64; 3]],
+    pairs: &[(u32, u32)],
+) -> Option<Rigid> {
+    let from: Vec<[f64; 3]> = pairs.iter().map(|p| target[p.1 as usize]).collect();
+    let to: Vec<[f64; 3]> = pairs.iter().map(|p| source[p.0 as usize]).collect();
+    kabsch(&from, &to)
+}
 
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
