@@ -8,6 +8,8 @@ use std::process::{Command, Output};
 mod common;
 #[path = "cli/ground_truth.rs"]
 mod ground_truth;
+#[path = "cli/pictures.rs"]
+mod pictures;
 #[path = "cli/report.rs"]
 mod report;
 #[path = "cli/right_map.rs"]
@@ -501,7 +503,49 @@ fn html_page_loads_draws_and_answers_a_click_in_a_headless_browser() {
         );
         return;
     };
-    let profile = d.join("profile");
+    // the demo's page, and a page of a result with a dense map
+    let dense = pictures::dense_result(&d.join("dense"));
+    let dense_page = d.join("dense.html");
+    let r = isocorr(&["render", s(&dense), "--html", s(&dense_page)]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    for (page, has_dense) in [(page, false), (dense_page, true)] {
+        let dom = selftest_dom(&chrome, &d.join("profile"), &page);
+        // the page's own check: canvas drawn and filling both halves, the
+        // worst pairs' red lines drawn, the headline numbers shown without
+        // a click, a click on a base selected a pair, the map selector and
+        // the dense toggle switch what is drawn
+        assert!(
+            dom.contains("<pre id=\"selftest\">SELFTEST PASS"),
+            "self-test did not pass:\n{}",
+            dom.lines()
+                .filter(|l| l.contains("selftest") || l.contains("errors"))
+                .collect::<Vec<_>>()
+                .join("\n")
+        );
+        // window.onerror writes every script error into #errors
+        assert!(
+            dom.contains("<span id=\"errors\"></span>"),
+            "script errors in the page"
+        );
+        assert!(
+            dom.contains("source vertex") && dom.contains("d_iso ="),
+            "the click shows the pair and its d_iso"
+        );
+        assert!(
+            dom.contains("D_iso") && dom.contains("Princeton"),
+            "headline numbers"
+        );
+        assert_eq!(
+            // the self-test's report, not the script's source
+            !dom.contains("| no dense map |"),
+            has_dense,
+            "the dense toggle is tried exactly when there is a dense map"
+        );
+    }
+}
+
+/// The page's DOM after its `#selftest` ran in headless Chromium.
+fn selftest_dom(chrome: &Path, profile: &Path, page: &Path) -> String {
     let out = Command::new(chrome)
         .args([
             "--headless",
@@ -522,25 +566,7 @@ fn html_page_loads_draws_and_answers_a_click_in_a_headless_browser() {
         ])
         .output()
         .unwrap();
-    let dom = String::from_utf8_lossy(&out.stdout);
-    // the page's own check: canvas drawn, and a click on a base selected a pair
-    assert!(
-        dom.contains("<pre id=\"selftest\">SELFTEST PASS"),
-        "self-test did not pass:\n{}",
-        dom.lines()
-            .filter(|l| l.contains("selftest") || l.contains("errors"))
-            .collect::<Vec<_>>()
-            .join("\n")
-    );
-    // window.onerror writes every script error into #errors
-    assert!(
-        dom.contains("<span id=\"errors\"></span>"),
-        "script errors in the page"
-    );
-    assert!(
-        dom.contains("source vertex") && dom.contains("d_iso ="),
-        "the click shows the pair and its d_iso"
-    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
 #[test]
