@@ -295,7 +295,15 @@ pub fn render_html(
     };
     let (moved, alignment) = aligned_target(&source, &target, &align_pairs, &align_what);
     let axes = camera(&source.positions, up_axis(&source.positions), View::Auto);
-    let owned: Vec<(&ResultMap, Vec<f64>, Vec<Option<f64>>, Vec<usize>, Vec<u32>)> = rf
+    // per map: d_iso and d_grd in r, colour indices, base numbers
+    type PageMap<'a> = (
+        &'a ResultMap,
+        Vec<f64>,
+        Vec<Option<f64>>,
+        Vec<usize>,
+        Vec<u32>,
+    );
+    let owned: Vec<PageMap> = rf
         .maps
         .iter()
         .map(|m| {

@@ -87,7 +87,8 @@ pub fn kabsch(from: &[[f64; 3]], to: &[[f64; 3]]) -> Option<Rigid> {
     let svd = m.svd().ok()?;
     let (u, v, s) = (svd.U(), svd.V(), svd.S().column_vector());
     // points on a line (or one point) leave the rotation about the line free
-    if !(s[1] > 1e-9 * s[0].max(f64::MIN_POSITIVE)) {
+    // (NaN-safe: a NaN singular value refuses too)
+    if s[1].is_nan() || s[1] <= 1e-9 * s[0].max(f64::MIN_POSITIVE) {
         return None;
     }
     let det3 = |a: &[[f64; 3]; 3]| dot(a[0], cross(a[1], a[2]));
@@ -295,15 +296,11 @@ mod tests {
         let from = cloud();
         let to: Vec<V3> = from.iter().map(|&p| motion.apply(p)).collect();
         let fit = kabsch(&from, &to).unwrap();
-        for i in 0..3 {
-            for j in 0..3 {
-                assert!(
-                    (fit.rotation[i][j] - r[i][j]).abs() < 1e-9,
-                    "{:?}",
-                    fit.rotation
-                );
-            }
-            assert!((fit.translation[i] - motion.translation[i]).abs() < 1e-9);
+        for (got, want) in fit.rotation.iter().flatten().zip(r.iter().flatten()) {
+            assert!((got - want).abs() < 1e-9, "{:?}", fit.rotation);
+        }
+        for (got, want) in fit.translation.iter().zip(&motion.translation) {
+            assert!((got - want).abs() < 1e-9);
         }
     }
 
@@ -318,9 +315,9 @@ mod tests {
         let det = dot(r[0], cross(r[1], r[2]));
         assert!((det - 1.0).abs() < 1e-9, "det {det}");
         // and it is orthonormal
-        for i in 0..3 {
-            for j in 0..3 {
-                let d = dot(r[i], r[j]);
+        for (i, ri) in r.iter().enumerate() {
+            for (j, rj) in r.iter().enumerate() {
+                let d = dot(*ri, *rj);
                 assert!((d - f64::from(u8::from(i == j))).abs() < 1e-9);
             }
         }
@@ -368,7 +365,13 @@ mod tests {
         );
         let back = camera(&p, up, View::Back);
         assert!(dot(back[2], front[2]) < -0.999);
-        // old principal axes would have put her longest axis across the screen
+        // turned to face X (deeper than wide along Z, as pdance's dancer):
+        // Z is then the middle extent, and only the round-section rule keeps
+        // her standing; the front now looks along X
+        let turned = boxy([0.5, 1.96, 0.86]);
+        assert_eq!(up_axis(&turned), [0.0, 1.0, 0.0]);
+        let front = camera(&turned, [0.0, 1.0, 0.0], View::Front);
+        assert!(front[2][0].abs() > 0.999, "{front:?}");
     }
 
     #[test]
