@@ -19,6 +19,7 @@
 //! | linear assignment on a cost matrix | [`assign`] |
 //! | EM iterations: E-step, matching, greedy refinement | [`em`] |
 //! | EM from many starts, handedness, choice and confidence | [`hypotheses`] |
+//! | vertex-level refinement of the sparse map | [`refine`] |
 //! | measures of a map: D_iso, D_grd, Princeton error | [`eval`] |
 //! | procedural shapes with known ground truth | [`synth`] |
 //!
@@ -37,6 +38,7 @@ pub mod geometry;
 pub mod hypotheses;
 pub mod mesh;
 pub mod pipeline;
+pub mod refine;
 pub mod sampling;
 pub mod spectral;
 pub mod synth;

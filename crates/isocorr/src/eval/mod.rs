@@ -6,12 +6,14 @@
 
 mod ground_truth;
 mod symmetry;
+mod vertex_map;
 
 pub use ground_truth::{
     ground_truth_measures, pair_errors, read_vertex_pairs, GroundTruth, GroundTruthError,
     GroundTruthMeasures, VertexPair, PRINCETON_CURVE_MAX,
 };
 pub use symmetry::{flip_check, FlipVerdict, LandmarkError, Landmarks};
+pub use vertex_map::{vertex_map_measures, VertexMapInput, VertexMapTruth};
 
 pub use crate::distortion::{d_iso, pair_distortions, total_distortion};
 use crate::geodesic::BaseGeodesics;

@@ -1,0 +1,282 @@
+//! Measurement probe for the vertex-level refinement (issue 11): match each
+//! pair of an eval manifest that has ground truth, refine the chosen
+//! many-to-one map, and print D_iso, D_grd (multiples of r), Princeton mean
+//! and the flip verdict before and after, with the refinement's time.
+//!
+//! ```text
+//! cargo run --release -p isocorr --example refine_probe -- [MANIFEST] [options] [NAME ...]
+//!   --schedule jacobi|gauss_seidel   --search R (multiples of r)   --rounds K
+//!   --gain G (min relative gain)     --method dijkstra|fmm         --threads T
+//! ```
+//!
+//! NAMEs keep only the pairs whose name contains one of them; the table1
+//! group (the same pair at other N) is skipped unless named.
+
+use isocorr::eval::{
+    vertex_map_measures, GroundTruth, Landmarks, MapMeasures, VertexMapInput, VertexMapTruth,
+};
+use isocorr::geodesic::{BaseGeodesics, Method};
+use isocorr::mesh::io::read_mesh;
+use isocorr::mesh::{LoadOptions, VertexId};
+use isocorr::pipeline::{match_meshes, MatchOptions, PreparedMesh};
+use isocorr::refine::{refine, RefineInput, RefineOptions, Schedule};
+use isocorr::Parallelism;
+use std::path::PathBuf;
+use std::time::Instant;
+
+fn data_dir() -> String {
+    std::env::var("ISOCORR_DATA").unwrap_or_else(|_| {
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data").to_string()
+    })
+}
+
+fn path(cell: &str) -> PathBuf {
+    PathBuf::from(cell.replace("$ISOCORR_DATA", &data_dir()))
+}
+
+struct Row {
+    name: String,
+    group: String,
+    cells: Vec<String>,
+}
+
+fn read_manifest(file: &str) -> Vec<Row> {
+    let text = std::fs::read_to_string(file).unwrap_or_else(|e| panic!("{file}: {e}"));
+    let mut lines = text
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty());
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let (cn, cg) = (col("name"), col("group"));
+    lines
+        .map(|l| {
+            let cells: Vec<String> = l.split(',').map(str::to_string).collect();
+            Row {
+                name: cells[cn].clone(),
+                group: cells[cg].clone(),
+                cells,
+            }
+        })
+        .collect()
+}
+
+fn gt_summary(m: &MapMeasures) -> (f64, f64, String) {
+    match (&m.ground_truth, &m.flip) {
+        (Some(g), f) => (
+            g.D_grd_r,
+            g.princeton_mean,
+            f.as_ref().map_or(
+                "-".into(),
+                |f| if f.flip { "FLIP".into() } else { "no".into() },
+            ),
+        ),
+        _ => (f64::NAN, f64::NAN, "-".into()),
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.retain(|x| x.is_finite());
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let k = v.len();
+    if k % 2 == 1 {
+        v[k / 2]
+    } else {
+        0.5 * (v[k / 2 - 1] + v[k / 2])
+    }
+}
+
+fn main() {
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let mut manifest = "manifests/paper.csv".to_string();
+    let mut opts = RefineOptions::default();
+    let mut method = Method::EdgeDijkstra;
+    let mut threads = 0usize;
+    let mut names = Vec::new();
+    while !args.is_empty() {
+        let a = args.remove(0);
+        let mut val = || args.remove(0);
+        match a.as_str() {
+            "--schedule" => {
+                opts.schedule = match val().as_str() {
+                    "jacobi" => Schedule::Jacobi,
+                    _ => Schedule::GaussSeidel,
+                }
+            }
+            "--search" => opts.search_radius = val().parse().unwrap(),
+            "--rounds" => opts.max_rounds = val().parse().unwrap(),
+            "--gain" => opts.min_relative_gain = val().parse().unwrap(),
+            "--method" => method = val().parse().unwrap(),
+            "--threads" => threads = val().parse().unwrap(),
+            s if s.ends_with(".csv") => manifest = s.to_string(),
+            s => names.push(s.to_string()),
+        }
+    }
+    if threads > 0 {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build_global()
+            .unwrap();
+    }
+    let rows = read_manifest(&manifest);
+    println!(
+        "refine options: {opts:?}, method {method}, {} threads",
+        rayon::current_num_threads()
+    );
+    println!(
+        "| pair | V_T | N | D_iso before | D_iso after | D_grd before | D_grd after | Princeton before | Princeton after | flip before/after | rounds | moved | fields | refine ms | start fields ms |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let (mut before_all, mut after_all) = (Vec::new(), Vec::new());
+    let (mut time_all, mut agree_all) = (Vec::new(), true);
+    let header_line = std::fs::read_to_string(&manifest).unwrap();
+    let header: Vec<&str> = header_line
+        .lines()
+        .find(|l| !l.starts_with('#'))
+        .unwrap()
+        .split(',')
+        .collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    for row in rows {
+        let gt_cell = &row.cells[col("ground_truth")];
+        if gt_cell == "none" {
+            continue;
+        }
+        let named = names.iter().any(|n| row.name.contains(n.as_str()));
+        if !names.is_empty() && !named {
+            continue;
+        }
+        if row.group == "table1" && !named {
+            continue;
+        }
+        let load = |c: &str| {
+            read_mesh(&path(&row.cells[col(c)]), &LoadOptions::default())
+                .unwrap_or_else(|e| panic!("{e}"))
+                .mesh
+        };
+        let (sm, tm) = (load("source"), load("target"));
+        let truth = if gt_cell == "identity" {
+            GroundTruth::check_identity(&sm, &tm).unwrap()
+        } else {
+            GroundTruth::from_file(&path(gt_cell), &sm, &tm).unwrap()
+        };
+        let landmarks = {
+            let (p, s) = (&row.cells[col("landmarks")], &row.cells[col("symmetry")]);
+            (!p.is_empty() && !s.is_empty())
+                .then(|| Landmarks::from_files(&path(p), &path(s), sm.n_vertices()).unwrap())
+        };
+        let par = Parallelism::Rayon;
+        let (ps, pt) = (PreparedMesh::new(sm, par), PreparedMesh::new(tm, par));
+        let mopts = MatchOptions {
+            keep_target_fields: true,
+            geodesic: method,
+            ..Default::default()
+        };
+        let t = Instant::now();
+        let m = match_meshes(&ps, &pt, &mopts, par, &mut |_| {}).unwrap();
+        let match_ms = t.elapsed().as_secs_f64() * 1e3;
+        let before = m.measure(
+            &m.em.many_to_one,
+            &ps,
+            &pt,
+            Some(&truth),
+            landmarks.as_ref(),
+        );
+        // The method's fields from the target bases: what the pipeline keeps
+        // with `sample_and_measure(.., keep_fields = true, ..)`. With the
+        // truth solver equal to the method's, the match kept them already.
+        let solver = pt.solver(method);
+        let t = Instant::now();
+        let method_geodesics = if method == mopts.truth_geodesic {
+            m.truth_geodesics.clone().unwrap()
+        } else {
+            let g = BaseGeodesics::compute_with(&solver, &m.target_sample.bases, 0.0, true, par);
+            BaseGeodesics {
+                fields: g.fields,
+                ..m.target_geodesics.clone()
+            }
+        };
+        let start_fields_ms = t.elapsed().as_secs_f64() * 1e3;
+        let start: Vec<VertexId> =
+            m.em.many_to_one
+                .pairs
+                .iter()
+                .map(|&(_, t)| m.target_sample.vertex(t))
+                .collect();
+        let input = RefineInput {
+            solver: &solver,
+            target_bases: &m.target_sample.bases,
+            target_geodesics: &method_geodesics,
+            source_geodesics: &m.source_geodesics,
+            start: &start,
+            radius: m.radius(),
+        };
+        let refined = refine(input, &opts, par);
+        let truth_solver = pt.solver(mopts.truth_geodesic);
+        let vt = VertexMapTruth {
+            truth: &truth,
+            target_bases: &m.target_sample.bases,
+            truth_geodesics: m.truth_geodesics.as_ref().unwrap(),
+            truth_solver: &truth_solver,
+            target_area: pt.area,
+            landmarks: landmarks.as_ref().map(|l| (&ps.adjacency, l)),
+        };
+        let measure = |points: &[VertexId], distances: &[f64]| {
+            vertex_map_measures(
+                &VertexMapInput {
+                    source_sample: &m.source_sample,
+                    source_geodesics: &m.source_geodesics,
+                    target_vertices: points,
+                    target_distances: distances,
+                    radius: m.radius(),
+                },
+                Some(&vt),
+                par,
+            )
+        };
+        let after = measure(&refined.target_vertices, &refined.target_distances);
+        // the vertex-map measures of the unmoved start are the base map's
+        let start_distances = isocorr::refine::map_distances(
+            &solver,
+            &m.target_sample.bases,
+            &m.target_geodesics,
+            &start,
+            par,
+        );
+        let agree = measure(&start, &start_distances) == before;
+        agree_all &= agree;
+        let (gb, pb, fb) = gt_summary(&before);
+        let (ga, pa, fa) = gt_summary(&after);
+        println!(
+            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.4} | {:.4} | {fb}/{fa} | {} | {} | {} | {:.0} | {:.0} |{}",
+            row.name,
+            pt.mesh.n_vertices(),
+            start.len(),
+            before.D_iso_r,
+            after.D_iso_r,
+            gb,
+            ga,
+            pb,
+            pa,
+            refined.rounds,
+            refined.moved,
+            refined.fields_computed,
+            refined.time_ms,
+            start_fields_ms,
+            if agree { "" } else { " MEASURES DISAGREE" }
+        );
+        let _ = match_ms;
+        before_all.push(gb);
+        after_all.push(ga);
+        time_all.push(refined.time_ms);
+    }
+    println!(
+        "\n{} pairs: median D_grd before {:.3} r, after {:.3} r; median refine time {:.0} ms; base/vertex measures agree: {agree_all}",
+        before_all.len(),
+        median(before_all),
+        median(after_all),
+        median(time_all)
+    );
+}

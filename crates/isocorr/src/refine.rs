@@ -1,0 +1,502 @@
+//! Vertex-level refinement of a sparse map (issue 11, map `refined`).
+//!
+//! EM pairs source bases with *target bases*, so its error cannot fall
+//! below the spacing of two independent samplings. Here each source base's
+//! matched point moves off the target's base set to the mesh vertex that
+//! minimises its isometric distortion against the other matched points:
+//!
+//! ```text
+//! c_i(v) = 1/(N−1) · Σ_{j≠i} |g_S(s_i, s_j) − g_T(v, t_j)|
+//! ```
+//!
+//! (normalised geodesics, SPEC §5 and §7; the d_iso of
+//! [`crate::distortion`] with the target distances read from distance
+//! fields). A field from every current target point t_j gives g_T(v, t_j)
+//! for every vertex v, so scoring a candidate costs O(N). The candidates of
+//! base i are the vertices within a ball around t_i (a multiple of the
+//! sampling spacing r·diam); after a round, fields are recomputed only for
+//! the points that moved. A round is kept only when D_iso of the whole map
+//! falls, so refinement never raises D_iso; the best map is returned.
+//!
+//! Target distances between the matched points follow one convention,
+//! [`map_distances`], shared with the measures of a vertex map
+//! ([`crate::eval::vertex_map_measures`]) so that a map nobody moved has
+//! exactly the base map's D_iso.
+
+use crate::distortion::pair_distortions;
+use crate::geodesic::{
+    distance_fields_with, BaseGeodesics, DijkstraWorkspace, GeodesicSolver, GeodesicWorkspace,
+};
+use crate::mesh::VertexId;
+use crate::Parallelism;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// How the points move within a round.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum Schedule {
+    /// Every base picks its best vertex against the others' positions at
+    /// the start of the round; the moved points' fields are then computed
+    /// together (in parallel).
+    #[default]
+    #[serde(rename = "jacobi")]
+    Jacobi,
+    /// Bases move one after the other, in source-base order, each seeing
+    /// the moves before it (its new field is computed before the next base
+    /// is scored: one field at a time).
+    #[serde(rename = "gauss_seidel")]
+    GaussSeidel,
+}
+
+/// Options of [`refine`]; `Default` is what `match` uses.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct RefineOptions {
+    /// Radius of the ball of candidate vertices around each current point,
+    /// in multiples of the sampling spacing r·diam (edge-graph distance).
+    /// Default 1.0.
+    pub search_radius: f64,
+    /// Most rounds (each: score, move, recompute the moved fields).
+    /// Default 6.
+    pub max_rounds: usize,
+    /// Stop when a round lowers D_iso by less than this fraction of it.
+    /// Default 0.005.
+    pub min_relative_gain: f64,
+    /// How the points move within a round. Default Jacobi.
+    pub schedule: Schedule,
+}
+
+impl Default for RefineOptions {
+    fn default() -> Self {
+        RefineOptions {
+            search_radius: 1.0,
+            max_rounds: 6,
+            min_relative_gain: 0.005,
+            schedule: Schedule::Jacobi,
+        }
+    }
+}
+
+/// What [`refine`] needs from a match.
+#[derive(Debug, Clone, Copy)]
+pub struct RefineInput<'a> {
+    /// The method's geodesic solver on the target (its edge graph gives the
+    /// candidate balls).
+    pub solver: &'a GeodesicSolver<'a>,
+    /// Mesh vertex of each target base (the target sample's `bases`).
+    pub target_bases: &'a [VertexId],
+    /// The method's target base geodesics: `normalised` (N_T × N_T) and
+    /// `diameter` (D, which normalises every target distance here). When
+    /// `fields` holds the raw field from every target base (f32, N_T × #V,
+    /// `sample_and_measure(.., keep_fields = true, ..)`), the start points'
+    /// fields are taken from it instead of being computed.
+    pub target_geodesics: &'a BaseGeodesics,
+    /// The source base geodesics (N_S × N_S, normalised by the source's
+    /// diameter).
+    pub source_geodesics: &'a BaseGeodesics,
+    /// Start: the target vertex of each source base, in source-base order
+    /// (the chosen many-to-one map's target bases; may repeat).
+    pub start: &'a [VertexId],
+    /// The sampling radius r, a fraction of the diameter.
+    pub radius: f64,
+}
+
+/// The refined map and how it was reached.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RefinedMap {
+    /// Target vertex of each source base, in source-base order (length N_S).
+    pub target_vertices: Vec<VertexId>,
+    /// Rounds whose result was kept.
+    pub rounds: usize,
+    /// Rounds run (the last may have been rejected or changed nothing).
+    pub rounds_run: usize,
+    /// D_iso of the start, then after each kept round (normalised units;
+    /// strictly decreasing).
+    pub d_iso_history: Vec<f64>,
+    /// N_S × N_S row-major normalised target distances between the refined
+    /// points (row = source base), by the convention of [`map_distances`].
+    pub target_distances: Vec<f64>,
+    /// Source bases whose point differs from the start.
+    pub moved: usize,
+    /// Distance fields computed (start fields not kept, then moved points).
+    pub fields_computed: usize,
+    /// Wall time of the refinement, ms.
+    pub time_ms: f64,
+}
+
+impl RefinedMap {
+    /// D_iso of the returned map (the last entry of the history).
+    pub fn d_iso(&self) -> f64 {
+        *self.d_iso_history.last().unwrap_or(&0.0)
+    }
+}
+
+/// The base index of every vertex that is a target base (`None` elsewhere).
+fn base_index_of(target_bases: &[VertexId], n_vertices: usize) -> Vec<Option<u32>> {
+    let mut of = vec![None; n_vertices];
+    for (b, v) in target_bases.iter().enumerate() {
+        // a vertex listed twice keeps its first index (a sample never does)
+        of[v.idx()].get_or_insert(b as u32);
+    }
+    of
+}
+
+/// Normalised target distance between the points `a` and `b` (mesh
+/// vertices): 0 when they coincide; the method's base matrix when both are
+/// target bases; else the field from the point that is not a base (the one
+/// with the lower vertex id when neither is), read at the other.
+fn pair_distance<'f>(
+    a: VertexId,
+    b: VertexId,
+    base_of: &[Option<u32>],
+    gt: &BaseGeodesics,
+    field: &dyn Fn(VertexId) -> &'f [f64],
+) -> f64 {
+    if a == b {
+        return 0.0;
+    }
+    match (base_of[a.idx()], base_of[b.idx()]) {
+        (Some(i), Some(j)) => gt.get(i as usize, j as usize),
+        (None, Some(_)) => field(a)[b.idx()] / gt.diameter,
+        (Some(_), None) => field(b)[a.idx()] / gt.diameter,
+        (None, None) => {
+            let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+            field(lo)[hi.idx()] / gt.diameter
+        }
+    }
+}
+
+/// The N × N row-major matrix of normalised target distances between
+/// `points` (row/column = position in `points`) under one convention: 0
+/// between equal points; `target_geodesics` between two target bases (so
+/// a map on the bases has exactly the base map's distances); otherwise the
+/// raw field, divided by `target_geodesics.diameter`, from the point that
+/// is not a base (the lower vertex id when neither is), read at the other.
+/// `field(v)` is the method's raw field from vertex `v` (#V values); it is
+/// asked only for points that are not bases.
+fn distances_with<'f>(
+    points: &[VertexId],
+    base_of: &[Option<u32>],
+    gt: &BaseGeodesics,
+    field: &dyn Fn(VertexId) -> &'f [f64],
+) -> Vec<f64> {
+    let n = points.len();
+    let mut d = vec![0.0; n * n];
+    for i in 0..n {
+        for j in i + 1..n {
+            let x = pair_distance(points[i], points[j], base_of, gt, field);
+            d[i * n + j] = x;
+            d[j * n + i] = x;
+        }
+    }
+    d
+}
+
+/// The target distances between `points` (one target vertex per source
+/// base) from scratch, by the convention of [`RefinedMap::target_distances`]:
+/// one field of `solver` per distinct point that is not a target base.
+/// N × N row-major, normalised by `target_geodesics.diameter`.
+pub fn map_distances(
+    solver: &GeodesicSolver,
+    target_bases: &[VertexId],
+    target_geodesics: &BaseGeodesics,
+    points: &[VertexId],
+    par: Parallelism,
+) -> Vec<f64> {
+    let base_of = base_index_of(target_bases, solver.n_vertices());
+    let mut off: Vec<VertexId> = points
+        .iter()
+        .copied()
+        .filter(|v| base_of[v.idx()].is_none())
+        .collect();
+    off.sort_unstable();
+    off.dedup();
+    let fields: BTreeMap<VertexId, Vec<f64>> = off
+        .iter()
+        .copied()
+        .zip(distance_fields_with(solver, &off, par))
+        .collect();
+    distances_with(points, &base_of, target_geodesics, &|v| &fields[&v])
+}
+
+/// D_iso of a map given its target distance matrix (N × N, source-base
+/// indexed): the same sums, in the same order, as
+/// [`crate::distortion::total_distortion`] on the base map.
+pub fn map_d_iso(source_geodesics: &BaseGeodesics, target_distances: &[f64]) -> f64 {
+    let d = map_pair_distortions(source_geodesics, target_distances);
+    d.iter().sum::<f64>() / d.len().max(1) as f64
+}
+
+/// d_iso of each source base of a map given its target distance matrix
+/// (N × N, source-base indexed), in source-base order.
+pub fn map_pair_distortions(
+    source_geodesics: &BaseGeodesics,
+    target_distances: &[f64],
+) -> Vec<f64> {
+    let n = source_geodesics.n;
+    assert_eq!(
+        target_distances.len(),
+        n * n,
+        "target distances must be N × N"
+    );
+    let gt = BaseGeodesics {
+        n,
+        normalised: target_distances.to_vec(),
+        diameter: 1.0,
+        fields: None,
+    };
+    let pairs: Vec<(usize, usize)> = (0..n).map(|i| (i, i)).collect();
+    pair_distortions(source_geodesics, &gt, &pairs)
+}
+
+/// Write normalised distances (one per vertex) into column `j` of a
+/// vertex-major table with `n` columns.
+fn set_column(table: &mut [f32], n: usize, j: usize, column: impl Iterator<Item = f64>) {
+    for (v, d) in column.enumerate() {
+        table[v * n + j] = d as f32;
+    }
+}
+
+/// The working state: current points, their fields, and a transposed
+/// (vertex-major) f32 copy of them for scoring.
+struct State<'a> {
+    input: RefineInput<'a>,
+    base_of: Vec<Option<u32>>,
+    n: usize,
+    /// Raw f64 fields of the points that are not target bases, by vertex
+    /// (exact distances for [`pair_distance`]).
+    exact: BTreeMap<VertexId, Vec<f64>>,
+    /// `scoring[v * n + j]`: normalised distance from point j to vertex v.
+    scoring: Vec<f32>,
+    points: Vec<VertexId>,
+    fields_computed: usize,
+}
+
+impl<'a> State<'a> {
+    fn field_of(&self, v: VertexId) -> &[f64] {
+        &self.exact[&v]
+    }
+
+    fn distances(&self) -> Vec<f64> {
+        distances_with(
+            &self.points,
+            &self.base_of,
+            self.input.target_geodesics,
+            &|v| self.field_of(v),
+        )
+    }
+
+    /// Column j of the scoring table from the field of its current point:
+    /// the exact field off the bases, a kept base field (f32) or a new one.
+    fn fill_column(&mut self, j: usize, ws: &mut GeodesicWorkspace) {
+        let v = self.points[j];
+        let (n, inv) = (self.n, 1.0 / self.input.target_geodesics.diameter);
+        let kept = self.input.target_geodesics.fields.as_ref();
+        if let Some(f) = self.exact.get(&v) {
+            set_column(&mut self.scoring, n, j, f.iter().map(|&d| d * inv));
+        } else if let (Some(b), Some(fields)) = (self.base_of[v.idx()], kept) {
+            let f = &fields[b as usize];
+            set_column(&mut self.scoring, n, j, f.iter().map(|&d| d as f64 * inv));
+        } else {
+            self.fields_computed += 1;
+            let f = self.input.solver.field(ws, v);
+            set_column(&mut self.scoring, n, j, f.iter().map(|&d| d * inv));
+        }
+    }
+
+    /// Exact fields for the given vertices that are not bases and not yet
+    /// known.
+    fn compute_fields(&mut self, vertices: &[VertexId], par: Parallelism) {
+        let mut need: Vec<VertexId> = vertices
+            .iter()
+            .copied()
+            .filter(|v| self.base_of[v.idx()].is_none() && !self.exact.contains_key(v))
+            .collect();
+        need.sort_unstable();
+        need.dedup();
+        self.fields_computed += need.len();
+        let fields = distance_fields_with(self.input.solver, &need, par);
+        self.exact.extend(need.into_iter().zip(fields));
+    }
+
+    /// The best vertex for base i within `ball` (strictly better than its
+    /// current point, else the current point), and its score.
+    fn best_in(&self, i: usize, ball: &[(u32, f64)]) -> VertexId {
+        let n = self.n;
+        let gs = self.input.source_geodesics.row(i);
+        let score = |v: u32| -> f64 {
+            let row = &self.scoring[v as usize * n..(v as usize + 1) * n];
+            let mut s = 0.0;
+            for j in 0..n {
+                if j != i {
+                    s += (gs[j] - row[j] as f64).abs();
+                }
+            }
+            s
+        };
+        let cur = self.points[i];
+        let mut best = (score(cur.0), cur.0);
+        for &(v, _) in ball {
+            let c = score(v);
+            if c < best.0 || (c == best.0 && best.1 != cur.0 && v < best.1) {
+                best = (c, v);
+            }
+        }
+        VertexId(best.1)
+    }
+
+    /// Drop exact fields no current point uses.
+    fn prune(&mut self) {
+        let used: std::collections::BTreeSet<VertexId> = self.points.iter().copied().collect();
+        self.exact.retain(|v, _| used.contains(v));
+    }
+}
+
+/// Refine a sparse map to vertex level (see the module docs). Each source
+/// base's point moves to the vertex, within `opts.search_radius` · r · D
+/// of it, that minimises its d_iso against the others; rounds repeat while
+/// D_iso of the whole map falls by at least `opts.min_relative_gain`, and a
+/// round that would raise it is discarded, so the result's D_iso is never
+/// above the start's. Deterministic for any thread count.
+///
+/// Panics when `input.start` is not one vertex per source base.
+pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> RefinedMap {
+    let t0 = Instant::now();
+    let n = input.source_geodesics.n;
+    assert_eq!(
+        input.start.len(),
+        n,
+        "one start vertex per source base is needed"
+    );
+    let nv = input.solver.n_vertices();
+    let adj = input.solver.adjacency();
+    let mut st = State {
+        input,
+        base_of: base_index_of(input.target_bases, nv),
+        n,
+        exact: BTreeMap::new(),
+        scoring: vec![0.0; nv * n],
+        points: input.start.to_vec(),
+        fields_computed: 0,
+    };
+    // start fields: exact ones off the bases; base fields kept or computed
+    let start = st.points.clone();
+    st.compute_fields(&start, par);
+    if st.input.target_geodesics.fields.is_none() {
+        // no kept base fields: compute the start bases' fields together (in
+        // parallel) and write their columns from them
+        let mut bases: Vec<VertexId> = start
+            .iter()
+            .copied()
+            .filter(|v| st.base_of[v.idx()].is_some())
+            .collect();
+        bases.sort_unstable();
+        bases.dedup();
+        let fields = distance_fields_with(input.solver, &bases, par);
+        st.fields_computed += bases.len();
+        let inv = 1.0 / input.target_geodesics.diameter;
+        for j in 0..n {
+            if let Ok(k) = bases.binary_search(&st.points[j]) {
+                set_column(&mut st.scoring, n, j, fields[k].iter().map(|&d| d * inv));
+            }
+        }
+    }
+    let mut ws = input.solver.workspace();
+    for j in 0..n {
+        if st.input.target_geodesics.fields.is_some() || st.base_of[st.points[j].idx()].is_none() {
+            st.fill_column(j, &mut ws);
+        }
+    }
+
+    let mut distances = st.distances();
+    let mut history = vec![map_d_iso(input.source_geodesics, &distances)];
+    let rho = opts.search_radius * input.radius * input.target_geodesics.diameter;
+    let (mut rounds, mut rounds_run) = (0, 0);
+    while rounds_run < opts.max_rounds {
+        rounds_run += 1;
+        let before = st.points.clone();
+        let balls = |points: &[VertexId], idx: &[usize]| -> Vec<Vec<(u32, f64)>> {
+            let one = |ws: &mut DijkstraWorkspace, i: usize| ws.ball(adj, points[i].0, rho);
+            match par {
+                Parallelism::Sequential => {
+                    let mut ws = DijkstraWorkspace::new(nv);
+                    idx.iter().map(|&i| one(&mut ws, i)).collect()
+                }
+                Parallelism::Rayon => idx
+                    .par_iter()
+                    .map_init(|| DijkstraWorkspace::new(nv), |ws, &i| one(ws, i))
+                    .collect(),
+            }
+        };
+        match opts.schedule {
+            Schedule::Jacobi => {
+                let all: Vec<usize> = (0..n).collect();
+                let b = balls(&st.points, &all);
+                let next: Vec<VertexId> = match par {
+                    Parallelism::Sequential => (0..n).map(|i| st.best_in(i, &b[i])).collect(),
+                    Parallelism::Rayon => (0..n)
+                        .into_par_iter()
+                        .map(|i| st.best_in(i, &b[i]))
+                        .collect(),
+                };
+                st.compute_fields(&next, par);
+                st.points = next;
+                let mut ws = input.solver.workspace();
+                for j in 0..n {
+                    if st.points[j] != before[j] {
+                        st.fill_column(j, &mut ws);
+                    }
+                }
+            }
+            Schedule::GaussSeidel => {
+                let mut ws = DijkstraWorkspace::new(nv);
+                let mut gws = input.solver.workspace();
+                for i in 0..n {
+                    let ball = ws.ball(adj, st.points[i].0, rho);
+                    let v = st.best_in(i, &ball);
+                    if v != st.points[i] {
+                        st.points[i] = v;
+                        st.compute_fields(&[v], Parallelism::Sequential);
+                        st.fill_column(i, &mut gws);
+                    }
+                }
+            }
+        }
+        if st.points == before {
+            break;
+        }
+        let next_distances = st.distances();
+        let d = map_d_iso(input.source_geodesics, &next_distances);
+        let last = *history.last().expect("start recorded");
+        if d < last {
+            history.push(d);
+            distances = next_distances;
+            rounds += 1;
+            st.prune();
+            if d > last * (1.0 - opts.min_relative_gain) {
+                break;
+            }
+        } else {
+            // discard the round: back to the points before it
+            st.points = before;
+            break;
+        }
+    }
+    let moved = st
+        .points
+        .iter()
+        .zip(input.start)
+        .filter(|(a, b)| a != b)
+        .count();
+    RefinedMap {
+        target_vertices: st.points,
+        rounds,
+        rounds_run,
+        d_iso_history: history,
+        target_distances: distances,
+        moved,
+        fields_computed: st.fields_computed,
+        time_ms: t0.elapsed().as_secs_f64() * 1e3,
+    }
+}
