@@ -105,6 +105,16 @@ fn main() {
                     _ => Schedule::GaussSeidel,
                 }
             }
+            "--weighting" => {
+                let v = val();
+                opts.weighting = match v.as_str() {
+                    "uniform" => isocorr::refine::Weighting::Uniform,
+                    "relative" => isocorr::refine::Weighting::Relative,
+                    w => isocorr::refine::Weighting::Local {
+                        width: w.parse().unwrap(),
+                    },
+                }
+            }
             "--search" => opts.search_radius = val().parse().unwrap(),
             "--rounds" => opts.max_rounds = val().parse().unwrap(),
             "--gain" => opts.min_relative_gain = val().parse().unwrap(),
@@ -246,6 +256,54 @@ fn main() {
             par,
         );
         let agree = measure(&start, &start_distances) == before;
+        if std::env::var_os("PROBE_DIAG").is_some() {
+            // where D_iso puts the truth: the true vertex of each source base
+            let true_points: Option<Vec<VertexId>> = m
+                .source_sample
+                .bases
+                .iter()
+                .map(|&v| truth.target_of(v))
+                .collect();
+            if let Some(tp) = true_points {
+                let td = isocorr::refine::map_distances(
+                    &solver,
+                    &m.target_sample.bases,
+                    &m.target_geodesics,
+                    &tp,
+                    par,
+                );
+                let tm = measure(&tp, &td);
+                let sigma = (ps.area / pt.area).sqrt() * m.target_geodesics.diameter
+                    / m.source_geodesics.diameter;
+                let scaled: Vec<f64> = td.iter().map(|d| d * sigma).collect();
+                let truth_area_scaled =
+                    isocorr::refine::map_d_iso(&m.source_geodesics, &scaled) / m.radius();
+                let sd: Vec<f64> = refined.target_distances.iter().map(|d| d * sigma).collect();
+                let refined_area_scaled =
+                    isocorr::refine::map_d_iso(&m.source_geodesics, &sd) / m.radius();
+                println!("    diag area scale sigma {sigma:.4}: truth D_iso {truth_area_scaled:.3} r, refined {refined_area_scaled:.3} r");
+                let err = |pts: &[VertexId]| -> Vec<f64> {
+                    let f = isocorr::geodesic::distance_fields_with(&truth_solver, pts, par);
+                    f.iter()
+                        .zip(&tp)
+                        .map(|(f, t)| f[t.idx()] / m.target_geodesics.diameter / m.radius())
+                        .collect()
+                };
+                let (eb, ea) = (err(&start), err(&refined.target_vertices));
+                let q = |mut v: Vec<f64>, p: f64| {
+                    v.sort_by(f64::total_cmp);
+                    v[((v.len() - 1) as f64 * p) as usize]
+                };
+                println!(
+                    "    diag {}: truth map D_iso {:.3} r; diam S/T {:.4}; err quantiles 50/75/90 before {:.2}/{:.2}/{:.2} after {:.2}/{:.2}/{:.2}",
+                    row.name,
+                    tm.D_iso_r,
+                    m.source_geodesics.diameter / m.target_geodesics.diameter,
+                    q(eb.clone(), 0.5), q(eb.clone(), 0.75), q(eb, 0.9),
+                    q(ea.clone(), 0.5), q(ea.clone(), 0.75), q(ea, 0.9),
+                );
+            }
+        }
         agree_all &= agree;
         let (gb, pb, fb) = gt_summary(&before);
         let (ga, pa, fa) = gt_summary(&after);

@@ -49,6 +49,24 @@ pub enum Schedule {
     GaussSeidel,
 }
 
+/// How the other matches weigh in a point's distortion.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub enum Weighting {
+    /// Every other match counts the same: the objective is D_iso itself.
+    #[default]
+    #[serde(rename = "uniform")]
+    Uniform,
+    /// w_ij = 1 / max(g_S(i, j), r): relative distortion.
+    #[serde(rename = "relative")]
+    Relative,
+    /// w_ij = exp(−g_S(i, j)² / (2 (width · r)²)): near matches only.
+    #[serde(rename = "local")]
+    Local {
+        /// Width in multiples of r.
+        width: f64,
+    },
+}
+
 /// Options of [`refine`]; `Default` is what `match` uses.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
@@ -65,6 +83,8 @@ pub struct RefineOptions {
     pub min_relative_gain: f64,
     /// How the points move within a round. Default Jacobi.
     pub schedule: Schedule,
+    /// How the other matches weigh in (the objective). Default uniform.
+    pub weighting: Weighting,
 }
 
 impl Default for RefineOptions {
@@ -74,6 +94,7 @@ impl Default for RefineOptions {
             max_rounds: 6,
             min_relative_gain: 0.005,
             schedule: Schedule::Jacobi,
+            weighting: Weighting::Uniform,
         }
     }
 }
@@ -250,12 +271,47 @@ pub fn map_pair_distortions(
     pair_distortions(source_geodesics, &gt, &pairs)
 }
 
-/// Write normalised distances (one per vertex) into column `j` of a
-/// vertex-major table with `n` columns.
-fn set_column(table: &mut [f32], n: usize, j: usize, column: impl Iterator<Item = f64>) {
+/// Write a raw field (one distance per vertex), divided by the diameter
+/// (`inv` = 1 / D), into column `j` of a vertex-major table with `n`
+/// columns. Distances are rounded to f32 first, as kept base fields are, so
+/// that a kept field and a freshly computed one give the same column.
+fn set_column(table: &mut [f32], n: usize, j: usize, inv: f64, column: impl Iterator<Item = f32>) {
     for (v, d) in column.enumerate() {
-        table[v * n + j] = d as f32;
+        table[v * n + j] = (d as f64 * inv) as f32;
     }
+}
+
+/// The objective's N × N weights (`None` for uniform).
+fn weights(gs: &BaseGeodesics, radius: f64, w: Weighting) -> Option<Vec<f64>> {
+    let f: Box<dyn Fn(f64) -> f64> = match w {
+        Weighting::Uniform => return None,
+        Weighting::Relative => Box::new(move |g: f64| 1.0 / g.max(radius)),
+        Weighting::Local { width } => {
+            let s = width * radius;
+            Box::new(move |g: f64| (-(g * g) / (2.0 * s * s)).exp())
+        }
+    };
+    Some(gs.normalised.iter().map(|&g| f(g)).collect())
+}
+
+/// The weighted mean distortion: mean over i of
+/// Σ_{j≠i} w_ij |g_S(i,j) − d_ij| / Σ_{j≠i} w_ij.
+fn weighted_distortion(gs: &BaseGeodesics, w: &[f64], d: &[f64]) -> f64 {
+    let n = gs.n;
+    let mut total = 0.0;
+    for i in 0..n {
+        let (mut s, mut ws) = (0.0, 0.0);
+        for j in 0..n {
+            if j != i {
+                s += w[i * n + j] * (gs.get(i, j) - d[i * n + j]).abs();
+                ws += w[i * n + j];
+            }
+        }
+        if ws > 0.0 {
+            total += s / ws;
+        }
+    }
+    total / n.max(1) as f64
 }
 
 /// The working state: current points, their fields, and a transposed
@@ -271,6 +327,8 @@ struct State<'a> {
     scoring: Vec<f32>,
     points: Vec<VertexId>,
     fields_computed: usize,
+    /// N × N weights of the objective (`None`: uniform).
+    weights: Option<Vec<f64>>,
 }
 
 impl<'a> State<'a> {
@@ -294,14 +352,14 @@ impl<'a> State<'a> {
         let (n, inv) = (self.n, 1.0 / self.input.target_geodesics.diameter);
         let kept = self.input.target_geodesics.fields.as_ref();
         if let Some(f) = self.exact.get(&v) {
-            set_column(&mut self.scoring, n, j, f.iter().map(|&d| d * inv));
+            set_column(&mut self.scoring, n, j, inv, f.iter().map(|&d| d as f32));
         } else if let (Some(b), Some(fields)) = (self.base_of[v.idx()], kept) {
             let f = &fields[b as usize];
-            set_column(&mut self.scoring, n, j, f.iter().map(|&d| d as f64 * inv));
+            set_column(&mut self.scoring, n, j, inv, f.iter().copied());
         } else {
             self.fields_computed += 1;
             let f = self.input.solver.field(ws, v);
-            set_column(&mut self.scoring, n, j, f.iter().map(|&d| d * inv));
+            set_column(&mut self.scoring, n, j, inv, f.iter().map(|&d| d as f32));
         }
     }
 
@@ -328,9 +386,21 @@ impl<'a> State<'a> {
         let score = |v: u32| -> f64 {
             let row = &self.scoring[v as usize * n..(v as usize + 1) * n];
             let mut s = 0.0;
-            for j in 0..n {
-                if j != i {
-                    s += (gs[j] - row[j] as f64).abs();
+            match &self.weights {
+                None => {
+                    for j in 0..n {
+                        if j != i {
+                            s += (gs[j] - row[j] as f64).abs();
+                        }
+                    }
+                }
+                Some(w) => {
+                    let w = &w[i * n..(i + 1) * n];
+                    for j in 0..n {
+                        if j != i {
+                            s += w[j] * (gs[j] - row[j] as f64).abs();
+                        }
+                    }
                 }
             }
             s
@@ -379,6 +449,12 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
         scoring: vec![0.0; nv * n],
         points: input.start.to_vec(),
         fields_computed: 0,
+        weights: weights(input.source_geodesics, input.radius, opts.weighting),
+    };
+    let w = st.weights.clone();
+    let objective = |d: &[f64]| match &w {
+        None => map_d_iso(input.source_geodesics, d),
+        Some(w) => weighted_distortion(input.source_geodesics, w, d),
     };
     // start fields: exact ones off the bases; base fields kept or computed
     let start = st.points.clone();
@@ -398,7 +474,7 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
         let inv = 1.0 / input.target_geodesics.diameter;
         for j in 0..n {
             if let Ok(k) = bases.binary_search(&st.points[j]) {
-                set_column(&mut st.scoring, n, j, fields[k].iter().map(|&d| d * inv));
+                set_column(&mut st.scoring, n, j, inv, fields[k].iter().map(|&d| d as f32));
             }
         }
     }
@@ -410,7 +486,7 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
     }
 
     let mut distances = st.distances();
-    let mut history = vec![map_d_iso(input.source_geodesics, &distances)];
+    let mut history = vec![objective(&distances)];
     let rho = opts.search_radius * input.radius * input.target_geodesics.diameter;
     let (mut rounds, mut rounds_run) = (0, 0);
     while rounds_run < opts.max_rounds {
@@ -467,7 +543,7 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
             break;
         }
         let next_distances = st.distances();
-        let d = map_d_iso(input.source_geodesics, &next_distances);
+        let d = objective(&next_distances);
         let last = *history.last().expect("start recorded");
         if d < last {
             history.push(d);
