@@ -474,7 +474,13 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
         let inv = 1.0 / input.target_geodesics.diameter;
         for j in 0..n {
             if let Ok(k) = bases.binary_search(&st.points[j]) {
-                set_column(&mut st.scoring, n, j, inv, fields[k].iter().map(|&d| d as f32));
+                set_column(
+                    &mut st.scoring,
+                    n,
+                    j,
+                    inv,
+                    fields[k].iter().map(|&d| d as f32),
+                );
             }
         }
     }
@@ -505,57 +511,73 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
                     .collect(),
             }
         };
-        match opts.schedule {
-            Schedule::Jacobi => {
-                let all: Vec<usize> = (0..n).collect();
-                let b = balls(&st.points, &all);
-                let next: Vec<VertexId> = match par {
-                    Parallelism::Sequential => (0..n).map(|i| st.best_in(i, &b[i])).collect(),
-                    Parallelism::Rayon => (0..n)
-                        .into_par_iter()
-                        .map(|i| st.best_in(i, &b[i]))
-                        .collect(),
-                };
-                st.compute_fields(&next, par);
-                st.points = next;
-                let mut ws = input.solver.workspace();
-                for j in 0..n {
-                    if st.points[j] != before[j] {
-                        st.fill_column(j, &mut ws);
+        // A Jacobi round moves every point against the others' old
+        // positions, and moves that each help can together hurt: such a
+        // round is redone Gauss–Seidel (each move sees the ones before it).
+        let snapshot = (opts.schedule == Schedule::Jacobi).then(|| st.scoring.clone());
+        let mut schedule = opts.schedule;
+        let accepted = loop {
+            match schedule {
+                Schedule::Jacobi => {
+                    let all: Vec<usize> = (0..n).collect();
+                    let b = balls(&st.points, &all);
+                    let next: Vec<VertexId> = match par {
+                        Parallelism::Sequential => (0..n).map(|i| st.best_in(i, &b[i])).collect(),
+                        Parallelism::Rayon => (0..n)
+                            .into_par_iter()
+                            .map(|i| st.best_in(i, &b[i]))
+                            .collect(),
+                    };
+                    st.compute_fields(&next, par);
+                    st.points = next;
+                    let mut ws = input.solver.workspace();
+                    for j in 0..n {
+                        if st.points[j] != before[j] {
+                            st.fill_column(j, &mut ws);
+                        }
+                    }
+                }
+                Schedule::GaussSeidel => {
+                    let mut ws = DijkstraWorkspace::new(nv);
+                    let mut gws = input.solver.workspace();
+                    for i in 0..n {
+                        let ball = ws.ball(adj, st.points[i].0, rho);
+                        let v = st.best_in(i, &ball);
+                        if v != st.points[i] {
+                            st.points[i] = v;
+                            st.compute_fields(&[v], Parallelism::Sequential);
+                            st.fill_column(i, &mut gws);
+                        }
                     }
                 }
             }
-            Schedule::GaussSeidel => {
-                let mut ws = DijkstraWorkspace::new(nv);
-                let mut gws = input.solver.workspace();
-                for i in 0..n {
-                    let ball = ws.ball(adj, st.points[i].0, rho);
-                    let v = st.best_in(i, &ball);
-                    if v != st.points[i] {
-                        st.points[i] = v;
-                        st.compute_fields(&[v], Parallelism::Sequential);
-                        st.fill_column(i, &mut gws);
-                    }
-                }
+            if st.points == before {
+                break None;
             }
-        }
-        if st.points == before {
-            break;
-        }
-        let next_distances = st.distances();
-        let d = objective(&next_distances);
-        let last = *history.last().expect("start recorded");
-        if d < last {
-            history.push(d);
-            distances = next_distances;
-            rounds += 1;
-            st.prune();
-            if d > last * (1.0 - opts.min_relative_gain) {
-                break;
+            let next_distances = st.distances();
+            let d = objective(&next_distances);
+            if d < *history.last().expect("start recorded") {
+                break Some((d, next_distances));
             }
-        } else {
             // discard the round: back to the points before it
-            st.points = before;
+            st.points = before.clone();
+            match (&snapshot, schedule) {
+                (Some(table), Schedule::Jacobi) => {
+                    st.scoring.copy_from_slice(table);
+                    schedule = Schedule::GaussSeidel;
+                }
+                _ => break None,
+            }
+        };
+        let Some((d, next_distances)) = accepted else {
+            break;
+        };
+        let last = *history.last().expect("start recorded");
+        history.push(d);
+        distances = next_distances;
+        rounds += 1;
+        st.prune();
+        if d > last * (1.0 - opts.min_relative_gain) {
             break;
         }
     }

@@ -1,0 +1,498 @@
+//! Vertex-level refinement of the sparse map (issue 11) and the measures
+//! of a vertex map.
+
+use isocorr::distortion::total_distortion;
+use isocorr::eval::{
+    index_pairs, vertex_map_measures, GroundTruth, Landmarks, MapMeasures, VertexMapInput,
+    VertexMapTruth,
+};
+use isocorr::geodesic::{BaseGeodesics, GeodesicSolver, Method};
+use isocorr::geometry::Adjacency;
+use isocorr::mesh::{BaseId, TriMesh, VertexId};
+use isocorr::pipeline::{match_meshes, Match, MatchOptions, PreparedMesh};
+use isocorr::refine::{
+    map_d_iso, map_distances, refine, RefineInput, RefineOptions, RefinedMap, Schedule,
+};
+use isocorr::sampling::Sample;
+use isocorr::synth::{creature, plane_grid, Pose};
+use isocorr::Parallelism;
+
+fn creature_match(a: u32, b: u32) -> (PreparedMesh, PreparedMesh, Match) {
+    let ps = PreparedMesh::new(creature(&Pose::numbered(a)), Parallelism::Rayon);
+    let pt = PreparedMesh::new(creature(&Pose::numbered(b)), Parallelism::Rayon);
+    let opts = MatchOptions {
+        keep_target_fields: true,
+        ..Default::default()
+    };
+    let m = match_meshes(&ps, &pt, &opts, Parallelism::Rayon, &mut |_| {}).unwrap();
+    (ps, pt, m)
+}
+
+/// The many-to-one map's target vertex per source base.
+fn em_start(m: &Match) -> Vec<VertexId> {
+    m.em.many_to_one
+        .pairs
+        .iter()
+        .map(|&(_, t)| m.target_sample.vertex(t))
+        .collect()
+}
+
+fn run(
+    pt: &PreparedMesh,
+    m: &Match,
+    start: &[VertexId],
+    opts: &RefineOptions,
+    par: Parallelism,
+) -> RefinedMap {
+    let solver = pt.solver(Method::EdgeDijkstra);
+    refine(
+        RefineInput {
+            solver: &solver,
+            target_bases: &m.target_sample.bases,
+            target_geodesics: &m.target_geodesics,
+            source_geodesics: &m.source_geodesics,
+            start,
+            radius: m.radius(),
+        },
+        opts,
+        par,
+    )
+}
+
+/// `k` steps from `v` along the edge graph, each to the neighbour that is
+/// farthest (by the field from `v`) so far: a vertex about `k` edges away.
+fn walk(adj: &Adjacency, v: VertexId, k: usize) -> VertexId {
+    let field = isocorr::geodesic::dijkstra::single_source(adj, v.0);
+    let mut cur = v.0;
+    for _ in 0..k {
+        let (nb, _) = adj.row(cur as usize);
+        cur = *nb
+            .iter()
+            .max_by(|a, b| {
+                field[**a as usize]
+                    .total_cmp(&field[**b as usize])
+                    .then(b.cmp(a))
+            })
+            .unwrap();
+    }
+    VertexId(cur)
+}
+
+fn measures(
+    ps: &PreparedMesh,
+    pt: &PreparedMesh,
+    m: &Match,
+    points: &[VertexId],
+    distances: &[f64],
+    truth: &GroundTruth,
+    landmarks: Option<&Landmarks>,
+    par: Parallelism,
+) -> MapMeasures {
+    let truth_solver = pt.solver(Method::FastMarching);
+    vertex_map_measures(
+        &VertexMapInput {
+            source_sample: &m.source_sample,
+            source_geodesics: &m.source_geodesics,
+            target_vertices: points,
+            target_distances: distances,
+            radius: m.radius(),
+        },
+        Some(&VertexMapTruth {
+            truth,
+            target_bases: &m.target_sample.bases,
+            truth_geodesics: m.truth_geodesics.as_ref().unwrap(),
+            truth_solver: &truth_solver,
+            target_area: pt.area,
+            landmarks: landmarks.map(|l| (&ps.adjacency, l)),
+        }),
+        par,
+    )
+}
+
+fn assert_never_raised(r: &RefinedMap, start_d_iso: f64, what: &str) {
+    assert_eq!(
+        r.d_iso_history[0], start_d_iso,
+        "{what}: history starts at the start's D_iso"
+    );
+    assert!(
+        r.d_iso_history.windows(2).all(|w| w[1] < w[0]),
+        "{what}: D_iso rose: {:?}",
+        r.d_iso_history
+    );
+    assert!(
+        r.d_iso() <= start_d_iso,
+        "{what}: {} > {start_d_iso}",
+        r.d_iso()
+    );
+}
+
+#[test]
+fn refinement_never_raises_d_iso_from_good_and_bad_starts() {
+    for (a, b) in [(1, 4), (2, 5)] {
+        let (_, pt, m) = creature_match(a, b);
+        let solver = pt.solver(Method::EdgeDijkstra);
+        let n = m.source_sample.len();
+        let nt = m.target_sample.len();
+        let bases = &m.target_sample.bases;
+        let starts: Vec<(&str, Vec<VertexId>)> = vec![
+            ("EM map", em_start(&m)),
+            // every source base on one target vertex
+            ("all on one vertex", vec![bases[0]; n]),
+            // source base i on target base (i · 7) mod N_T: scrambled
+            ("scrambled", (0..n).map(|i| bases[(i * 7) % nt]).collect()),
+            // off the bases: the EM map's points, each walked 2 edges away
+            (
+                "EM map moved off the bases",
+                em_start(&m)
+                    .iter()
+                    .map(|&v| walk(&pt.adjacency, v, 2))
+                    .collect(),
+            ),
+        ];
+        for schedule in [Schedule::Jacobi, Schedule::GaussSeidel] {
+            let opts = RefineOptions {
+                schedule,
+                ..Default::default()
+            };
+            for (what, start) in &starts {
+                let what = format!("creature {a}→{b}, {schedule:?}, {what}");
+                let d0 = map_d_iso(
+                    &m.source_geodesics,
+                    &map_distances(
+                        &solver,
+                        bases,
+                        &m.target_geodesics,
+                        start,
+                        Parallelism::Rayon,
+                    ),
+                );
+                let r = run(&pt, &m, start, &opts, Parallelism::Rayon);
+                assert_never_raised(&r, d0, &what);
+                // the returned distances are those of the returned map, from scratch
+                let fresh = map_distances(
+                    &solver,
+                    bases,
+                    &m.target_geodesics,
+                    &r.target_vertices,
+                    Parallelism::Rayon,
+                );
+                assert_eq!(r.target_distances, fresh, "{what}");
+                assert_eq!(r.d_iso(), map_d_iso(&m.source_geodesics, &fresh), "{what}");
+            }
+        }
+        // the EM start's D_iso is exactly the base map's
+        let base = total_distortion(
+            &m.source_geodesics,
+            &m.target_geodesics,
+            &index_pairs(&m.em.many_to_one),
+        );
+        let r = run(
+            &pt,
+            &m,
+            &em_start(&m),
+            &Default::default(),
+            Parallelism::Rayon,
+        );
+        assert_eq!(r.d_iso_history[0], base);
+        assert!(
+            r.d_iso() < base,
+            "the EM map is improved: {:?}",
+            r.d_iso_history
+        );
+    }
+}
+
+#[test]
+fn refinement_lowers_the_ground_truth_error_on_the_creature() {
+    let (ps, pt, m) = creature_match(1, 4);
+    let truth = GroundTruth::Identity;
+    let solver = pt.solver(Method::EdgeDijkstra);
+    let bases = &m.target_sample.bases;
+    // identity truth: the true target of a source base is the same vertex id
+    let perturbed: Vec<VertexId> = m
+        .source_sample
+        .bases
+        .iter()
+        .map(|&v| walk(&pt.adjacency, v, 4))
+        .collect();
+    for (what, start) in [("EM map", em_start(&m)), ("perturbed truth", perturbed)] {
+        let d_start = map_distances(
+            &solver,
+            bases,
+            &m.target_geodesics,
+            &start,
+            Parallelism::Rayon,
+        );
+        let before = measures(
+            &ps,
+            &pt,
+            &m,
+            &start,
+            &d_start,
+            &truth,
+            None,
+            Parallelism::Rayon,
+        );
+        let r = run(&pt, &m, &start, &Default::default(), Parallelism::Rayon);
+        let after = measures(
+            &ps,
+            &pt,
+            &m,
+            &r.target_vertices,
+            &r.target_distances,
+            &truth,
+            None,
+            Parallelism::Rayon,
+        );
+        let (gb, ga) = (
+            before.ground_truth.unwrap().D_grd_r,
+            after.ground_truth.unwrap().D_grd_r,
+        );
+        eprintln!(
+            "creature 1→4, {what}: D_grd {gb:.3} r → {ga:.3} r, {} rounds",
+            r.rounds
+        );
+        assert!(ga < gb, "{what}: D_grd {gb} r → {ga} r");
+        assert!(after.D_iso < before.D_iso);
+    }
+}
+
+/// Source base → its true target under the half-turn of an nx × ny grid
+/// about its centre: vertex (i, j) ↦ (nx − i, ny − j), an isometry of the
+/// grid's edge graph onto itself (the diagonals keep their direction).
+fn half_turn(nx: usize, ny: usize, v: VertexId) -> VertexId {
+    let (i, j) = (v.idx() % (nx + 1), v.idx() / (nx + 1));
+    VertexId(((ny - j) * (nx + 1) + (nx - i)) as u32)
+}
+
+#[test]
+fn a_displaced_start_on_a_turned_grid_returns_to_the_true_vertices() {
+    let (nx, ny) = (40, 24);
+    let mesh: TriMesh = plane_grid(nx, ny, 2.0, 1.2);
+    let p = PreparedMesh::new(mesh, Parallelism::Rayon);
+    let sampled = p
+        .sample_and_measure(
+            "grid",
+            isocorr::sampling::Spacing::Radius(0.1),
+            Method::EdgeDijkstra,
+            false,
+            Parallelism::Rayon,
+            &mut |_| Ok(()),
+        )
+        .unwrap();
+    let (sample, gs) = (&sampled.sample, &sampled.geodesics);
+    let n = sample.len();
+    assert!(n >= 20, "{n} bases");
+    let truth: Vec<VertexId> = sample.bases.iter().map(|&v| half_turn(nx, ny, v)).collect();
+    // the target is the same grid, with the same bases
+    let solver = GeodesicSolver::dijkstra(&p.adjacency);
+    // every start 3 edges off its true vertex (not on a base)
+    let start: Vec<VertexId> = truth.iter().map(|&v| walk(&p.adjacency, v, 3)).collect();
+    let field = |v: VertexId| isocorr::geodesic::dijkstra::single_source(&p.adjacency, v.0);
+    let edge = 2.0 / nx as f64;
+    for (s, t) in start.iter().zip(&truth) {
+        assert!(field(*t)[s.idx()] >= 2.5 * edge, "start not displaced");
+    }
+    for schedule in [Schedule::Jacobi, Schedule::GaussSeidel] {
+        let opts = RefineOptions {
+            schedule,
+            max_rounds: 20,
+            min_relative_gain: 0.0,
+            ..Default::default()
+        };
+        let r = refine(
+            RefineInput {
+                solver: &solver,
+                target_bases: &sample.bases,
+                target_geodesics: gs,
+                source_geodesics: gs,
+                start: &start,
+                radius: sample.radius,
+            },
+            &opts,
+            Parallelism::Rayon,
+        );
+        let errors: Vec<f64> = r
+            .target_vertices
+            .iter()
+            .zip(&truth)
+            .map(|(v, t)| field(*t)[v.idx()] / edge)
+            .collect();
+        let exact = errors.iter().filter(|&&e| e == 0.0).count();
+        eprintln!("{schedule:?}: {exact}/{n} exact, errors (edges) {errors:?}");
+        assert!(
+            errors.iter().all(|&e| e <= 1.5),
+            "{schedule:?}: a point is more than one edge off: {errors:?}"
+        );
+        // a translation of every point by one step keeps the distances
+        // between interior points: next to the truth is as good as it gets
+        assert!(
+            r.d_iso() < 0.1 * r.d_iso_history[0],
+            "{:?}",
+            r.d_iso_history
+        );
+    }
+}
+
+#[test]
+fn vertex_map_measures_equal_base_map_measures_when_no_point_moved() {
+    for (a, b) in [(1, 4), (0, 3)] {
+        let (ps, pt, m) = creature_match(a, b);
+        let truth = GroundTruth::Identity;
+        // landmarks: six source vertices in three mirror pairs (the verdict
+        // itself does not matter here, only that both paths agree)
+        let nv = ps.mesh.n_vertices() as u32;
+        let landmarks = Landmarks {
+            vertices: (0..6).map(|k| VertexId(k * (nv / 7) + 3)).collect(),
+            mirror: vec![1, 0, 3, 2, 5, 4],
+        };
+        for map in [&m.em.many_to_one, &m.em.one_to_one, &m.spectral_baseline] {
+            let base = m.measure(map, &ps, &pt, Some(&truth), Some(&landmarks));
+            let points: Vec<VertexId> = map
+                .pairs
+                .iter()
+                .map(|&(_, t)| m.target_sample.vertex(t))
+                .collect();
+            if map
+                .pairs
+                .iter()
+                .enumerate()
+                .any(|(k, p)| p.0 != BaseId(k as u32))
+            {
+                continue; // not one pair per source base in order (a one-to-one map with |S| > |T|)
+            }
+            let solver = pt.solver(Method::EdgeDijkstra);
+            let d = map_distances(
+                &solver,
+                &m.target_sample.bases,
+                &m.target_geodesics,
+                &points,
+                Parallelism::Rayon,
+            );
+            let vm = measures(
+                &ps,
+                &pt,
+                &m,
+                &points,
+                &d,
+                &truth,
+                Some(&landmarks),
+                Parallelism::Rayon,
+            );
+            assert!(base.ground_truth.is_some() && base.flip.is_some());
+            assert_eq!(vm, base, "creature {a}→{b}");
+        }
+        // and a refined map with no round (max_rounds 0) is its start
+        let start = em_start(&m);
+        let r = run(
+            &pt,
+            &m,
+            &start,
+            &RefineOptions {
+                max_rounds: 0,
+                ..Default::default()
+            },
+            Parallelism::Rayon,
+        );
+        assert_eq!(r.target_vertices, start);
+        let vm = measures(
+            &ps,
+            &pt,
+            &m,
+            &start,
+            &r.target_distances,
+            &truth,
+            Some(&landmarks),
+            Parallelism::Rayon,
+        );
+        assert_eq!(
+            vm,
+            m.measure(&m.em.many_to_one, &ps, &pt, Some(&truth), Some(&landmarks))
+        );
+    }
+}
+
+#[test]
+fn refinement_and_its_measures_are_deterministic_for_1_and_2_threads() {
+    let (ps, pt, m) = creature_match(2, 5);
+    let start = em_start(&m);
+    // the method's fields from the target bases, as the pipeline can keep them
+    let solver = pt.solver(Method::EdgeDijkstra);
+    let kept = BaseGeodesics {
+        fields: BaseGeodesics::compute_with(
+            &solver,
+            &m.target_sample.bases,
+            0.0,
+            true,
+            Parallelism::Rayon,
+        )
+        .fields,
+        ..m.target_geodesics.clone()
+    };
+    for schedule in [Schedule::Jacobi, Schedule::GaussSeidel] {
+        let opts = RefineOptions {
+            schedule,
+            ..Default::default()
+        };
+        let reference = run(&pt, &m, &start, &opts, Parallelism::Sequential);
+        let ref_measures = measures(
+            &ps,
+            &pt,
+            &m,
+            &reference.target_vertices,
+            &reference.target_distances,
+            &GroundTruth::Identity,
+            None,
+            Parallelism::Sequential,
+        );
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let (r, meas, with_kept) = pool.install(|| {
+                let r = run(&pt, &m, &start, &opts, Parallelism::Rayon);
+                let meas = measures(
+                    &ps,
+                    &pt,
+                    &m,
+                    &r.target_vertices,
+                    &r.target_distances,
+                    &GroundTruth::Identity,
+                    None,
+                    Parallelism::Rayon,
+                );
+                let with_kept = refine(
+                    RefineInput {
+                        solver: &solver,
+                        target_bases: &m.target_sample.bases,
+                        target_geodesics: &kept,
+                        source_geodesics: &m.source_geodesics,
+                        start: &start,
+                        radius: m.radius(),
+                    },
+                    &opts,
+                    Parallelism::Rayon,
+                );
+                (r, meas, with_kept)
+            });
+            let same = |a: &RefinedMap, b: &RefinedMap| {
+                a.target_vertices == b.target_vertices
+                    && a.d_iso_history == b.d_iso_history
+                    && a.target_distances == b.target_distances
+                    && a.rounds == b.rounds
+            };
+            assert!(same(&r, &reference), "{schedule:?}, {threads} threads");
+            assert_eq!(meas, ref_measures, "{schedule:?}, {threads} threads");
+            // kept base fields give the same map as computed ones, with fewer fields
+            assert!(same(&with_kept, &reference), "{schedule:?}: kept fields");
+            assert!(with_kept.fields_computed < reference.fields_computed);
+        }
+        assert!(reference.moved > 0, "{schedule:?}: nothing moved");
+    }
+}
+
+/// A sample is needed only through the pipeline above; this keeps the
+/// import honest if the helpers change.
+#[allow(dead_code)]
+fn _uses(_: &Sample) {}
