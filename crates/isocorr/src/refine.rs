@@ -531,8 +531,8 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
                     st.compute_fields(&next, par);
                     st.points = next;
                     let mut ws = input.solver.workspace();
-                    for j in 0..n {
-                        if st.points[j] != before[j] {
+                    for (j, old) in before.iter().enumerate() {
+                        if st.points[j] != *old {
                             st.fill_column(j, &mut ws);
                         }
                     }

@@ -13,7 +13,6 @@ use isocorr::pipeline::{match_meshes, Match, MatchOptions, PreparedMesh};
 use isocorr::refine::{
     map_d_iso, map_distances, refine, RefineInput, RefineOptions, RefinedMap, Schedule,
 };
-use isocorr::sampling::Sample;
 use isocorr::synth::{creature, plane_grid, Pose};
 use isocorr::Parallelism;
 
@@ -78,10 +77,9 @@ fn walk(adj: &Adjacency, v: VertexId, k: usize) -> VertexId {
     VertexId(cur)
 }
 
+/// Vertex-map measures of `points` on the match `(source, target, match)`.
 fn measures(
-    ps: &PreparedMesh,
-    pt: &PreparedMesh,
-    m: &Match,
+    (ps, pt, m): (&PreparedMesh, &PreparedMesh, &Match),
     points: &[VertexId],
     distances: &[f64],
     truth: &GroundTruth,
@@ -224,9 +222,7 @@ fn refinement_lowers_the_ground_truth_error_on_the_creature() {
             Parallelism::Rayon,
         );
         let before = measures(
-            &ps,
-            &pt,
-            &m,
+            (&ps, &pt, &m),
             &start,
             &d_start,
             &truth,
@@ -235,9 +231,7 @@ fn refinement_lowers_the_ground_truth_error_on_the_creature() {
         );
         let r = run(&pt, &m, &start, &Default::default(), Parallelism::Rayon);
         let after = measures(
-            &ps,
-            &pt,
-            &m,
+            (&ps, &pt, &m),
             &r.target_vertices,
             &r.target_distances,
             &truth,
@@ -370,9 +364,7 @@ fn vertex_map_measures_equal_base_map_measures_when_no_point_moved() {
                 Parallelism::Rayon,
             );
             let vm = measures(
-                &ps,
-                &pt,
-                &m,
+                (&ps, &pt, &m),
                 &points,
                 &d,
                 &truth,
@@ -396,9 +388,7 @@ fn vertex_map_measures_equal_base_map_measures_when_no_point_moved() {
         );
         assert_eq!(r.target_vertices, start);
         let vm = measures(
-            &ps,
-            &pt,
-            &m,
+            (&ps, &pt, &m),
             &start,
             &r.target_distances,
             &truth,
@@ -436,9 +426,7 @@ fn refinement_and_its_measures_are_deterministic_for_1_and_2_threads() {
         };
         let reference = run(&pt, &m, &start, &opts, Parallelism::Sequential);
         let ref_measures = measures(
-            &ps,
-            &pt,
-            &m,
+            (&ps, &pt, &m),
             &reference.target_vertices,
             &reference.target_distances,
             &GroundTruth::Identity,
@@ -453,9 +441,7 @@ fn refinement_and_its_measures_are_deterministic_for_1_and_2_threads() {
             let (r, meas, with_kept) = pool.install(|| {
                 let r = run(&pt, &m, &start, &opts, Parallelism::Rayon);
                 let meas = measures(
-                    &ps,
-                    &pt,
-                    &m,
+                    (&ps, &pt, &m),
                     &r.target_vertices,
                     &r.target_distances,
                     &GroundTruth::Identity,
@@ -491,8 +477,3 @@ fn refinement_and_its_measures_are_deterministic_for_1_and_2_threads() {
         assert!(reference.moved > 0, "{schedule:?}: nothing moved");
     }
 }
-
-/// A sample is needed only through the pipeline above; this keeps the
-/// import honest if the helpers change.
-#[allow(dead_code)]
-fn _uses(_: &Sample) {}
