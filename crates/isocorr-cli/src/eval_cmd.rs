@@ -400,6 +400,8 @@ fn single_start(
         one_to_one: f(&em.one_to_one),
         many_to_one: f(&em.many_to_one),
         spectral_baseline: measures.spectral_baseline.clone(),
+        // the single start is not refined: its row of `refined` stays empty
+        refined: None,
     }
 }
 
@@ -444,6 +446,7 @@ fn run_row(row: &Row, res: &Resolver, out_dir: &Path, resume: bool) -> Result<Pa
         starts: row.starts.unwrap_or(64),
         geodesics: row.geodesics,
         truth_geodesics: row.truth_geodesics,
+        no_refine: false,
         quiet: true,
         memory_limit_mib: 16384,
     };
@@ -514,13 +517,13 @@ fn csv_row(
     s: &mut String,
     row: &Row,
     stage: &str,
-    m: Option<(&PairResult, &MapMeasures, &MapMeasures)>,
+    m: Option<(&PairResult, &MapMeasures, Option<&MapMeasures>)>,
     err: &str,
 ) {
     let of =
         |mm: Option<&MapMeasures>, f: &dyn Fn(&MapMeasures) -> Option<f64>| cell(mm.and_then(f));
     let opt = |f: &dyn Fn(&MapMeasures) -> Option<f64>| of(m.map(|m| m.1), f);
-    let single = |f: &dyn Fn(&MapMeasures) -> Option<f64>| of(m.map(|m| m.2), f);
+    let single = |f: &dyn Fn(&MapMeasures) -> Option<f64>| of(m.and_then(|m| m.2), f);
     let known = |f: &dyn Fn(&PairResult) -> String| m.map(|m| f(m.0)).unwrap_or_default();
     let flip = |mm: Option<&MapMeasures>| {
         mm.and_then(|m| m.flip.as_ref())
@@ -546,7 +549,7 @@ fn csv_row(
         known(&|r| r.hypotheses.to_string()),
         single(&|m| Some(m.D_iso_r)),
         single(&d_grd),
-        flip(m.map(|m| m.2)),
+        flip(m.and_then(|m| m.2)),
         known(&|r| format!("{:.3}", r.seconds)),
         err.replace([',', '\n'], ";"),
     );
@@ -622,9 +625,9 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
     for o in &outcomes {
         match &o.result {
             Ok(r) => {
-                for ((stage, mm), (_, single)) in
-                    r.measures.stages().into_iter().zip(r.single_start.stages())
-                {
+                let single = r.single_start.stages();
+                for (stage, mm) in r.measures.stages() {
+                    let single = single.iter().find(|(s, _)| *s == stage).map(|x| x.1);
                     csv_row(&mut csv, &o.row, stage, Some((r, mm, single)), "");
                 }
             }

@@ -50,6 +50,10 @@ pub struct MethodArgs {
     /// check): `fmm` (default, as published curves use) or `dijkstra`.
     #[arg(long, default_value = "fmm", value_parser = parse_method)]
     pub(crate) truth_geodesics: Method,
+    /// Skip the vertex-level refinement after EM: the result is then the
+    /// paper's many-to-one map between bases.
+    #[arg(long)]
+    pub(crate) no_refine: bool,
     /// No progress display.
     #[arg(long, short)]
     pub(crate) quiet: bool,
@@ -164,6 +168,7 @@ impl MethodArgs {
             truth_geodesic: self.truth_geodesics,
             keep_target_fields,
             memory_limit: Some(self.memory_limit_mib << 20),
+            refine: (!self.no_refine).then(Default::default),
         })
     }
 }
@@ -234,9 +239,39 @@ fn pair_errors_json(m: &Match, map: &BaseMap, truth: Option<&GroundTruth>) -> se
     json!({ "d_iso": d_iso, "d_grd": d_grd })
 }
 
-/// The map a match gives as its answer: the chosen hypothesis's
-/// many-to-one map (a key of `maps`).
-pub const RESULT_MAP: &str = "many_to_one";
+/// The map a match gives as its answer (a key of `maps`): the chosen
+/// hypothesis's many-to-one map refined to mesh vertices, or that
+/// many-to-one map itself when refinement was skipped (`--no-refine`).
+pub fn result_map(m: &Match) -> &'static str {
+    if m.refined.is_some() {
+        "refined"
+    } else {
+        "many_to_one"
+    }
+}
+
+/// The result map as mesh vertex pairs (see [`result_map`]).
+pub fn result_vertex_map(m: &Match) -> VertexMap {
+    match &m.refined {
+        Some(r) => m.refined_vertex_map(r),
+        None => m.vertex_map(&m.em.many_to_one),
+    }
+}
+
+/// `pair_errors` of the refined map: d_iso per source base and, with
+/// ground truth, the error normalised by the target diameter (null where
+/// unknown), as its measures computed it.
+fn refined_pair_errors_json(
+    m: &Match,
+    r: &isocorr::refine::RefinedMap,
+    errors: Option<&[Option<f64>]>,
+) -> serde_json::Value {
+    let d_iso = isocorr::refine::map_pair_distortions(&m.source_geodesics, &r.target_distances);
+    let d_grd: Option<Vec<Option<f64>>> = errors.zip(m.truth_geodesics.as_ref()).map(|(e, g)| {
+        e.iter().map(|e| e.map(|e| e / g.diameter)).collect()
+    });
+    json!({ "d_iso": d_iso, "d_grd": d_grd })
+}
 
 /// One line per EM hypothesis, in start order.
 fn hypotheses_json(m: &Match) -> serde_json::Value {
@@ -381,7 +416,7 @@ pub fn run_match(
             100.0 * gap
         ));
     }
-    let measures = m.measures(
+    let (measures, refined_errors) = m.measures_and_refined_errors(
         &source.prepared,
         &target.prepared,
         truth.as_ref(),
@@ -416,7 +451,7 @@ pub fn run_match(
         },
         "signs": m.signs,
         // the map to use; the others are kept for study
-        "result_map": RESULT_MAP,
+        "result_map": result_map(&m),
         "confidence": m.confidence,
         "hypotheses": hypotheses_json(&m),
         // `faces_reversed_on_load`: what the loader repaired; the rest is the
@@ -431,6 +466,7 @@ pub fn run_match(
             "one_to_one": pairs_json(&vmap(&m.em.one_to_one)),
             "many_to_one": pairs_json(&vmap(&m.em.many_to_one)),
             "spectral_baseline": pairs_json(&vmap(&m.spectral_baseline)),
+            "refined": m.refined.as_ref().map(|r| pairs_json(&m.refined_vertex_map(r))),
         },
         "measures": measures,
         "pair_errors": {
@@ -438,6 +474,7 @@ pub fn run_match(
             "one_to_one": pair_errors_json(&m, &m.em.one_to_one, truth.as_ref()),
             "many_to_one": pair_errors_json(&m, &m.em.many_to_one, truth.as_ref()),
             "spectral_baseline": pair_errors_json(&m, &m.spectral_baseline, truth.as_ref()),
+            "refined": m.refined.as_ref().map(|r| refined_pair_errors_json(&m, r, refined_errors.as_deref())),
         },
         "warnings": warnings,
         "iterations": m.em.iterations,
@@ -448,6 +485,7 @@ pub fn run_match(
             "geodesics": t.geodesics,
             "spectral": t.spectral,
             "em": t.em,
+            "refine": t.refine,
             "truth_fields": t.truth_fields,
             "total": timing.total.elapsed().as_secs_f64() * 1e3,
         },
@@ -491,15 +529,27 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
         m.radius()
     );
     let c = &m.confidence;
+    let (result_name, result_measures) = match &measures.refined {
+        Some(r) => ("the refined many-to-one map", r),
+        None => ("the many-to-one map", &measures.many_to_one),
+    };
     s += &format!(
-        "  RESULT               the many-to-one map (\"result_map\": \"{RESULT_MAP}\"): {} — {}\n",
+        "  RESULT               {result_name} (\"result_map\": \"{}\"): {} — {}\n",
+        result_map(m),
         match c.verdict {
             isocorr::hypotheses::Verdict::Confident => "confident",
             isocorr::hypotheses::Verdict::Ambiguous => "AMBIGUOUS",
         },
         c.reason
     );
-    s += &fmt_measures("result (many-to-one)", &measures.many_to_one);
+    s += &fmt_measures(
+        if measures.refined.is_some() {
+            "result (refined)"
+        } else {
+            "result (many-to-one)"
+        },
+        result_measures,
+    );
     s += &format!(
         "  hypotheses           {} EM start(s), {} distinct map(s), {} orientation-preserving; chosen #{} (D_iso {:.3} r, handedness {}); {}\n",
         c.hypotheses,
@@ -556,6 +606,16 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
     s += &fmt_measures("final one-to-one", &measures.one_to_one);
     s += &fmt_measures("final many-to-one", &measures.many_to_one);
     s += &fmt_measures("spectral baseline", &measures.spectral_baseline);
+    if let Some(r) = &m.refined {
+        s += &format!(
+            "  refinement           {} of {} point(s) moved off the bases in {} round(s); D_iso {:.3} → {:.3} r\n",
+            r.moved,
+            r.target_vertices.len(),
+            r.rounds,
+            r.d_iso_history.first().copied().unwrap_or(0.0) / m.radius(),
+            r.d_iso_history.last().copied().unwrap_or(0.0) / m.radius(),
+        );
+    }
     let t = &value["timings_ms"];
     s += &format!(
         "  time                 {:.0} ms (load {:.0}, prepare {:.0}, sampling {:.0}, geodesics {:.0}, spectral {:.0}, EM {:.0} for all starts{})\n",
@@ -675,7 +735,7 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
     )?;
     write_json(&a.out, &value)?;
     if let Some(csv) = &a.csv {
-        write_csv(csv, &m.vertex_map(&m.em.many_to_one))?;
+        write_csv(csv, &result_vertex_map(&m))?;
     }
     let rf = ResultFile::check(&value, &a.out)?;
     if let Some(png) = &a.png {

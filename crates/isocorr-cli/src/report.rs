@@ -708,7 +708,7 @@ fn iso_table(s: &mut String, rows: &[&PairOutcome], paper: Option<&PaperRow>, fa
     for o in rows {
         match &o.result {
             Ok((m, ns, nt, secs)) => {
-                let cells = m.stages().map(|(_, mm)| pair_cell(iso(mm)));
+                let cells = m.paper_stages().map(|(_, mm)| pair_cell(iso(mm)));
                 let _ = writeln!(
                     s,
                     "| {} | {ns}/{nt} | {} | {} | {} | {secs:.2} |",

@@ -234,6 +234,9 @@ pub struct MatchOptions {
     /// Refuse a run whose distance fields and base matrices would need more
     /// than this many bytes (`None`: no limit).
     pub memory_limit: Option<usize>,
+    /// Vertex-level refinement of the result after EM (issue 11, map
+    /// `refined`); `None`: the paper's maps only.
+    pub refine: Option<crate::refine::RefineOptions>,
 }
 
 impl Default for MatchOptions {
@@ -247,6 +250,7 @@ impl Default for MatchOptions {
             hypotheses: Default::default(),
             keep_target_fields: false,
             memory_limit: None,
+            refine: Some(Default::default()),
         }
     }
 }
@@ -305,6 +309,8 @@ pub enum Stage {
     Spectral,
     /// EM iterations.
     Em,
+    /// Vertex-level refinement of the chosen map.
+    Refine,
 }
 
 impl Stage {
@@ -314,6 +320,7 @@ impl Stage {
             Stage::Sampling => "sampling bases (COES) and geodesics between them",
             Stage::Spectral => "spectral initialisation",
             Stage::Em => "EM iterations",
+            Stage::Refine => "vertex-level refinement",
         }
     }
 }
@@ -329,6 +336,8 @@ pub struct StageTimings {
     pub spectral: f64,
     /// EM iterations.
     pub em: f64,
+    /// Vertex-level refinement (0 when not asked).
+    pub refine: f64,
     /// Ground-truth fields from the target bases under the truth solver,
     /// when it differs from the method's (0 otherwise): measurement, not
     /// part of the method.
@@ -376,6 +385,11 @@ pub struct Match {
     /// Two-sweep diameter estimates (source, target) under the method's
     /// solver, where the sampling rounds started.
     pub diameter_estimates: [f64; 2],
+    /// The chosen many-to-one map refined to mesh vertices (one target
+    /// vertex per source base), when `MatchOptions::refine` asked for it.
+    pub refined: Option<crate::refine::RefinedMap>,
+    /// The solver of the ground-truth measures (`MatchOptions::truth_geodesic`).
+    pub truth_geodesic: Method,
 }
 
 /// Measures of the three maps of a match.
@@ -389,17 +403,36 @@ pub struct MatchMeasures {
     pub many_to_one: MapMeasures,
     /// The spectral baseline (Jain & Zhang).
     pub spectral_baseline: MapMeasures,
+    /// The refined map (vertex level), when it was computed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refined: Option<MapMeasures>,
 }
 
 impl MatchMeasures {
-    /// (stage name, measures) in pipeline order, baseline last.
-    pub fn stages(&self) -> [(&'static str, &MapMeasures); 4] {
+    /// The paper's three maps and the spectral baseline (the columns of its
+    /// tables), in pipeline order.
+    pub fn paper_stages(&self) -> [(&'static str, &MapMeasures); 4] {
         [
             ("initial_one_to_one", &self.initial_one_to_one),
             ("one_to_one", &self.one_to_one),
             ("many_to_one", &self.many_to_one),
             ("spectral_baseline", &self.spectral_baseline),
         ]
+    }
+
+    /// (stage name, measures) in pipeline order, baseline last; `refined`
+    /// after `many_to_one` when it was computed.
+    pub fn stages(&self) -> Vec<(&'static str, &MapMeasures)> {
+        let mut v = vec![
+            ("initial_one_to_one", &self.initial_one_to_one),
+            ("one_to_one", &self.one_to_one),
+            ("many_to_one", &self.many_to_one),
+        ];
+        if let Some(r) = &self.refined {
+            v.push(("refined", r));
+        }
+        v.push(("spectral_baseline", &self.spectral_baseline));
+        v
     }
 }
 
@@ -464,7 +497,8 @@ pub fn match_meshes(
         "target",
         Spacing::Radius(source_side.sample.radius),
         opts.geodesic,
-        opts.keep_target_fields && opts.truth_geodesic == opts.geodesic,
+        // refinement starts from the method's fields of the target bases
+        (opts.keep_target_fields && opts.truth_geodesic == opts.geodesic) || opts.refine.is_some(),
         par,
         &mut |s| {
             opts.memory_limit
@@ -483,7 +517,12 @@ pub fn match_meshes(
     let truth_geodesics = opts.keep_target_fields.then(|| {
         if opts.truth_geodesic == opts.geodesic {
             BaseGeodesics {
-                fields: target_geodesics.fields.take(),
+                // refinement still needs them: a copy then
+                fields: if opts.refine.is_some() {
+                    target_geodesics.fields.clone()
+                } else {
+                    target_geodesics.fields.take()
+                },
                 ..target_geodesics.clone()
             }
         } else {
@@ -539,6 +578,33 @@ pub fn match_meshes(
     };
     // ---- end of issue 10's call site ----
     let t_em = ms(t);
+
+    progress(Stage::Refine);
+    let t = Instant::now();
+    let refined = opts.refine.as_ref().map(|ro| {
+        let solver = target.solver(opts.geodesic);
+        let start: Vec<crate::mesh::VertexId> = em
+            .many_to_one
+            .pairs
+            .iter()
+            .map(|&(_, t)| target_sample.bases[t.idx()])
+            .collect();
+        crate::refine::refine(
+            crate::refine::RefineInput {
+                solver: &solver,
+                target_bases: &target_sample.bases,
+                target_geodesics: &target_geodesics,
+                source_geodesics: &source_geodesics,
+                start: &start,
+                radius: source_sample.radius,
+            },
+            ro,
+            par,
+        )
+    });
+    // the method's fields served refinement only
+    target_geodesics.fields = None;
+    let t_refine = ms(t);
     Ok(Match {
         source_sample,
         target_sample,
@@ -554,11 +620,14 @@ pub fn match_meshes(
         spectral_baseline,
         sampling_rounds,
         diameter_estimates,
+        refined,
+        truth_geodesic: opts.truth_geodesic,
         timings: StageTimings {
             sampling: t_sampling,
             geodesics: t_geodesics,
             spectral: t_spectral,
             em: t_em,
+            refine: t_refine,
             truth_fields: t_truth,
         },
     })
@@ -724,12 +793,95 @@ impl Match {
         truth: Option<&GroundTruth>,
         landmarks: Option<&Landmarks>,
     ) -> MatchMeasures {
+        self.measures_and_refined_errors(source, target, truth, landmarks)
+            .0
+    }
+
+    /// [`Match::measures`] and, with ground truth, the refined map's error
+    /// per source base (raw target geodesic distance, `None` where
+    /// unknown), from the same fields.
+    #[allow(clippy::type_complexity)]
+    pub fn measures_and_refined_errors(
+        &self,
+        source: &PreparedMesh,
+        target: &PreparedMesh,
+        truth: Option<&GroundTruth>,
+        landmarks: Option<&Landmarks>,
+    ) -> (MatchMeasures, Option<Vec<Option<f64>>>) {
         let f = |map| self.measure(map, source, target, truth, landmarks);
-        MatchMeasures {
+        let (refined, errors) = match &self.refined {
+            Some(r) => {
+                let (m, e) = self.evaluate_refined(r, source, target, truth, landmarks);
+                (Some(m), e)
+            }
+            None => (None, None),
+        };
+        let measures = MatchMeasures {
             initial_one_to_one: f(&self.em.initial_one_to_one),
             one_to_one: f(&self.em.one_to_one),
             many_to_one: f(&self.em.many_to_one),
             spectral_baseline: f(&self.spectral_baseline),
+            refined,
+        };
+        (measures, errors)
+    }
+
+    /// The refined map as mesh vertex pairs (source base vertex → target
+    /// vertex), in source-base order.
+    pub fn refined_vertex_map(&self, refined: &crate::refine::RefinedMap) -> crate::mesh::VertexMap {
+        crate::mesh::VertexMap {
+            pairs: self
+                .source_sample
+                .bases
+                .iter()
+                .copied()
+                .zip(refined.target_vertices.iter().copied())
+                .collect(),
         }
+    }
+
+    /// Measures of a refined (vertex-level) map, as [`Match::measure`] gives
+    /// them for base maps; ground-truth fields from target vertices that are
+    /// not bases are computed here under the truth solver.
+    pub fn measure_refined(
+        &self,
+        refined: &crate::refine::RefinedMap,
+        source: &PreparedMesh,
+        target: &PreparedMesh,
+        truth: Option<&GroundTruth>,
+        landmarks: Option<&Landmarks>,
+    ) -> MapMeasures {
+        self.evaluate_refined(refined, source, target, truth, landmarks)
+            .0
+    }
+
+    fn evaluate_refined(
+        &self,
+        refined: &crate::refine::RefinedMap,
+        source: &PreparedMesh,
+        target: &PreparedMesh,
+        truth: Option<&GroundTruth>,
+        landmarks: Option<&Landmarks>,
+    ) -> (MapMeasures, Option<Vec<Option<f64>>>) {
+        use crate::eval::{vertex_map_evaluation, VertexMapInput, VertexMapTruth};
+        let input = VertexMapInput {
+            source_sample: &self.source_sample,
+            source_geodesics: &self.source_geodesics,
+            target_vertices: &refined.target_vertices,
+            target_distances: &refined.target_distances,
+            radius: self.radius(),
+        };
+        let solver = target.solver(self.truth_geodesic);
+        let vt = truth
+            .zip(self.truth_geodesics.as_ref())
+            .map(|(truth, truth_geodesics)| VertexMapTruth {
+                truth,
+                target_bases: &self.target_sample.bases,
+                truth_geodesics,
+                truth_solver: &solver,
+                target_area: target.area,
+                landmarks: landmarks.map(|l| (&source.adjacency, l)),
+            });
+        vertex_map_evaluation(&input, vt.as_ref(), Parallelism::Rayon)
     }
 }

@@ -83,7 +83,9 @@ pub struct RefineOptions {
     pub min_relative_gain: f64,
     /// How the points move within a round. Default Jacobi.
     pub schedule: Schedule,
-    /// How the other matches weigh in (the objective). Default uniform.
+    /// How the other matches weigh in (the objective). Default Gaussian
+    /// weights of width 1.5 r: distances to far bases carry the stretch of
+    /// every joint between, so near matches place a point better.
     pub weighting: Weighting,
 }
 
@@ -94,7 +96,10 @@ impl Default for RefineOptions {
             max_rounds: 6,
             min_relative_gain: 0.005,
             schedule: Schedule::Jacobi,
-            weighting: Weighting::Uniform,
+            // measured on the 48 pairs of manifests/paper.csv with ground
+            // truth (docs/refine.md): median D_grd 0.483 r (EM) → 0.322 r,
+            // against 0.398 r with uniform weights (D_iso itself)
+            weighting: Weighting::Local { width: 1.5 },
         }
     }
 }
@@ -133,8 +138,12 @@ pub struct RefinedMap {
     /// Rounds run (the last may have been rejected or changed nothing).
     pub rounds_run: usize,
     /// D_iso of the start, then after each kept round (normalised units;
-    /// strictly decreasing).
+    /// never increasing).
     pub d_iso_history: Vec<f64>,
+    /// The objective (see [`Weighting`]) of the start, then after each kept
+    /// round (strictly decreasing; equal to `d_iso_history` under uniform
+    /// weights).
+    pub objective_history: Vec<f64>,
     /// N_S × N_S row-major normalised target distances between the refined
     /// points (row = source base), by the convention of [`map_distances`].
     pub target_distances: Vec<f64>,
@@ -492,7 +501,12 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
     }
 
     let mut distances = st.distances();
+    // The objective (D_iso under uniform weights) must fall for a round to
+    // be kept, and D_iso itself must not rise: a weighted objective moves
+    // points by their near matches, D_iso keeps the whole map honest.
+    let d_iso_of = |d: &[f64]| map_d_iso(input.source_geodesics, d);
     let mut history = vec![objective(&distances)];
+    let mut d_iso_history = vec![d_iso_of(&distances)];
     let rho = opts.search_radius * input.radius * input.target_geodesics.diameter;
     let (mut rounds, mut rounds_run) = (0, 0);
     while rounds_run < opts.max_rounds {
@@ -556,8 +570,11 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
             }
             let next_distances = st.distances();
             let d = objective(&next_distances);
-            if d < *history.last().expect("start recorded") {
-                break Some((d, next_distances));
+            let d_iso = d_iso_of(&next_distances);
+            if d < *history.last().expect("start recorded")
+                && d_iso <= *d_iso_history.last().expect("start recorded")
+            {
+                break Some((d, d_iso, next_distances));
             }
             // discard the round: back to the points before it
             st.points = before.clone();
@@ -569,11 +586,12 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
                 _ => break None,
             }
         };
-        let Some((d, next_distances)) = accepted else {
+        let Some((d, d_iso, next_distances)) = accepted else {
             break;
         };
         let last = *history.last().expect("start recorded");
         history.push(d);
+        d_iso_history.push(d_iso);
         distances = next_distances;
         rounds += 1;
         st.prune();
@@ -591,7 +609,8 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
         target_vertices: st.points,
         rounds,
         rounds_run,
-        d_iso_history: history,
+        d_iso_history,
+        objective_history: history,
         target_distances: distances,
         moved,
         fields_computed: st.fields_computed,

@@ -113,10 +113,16 @@ fn assert_never_raised(r: &RefinedMap, start_d_iso: f64, what: &str) {
         "{what}: history starts at the start's D_iso"
     );
     assert!(
-        r.d_iso_history.windows(2).all(|w| w[1] < w[0]),
+        r.d_iso_history.windows(2).all(|w| w[1] <= w[0]),
         "{what}: D_iso rose: {:?}",
         r.d_iso_history
     );
+    assert!(
+        r.objective_history.windows(2).all(|w| w[1] < w[0]),
+        "{what}: a kept round did not lower the objective: {:?}",
+        r.objective_history
+    );
+    assert_eq!(r.objective_history.len(), r.d_iso_history.len(), "{what}");
     assert!(
         r.d_iso() <= start_d_iso,
         "{what}: {} > {start_d_iso}",
@@ -147,13 +153,18 @@ fn refinement_never_raises_d_iso_from_good_and_bad_starts() {
                     .collect(),
             ),
         ];
-        for schedule in [Schedule::Jacobi, Schedule::GaussSeidel] {
+        let weightings = [Weighting::Uniform, Weighting::Local { width: 1.5 }];
+        for (schedule, weighting) in [Schedule::Jacobi, Schedule::GaussSeidel]
+            .into_iter()
+            .flat_map(|s| weightings.map(|w| (s, w)))
+        {
             let opts = RefineOptions {
                 schedule,
+                weighting,
                 ..Default::default()
             };
             for (what, start) in &starts {
-                let what = format!("creature {a}→{b}, {schedule:?}, {what}");
+                let what = format!("creature {a}→{b}, {schedule:?}, {weighting:?}, {what}");
                 let d0 = map_d_iso(
                     &m.source_geodesics,
                     &map_distances(

@@ -13,7 +13,7 @@ pub use ground_truth::{
     GroundTruthMeasures, VertexPair, PRINCETON_CURVE_MAX,
 };
 pub use symmetry::{flip_check, FlipVerdict, LandmarkError, Landmarks};
-pub use vertex_map::{vertex_map_measures, VertexMapInput, VertexMapTruth};
+pub use vertex_map::{vertex_map_evaluation, vertex_map_measures, VertexMapInput, VertexMapTruth};
 
 pub use crate::distortion::{d_iso, pair_distortions, total_distortion};
 use crate::geodesic::BaseGeodesics;

@@ -71,6 +71,18 @@ pub fn vertex_map_measures(
     truth: Option<&VertexMapTruth>,
     par: Parallelism,
 ) -> MapMeasures {
+    vertex_map_evaluation(input, truth, par).0
+}
+
+/// [`vertex_map_measures`] and, with ground truth (and its fields), the
+/// error of each pair in source-base order (raw geodesic distance on the
+/// target, as [`super::pair_errors`] gives it; `None` where unknown), from
+/// the same fields.
+pub fn vertex_map_evaluation(
+    input: &VertexMapInput,
+    truth: Option<&VertexMapTruth>,
+    par: Parallelism,
+) -> (MapMeasures, Option<Vec<Option<f64>>>) {
     let n = input.source_geodesics.n;
     assert_eq!(
         input.target_vertices.len(),
@@ -94,10 +106,10 @@ pub fn vertex_map_measures(
         flip: None,
     };
     let Some(t) = truth else {
-        return m;
+        return (m, None);
     };
     let Some(kept) = t.truth_geodesics.fields.as_ref() else {
-        return m;
+        return (m, None);
     };
     // the pseudo-sample: distinct target vertices, each with its truth field
     let mut base_of = vec![None; t.truth_solver.n_vertices()];
@@ -149,5 +161,6 @@ pub fn vertex_map_measures(
     m.flip = t
         .landmarks
         .and_then(|(adj, l)| flip_check(&map, adj, input.source_sample, &pseudo, t.truth, l));
-    m
+    let errors = super::pair_errors(&map, input.source_sample, &pseudo, t.truth);
+    (m, Some(errors))
 }
