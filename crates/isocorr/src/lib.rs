@@ -19,6 +19,7 @@
 //! | linear assignment on a cost matrix | [`assign`] |
 //! | EM iterations: E-step, matching, greedy refinement | [`em`] |
 //! | EM from many starts, handedness, choice and confidence | [`hypotheses`] |
+//! | dense map: cotan Laplacian, eigenpairs, functional map + ZoomOut | [`dense`] |
 //! | measures of a map: D_iso, D_grd, Princeton error | [`eval`] |
 //! | procedural shapes with known ground truth | [`synth`] |
 //!
@@ -27,6 +28,7 @@
 
 pub mod assign;
 pub mod cost;
+pub mod dense;
 pub mod distortion;
 pub mod em;
 pub mod eval;

@@ -59,6 +59,7 @@ const LAYERS: &[&str] = &[
     "assign",
     "em",
     "hypotheses",
+    "dense",
     "eval",
     "pipeline",
     "fuzzing",

@@ -1,0 +1,165 @@
+//! Measurements behind docs/dense.md (not a tutorial).
+//!
+//! ```text
+//! cargo run --release -p isocorr --example dense_probe -- eigen MESH K [K…]
+//! cargo run --release -p isocorr --example dense_probe -- dense SOURCE TARGET [GT]
+//! ```
+//!
+//! `dense` seeds the dense map with the EM's many-to-one map and prints its
+//! Princeton error on ≈ NEVAL (300) source vertices (fast marching), beside
+//! the sparse map spread by nearest base. Options by environment: K0, K,
+//! STEP, SAMPLES, MU, SWEEPS, B.
+//!
+//! ```text
+//! ```
+
+use isocorr::dense::eigen::{relative_residuals, smallest_eigenpairs, EigenOptions};
+use isocorr::dense::laplacian::cotan_laplacian;
+use isocorr::mesh::io::read_mesh;
+use isocorr::mesh::{LoadOptions, TriMesh};
+use isocorr::dense::{dense_map, DenseOptions};
+use isocorr::eval::GroundTruth;
+use isocorr::geometry::Adjacency;
+use isocorr::mesh::VertexId;
+use isocorr::pipeline::{match_meshes, MatchOptions, PreparedMesh};
+use isocorr::Parallelism;
+use rayon::prelude::*;
+use std::time::Instant;
+
+fn load(path: &str) -> TriMesh {
+    match read_mesh(path.as_ref(), &LoadOptions::default()) {
+        Ok(loaded) => loaded.mesh,
+        Err(e) => {
+            eprintln!("{e}");
+            std::process::exit(3);
+        }
+    }
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+fn eigen(args: &[String]) {
+    let mesh = load(&args[0]);
+    let t = Instant::now();
+    let lap = cotan_laplacian(&mesh);
+    let t_lap = ms(t);
+    let b: usize = std::env::var("B").ok().and_then(|s| s.parse().ok()).unwrap_or(24);
+    for k in args[1..].iter().map(|s| s.parse::<usize>().unwrap()) {
+        let opts = EigenOptions {
+            block_size: b,
+            ..Default::default()
+        };
+        let t = Instant::now();
+        let e = smallest_eigenpairs(&lap, k, &opts).unwrap();
+        let t_e = ms(t);
+        let worst = relative_residuals(&lap, &e).into_iter().fold(0.0f64, f64::max);
+        println!(
+            "{} V={} k={k} b={b}: laplacian {t_lap:.0} ms, eigen {t_e:.0} ms, basis {}, est {:.1e}, true residual {worst:.1e}, λ·A/4π [1]={:.3} [k-1]={:.3}",
+            args[0],
+            mesh.n_vertices(),
+            e.basis_dim,
+            e.residual_estimate,
+            e.values[1] * lap.area() / (4.0 * std::f64::consts::PI),
+            e.values[k - 1] * lap.area() / (4.0 * std::f64::consts::PI),
+        );
+    }
+}
+
+/// Princeton error (geodesic on the target / sqrt(target area)) of `map`
+/// on a deterministic subsample of about `n` source vertices with truth.
+fn princeton(
+    source: &TriMesh,
+    target: &TriMesh,
+    truth: &GroundTruth,
+    maps: &[&[VertexId]],
+    n: usize,
+) -> Vec<f64> {
+    let adj = Adjacency::from_mesh(target);
+    let area = isocorr::geometry::surface_area(target);
+    let referenced = source.referenced();
+    let picks: Vec<usize> = (0..source.n_vertices())
+        .filter(|&v| referenced[v] && truth.target_of(VertexId(v as u32)).is_some())
+        .collect();
+    let stride = (picks.len() / n).max(1);
+    let picks: Vec<usize> = picks.into_iter().step_by(stride).collect();
+    let fm = isocorr::geodesic::fast_marching::FastMarching::new(target);
+    let sums: Vec<Vec<f64>> = picks
+        .par_iter()
+        .map_init(isocorr::geodesic::fast_marching::FmmWorkspace::new, |ws, &v| {
+            let t = truth.target_of(VertexId(v as u32)).unwrap();
+            let f = fm.field(&adj, ws, t.0);
+            maps.iter().map(|m| f[m[v].idx()]).collect()
+        })
+        .collect();
+    (0..maps.len())
+        .map(|i| sums.iter().map(|s| s[i]).sum::<f64>() / sums.len() as f64 / area.sqrt())
+        .collect()
+}
+
+fn env<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name).ok().and_then(|s| s.parse().ok()).unwrap_or(default)
+}
+
+fn dense(args: &[String]) {
+    let (source, target) = (load(&args[0]), load(&args[1]));
+    let truth = match args.get(2) {
+        Some(gt) => GroundTruth::from_file(gt.as_ref(), &source, &target).unwrap(),
+        None => GroundTruth::Identity,
+    };
+    let t = Instant::now();
+    let (ps, pt) = (
+        PreparedMesh::new(source.clone(), Parallelism::Rayon),
+        PreparedMesh::new(target.clone(), Parallelism::Rayon),
+    );
+    let m = match_meshes(&ps, &pt, &MatchOptions::default(), Parallelism::Rayon, &mut |_| {})
+        .expect("match");
+    let match_ms = ms(t);
+    let seeds = m.vertex_map(&m.em.many_to_one).pairs;
+    let d = DenseOptions::default();
+    let opts = DenseOptions {
+        k_init: env("K0", d.k_init),
+        k_final: env("K", d.k_final),
+        step: env("STEP", d.step),
+        samples: env("SAMPLES", d.samples),
+        commutativity: env("MU", d.commutativity),
+        sweeps: env("SWEEPS", d.sweeps),
+        eigen: EigenOptions {
+            block_size: env("B", d.eigen.block_size),
+            ..d.eigen
+        },
+    };
+    let t = Instant::now();
+    let dm = dense_map(&source, &target, &seeds, &opts, Parallelism::Rayon).expect("dense");
+    let dense_ms = ms(t);
+    // baseline: each source vertex takes the target of its nearest source
+    // base's match (nearest on the edge graph)
+    let adj_s = Adjacency::from_mesh(&source);
+    let bases: Vec<u32> = seeds.iter().map(|p| p.0 .0).collect();
+    let (_, label) = isocorr::geodesic::dijkstra::multi_source(&adj_s, &bases);
+    let baseline: Vec<VertexId> = label
+        .iter()
+        .map(|&l| seeds.get(l as usize).map_or(VertexId(0), |p| p.1))
+        .collect();
+    let n_eval = env("NEVAL", 300usize);
+    let err = princeton(&source, &target, &truth, &[&dm.target_of, &baseline], n_eval);
+    let tm = dm.timings_ms;
+    println!(
+        "{} -> {}: seeds {} k {}..{} step {} samples {} mu {}: dense {:.4} (nearest-base {:.4}) | match {match_ms:.0} ms, dense {dense_ms:.0} ms = lap {:.0} + eigen {:.0} (basis {:?}) + zoomout {:.0} + nearest {:.0}",
+        args[0], args[1], dm.seeds_used, opts.k_init, opts.k_final, opts.step, opts.samples, opts.commutativity,
+        err[0], err[1], tm.laplacian, tm.eigen, dm.eigen_basis, tm.zoomout, tm.nearest
+    );
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match args.first().map(String::as_str) {
+        Some("eigen") => eigen(&args[1..]),
+        Some("dense") => dense(&args[1..]),
+        _ => {
+            eprintln!("usage: dense_probe eigen MESH K [K…]");
+            std::process::exit(2);
+        }
+    }
+}

@@ -1,0 +1,445 @@
+//! The k smallest generalised eigenpairs `W φ = λ M φ` of a [`Laplacian`]
+//! (W the cotangent stiffness, M the lumped mass), M-orthonormal.
+//!
+//! Method: shift-invert block Krylov (block Lanczos with full
+//! reorthogonalisation and no restart) on the symmetric operator
+//! `Op = M^{1/2} (W + σM)^{-1} M^{1/2}` (eigenvalues θ = 1/(λ + σ), the
+//! largest θ being the wanted smallest λ), one sparse Cholesky factor of
+//! `W + σM` from faer (AMD ordering, supernodal), Rayleigh–Ritz with faer's
+//! dense self-adjoint EVD. `φ = M^{-1/2} ψ` for each Ritz vector ψ, so
+//! `φᵀ M φ = I` holds to rounding.
+//!
+//! Why hand-written rather than faer's `matrix_free::eigen::
+//! partial_self_adjoint_eigen` (Krylov–Schur): that one applies the
+//! operator to one vector at a time and reorthogonalises with vector–vector
+//! products; a block of b vectors turns the triangular solves and the
+//! reorthogonalisation into matrix–matrix products, which is what makes
+//! k = 100–150 pairs on 25–52K vertices fit in a fraction of a second
+//! (docs/dense.md has both measured). No restart: the basis grows by one
+//! block until every wanted pair has converged, which at these k takes a
+//! basis of ≈ 1.5–2 k vectors (n × m doubles: 52K × 300 ≈ 125 MB at most).
+//! The eigen crates on crates.io we looked at are dense-only or unmaintained.
+//!
+//! Every faer call runs with `Par::Seq`, so the result does not depend on
+//! the thread count; the start block is a fixed pseudo-random sequence.
+
+use super::laplacian::Laplacian;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::matmul::matmul;
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
+};
+use faer::sparse::SparseColMat;
+use faer::reborrow::{Reborrow, ReborrowMut};
+use faer::{Accum, Conj, Mat, MatMut, MatRef, Par};
+
+/// Tuning of the eigen-solve. Defaults are what `match --dense` uses.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct EigenOptions {
+    /// Krylov block size b (vectors per sparse solve). Default 4.
+    pub block_size: usize,
+    /// Converged when every wanted pair's residual estimate
+    /// ‖Op ψ − θ ψ‖ / θ is at most this. Default 1e-8.
+    pub tolerance: f64,
+    /// The shift σ in units of 4π / area (Weyl's law: λ_k ≈ 4π k / area),
+    /// so σ = 1 sits one eigenvalue-spacing above the kernel. Default 1.
+    pub shift: f64,
+    /// Give up when the basis reaches this many times k (+ a block) and
+    /// some pair is still unconverged. Default 4.
+    pub max_basis_factor: f64,
+}
+
+impl Default for EigenOptions {
+    fn default() -> Self {
+        EigenOptions {
+            block_size: 4,
+            tolerance: 1e-8,
+            shift: 1.0,
+            max_basis_factor: 4.0,
+        }
+    }
+}
+
+/// The k smallest eigenpairs.
+#[derive(Debug, Clone)]
+pub struct Eigenpairs {
+    /// k eigenvalues λ, ascending, in 1 / (squared mesh units).
+    pub values: Vec<f64>,
+    /// #A × k eigenvectors φ (rows = the Laplacian's active vertices),
+    /// M-orthonormal: φᵀ M φ = I.
+    pub vectors: Mat<f64>,
+    /// Size of the Krylov basis it took.
+    pub basis_dim: usize,
+    /// Largest residual estimate ‖Op ψ − θ ψ‖ / θ over the k pairs.
+    pub residual_estimate: f64,
+}
+
+/// Why an eigen-solve failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EigenError {
+    /// More pairs asked for than the mesh has active vertices.
+    #[error("asked for {k} eigenpairs of a Laplacian with only {n} active vertices")]
+    TooFewVertices {
+        /// pairs asked for
+        k: usize,
+        /// active vertices
+        n: usize,
+    },
+    /// The sparse Cholesky factorisation of W + σM failed (not positive
+    /// definite numerically: a mesh with extreme slivers).
+    #[error("sparse Cholesky factorisation of W + σM failed: {0}")]
+    Factorisation(String),
+    /// The dense eigen-decomposition of the projected problem failed.
+    #[error("dense eigen-decomposition of the projected problem did not converge")]
+    DenseEvd,
+    /// The basis reached its cap before every pair converged.
+    #[error("eigen-solve did not converge: residual {residual:.2e} with a basis of {basis_dim}")]
+    NoConvergence {
+        /// largest residual estimate at the cap
+        residual: f64,
+        /// basis size at the cap
+        basis_dim: usize,
+    },
+}
+
+/// `(W + σM)^{-1}` as a sparse Cholesky factor, with `M^{1/2}` beside it:
+/// applies the shift-invert operator to a block of vectors.
+pub struct ShiftInvert {
+    symbolic: SymbolicCholesky<u32>,
+    values: Vec<f64>,
+    sqrt_mass: Vec<f64>,
+    /// The shift σ (1 / squared mesh units).
+    pub sigma: f64,
+}
+
+impl std::fmt::Debug for ShiftInvert {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ShiftInvert")
+            .field("n", &self.sqrt_mass.len())
+            .field("sigma", &self.sigma)
+            .finish()
+    }
+}
+
+impl ShiftInvert {
+    /// Factor `W + σM` for the Laplacian `lap`.
+    pub fn new(lap: &Laplacian, sigma: f64) -> Result<Self, EigenError> {
+        let n = lap.n_active();
+        let w = lap.stiffness.as_ref();
+        // W + σM: W has every diagonal entry stored (see cotan_laplacian),
+        // so the pattern is W's and only the diagonal values change.
+        let mut shifted: SparseColMat<u32, f64> = lap.stiffness.clone();
+        {
+            let col_ptr: Vec<u32> = w.col_ptr().to_vec();
+            let row_idx: Vec<u32> = w.row_idx().to_vec();
+            let vals = shifted.val_mut();
+            for j in 0..n {
+                for p in col_ptr[j] as usize..col_ptr[j + 1] as usize {
+                    if row_idx[p] as usize == j {
+                        vals[p] += sigma * lap.mass[j];
+                    }
+                }
+            }
+        }
+        let err = |e: &dyn std::fmt::Display| EigenError::Factorisation(e.to_string());
+        let symbolic = factorize_symbolic_cholesky(
+            shifted.symbolic(),
+            faer::Side::Lower,
+            SymmetricOrdering::Amd,
+            Default::default(),
+        )
+        .map_err(|e| err(&e))?;
+        let mut values = vec![0.0; symbolic.len_val()];
+        let par = Par::Seq;
+        let mut mem = MemBuffer::new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()));
+        symbolic
+            .factorize_numeric_llt(
+                &mut values,
+                shifted.as_ref(),
+                faer::Side::Lower,
+                Default::default(),
+                par,
+                MemStack::new(&mut mem),
+                Default::default(),
+            )
+            .map_err(|e| err(&e))?;
+        Ok(ShiftInvert {
+            symbolic,
+            values,
+            sqrt_mass: lap.mass.iter().map(|m| m.sqrt()).collect(),
+            sigma,
+        })
+    }
+
+    /// Number of stored values of the Cholesky factor.
+    pub fn factor_len(&self) -> usize {
+        self.values.len()
+    }
+
+    /// `x ← M^{1/2} (W + σM)^{-1} M^{1/2} x`, for an #A × b block.
+    pub fn apply_in_place(&self, mut x: MatMut<'_, f64>, mem: &mut MemBuffer) {
+        let d = &self.sqrt_mass;
+        for j in 0..x.ncols() {
+            for (i, &di) in d.iter().enumerate() {
+                x[(i, j)] *= di;
+            }
+        }
+        LltRef::new(&self.symbolic, &self.values).solve_in_place_with_conj(
+            Conj::No,
+            x.rb_mut(),
+            Par::Seq,
+            MemStack::new(mem),
+        );
+        for j in 0..x.ncols() {
+            for (i, &di) in d.iter().enumerate() {
+                x[(i, j)] *= di;
+            }
+        }
+    }
+
+    /// Workspace for [`Self::apply_in_place`] on `cols` columns.
+    pub fn workspace(&self, cols: usize) -> MemBuffer {
+        MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(cols, Par::Seq))
+    }
+}
+
+/// The `k` smallest eigenpairs of `lap` (see the module docs).
+pub fn smallest_eigenpairs(
+    lap: &Laplacian,
+    k: usize,
+    opts: &EigenOptions,
+) -> Result<Eigenpairs, EigenError> {
+    let n = lap.n_active();
+    let b = opts.block_size.max(1);
+    if k == 0 {
+        return Ok(Eigenpairs {
+            values: Vec::new(),
+            vectors: Mat::zeros(n, 0),
+            basis_dim: 0,
+            residual_estimate: 0.0,
+        });
+    }
+    if k + b > n {
+        return Err(EigenError::TooFewVertices { k, n });
+    }
+    let area = lap.area();
+    let sigma = opts.shift * 4.0 * std::f64::consts::PI / area;
+    let t0 = std::time::Instant::now();
+    let op = ShiftInvert::new(lap, sigma)?;
+    let dbg = std::env::var("EIG_DEBUG").is_ok();
+    if dbg { eprintln!("factor {} values, {:.0} ms", op.factor_len(), t0.elapsed().as_secs_f64()*1e3); }
+    let (mut t_apply, mut t_orth, mut t_evd) = (0.0, 0.0, 0.0);
+    let cap = ((opts.max_basis_factor * k as f64) as usize + b).min(n - b) / b * b;
+    let cap = cap.max(b);
+    let mut v = Mat::<f64>::zeros(n, cap + b);
+    // H = Vᵀ Op V, block upper Hessenberg (block tridiagonal in exact
+    // arithmetic) from the Gram–Schmidt coefficients.
+    let mut h = Mat::<f64>::zeros(cap + b, cap);
+    let mut mem = op.workspace(b);
+    // fixed pseudo-random start block (splitmix64), never the constant
+    // vector (the kernel's eigenvector: a one-dimensional Krylov space)
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut rand = move || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    for j in 0..b {
+        for i in 0..n {
+            v[(i, j)] = rand();
+        }
+    }
+    let mut r0 = Mat::<f64>::zeros(b, b);
+    orthonormalise_block(v.as_mut(), 0, b, r0.as_mut(), &mut rand);
+    let mut m = 0; // columns of V whose Op image has been taken
+    let mut result = None;
+    let mut last_res = f64::INFINITY;
+    while m < cap {
+        // Y = Op V_j, into the next block's slot
+        let (done, mut next) = v.as_mut().split_at_col_mut(m + b);
+        let mut y = next.rb_mut().get_mut(.., ..b);
+        y.copy_from(done.rb().get(.., m..m + b));
+        let t1 = std::time::Instant::now();
+        op.apply_in_place(y.rb_mut(), &mut mem);
+        t_apply += t1.elapsed().as_secs_f64()*1e3;
+        let t1 = std::time::Instant::now();
+        // full reorthogonalisation against V[:, ..m+b], twice (CGS2)
+        let basis = done.rb();
+        let mut c = Mat::<f64>::zeros(m + b, b);
+        for _ in 0..2 {
+            let mut c1 = Mat::<f64>::zeros(m + b, b);
+            matmul(c1.as_mut(), Accum::Replace, basis.transpose(), y.rb(), 1.0, Par::Seq);
+            matmul(y.rb_mut(), Accum::Add, basis, c1.as_ref(), -1.0, Par::Seq);
+            c += &c1;
+        }
+        let mut r = Mat::<f64>::zeros(b, b);
+        orthonormalise_block(v.as_mut().get_mut(.., ..m + 2 * b), m + b, b, r.as_mut(), &mut rand);
+        h.as_mut().get_mut(..m + b, m..m + b).copy_from(&c);
+        h.as_mut().get_mut(m + b..m + 2 * b, m..m + b).copy_from(&r);
+        m += b;
+        t_orth += t1.elapsed().as_secs_f64()*1e3;
+        if m < k + b {
+            continue;
+        }
+        let t1 = std::time::Instant::now();
+        // Rayleigh–Ritz on the m × m projection
+        let t = Mat::from_fn(m, m, |i, j| 0.5 * (h[(i, j)] + h[(j, i)]));
+        let (theta, q) = sym_evd(t.as_ref())?;
+        // largest θ last: the wanted k are columns m-1, m-2, …, m-k
+        let last_rows = h.as_ref().get(m..m + b, m - b..m);
+        let mut worst: f64 = 0.0;
+        for i in 0..k {
+            let col = m - 1 - i;
+            let qi = q.as_ref().get(m - b..m, col);
+            let mut s2 = 0.0;
+            for a in 0..b {
+                let mut s = 0.0;
+                for c2 in 0..b {
+                    s += last_rows[(a, c2)] * qi[c2];
+                }
+                s2 += s * s;
+            }
+            worst = worst.max(s2.sqrt() / theta[col].abs());
+        }
+        last_res = worst;
+        t_evd += t1.elapsed().as_secs_f64()*1e3;
+        if dbg && false { eprintln!("m={m} worst={worst:.2e} theta_top={:.4e} theta_k={:.4e}", theta[m-1], theta[m-k]); }
+        if worst <= opts.tolerance {
+            result = Some((theta, q, m));
+            break;
+        }
+    }
+    if dbg { eprintln!("apply {t_apply:.0} ms, orth {t_orth:.0} ms, evd {t_evd:.0} ms"); }
+    let Some((theta, q, m)) = result else {
+        return Err(EigenError::NoConvergence {
+            residual: last_res,
+            basis_dim: m,
+        });
+    };
+    // Ritz vectors ψ = V Q (wanted columns, ascending λ), φ = M^{-1/2} ψ
+    let qk = Mat::from_fn(m, k, |i, j| q[(i, m - 1 - j)]);
+    let mut phi = Mat::<f64>::zeros(n, k);
+    matmul(phi.as_mut(), Accum::Replace, v.as_ref().get(.., ..m), qk.as_ref(), 1.0, Par::Seq);
+    for j in 0..k {
+        for i in 0..n {
+            phi[(i, j)] /= lap.mass[i].sqrt();
+        }
+    }
+    let values = (0..k).map(|j| 1.0 / theta[m - 1 - j] - sigma).collect();
+    Ok(Eigenpairs {
+        values,
+        vectors: phi,
+        basis_dim: m,
+        residual_estimate: last_res,
+    })
+}
+
+/// Orthonormalise columns `from..from+b` of `v` in place by modified
+/// Gram–Schmidt, twice, within the block (columns before `from` must be
+/// orthonormal and already projected out), writing the coefficients into the b × b upper
+/// triangle `r` (so that old block = new block · r). A column that
+/// vanishes (the Krylov space closed) is replaced by a fresh pseudo-random
+/// one, orthogonalised against everything, with a zero coefficient.
+fn orthonormalise_block(
+    mut v: MatMut<'_, f64>,
+    from: usize,
+    b: usize,
+    mut r: MatMut<'_, f64>,
+    rand: &mut impl FnMut() -> f64,
+) {
+    for j in 0..b {
+        let cj = from + j;
+        let before = v.rb().col(cj).norm_l2();
+        for _ in 0..2 {
+            for i in 0..j {
+                let ci = from + i;
+                let d = v.rb().col(ci).transpose() * v.rb().col(cj);
+                let (a, mut bcol) = v.rb_mut().two_cols_mut(ci, cj);
+                bcol += faer::Scale(-d) * a;
+                r[(i, j)] += d;
+            }
+        }
+        let norm = v.rb().col(cj).norm_l2();
+        if norm > 1e-10 * before.max(f64::MIN_POSITIVE) && norm > 0.0 {
+            r[(j, j)] = norm;
+            let mut c = v.rb_mut().col_mut(cj);
+            c *= faer::Scale(1.0 / norm);
+        } else {
+            // breakdown: continue the basis with a fresh direction
+            for i in 0..v.nrows() {
+                v[(i, cj)] = rand();
+            }
+            let (prev, mut rest) = v.rb_mut().split_at_col_mut(cj);
+            let mut c = rest.rb_mut().col_mut(0);
+            for _ in 0..2 {
+                for i in 0..cj {
+                    let d = prev.rb().col(i).transpose() * c.rb();
+                    c += faer::Scale(-d) * prev.rb().col(i);
+                }
+            }
+            let nn = c.norm_l2();
+            c *= faer::Scale(1.0 / nn);
+            r[(j, j)] = 0.0;
+        }
+    }
+}
+
+/// Eigen-decomposition of a small symmetric matrix, eigenvalues ascending.
+pub(crate) fn sym_evd(a: MatRef<'_, f64>) -> Result<(Vec<f64>, Mat<f64>), EigenError> {
+    let n = a.nrows();
+    let mut s = faer::diag::Diag::<f64>::zeros(n);
+    let mut u = Mat::<f64>::zeros(n, n);
+    let par = Par::Seq;
+    let params = Default::default();
+    let mut mem = MemBuffer::new(faer::linalg::evd::self_adjoint_evd_scratch::<f64>(
+        n,
+        faer::linalg::evd::ComputeEigenvectors::Yes,
+        par,
+        params,
+    ));
+    faer::linalg::evd::self_adjoint_evd(
+        a,
+        s.as_mut(),
+        Some(u.as_mut()),
+        par,
+        MemStack::new(&mut mem),
+        params,
+    )
+    .map_err(|_| EigenError::DenseEvd)?;
+    let s = s.column_vector();
+    Ok(((0..n).map(|i| s[i]).collect(), u))
+}
+
+/// The relative residual of each pair, computed afresh from the matrices:
+/// `‖W φ − λ M φ‖_{M⁻¹} / max(λ, 4π / area)` (‖M φ‖_{M⁻¹} = 1 for an
+/// M-normalised φ; the floor keeps the kernel's λ ≈ 0 from dividing by 0).
+pub fn relative_residuals(lap: &Laplacian, pairs: &Eigenpairs) -> Vec<f64> {
+    let n = lap.n_active();
+    let k = pairs.values.len();
+    let mut wphi = Mat::<f64>::zeros(n, k);
+    faer::sparse::linalg::matmul::sparse_dense_matmul(
+        wphi.as_mut(),
+        Accum::Replace,
+        lap.stiffness.as_ref(),
+        pairs.vectors.as_ref(),
+        1.0,
+        Par::Seq,
+    );
+    let floor = 4.0 * std::f64::consts::PI / lap.area();
+    (0..k)
+        .map(|j| {
+            let lam = pairs.values[j];
+            let s: f64 = (0..n)
+                .map(|i| {
+                    let r = wphi[(i, j)] - lam * lap.mass[i] * pairs.vectors[(i, j)];
+                    r * r / lap.mass[i]
+                })
+                .sum();
+            s.sqrt() / lam.max(floor)
+        })
+        .collect()
+}

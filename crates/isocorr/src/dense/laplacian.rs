@@ -1,0 +1,166 @@
+//! Cotangent Laplace–Beltrami operator and lumped mass matrix of a mesh.
+//!
+//! Conventions (libigl's sign flipped to make the operator positive):
+//! the **stiffness** `W` is #A × #A, symmetric positive semi-definite,
+//! `W_ij = −(cot α_ij + cot β_ij) / 2` for an edge ij (α, β the corners
+//! opposite it), `W_ii = −Σ_j W_ij`, so every row sums to zero and
+//! `xᵀ W x` is the Dirichlet energy of the piecewise-linear function x.
+//! The **mass** is lumped (diagonal): each vertex's mixed Voronoi area
+//! ([`crate::geometry::mixed_voronoi_areas`]), in squared mesh units.
+//!
+//! Only the *active* vertices enter: those of positive mass, i.e. used by
+//! at least one face that is not zero-area. Zero-area faces
+//! ([`TriMesh::zero_area_faces`]) are left out of both matrices — their
+//! cotangents are unbounded and their area is nil, so they carry no
+//! Dirichlet energy a finite element could see. Unreferenced vertices and
+//! vertices of zero-area faces only get no row; [`Laplacian::vertices`]
+//! maps a row back to its mesh vertex.
+//!
+//! Why mixed Voronoi rather than barycentric (a third of each face) areas:
+//! both are positive and sum to the surface area, and converge to the same
+//! spectrum; the mixed Voronoi area is the one the crate already uses for
+//! curvature, and on the irregular meshes we meet (SCAPE, remeshed
+//! targets) it follows the cotangent weights' own dual cells, which gives
+//! eigenvalues a little closer to the sphere's (measured in the unit test
+//! `sphere_spectrum_*`: both within the stated tolerance).
+//!
+//! Boundary edges (one face) simply get one cotangent: that is the natural
+//! (Neumann) boundary condition of the finite-element Laplacian.
+
+use crate::mesh::{TriMesh, VertexId};
+use faer::sparse::{SparseColMat, Triplet};
+
+/// The cotangent stiffness and lumped mass of a mesh's active vertices.
+#[derive(Debug, Clone)]
+pub struct Laplacian {
+    /// #A × #A cotangent stiffness (CSC, u32 indices), symmetric positive
+    /// semi-definite, rows summing to 0. Row/column a is mesh vertex
+    /// `vertices[a]`. Scale-free (cotangents do not change with size).
+    pub stiffness: SparseColMat<u32, f64>,
+    /// #A lumped masses (mixed Voronoi areas, squared mesh units), all > 0.
+    pub mass: Vec<f64>,
+    /// #A mesh vertex of each row, increasing.
+    pub vertices: Vec<VertexId>,
+    /// #V row of each mesh vertex, `None` for an inactive vertex.
+    pub row_of: Vec<Option<u32>>,
+}
+
+impl Laplacian {
+    /// Number of active vertices (rows).
+    pub fn n_active(&self) -> usize {
+        self.vertices.len()
+    }
+
+    /// Total mass: the surface area of the non-degenerate faces.
+    pub fn area(&self) -> f64 {
+        self.mass.iter().sum()
+    }
+
+    /// The mass as a diagonal sparse matrix (#A × #A, CSC).
+    pub fn mass_matrix(&self) -> SparseColMat<u32, f64> {
+        let t: Vec<Triplet<u32, u32, f64>> = self
+            .mass
+            .iter()
+            .enumerate()
+            .map(|(a, &m)| Triplet::new(a as u32, a as u32, m))
+            .collect();
+        SparseColMat::try_new_from_triplets(self.n_active(), self.n_active(), &t)
+            .expect("diagonal triplets are valid")
+    }
+}
+
+/// The cotangent Laplacian and mixed Voronoi mass of `mesh` (see the module
+/// docs for the conventions). An empty or fully degenerate mesh gives a
+/// 0 × 0 Laplacian.
+pub fn cotan_laplacian(mesh: &TriMesh) -> Laplacian {
+    let zero = mesh.zero_area_faces();
+    let area = crate::geometry::mixed_voronoi_areas(mesh);
+    let nv = mesh.n_vertices();
+    // Active = positive mass. mixed_voronoi_areas skips exactly the
+    // zero-area faces too, and every non-degenerate face gives each of its
+    // corners a positive share, so a vertex has a stiffness entry iff it is
+    // active.
+    let mut row_of = vec![None; nv];
+    let mut vertices = Vec::new();
+    let mut mass = Vec::new();
+    for (v, &a) in area.iter().enumerate() {
+        if a > 0.0 {
+            row_of[v] = Some(vertices.len() as u32);
+            vertices.push(VertexId(v as u32));
+            mass.push(a);
+        }
+    }
+    // Half-cotangent of each corner, onto the opposite edge (lower row
+    // first); duplicates (the two faces of an edge) summed after a sort so
+    // that the order of additions is fixed.
+    let mut half: Vec<(u32, u32, f64)> = Vec::with_capacity(3 * mesh.n_faces());
+    for (fi, f) in mesh.faces.iter().enumerate() {
+        if zero[fi] {
+            continue;
+        }
+        let p = f.map(|v| mesh.positions[v as usize]);
+        // every corner of a non-degenerate face has a positive mixed
+        // Voronoi share; the check only guards against a future change there
+        let [Some(r0), Some(r1), Some(r2)] = f.map(|v| row_of[v as usize]) else {
+            continue;
+        };
+        let r = [r0, r1, r2];
+        let a2 = norm(cross(sub(p[1], p[0]), sub(p[2], p[0])));
+        for k in 0..3 {
+            let (j, l) = ((k + 1) % 3, (k + 2) % 3);
+            let cot = dot(sub(p[j], p[k]), sub(p[l], p[k])) / a2;
+            let (a, b) = (r[j].min(r[l]), r[j].max(r[l]));
+            if a != b {
+                half.push((a, b, 0.5 * cot));
+            }
+        }
+    }
+    half.sort_by(|x, y| (x.0, x.1).cmp(&(y.0, y.1)));
+    let n = vertices.len();
+    let mut diag = vec![0.0; n];
+    let mut t: Vec<Triplet<u32, u32, f64>> = Vec::with_capacity(half.len() + n);
+    let mut i = 0;
+    while i < half.len() {
+        let (a, b) = (half[i].0, half[i].1);
+        let mut w = 0.0;
+        while i < half.len() && half[i].0 == a && half[i].1 == b {
+            w += half[i].2;
+            i += 1;
+        }
+        t.push(Triplet::new(a, b, -w));
+        t.push(Triplet::new(b, a, -w));
+        diag[a as usize] += w;
+        diag[b as usize] += w;
+    }
+    for (a, &d) in diag.iter().enumerate() {
+        t.push(Triplet::new(a as u32, a as u32, d));
+    }
+    let stiffness =
+        SparseColMat::try_new_from_triplets(n, n, &t).expect("edge triplets are in range");
+    Laplacian {
+        stiffness,
+        mass,
+        vertices,
+        row_of,
+    }
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn norm(a: [f64; 3]) -> f64 {
+    dot(a, a).sqrt()
+}

@@ -1,0 +1,385 @@
+//! Dense maps: every source vertex → a target vertex, by spectral
+//! upsampling of a sparse map.
+//!
+//! Stages ([`dense_map`]): the cotangent Laplacian and lumped mass of each
+//! mesh ([`laplacian`]); their k smallest generalised eigenpairs
+//! ([`eigen`]); a small functional map fitted to the seed pairs, grown by
+//! ZoomOut on a few thousand sampled vertices, then every source vertex's
+//! nearest target vertex in the spectral embedding, found by descent on the
+//! target's edge graph from where its nearest sample went ([`zoomout`]).
+//!
+//! Direction: [`DenseMap::target_of`]`[source vertex] = target vertex`, one
+//! entry per source vertex. (pyFM's `p2p_21` indexes the other way: entry
+//! i is the vertex of mesh 1 that vertex i of mesh 2 goes to.)
+
+pub mod eigen;
+pub mod laplacian;
+pub mod zoomout;
+
+use crate::geometry::Adjacency;
+use crate::mesh::{TriMesh, VertexId};
+use crate::Parallelism;
+use eigen::{smallest_eigenpairs, EigenError, EigenOptions, Eigenpairs};
+use laplacian::{cotan_laplacian, Laplacian};
+use std::time::Instant;
+
+/// Options of the dense map. `Default` is what `match --dense` uses.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct DenseOptions {
+    /// Size k0 of the functional map fitted to the seeds. Default 20.
+    pub k_init: usize,
+    /// Size of the last ZoomOut map, = the number of eigenpairs computed
+    /// per mesh. Default 100.
+    pub k_final: usize,
+    /// ZoomOut's growth per iteration. Default 5.
+    pub step: usize,
+    /// About this many vertices per mesh carry the ZoomOut iterations
+    /// (a grid subsample, one vertex per occupied cell). Default 2000.
+    pub samples: usize,
+    /// Weight μ of the Laplacian-commutativity penalty in the seed fit
+    /// (see [`zoomout::fit_from_seeds`]). Default 0.1.
+    pub commutativity: f64,
+    /// Propagation sweeps of the final nearest-neighbour descent (each
+    /// source vertex also tries its neighbours' targets). Default 2.
+    pub sweeps: usize,
+    /// The eigen-solver's tuning.
+    pub eigen: EigenOptions,
+}
+
+impl Default for DenseOptions {
+    fn default() -> Self {
+        DenseOptions {
+            k_init: 20,
+            k_final: 100,
+            step: 5,
+            samples: 2000,
+            commutativity: 0.1,
+            sweeps: 2,
+            eigen: EigenOptions::default(),
+        }
+    }
+}
+
+/// Wall-clock time of each stage, milliseconds (both meshes together).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DenseTimings {
+    /// Both Laplacians and masses.
+    pub laplacian: f64,
+    /// Both eigen-solves (run side by side under `Parallelism::Rayon`).
+    pub eigen: f64,
+    /// Sampling, the seed fit and the ZoomOut iterations.
+    pub zoomout: f64,
+    /// The final point map over all source vertices.
+    pub nearest: f64,
+}
+
+/// A dense map and how it was made.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DenseMap {
+    /// #V_source target vertices: `target_of[v]` is where source vertex v
+    /// goes. Complete: every source vertex has one, a valid target vertex
+    /// used by a non-degenerate face.
+    pub target_of: Vec<VertexId>,
+    /// Stage timings.
+    pub timings_ms: DenseTimings,
+    /// Seed pairs used (after dropping seeds on inactive vertices and
+    /// duplicates).
+    pub seeds_used: usize,
+    /// The k schedule actually run: k_init, k_init + step, …, k_final.
+    pub k_schedule: Vec<usize>,
+    /// Krylov basis size of the (source, target) eigen-solves.
+    pub eigen_basis: (usize, usize),
+}
+
+/// Why a dense map could not be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DenseError {
+    /// A mesh has no face of positive area.
+    #[error("the {mesh} mesh has no face of positive area")]
+    EmptyMesh {
+        /// "source" or "target"
+        mesh: &'static str,
+    },
+    /// Too few usable seed pairs to fit a functional map.
+    #[error("{usable} usable seed pairs (of {given}); at least {needed} are needed (seeds on unreferenced or degenerate vertices are dropped)")]
+    TooFewSeeds {
+        /// seeds given
+        given: usize,
+        /// seeds on active vertices, distinct
+        usable: usize,
+        /// the minimum
+        needed: usize,
+    },
+    /// A seed names a vertex the mesh does not have.
+    #[error("seed {index} names {mesh} vertex {vertex}, but the {mesh} mesh has {n} vertices")]
+    SeedOutOfRange {
+        /// position in the seed list
+        index: usize,
+        /// "source" or "target"
+        mesh: &'static str,
+        /// the vertex named
+        vertex: u32,
+        /// vertices of that mesh
+        n: usize,
+    },
+    /// Invalid options.
+    #[error("dense options: {0}")]
+    Options(String),
+    /// An eigen-solve failed.
+    #[error("eigen-solve of the {mesh} mesh: {source}")]
+    Eigen {
+        /// "source" or "target"
+        mesh: &'static str,
+        /// what went wrong
+        source: EigenError,
+    },
+}
+
+/// Fewest seed pairs accepted.
+pub const MIN_SEEDS: usize = 3;
+
+/// One mesh's spectral data, rows = active vertices, scaled to unit area.
+struct Spectrum {
+    lap: Laplacian,
+    /// λ · area (unit-area eigenvalues), ascending.
+    values: Vec<f64>,
+    /// row-major #A × K eigenvectors · sqrt(area) (unit-area M-orthonormal).
+    rows: Vec<f64>,
+    basis: usize,
+}
+
+fn spectrum(lap: Laplacian, k: usize, opts: &EigenOptions) -> Result<Spectrum, EigenError> {
+    let e: Eigenpairs = smallest_eigenpairs(&lap, k, opts)?;
+    let area = lap.area();
+    let mut rows = zoomout::rows_of(e.vectors.as_ref(), k);
+    let s = area.sqrt();
+    for x in &mut rows {
+        *x *= s;
+    }
+    Ok(Spectrum {
+        values: e.values.iter().map(|l| l * area).collect(),
+        rows,
+        basis: e.basis_dim,
+        lap,
+    })
+}
+
+/// The dense map from `source` to `target` seeded by `seeds` (source
+/// vertex, target vertex) pairs — in the pipeline the refined sparse map.
+/// See the module docs for the stages and the direction convention.
+pub fn dense_map(
+    source: &TriMesh,
+    target: &TriMesh,
+    seeds: &[(VertexId, VertexId)],
+    opts: &DenseOptions,
+    par: Parallelism,
+) -> Result<DenseMap, DenseError> {
+    if opts.k_init == 0 || opts.k_final < opts.k_init || opts.step == 0 || opts.samples == 0 {
+        return Err(DenseError::Options(format!(
+            "need 0 < k_init ≤ k_final, step > 0, samples > 0 (got k_init {}, k_final {}, step {}, samples {})",
+            opts.k_init, opts.k_final, opts.step, opts.samples
+        )));
+    }
+    for (index, &(s, t)) in seeds.iter().enumerate() {
+        for (mesh, v, n) in [
+            ("source", s, source.n_vertices()),
+            ("target", t, target.n_vertices()),
+        ] {
+            if v.idx() >= n {
+                return Err(DenseError::SeedOutOfRange {
+                    index,
+                    mesh,
+                    vertex: v.0,
+                    n,
+                });
+            }
+        }
+    }
+    let t0 = Instant::now();
+    let (lap_s, lap_t) = par.join(|| cotan_laplacian(source), || cotan_laplacian(target));
+    for (mesh, lap) in [("source", &lap_s), ("target", &lap_t)] {
+        if lap.n_active() == 0 {
+            return Err(DenseError::EmptyMesh { mesh });
+        }
+    }
+    // distinct seeds on active vertices, in the given order
+    let mut seen = std::collections::HashSet::new();
+    let rows: Vec<(u32, u32)> = seeds
+        .iter()
+        .filter_map(|&(s, t)| Some((lap_s.row_of[s.idx()]?, lap_t.row_of[t.idx()]?)))
+        .filter(|p| seen.insert(*p))
+        .collect();
+    if rows.len() < MIN_SEEDS {
+        return Err(DenseError::TooFewSeeds {
+            given: seeds.len(),
+            usable: rows.len(),
+            needed: MIN_SEEDS,
+        });
+    }
+    let laplacian_ms = ms(t0);
+
+    let t0 = Instant::now();
+    let k = opts.k_final;
+    let (sp_s, sp_t) = par.join(
+        || spectrum(lap_s, k, &opts.eigen),
+        || spectrum(lap_t, k, &opts.eigen),
+    );
+    let sp_s = sp_s.map_err(|source| DenseError::Eigen { mesh: "source", source })?;
+    let sp_t = sp_t.map_err(|source| DenseError::Eigen { mesh: "target", source })?;
+    let eigen_ms = ms(t0);
+
+    let t0 = Instant::now();
+    let (adj_s, adj_t) = par.join(|| Adjacency::from_mesh(source), || Adjacency::from_mesh(target));
+    let nb_s = active_rows(&adj_s, &sp_s.lap);
+    let nb_t = active_rows(&adj_t, &sp_t.lap);
+    let samples_s = grid_sample(source, &sp_s.lap, opts.samples);
+    let samples_t = grid_sample(target, &sp_t.lap, opts.samples);
+    // each source row's nearest sample (geodesic Voronoi cell on the edge
+    // graph): the cells' masses weight the ZoomOut fits, and the final
+    // descent starts where the cell's sample went
+    let (cell, weights) = voronoi_cells(&adj_s, &sp_s.lap, &samples_s);
+    let k0 = opts.k_init.min(k);
+    let c0 = zoomout::fit_from_seeds(
+        faer::MatRef::from_row_major_slice(&sp_s.rows, sp_s.lap.n_active(), k).get(.., ..),
+        faer::MatRef::from_row_major_slice(&sp_t.rows, sp_t.lap.n_active(), k).get(.., ..),
+        &sp_s.values,
+        &sp_t.values,
+        &rows,
+        k0,
+        opts.commutativity,
+    );
+    let c = zoomout::zoomout_on_samples(
+        &sp_s.rows, &sp_t.rows, k, &samples_s, &weights, &samples_t, c0, k, opts.step, par,
+    );
+    let mut k_schedule: Vec<usize> = (k0..k).step_by(opts.step).collect();
+    k_schedule.push(k);
+    let zoomout_ms = ms(t0);
+
+    let t0 = Instant::now();
+    let all: Vec<u32> = (0..sp_s.lap.n_active() as u32).collect();
+    let y = zoomout::embed_rows(&sp_s.rows, k, &all, c.as_ref());
+    // the samples' own targets under the final C, as starts
+    let y_samples = zoomout::gather(&y, k, &samples_s, k);
+    let cand = zoomout::gather(&sp_t.rows, k, &samples_t, k);
+    let nn = zoomout::nearest_rows(&y_samples, &cand, k, par);
+    let start: Vec<u32> = cell.iter().map(|&q| samples_t[nn[q as usize] as usize]).collect();
+    let target_rows = zoomout::spread_by_descent(
+        &y,
+        &sp_t.rows,
+        k,
+        k,
+        &start,
+        (&nb_s.0, &nb_s.1),
+        (&nb_t.0, &nb_t.1),
+        opts.sweeps,
+        par,
+    );
+    let target_of = complete_map(source, &sp_s.lap, &sp_t.lap, &target_rows);
+    let nearest_ms = ms(t0);
+    Ok(DenseMap {
+        target_of,
+        timings_ms: DenseTimings {
+            laplacian: laplacian_ms,
+            eigen: eigen_ms,
+            zoomout: zoomout_ms,
+            nearest: nearest_ms,
+        },
+        seeds_used: rows.len(),
+        k_schedule,
+        eigen_basis: (sp_s.basis, sp_t.basis),
+    })
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// The edge graph restricted to active rows, as compressed rows.
+fn active_rows(adj: &Adjacency, lap: &Laplacian) -> (Vec<u32>, Vec<u32>) {
+    let mut offsets = vec![0u32];
+    let mut nbrs = Vec::new();
+    for v in &lap.vertices {
+        for &u in adj.row(v.idx()).0 {
+            if let Some(r) = lap.row_of[u as usize] {
+                nbrs.push(r);
+            }
+        }
+        offsets.push(nbrs.len() as u32);
+    }
+    (offsets, nbrs)
+}
+
+/// About `n` active rows spread over the surface: one per occupied cell of
+/// a cubic grid of side sqrt(area / n) (the lowest-numbered vertex in each
+/// cell), in increasing row order.
+fn grid_sample(mesh: &TriMesh, lap: &Laplacian, n: usize) -> Vec<u32> {
+    if n >= lap.n_active() {
+        return (0..lap.n_active() as u32).collect();
+    }
+    let h = (lap.area() / n as f64).sqrt();
+    let (lo, _) = mesh.bounding_box();
+    let mut seen = std::collections::HashSet::new();
+    let mut out = Vec::new();
+    for (r, v) in lap.vertices.iter().enumerate() {
+        let p = mesh.positions[v.idx()];
+        let key = [0, 1, 2].map(|a| ((p[a] - lo[a]) / h).floor() as i64);
+        if seen.insert(key) {
+            out.push(r as u32);
+        }
+    }
+    out
+}
+
+/// Each active row's nearest sample on the edge graph (index into
+/// `samples`; a row the samples cannot reach gets sample 0) and each
+/// sample's cell mass.
+fn voronoi_cells(adj: &Adjacency, lap: &Laplacian, samples: &[u32]) -> (Vec<u32>, Vec<f64>) {
+    let sources: Vec<u32> = samples.iter().map(|&r| lap.vertices[r as usize].0).collect();
+    let (_, label) = crate::geodesic::dijkstra::multi_source(adj, &sources);
+    let mut weights = vec![0.0; samples.len()];
+    let cell: Vec<u32> = lap
+        .vertices
+        .iter()
+        .enumerate()
+        .map(|(r, v)| {
+            let l = label[v.idx()];
+            let q = if (l as usize) < samples.len() { l } else { 0 };
+            weights[q as usize] += lap.mass[r];
+            q
+        })
+        .collect();
+    (cell, weights)
+}
+
+/// Mesh-vertex map from the active-row map: inactive source vertices
+/// (unreferenced, or only in zero-area faces) take the target of the
+/// nearest active source vertex in space.
+fn complete_map(
+    source: &TriMesh,
+    lap_s: &Laplacian,
+    lap_t: &Laplacian,
+    target_rows: &[u32],
+) -> Vec<VertexId> {
+    let active_target: Vec<VertexId> = target_rows
+        .iter()
+        .map(|&t| lap_t.vertices[t as usize])
+        .collect();
+    (0..source.n_vertices())
+        .map(|v| match lap_s.row_of[v] {
+            Some(r) => active_target[r as usize],
+            None => {
+                let p = source.positions[v];
+                let mut best = (f64::INFINITY, 0usize);
+                for (r, u) in lap_s.vertices.iter().enumerate() {
+                    let q = source.positions[u.idx()];
+                    let d = (0..3).map(|a| (p[a] - q[a]).powi(2)).sum::<f64>();
+                    if d < best.0 {
+                        best = (d, r);
+                    }
+                }
+                active_target[best.1]
+            }
+        })
+        .collect()
+}
