@@ -17,7 +17,7 @@ use isocorr::dense::eigen::{relative_residuals, smallest_eigenpairs, EigenOption
 use isocorr::dense::laplacian::cotan_laplacian;
 use isocorr::mesh::io::read_mesh;
 use isocorr::mesh::{LoadOptions, TriMesh};
-use isocorr::dense::{dense_map, DenseOptions};
+use isocorr::dense::{dense_map, DenseOptions, Nearest};
 use isocorr::eval::GroundTruth;
 use isocorr::geometry::Adjacency;
 use isocorr::mesh::VertexId;
@@ -93,6 +93,17 @@ fn princeton(
             maps.iter().map(|m| f[m[v].idx()]).collect()
         })
         .collect();
+    for i in 0..maps.len() {
+        let mut e: Vec<f64> = sums.iter().map(|s| s[i] / area.sqrt()).collect();
+        e.sort_by(f64::total_cmp);
+        eprintln!(
+            "map {i}: median {:.4}, p90 {:.4}, share > 0.1: {:.3}, max {:.3}",
+            e[e.len() / 2],
+            e[e.len() * 9 / 10],
+            e.iter().filter(|&&x| x > 0.1).count() as f64 / e.len() as f64,
+            e[e.len() - 1]
+        );
+    }
     (0..maps.len())
         .map(|i| sums.iter().map(|s| s[i]).sum::<f64>() / sums.len() as f64 / area.sqrt())
         .collect()
@@ -125,6 +136,7 @@ fn dense(args: &[String]) {
         samples: env("SAMPLES", d.samples),
         commutativity: env("MU", d.commutativity),
         sweeps: env("SWEEPS", d.sweeps),
+        nearest: if env("EXACT", 0) == 1 { Nearest::Exact } else { Nearest::Descent },
         eigen: EigenOptions {
             block_size: env("B", d.eigen.block_size),
             ..d.eigen

@@ -43,8 +43,24 @@ pub struct DenseOptions {
     /// Propagation sweeps of the final nearest-neighbour descent (each
     /// source vertex also tries its neighbours' targets). Default 2.
     pub sweeps: usize,
+    /// How the final point map finds each source vertex's nearest target
+    /// vertex in the embedding. Default [`Nearest::Descent`].
+    pub nearest: Nearest,
     /// The eigen-solver's tuning.
     pub eigen: EigenOptions,
+}
+
+/// The final nearest-neighbour search over all vertices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Nearest {
+    /// Descent on the target's edge graph from where the nearest sample
+    /// went, with neighbour propagation ([`zoomout::spread_by_descent`]).
+    #[default]
+    Descent,
+    /// Brute force over every target vertex (a #V_S × #V_T × k product:
+    /// the reference the descent is measured against).
+    Exact,
 }
 
 impl Default for DenseOptions {
@@ -56,6 +72,7 @@ impl Default for DenseOptions {
             samples: 2000,
             commutativity: 0.1,
             sweeps: 2,
+            nearest: Nearest::Descent,
             eigen: EigenOptions::default(),
         }
     }
@@ -257,24 +274,29 @@ pub fn dense_map(
     let zoomout_ms = ms(t0);
 
     let t0 = Instant::now();
-    let all: Vec<u32> = (0..sp_s.lap.n_active() as u32).collect();
-    let y = zoomout::embed_rows(&sp_s.rows, k, &all, c.as_ref());
+    let all_s: Vec<u32> = (0..sp_s.lap.n_active() as u32).collect();
+    let all_t: Vec<u32> = (0..sp_t.lap.n_active() as u32).collect();
+    // queries Φ_S, candidates Φ_T Cᵀ (see zoomout::sample_embeddings)
+    let (y, z) = zoomout::sample_embeddings(&sp_s.rows, &sp_t.rows, k, &all_s, &all_t, c.as_ref());
     // the samples' own targets under the final C, as starts
     let y_samples = zoomout::gather(&y, k, &samples_s, k);
-    let cand = zoomout::gather(&sp_t.rows, k, &samples_t, k);
+    let cand = zoomout::gather(&z, k, &samples_t, k);
     let nn = zoomout::nearest_rows(&y_samples, &cand, k, par);
     let start: Vec<u32> = cell.iter().map(|&q| samples_t[nn[q as usize] as usize]).collect();
-    let target_rows = zoomout::spread_by_descent(
-        &y,
-        &sp_t.rows,
-        k,
-        k,
-        &start,
-        (&nb_s.0, &nb_s.1),
-        (&nb_t.0, &nb_t.1),
-        opts.sweeps,
-        par,
-    );
+    let target_rows = match opts.nearest {
+        Nearest::Descent => zoomout::spread_by_descent(
+            &y,
+            &z,
+            k,
+            k,
+            &start,
+            (&nb_s.0, &nb_s.1),
+            (&nb_t.0, &nb_t.1),
+            opts.sweeps,
+            par,
+        ),
+        Nearest::Exact => zoomout::nearest_rows(&y, &z, k, par),
+    };
     let target_of = complete_map(source, &sp_s.lap, &sp_t.lap, &target_rows);
     let nearest_ms = ms(t0);
     Ok(DenseMap {

@@ -168,6 +168,28 @@ pub fn gather(phi_rows: &[f64], kk: usize, rows: &[u32], k: usize) -> Vec<f64> {
     out
 }
 
+/// The query (source) and candidate (target) embeddings compared by the
+/// point-map read-out from C (k × k): source rows as they are,
+/// `Φ_S[s, ..k]`, against target rows mapped back by the adjoint,
+/// `Φ_T[t, ..k] Cᵀ`. For an orthogonal C this is the same as comparing
+/// `Φ_S[s] C` with `Φ_T[t]`; for the C of an imperfect map it is the
+/// better-behaved read-out (Ezuz & Ben-Chen 2017; pyFM's `FM_to_p2p` and
+/// ZoomOut use it), measured in docs/dense.md.
+pub fn sample_embeddings(
+    phi_s_rows: &[f64],
+    phi_t_rows: &[f64],
+    kk: usize,
+    samples_s: &[u32],
+    samples_t: &[u32],
+    c: MatRef<'_, f64>,
+) -> (Vec<f64>, Vec<f64>) {
+    let k = c.nrows();
+    (
+        gather(phi_s_rows, kk, samples_s, k),
+        embed_rows(phi_t_rows, kk, samples_t, c.transpose()),
+    )
+}
+
 /// ZoomOut on samples: from the initial map `c0` (k0 × k0), alternately
 /// read the point map from C (each source sample to its nearest target
 /// sample) and refit C one size up (k += step) by weighted least squares
@@ -197,9 +219,8 @@ pub fn zoomout_on_samples(
     let mut c = c0;
     loop {
         let k = c.nrows();
-        let y = embed_rows(phi_s_rows, kk, samples_s, c.as_ref());
-        let cand = gather(phi_t_rows, kk, samples_t, c.ncols());
-        let nn = nearest_rows(&y, &cand, c.ncols(), par);
+        let (y, cand) = sample_embeddings(phi_s_rows, phi_t_rows, kk, samples_s, samples_t, c.as_ref());
+        let nn = nearest_rows(&y, &cand, k, par);
         if k >= k_final {
             return c;
         }
