@@ -45,8 +45,8 @@ pub struct EigenOptions {
     /// The shift σ in units of 4π / area (Weyl's law: λ_k ≈ 4π k / area),
     /// so σ = 1 sits one eigenvalue-spacing above the kernel. Default 1.
     pub shift: f64,
-    /// Give up when the basis reaches this many times k (+ a block) and
-    /// some pair is still unconverged. Default 4.
+    /// Give up when the basis reaches this many times k (at least
+    /// 2k + 100, + a block) and some pair is still unconverged. Default 4.
     pub max_basis_factor: f64,
 }
 
@@ -230,7 +230,9 @@ pub fn smallest_eigenpairs(
     let dbg = std::env::var("EIG_DEBUG").is_ok();
     if dbg { eprintln!("factor {} values, {:.0} ms", op.factor_len(), t0.elapsed().as_secs_f64()*1e3); }
     let (mut t_apply, mut t_orth, mut t_evd) = (0.0, 0.0, 0.0);
-    let cap = ((opts.max_basis_factor * k as f64) as usize + b).min(n - b) / b * b;
+    // small k needs proportionally more room (clusters of near-equal
+    // eigenvalues, e.g. the sphere's 2l+1-fold ones)
+    let cap = (((opts.max_basis_factor * k as f64) as usize).max(2 * k + 100) + b).min(n - b) / b * b;
     let cap = cap.max(b);
     let mut v = Mat::<f64>::zeros(n, cap + b);
     // H = Vᵀ Op V, block upper Hessenberg (block tridiagonal in exact
@@ -442,4 +444,105 @@ pub fn relative_residuals(lap: &Laplacian, pairs: &Eigenpairs) -> Vec<f64> {
             s.sqrt() / lam.max(floor)
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dense::laplacian::cotan_laplacian;
+    use crate::synth::{creature, torus, uv_sphere, Pose};
+
+    #[test]
+    fn sphere_spectrum_has_the_textbook_values_and_multiplicities() {
+        // Δ on a sphere of radius R: λ = l(l+1)/R², multiplicity 2l+1.
+        let r = 2.0;
+        let lap = cotan_laplacian(&uv_sphere(r, 40, 80));
+        let e = smallest_eigenpairs(&lap, 16, &EigenOptions::default()).unwrap();
+        let mut k = 0;
+        for l in 0..4usize {
+            let exact = (l * (l + 1)) as f64 / (r * r);
+            for _ in 0..2 * l + 1 {
+                let got = e.values[k];
+                // the cotan Laplacian's error is O(h²) (h ≈ πR/40 here, a
+                // mesh of 3122 vertices): measured 0.05 %, 0.23 %, 0.54 %
+                // for l = 1, 2, 3; 1 % leaves room and still tells each
+                // l(l+1) from the next (they differ by ≥ 50 %), so a wrong
+                // multiplicity fails too
+                if l == 0 {
+                    assert!(got.abs() < 1e-8, "λ_0 = {got}");
+                } else {
+                    assert!((got - exact).abs() <= 0.01 * exact, "λ_{k} = {got}, want {exact} (l = {l})");
+                }
+                k += 1;
+            }
+        }
+    }
+
+    #[test]
+    fn pairs_have_small_residuals_and_are_mass_orthonormal() {
+        for mesh in [creature(&Pose::numbered(3)), torus(2.0, 0.7, 60, 30)] {
+            let lap = cotan_laplacian(&mesh);
+            let e = smallest_eigenpairs(&lap, 40, &EigenOptions::default()).unwrap();
+            assert!(e.values.windows(2).all(|w| w[0] <= w[1]));
+            let res = relative_residuals(&lap, &e);
+            let worst = res.iter().copied().fold(0.0, f64::max);
+            assert!(worst < 1e-4, "worst relative residual {worst:.2e}");
+            let k = e.values.len();
+            for a in 0..k {
+                for b in 0..k {
+                    let g: f64 = (0..lap.n_active())
+                        .map(|i| e.vectors[(i, a)] * lap.mass[i] * e.vectors[(i, b)])
+                        .sum();
+                    let want = if a == b { 1.0 } else { 0.0 };
+                    assert!((g - want).abs() < 1e-8, "φ_{a}ᵀMφ_{b} = {g}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn agrees_with_a_dense_generalised_evd() {
+        // independent computation: M^{-1/2} W M^{-1/2} densely, all pairs
+        let lap = cotan_laplacian(&creature(&Pose::numbered(1)));
+        let lap = if lap.n_active() > 1500 {
+            cotan_laplacian(&uv_sphere(1.0, 14, 22))
+        } else {
+            lap
+        };
+        let n = lap.n_active();
+        let mut a = Mat::<f64>::zeros(n, n);
+        let w = lap.stiffness.as_ref();
+        for j in 0..n {
+            for (i, v) in w.row_idx_of_col(j).zip(w.val_of_col(j)) {
+                a[(i, j)] = v / (lap.mass[i] * lap.mass[j]).sqrt();
+            }
+        }
+        let (dense, u) = sym_evd(a.as_ref()).unwrap();
+        let k = 20;
+        let e = smallest_eigenpairs(&lap, k, &EigenOptions::default()).unwrap();
+        for j in 0..k {
+            let scale = dense[k].abs();
+            assert!((e.values[j] - dense[j]).abs() <= 1e-7 * scale, "λ_{j}: {} vs dense {}", e.values[j], dense[j]);
+        }
+        // eigenvectors where the eigenvalue is simple: same up to sign
+        for j in 1..k - 1 {
+            let gap = (dense[j] - dense[j - 1]).min(dense[j + 1] - dense[j]);
+            if gap < 1e-3 * dense[k] {
+                continue;
+            }
+            let dot: f64 = (0..n)
+                .map(|i| e.vectors[(i, j)] * lap.mass[i].sqrt() * u[(i, j)])
+                .sum();
+            assert!((dot.abs() - 1.0).abs() < 1e-6, "φ_{j}: |cos| = {}", dot.abs());
+        }
+    }
+
+    #[test]
+    fn too_many_pairs_is_an_error() {
+        let lap = cotan_laplacian(&uv_sphere(1.0, 4, 6));
+        assert!(matches!(
+            smallest_eigenpairs(&lap, 50, &EigenOptions::default()),
+            Err(EigenError::TooFewVertices { .. })
+        ));
+    }
 }

@@ -164,3 +164,99 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 fn norm(a: [f64; 3]) -> f64 {
     dot(a, a).sqrt()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{creature, uv_sphere, Pose};
+
+    fn dense_of(lap: &Laplacian) -> Vec<Vec<f64>> {
+        let n = lap.n_active();
+        let mut d = vec![vec![0.0; n]; n];
+        let w = lap.stiffness.as_ref();
+        for j in 0..n {
+            for (i, v) in w.row_idx_of_col(j).zip(w.val_of_col(j)) {
+                d[i][j] += *v;
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn textbook_checks_on_sphere_and_creature() {
+        for mesh in [uv_sphere(1.3, 12, 24), creature(&Pose::numbered(2))] {
+            let lap = cotan_laplacian(&mesh);
+            assert_eq!(lap.n_active(), mesh.n_vertices());
+            let w = lap.stiffness.as_ref();
+            // rows (= columns: symmetric) sum to zero: constants in the kernel
+            let scale = (0..lap.n_active())
+                .map(|j| w.val_of_col(j).iter().map(|v| v.abs()).sum::<f64>())
+                .fold(0.0, f64::max);
+            for j in 0..lap.n_active() {
+                let s: f64 = w.val_of_col(j).iter().sum();
+                assert!(s.abs() <= 1e-12 * scale, "column {j} sums to {s}");
+            }
+            // exactly symmetric, positive diagonal
+            let n = lap.n_active();
+            if n < 2000 {
+                let d = dense_of(&lap);
+                for i in 0..n {
+                    assert!(d[i][i] > 0.0);
+                    for j in 0..n {
+                        assert_eq!(d[i][j], d[j][i], "W[{i},{j}] ≠ W[{j},{i}]");
+                    }
+                }
+            } else {
+                let t = w.to_row_major().unwrap();
+                for j in 0..n {
+                    let (a, b) = (w.row_idx_of_col(j), t.as_ref().col_idx_of_row(j));
+                    assert!(a.eq(b));
+                    assert_eq!(w.val_of_col(j), t.as_ref().val_of_row(j));
+                }
+            }
+            // positive masses summing to the surface area
+            assert!(lap.mass.iter().all(|&m| m > 0.0));
+            let area = crate::geometry::surface_area(&mesh);
+            assert!((lap.area() - area).abs() <= 1e-12 * area, "{} vs {area}", lap.area());
+        }
+    }
+
+    #[test]
+    fn positive_semi_definite_on_a_random_vector() {
+        // xᵀ W x = ½ Σ_edges w_ij (x_i − x_j)² ≥ 0 even with obtuse
+        // (negative-weight) corners: it is a finite element's energy
+        let mesh = creature(&Pose::numbered(5));
+        let lap = cotan_laplacian(&mesh);
+        let w = lap.stiffness.as_ref();
+        for seed in 1..4u64 {
+            let x: Vec<f64> = (0..lap.n_active() as u64)
+                .map(|i| ((i * 2654435761 * seed) % 1000) as f64 / 1000.0)
+                .collect();
+            let mut e = 0.0;
+            for j in 0..lap.n_active() {
+                for (i, v) in w.row_idx_of_col(j).zip(w.val_of_col(j)) {
+                    e += x[i] * v * x[j];
+                }
+            }
+            assert!(e > 0.0, "xᵀWx = {e}");
+        }
+    }
+
+    #[test]
+    fn degenerate_faces_and_unreferenced_vertices_are_left_out() {
+        let mut mesh = uv_sphere(1.0, 8, 12);
+        let n = mesh.n_vertices() as u32;
+        // an unreferenced vertex, and a zero-area face on two new vertices
+        // (collinear with an existing one)
+        mesh.positions.push([5.0, 5.0, 5.0]);
+        mesh.positions.push([0.0, 0.0, 2.0]);
+        mesh.positions.push([0.0, 0.0, 3.0]);
+        mesh.faces.push([0, n + 1, n + 2]);
+        let lap = cotan_laplacian(&mesh);
+        assert_eq!(lap.n_active(), n as usize);
+        for v in n..n + 3 {
+            assert_eq!(lap.row_of[v as usize], None);
+        }
+        assert!(lap.stiffness.as_ref().val().iter().all(|v| v.is_finite()));
+    }
+}
