@@ -405,3 +405,133 @@ fn complete_map(
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{creature, Pose};
+
+    /// Creature poses 1 → 4 (identity truth) and seeds: the true pairs at
+    /// COES bases (r = 0.07 of the diameter), every other target moved to
+    /// a neighbouring vertex so that the seeds are not exact.
+    fn creature_pair() -> (TriMesh, TriMesh, Vec<(VertexId, VertexId)>) {
+        let (s, t) = (creature(&Pose::numbered(1)), creature(&Pose::numbered(4)));
+        let adj_s = Adjacency::from_mesh(&s);
+        let adj_t = Adjacency::from_mesh(&t);
+        let start = crate::geodesic::first_connected_vertex(&adj_s).unwrap();
+        let (_, _, diam) = crate::geodesic::two_sweep_diameter(&adj_s, start);
+        let bases = crate::sampling::coes(
+            &adj_s,
+            &vec![0.0; s.n_vertices()],
+            &s.referenced(),
+            0.07 * diam,
+        )
+        .unwrap();
+        let seeds = bases
+            .iter()
+            .enumerate()
+            .map(|(i, &b)| {
+                let t_of = if i % 2 == 0 { b } else { VertexId(adj_t.row(b.idx()).0[0]) };
+                (b, t_of)
+            })
+            .collect();
+        (s, t, seeds)
+    }
+
+    /// Mean geodesic error (fast marching on the target, / sqrt(area)) of
+    /// each map over every 7th source vertex, identity truth.
+    fn errors(target: &TriMesh, maps: &[&[VertexId]]) -> Vec<f64> {
+        let adj = Adjacency::from_mesh(target);
+        let area = crate::geometry::surface_area(target);
+        let mut sums = vec![0.0; maps.len()];
+        let mut count = 0;
+        for v in (0..target.n_vertices()).step_by(7) {
+            let f = crate::geodesic::fast_marching::single_source(target, &adj, v as u32);
+            for (s, m) in sums.iter_mut().zip(maps) {
+                *s += f[m[v].idx()];
+            }
+            count += 1;
+        }
+        sums.iter().map(|s| s / count as f64 / area.sqrt()).collect()
+    }
+
+    fn small_opts() -> DenseOptions {
+        DenseOptions {
+            k_final: 40,
+            samples: 600,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn dense_map_beats_the_sparse_map_spread_by_nearest_base() {
+        let (s, t, seeds) = creature_pair();
+        let dm = dense_map(&s, &t, &seeds, &small_opts(), Parallelism::Rayon).unwrap();
+        // complete and valid
+        assert_eq!(dm.target_of.len(), s.n_vertices());
+        let used = t.referenced();
+        assert!(dm.target_of.iter().all(|v| v.idx() < t.n_vertices() && used[v.idx()]));
+        // baseline: each source vertex takes the target of its nearest
+        // (edge-graph) source base
+        let adj_s = Adjacency::from_mesh(&s);
+        let bases: Vec<u32> = seeds.iter().map(|p| p.0 .0).collect();
+        let (_, label) = crate::geodesic::dijkstra::multi_source(&adj_s, &bases);
+        let baseline: Vec<VertexId> = label.iter().map(|&l| seeds[l as usize].1).collect();
+        let e = errors(&t, &[&dm.target_of, &baseline]);
+        eprintln!("creature: dense {:.4}, nearest base {:.4}, {} seeds, {} vertices", e[0], e[1], seeds.len(), s.n_vertices());
+        assert!(e[0] < 0.8 * e[1], "dense {:.4} vs nearest base {:.4}", e[0], e[1]);
+    }
+
+    #[test]
+    fn dense_map_is_the_same_for_one_and_two_threads() {
+        let (s, t, seeds) = creature_pair();
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| dense_map(&s, &t, &seeds, &small_opts(), Parallelism::Rayon).unwrap())
+        };
+        let (a, b) = (run(1), run(2));
+        assert_eq!(a.target_of, b.target_of);
+        let seq = dense_map(&s, &t, &seeds, &small_opts(), Parallelism::Sequential).unwrap();
+        assert_eq!(a.target_of, seq.target_of);
+    }
+
+    #[test]
+    fn complete_with_unreferenced_and_degenerate_source_vertices() {
+        let (mut s, t, seeds) = creature_pair();
+        let n = s.n_vertices() as u32;
+        s.positions.push([0.0, 0.0, 0.0]); // unreferenced
+        let p = s.positions[0];
+        s.positions.push(p); // a zero-area face: two copies of vertex 0
+        s.positions.push(p);
+        s.faces.push([0, n + 1, n + 2]);
+        let dm = dense_map(&s, &t, &seeds, &small_opts(), Parallelism::Rayon).unwrap();
+        assert_eq!(dm.target_of.len(), s.n_vertices());
+        let used = t.referenced();
+        assert!(dm.target_of.iter().all(|v| used[v.idx()]));
+        // the copies of vertex 0 go where vertex 0 goes
+        assert_eq!(dm.target_of[n as usize + 1], dm.target_of[0]);
+    }
+
+    #[test]
+    fn bad_seeds_and_options_are_errors() {
+        let (s, t, seeds) = creature_pair();
+        let o = small_opts();
+        let far = vec![(VertexId(0), VertexId(t.n_vertices() as u32))];
+        assert!(matches!(
+            dense_map(&s, &t, &far, &o, Parallelism::Rayon),
+            Err(DenseError::SeedOutOfRange { mesh: "target", .. })
+        ));
+        assert!(matches!(
+            dense_map(&s, &t, &seeds[..2], &o, Parallelism::Rayon),
+            Err(DenseError::TooFewSeeds { usable: 2, .. })
+        ));
+        let bad = DenseOptions { step: 0, ..o };
+        assert!(matches!(
+            dense_map(&s, &t, &seeds, &bad, Parallelism::Rayon),
+            Err(DenseError::Options(_))
+        ));
+    }
+}
