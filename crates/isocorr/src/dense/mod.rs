@@ -503,16 +503,18 @@ mod tests {
         let (mut s, t, seeds) = creature_pair();
         let n = s.n_vertices() as u32;
         s.positions.push([0.0, 0.0, 0.0]); // unreferenced
-        let p = s.positions[0];
-        s.positions.push(p); // a zero-area face: two copies of vertex 0
+        let v = n / 2;
+        let p = s.positions[v as usize];
+        s.positions.push(p); // a zero-area face: two copies of vertex v
         s.positions.push(p);
-        s.faces.push([0, n + 1, n + 2]);
+        s.faces.push([v, n + 1, n + 2]);
         let dm = dense_map(&s, &t, &seeds, &small_opts(), Parallelism::Rayon).unwrap();
         assert_eq!(dm.target_of.len(), s.n_vertices());
         let used = t.referenced();
         assert!(dm.target_of.iter().all(|v| used[v.idx()]));
-        // the copies of vertex 0 go where vertex 0 goes
-        assert_eq!(dm.target_of[n as usize + 1], dm.target_of[0]);
+        // the copies of vertex v go where vertex v goes
+        assert_eq!(dm.target_of[n as usize + 1], dm.target_of[v as usize]);
+        assert_eq!(dm.target_of[n as usize + 2], dm.target_of[v as usize]);
     }
 
     #[test]
