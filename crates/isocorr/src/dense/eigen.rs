@@ -225,11 +225,7 @@ pub fn smallest_eigenpairs(
     }
     let area = lap.area();
     let sigma = opts.shift * 4.0 * std::f64::consts::PI / area;
-    let t0 = std::time::Instant::now();
     let op = ShiftInvert::new(lap, sigma)?;
-    let dbg = std::env::var("EIG_DEBUG").is_ok();
-    if dbg { eprintln!("factor {} values, {:.0} ms", op.factor_len(), t0.elapsed().as_secs_f64()*1e3); }
-    let (mut t_apply, mut t_orth, mut t_evd) = (0.0, 0.0, 0.0);
     // small k needs proportionally more room (clusters of near-equal
     // eigenvalues, e.g. the sphere's 2l+1-fold ones)
     let cap = (((opts.max_basis_factor * k as f64) as usize).max(2 * k + 100) + b).min(n - b) / b * b;
@@ -260,15 +256,13 @@ pub fn smallest_eigenpairs(
     let mut m = 0; // columns of V whose Op image has been taken
     let mut result = None;
     let mut last_res = f64::INFINITY;
+    let mut next_check = 0;
     while m < cap {
         // Y = Op V_j, into the next block's slot
         let (done, mut next) = v.as_mut().split_at_col_mut(m + b);
         let mut y = next.rb_mut().get_mut(.., ..b);
         y.copy_from(done.rb().get(.., m..m + b));
-        let t1 = std::time::Instant::now();
         op.apply_in_place(y.rb_mut(), &mut mem);
-        t_apply += t1.elapsed().as_secs_f64()*1e3;
-        let t1 = std::time::Instant::now();
         // full reorthogonalisation against V[:, ..m+b], twice (CGS2)
         let basis = done.rb();
         let mut c = Mat::<f64>::zeros(m + b, b);
@@ -283,11 +277,12 @@ pub fn smallest_eigenpairs(
         h.as_mut().get_mut(..m + b, m..m + b).copy_from(&c);
         h.as_mut().get_mut(m + b..m + 2 * b, m..m + b).copy_from(&r);
         m += b;
-        t_orth += t1.elapsed().as_secs_f64()*1e3;
-        if m < k + b {
+        // Rayleigh–Ritz costs O(m³): try it first at 2k (measured: k = 50,
+        // 100, 150 converge at ≈ 3.2k, 3k, 2.7k with b = 4), then every k/8
+        if m < (2 * k).max(k + b) || (m < cap && m < next_check) {
             continue;
         }
-        let t1 = std::time::Instant::now();
+        next_check = m + (k / 8).max(b);
         // Rayleigh–Ritz on the m × m projection
         let t = Mat::from_fn(m, m, |i, j| 0.5 * (h[(i, j)] + h[(j, i)]));
         let (theta, q) = sym_evd(t.as_ref())?;
@@ -308,14 +303,11 @@ pub fn smallest_eigenpairs(
             worst = worst.max(s2.sqrt() / theta[col].abs());
         }
         last_res = worst;
-        t_evd += t1.elapsed().as_secs_f64()*1e3;
-        if dbg && false { eprintln!("m={m} worst={worst:.2e} theta_top={:.4e} theta_k={:.4e}", theta[m-1], theta[m-k]); }
         if worst <= opts.tolerance {
             result = Some((theta, q, m));
             break;
         }
     }
-    if dbg { eprintln!("apply {t_apply:.0} ms, orth {t_orth:.0} ms, evd {t_evd:.0} ms"); }
     let Some((theta, q, m)) = result else {
         return Err(EigenError::NoConvergence {
             residual: last_res,
