@@ -15,12 +15,12 @@
 
 use isocorr::dense::eigen::{relative_residuals, smallest_eigenpairs, EigenOptions};
 use isocorr::dense::laplacian::cotan_laplacian;
-use isocorr::mesh::io::read_mesh;
-use isocorr::mesh::{LoadOptions, TriMesh};
 use isocorr::dense::{dense_map, DenseOptions, Nearest};
 use isocorr::eval::GroundTruth;
 use isocorr::geometry::Adjacency;
+use isocorr::mesh::io::read_mesh;
 use isocorr::mesh::VertexId;
+use isocorr::mesh::{LoadOptions, TriMesh};
 use isocorr::pipeline::{match_meshes, MatchOptions, PreparedMesh};
 use isocorr::Parallelism;
 use rayon::prelude::*;
@@ -45,7 +45,7 @@ fn eigen(args: &[String]) {
     let t = Instant::now();
     let lap = cotan_laplacian(&mesh);
     let t_lap = ms(t);
-    let b: usize = std::env::var("B").ok().and_then(|s| s.parse().ok()).unwrap_or(24);
+    let b: usize = env("B", EigenOptions::default().block_size);
     for k in args[1..].iter().map(|s| s.parse::<usize>().unwrap()) {
         let opts = EigenOptions {
             block_size: b,
@@ -54,7 +54,9 @@ fn eigen(args: &[String]) {
         let t = Instant::now();
         let e = smallest_eigenpairs(&lap, k, &opts).unwrap();
         let t_e = ms(t);
-        let worst = relative_residuals(&lap, &e).into_iter().fold(0.0f64, f64::max);
+        let worst = relative_residuals(&lap, &e)
+            .into_iter()
+            .fold(0.0f64, f64::max);
         println!(
             "{} V={} k={k} b={b}: laplacian {t_lap:.0} ms, eigen {t_e:.0} ms, basis {}, est {:.1e}, true residual {worst:.1e}, λ·A/4π [1]={:.3} [k-1]={:.3}",
             args[0],
@@ -87,11 +89,14 @@ fn princeton(
     let fm = isocorr::geodesic::fast_marching::FastMarching::new(target);
     let sums: Vec<Vec<f64>> = picks
         .par_iter()
-        .map_init(isocorr::geodesic::fast_marching::FmmWorkspace::new, |ws, &v| {
-            let t = truth.target_of(VertexId(v as u32)).unwrap();
-            let f = fm.field(&adj, ws, t.0);
-            maps.iter().map(|m| f[m[v].idx()]).collect()
-        })
+        .map_init(
+            isocorr::geodesic::fast_marching::FmmWorkspace::new,
+            |ws, &v| {
+                let t = truth.target_of(VertexId(v as u32)).unwrap();
+                let f = fm.field(&adj, ws, t.0);
+                maps.iter().map(|m| f[m[v].idx()]).collect()
+            },
+        )
         .collect();
     for i in 0..maps.len() {
         let mut e: Vec<f64> = sums.iter().map(|s| s[i] / area.sqrt()).collect();
@@ -110,7 +115,10 @@ fn princeton(
 }
 
 fn env<T: std::str::FromStr>(name: &str, default: T) -> T {
-    std::env::var(name).ok().and_then(|s| s.parse().ok()).unwrap_or(default)
+    std::env::var(name)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
 }
 
 fn dense(args: &[String]) {
@@ -124,8 +132,14 @@ fn dense(args: &[String]) {
         PreparedMesh::new(source.clone(), Parallelism::Rayon),
         PreparedMesh::new(target.clone(), Parallelism::Rayon),
     );
-    let m = match_meshes(&ps, &pt, &MatchOptions::default(), Parallelism::Rayon, &mut |_| {})
-        .expect("match");
+    let m = match_meshes(
+        &ps,
+        &pt,
+        &MatchOptions::default(),
+        Parallelism::Rayon,
+        &mut |_| {},
+    )
+    .expect("match");
     let match_ms = ms(t);
     let seeds = m.vertex_map(&m.em.many_to_one).pairs;
     let d = DenseOptions::default();
@@ -136,7 +150,11 @@ fn dense(args: &[String]) {
         samples: env("SAMPLES", d.samples),
         commutativity: env("MU", d.commutativity),
         sweeps: env("SWEEPS", d.sweeps),
-        nearest: if env("EXACT", 0) == 1 { Nearest::Exact } else { Nearest::Descent },
+        nearest: if env("EXACT", 0) == 1 {
+            Nearest::Exact
+        } else {
+            Nearest::Descent
+        },
         eigen: EigenOptions {
             block_size: env("B", d.eigen.block_size),
             ..d.eigen
@@ -155,7 +173,13 @@ fn dense(args: &[String]) {
         .map(|&l| seeds.get(l as usize).map_or(VertexId(0), |p| p.1))
         .collect();
     let n_eval = env("NEVAL", 300usize);
-    let err = princeton(&source, &target, &truth, &[&dm.target_of, &baseline], n_eval);
+    let err = princeton(
+        &source,
+        &target,
+        &truth,
+        &[&dm.target_of, &baseline],
+        n_eval,
+    );
     let tm = dm.timings_ms;
     println!(
         "{} -> {}: seeds {} k {}..{} step {} samples {} mu {}: dense {:.4} (nearest-base {:.4}) | match {match_ms:.0} ms, dense {dense_ms:.0} ms = lap {:.0} + eigen {:.0} (basis {:?}) + zoomout {:.0} + nearest {:.0}",

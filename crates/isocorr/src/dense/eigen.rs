@@ -26,11 +26,11 @@
 use super::laplacian::Laplacian;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
+use faer::reborrow::{Reborrow, ReborrowMut};
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
 };
 use faer::sparse::SparseColMat;
-use faer::reborrow::{Reborrow, ReborrowMut};
 use faer::{Accum, Conj, Mat, MatMut, MatRef, Par};
 
 /// Tuning of the eigen-solve. Defaults are what `match --dense` uses.
@@ -152,7 +152,8 @@ impl ShiftInvert {
         .map_err(|e| err(&e))?;
         let mut values = vec![0.0; symbolic.len_val()];
         let par = Par::Seq;
-        let mut mem = MemBuffer::new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()));
+        let mut mem =
+            MemBuffer::new(symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()));
         symbolic
             .factorize_numeric_llt(
                 &mut values,
@@ -228,7 +229,8 @@ pub fn smallest_eigenpairs(
     let op = ShiftInvert::new(lap, sigma)?;
     // small k needs proportionally more room (clusters of near-equal
     // eigenvalues, e.g. the sphere's 2l+1-fold ones)
-    let cap = (((opts.max_basis_factor * k as f64) as usize).max(2 * k + 100) + b).min(n - b) / b * b;
+    let cap =
+        (((opts.max_basis_factor * k as f64) as usize).max(2 * k + 100) + b).min(n - b) / b * b;
     let cap = cap.max(b);
     let mut v = Mat::<f64>::zeros(n, cap + b);
     // H = Vᵀ Op V, block upper Hessenberg (block tridiagonal in exact
@@ -268,12 +270,25 @@ pub fn smallest_eigenpairs(
         let mut c = Mat::<f64>::zeros(m + b, b);
         for _ in 0..2 {
             let mut c1 = Mat::<f64>::zeros(m + b, b);
-            matmul(c1.as_mut(), Accum::Replace, basis.transpose(), y.rb(), 1.0, Par::Seq);
+            matmul(
+                c1.as_mut(),
+                Accum::Replace,
+                basis.transpose(),
+                y.rb(),
+                1.0,
+                Par::Seq,
+            );
             matmul(y.rb_mut(), Accum::Add, basis, c1.as_ref(), -1.0, Par::Seq);
             c += &c1;
         }
         let mut r = Mat::<f64>::zeros(b, b);
-        orthonormalise_block(v.as_mut().get_mut(.., ..m + 2 * b), m + b, b, r.as_mut(), &mut rand);
+        orthonormalise_block(
+            v.as_mut().get_mut(.., ..m + 2 * b),
+            m + b,
+            b,
+            r.as_mut(),
+            &mut rand,
+        );
         h.as_mut().get_mut(..m + b, m..m + b).copy_from(&c);
         h.as_mut().get_mut(m + b..m + 2 * b, m..m + b).copy_from(&r);
         m += b;
@@ -317,7 +332,14 @@ pub fn smallest_eigenpairs(
     // Ritz vectors ψ = V Q (wanted columns, ascending λ), φ = M^{-1/2} ψ
     let qk = Mat::from_fn(m, k, |i, j| q[(i, m - 1 - j)]);
     let mut phi = Mat::<f64>::zeros(n, k);
-    matmul(phi.as_mut(), Accum::Replace, v.as_ref().get(.., ..m), qk.as_ref(), 1.0, Par::Seq);
+    matmul(
+        phi.as_mut(),
+        Accum::Replace,
+        v.as_ref().get(.., ..m),
+        qk.as_ref(),
+        1.0,
+        Par::Seq,
+    );
     for j in 0..k {
         for i in 0..n {
             phi[(i, j)] /= lap.mass[i].sqrt();
@@ -463,7 +485,10 @@ mod tests {
                 if l == 0 {
                     assert!(got.abs() < 1e-8, "λ_0 = {got}");
                 } else {
-                    assert!((got - exact).abs() <= 0.01 * exact, "λ_{k} = {got}, want {exact} (l = {l})");
+                    assert!(
+                        (got - exact).abs() <= 0.01 * exact,
+                        "λ_{k} = {got}, want {exact} (l = {l})"
+                    );
                 }
                 k += 1;
             }
@@ -514,7 +539,12 @@ mod tests {
         let e = smallest_eigenpairs(&lap, k, &EigenOptions::default()).unwrap();
         for j in 0..k {
             let scale = dense[k].abs();
-            assert!((e.values[j] - dense[j]).abs() <= 1e-7 * scale, "λ_{j}: {} vs dense {}", e.values[j], dense[j]);
+            assert!(
+                (e.values[j] - dense[j]).abs() <= 1e-7 * scale,
+                "λ_{j}: {} vs dense {}",
+                e.values[j],
+                dense[j]
+            );
         }
         // eigenvectors where the eigenvalue is simple: same up to sign
         for j in 1..k - 1 {
@@ -525,7 +555,11 @@ mod tests {
             let dot: f64 = (0..n)
                 .map(|i| e.vectors[(i, j)] * lap.mass[i].sqrt() * u[(i, j)])
                 .sum();
-            assert!((dot.abs() - 1.0).abs() < 1e-6, "φ_{j}: |cos| = {}", dot.abs());
+            assert!(
+                (dot.abs() - 1.0).abs() < 1e-6,
+                "φ_{j}: |cos| = {}",
+                dot.abs()
+            );
         }
     }
 

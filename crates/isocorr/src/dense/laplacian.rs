@@ -115,7 +115,7 @@ pub fn cotan_laplacian(mesh: &TriMesh) -> Laplacian {
             }
         }
     }
-    half.sort_by(|x, y| (x.0, x.1).cmp(&(y.0, y.1)));
+    half.sort_by_key(|x| (x.0, x.1));
     let n = vertices.len();
     let mut diag = vec![0.0; n];
     let mut t: Vec<Triplet<u32, u32, f64>> = Vec::with_capacity(half.len() + n);
@@ -166,6 +166,7 @@ fn norm(a: [f64; 3]) -> f64 {
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)] // index loops read as the matrix formulas
 mod tests {
     use super::*;
     use crate::synth::{creature, uv_sphere, Pose};
@@ -217,7 +218,11 @@ mod tests {
             // positive masses summing to the surface area
             assert!(lap.mass.iter().all(|&m| m > 0.0));
             let area = crate::geometry::surface_area(&mesh);
-            assert!((lap.area() - area).abs() <= 1e-12 * area, "{} vs {area}", lap.area());
+            assert!(
+                (lap.area() - area).abs() <= 1e-12 * area,
+                "{} vs {area}",
+                lap.area()
+            );
         }
     }
 

@@ -242,12 +242,21 @@ pub fn dense_map(
         || spectrum(lap_s, k, &opts.eigen),
         || spectrum(lap_t, k, &opts.eigen),
     );
-    let sp_s = sp_s.map_err(|source| DenseError::Eigen { mesh: "source", source })?;
-    let sp_t = sp_t.map_err(|source| DenseError::Eigen { mesh: "target", source })?;
+    let sp_s = sp_s.map_err(|source| DenseError::Eigen {
+        mesh: "source",
+        source,
+    })?;
+    let sp_t = sp_t.map_err(|source| DenseError::Eigen {
+        mesh: "target",
+        source,
+    })?;
     let eigen_ms = ms(t0);
 
     let t0 = Instant::now();
-    let (adj_s, adj_t) = par.join(|| Adjacency::from_mesh(source), || Adjacency::from_mesh(target));
+    let (adj_s, adj_t) = par.join(
+        || Adjacency::from_mesh(source),
+        || Adjacency::from_mesh(target),
+    );
     let nb_s = active_rows(&adj_s, &sp_s.lap);
     let nb_t = active_rows(&adj_t, &sp_t.lap);
     let samples_s = grid_sample(source, &sp_s.lap, opts.samples);
@@ -282,7 +291,10 @@ pub fn dense_map(
     let y_samples = zoomout::gather(&y, k, &samples_s, k);
     let cand = zoomout::gather(&z, k, &samples_t, k);
     let nn = zoomout::nearest_rows(&y_samples, &cand, k, par);
-    let start: Vec<u32> = cell.iter().map(|&q| samples_t[nn[q as usize] as usize]).collect();
+    let start: Vec<u32> = cell
+        .iter()
+        .map(|&q| samples_t[nn[q as usize] as usize])
+        .collect();
     let target_rows = match opts.nearest {
         Nearest::Descent => zoomout::spread_by_descent(
             &y,
@@ -357,7 +369,10 @@ fn grid_sample(mesh: &TriMesh, lap: &Laplacian, n: usize) -> Vec<u32> {
 /// `samples`; a row the samples cannot reach gets sample 0) and each
 /// sample's cell mass.
 fn voronoi_cells(adj: &Adjacency, lap: &Laplacian, samples: &[u32]) -> (Vec<u32>, Vec<f64>) {
-    let sources: Vec<u32> = samples.iter().map(|&r| lap.vertices[r as usize].0).collect();
+    let sources: Vec<u32> = samples
+        .iter()
+        .map(|&r| lap.vertices[r as usize].0)
+        .collect();
     let (_, label) = crate::geodesic::dijkstra::multi_source(adj, &sources);
     let mut weights = vec![0.0; samples.len()];
     let cell: Vec<u32> = lap
@@ -431,7 +446,11 @@ mod tests {
             .iter()
             .enumerate()
             .map(|(i, &b)| {
-                let t_of = if i % 2 == 0 { b } else { VertexId(adj_t.row(b.idx()).0[0]) };
+                let t_of = if i % 2 == 0 {
+                    b
+                } else {
+                    VertexId(adj_t.row(b.idx()).0[0])
+                };
                 (b, t_of)
             })
             .collect();
@@ -452,7 +471,9 @@ mod tests {
             }
             count += 1;
         }
-        sums.iter().map(|s| s / count as f64 / area.sqrt()).collect()
+        sums.iter()
+            .map(|s| s / count as f64 / area.sqrt())
+            .collect()
     }
 
     fn small_opts() -> DenseOptions {
@@ -470,7 +491,10 @@ mod tests {
         // complete and valid
         assert_eq!(dm.target_of.len(), s.n_vertices());
         let used = t.referenced();
-        assert!(dm.target_of.iter().all(|v| v.idx() < t.n_vertices() && used[v.idx()]));
+        assert!(dm
+            .target_of
+            .iter()
+            .all(|v| v.idx() < t.n_vertices() && used[v.idx()]));
         // baseline: each source vertex takes the target of its nearest
         // (edge-graph) source base
         let adj_s = Adjacency::from_mesh(&s);
@@ -478,8 +502,19 @@ mod tests {
         let (_, label) = crate::geodesic::dijkstra::multi_source(&adj_s, &bases);
         let baseline: Vec<VertexId> = label.iter().map(|&l| seeds[l as usize].1).collect();
         let e = errors(&t, &[&dm.target_of, &baseline]);
-        eprintln!("creature: dense {:.4}, nearest base {:.4}, {} seeds, {} vertices", e[0], e[1], seeds.len(), s.n_vertices());
-        assert!(e[0] < 0.8 * e[1], "dense {:.4} vs nearest base {:.4}", e[0], e[1]);
+        eprintln!(
+            "creature: dense {:.4}, nearest base {:.4}, {} seeds, {} vertices",
+            e[0],
+            e[1],
+            seeds.len(),
+            s.n_vertices()
+        );
+        assert!(
+            e[0] < 0.8 * e[1],
+            "dense {:.4} vs nearest base {:.4}",
+            e[0],
+            e[1]
+        );
     }
 
     #[test]

@@ -38,14 +38,21 @@ pub fn rows_of(phi: MatRef<'_, f64>, k: usize) -> Vec<f64> {
 /// factorisation fails (a rank-deficient fit: too few distinct points).
 fn spd_solve(g: MatRef<'_, f64>, r: MatRef<'_, f64>) -> Mat<f64> {
     let k = g.nrows();
-    let trace: f64 = (0..k).map(|i| g[(i, i)]).sum::<f64>().max(f64::MIN_POSITIVE);
+    let trace: f64 = (0..k)
+        .map(|i| g[(i, i)])
+        .sum::<f64>()
+        .max(f64::MIN_POSITIVE);
     let mut ridge = 0.0;
     for _ in 0..8 {
         let mut l = Mat::from_fn(k, k, |i, j| g[(i, j)] + if i == j { ridge } else { 0.0 });
         let par = Par::Seq;
-        let mut mem = MemBuffer::new(faer::linalg::cholesky::llt::factor::cholesky_in_place_scratch::<
-            f64,
-        >(k, par, Default::default()));
+        let mut mem = MemBuffer::new(
+            faer::linalg::cholesky::llt::factor::cholesky_in_place_scratch::<f64>(
+                k,
+                par,
+                Default::default(),
+            ),
+        );
         let ok = faer::linalg::cholesky::llt::factor::cholesky_in_place(
             l.as_mut(),
             Default::default(),
@@ -64,7 +71,11 @@ fn spd_solve(g: MatRef<'_, f64>, r: MatRef<'_, f64>) -> Mat<f64> {
             );
             return x;
         }
-        ridge = if ridge == 0.0 { 1e-10 * trace / k as f64 } else { ridge * 100.0 };
+        ridge = if ridge == 0.0 {
+            1e-10 * trace / k as f64
+        } else {
+            ridge * 100.0
+        };
     }
     Mat::zeros(k, r.ncols())
 }
@@ -87,10 +98,27 @@ pub fn fit_from_seeds(
     let a = Mat::from_fn(ns, k0, |r, j| phi_s[(seeds[r].0 as usize, j)]);
     let b = Mat::from_fn(ns, k0, |r, j| phi_t[(seeds[r].1 as usize, j)]);
     let mut ata = Mat::<f64>::zeros(k0, k0);
-    matmul(ata.as_mut(), Accum::Replace, a.transpose(), a.as_ref(), 1.0, Par::Seq);
+    matmul(
+        ata.as_mut(),
+        Accum::Replace,
+        a.transpose(),
+        a.as_ref(),
+        1.0,
+        Par::Seq,
+    );
     let mut atb = Mat::<f64>::zeros(k0, k0);
-    matmul(atb.as_mut(), Accum::Replace, a.transpose(), b.as_ref(), 1.0, Par::Seq);
-    let scale = lambda_s[k0 - 1].abs().max(lambda_t[k0 - 1].abs()).max(f64::MIN_POSITIVE);
+    matmul(
+        atb.as_mut(),
+        Accum::Replace,
+        a.transpose(),
+        b.as_ref(),
+        1.0,
+        Par::Seq,
+    );
+    let scale = lambda_s[k0 - 1]
+        .abs()
+        .max(lambda_t[k0 - 1].abs())
+        .max(f64::MIN_POSITIVE);
     let mut c = Mat::<f64>::zeros(k0, k0);
     for j in 0..k0 {
         let g = Mat::from_fn(k0, k0, |r, q| {
@@ -128,7 +156,14 @@ pub fn nearest_rows(y: &[f64], cand: &[f64], k: usize, par: crate::Parallelism) 
         let rows = out.len();
         let ym = Mat::from_fn(rows, k, |i, j| y[(r0 + i) * k + j]);
         let mut s = Mat::<f64>::zeros(rows, m);
-        matmul(s.as_mut(), Accum::Replace, ym.as_ref(), cm.as_ref(), -2.0, Par::Seq);
+        matmul(
+            s.as_mut(),
+            Accum::Replace,
+            ym.as_ref(),
+            cm.as_ref(),
+            -2.0,
+            Par::Seq,
+        );
         for (i, o) in out.iter_mut().enumerate() {
             let mut best = f64::INFINITY;
             let mut arg = 0u32;
@@ -215,11 +250,19 @@ pub fn zoomout_on_samples(
         phi_s_rows[samples_s[i] as usize * kk + j] * weights_s[i].sqrt()
     });
     let mut gram = Mat::<f64>::zeros(k_final, k_final);
-    matmul(gram.as_mut(), Accum::Replace, a_full.transpose(), a_full.as_ref(), 1.0, Par::Seq);
+    matmul(
+        gram.as_mut(),
+        Accum::Replace,
+        a_full.transpose(),
+        a_full.as_ref(),
+        1.0,
+        Par::Seq,
+    );
     let mut c = c0;
     loop {
         let k = c.nrows();
-        let (y, cand) = sample_embeddings(phi_s_rows, phi_t_rows, kk, samples_s, samples_t, c.as_ref());
+        let (y, cand) =
+            sample_embeddings(phi_s_rows, phi_t_rows, kk, samples_s, samples_t, c.as_ref());
         let nn = nearest_rows(&y, &cand, k, par);
         if k >= k_final {
             return c;
