@@ -20,6 +20,7 @@
 //! | EM iterations: E-step, matching, greedy refinement | [`em`] |
 //! | EM from many starts, handedness, choice and confidence | [`hypotheses`] |
 //! | vertex-level refinement of the sparse map | [`refine`] |
+//! | dense map: cotan Laplacian, eigenpairs, functional map + ZoomOut | [`dense`] |
 //! | measures of a map: D_iso, D_grd, Princeton error | [`eval`] |
 //! | procedural shapes with known ground truth | [`synth`] |
 //!
@@ -28,6 +29,7 @@
 
 pub mod assign;
 pub mod cost;
+pub mod dense;
 pub mod distortion;
 pub mod em;
 pub mod eval;

@@ -60,6 +60,7 @@ const LAYERS: &[&str] = &[
     "em",
     "hypotheses",
     "refine",
+    "dense",
     "eval",
     "pipeline",
     "fuzzing",
