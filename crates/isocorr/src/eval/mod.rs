@@ -4,9 +4,14 @@
 //! the EM stage minimises the same [`d_iso`] (from [`crate::distortion`],
 //! the layer both share).
 
+mod dense;
 mod ground_truth;
 mod symmetry;
 
+pub use dense::{
+    check_dense_map, dense_measures, read_dense_map, DenseMapError, DenseMapFileError,
+    DenseMeasureOptions, DenseMeasures, DenseTruth,
+};
 pub use ground_truth::{
     ground_truth_measures, pair_errors, read_vertex_pairs, GroundTruth, GroundTruthError,
     GroundTruthMeasures, VertexPair, PRINCETON_CURVE_MAX,

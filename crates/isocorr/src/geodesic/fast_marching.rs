@@ -333,6 +333,148 @@ impl FastMarching {
     }
 }
 
+impl FastMarching {
+    /// Truncated fast marching: the vertices within `radius` of `source`
+    /// (inclusive), with their distances, in order of acceptance. Each
+    /// distance equals [`field`](Self::field)'s bit for bit: vertices are
+    /// accepted in the same exact order, and a candidate above `radius` can
+    /// never become the value of a vertex accepted within it. Costs time
+    /// in proportion to the ball, not the mesh (only touched entries of
+    /// `ws` are reset).
+    pub fn ball(
+        &self,
+        adj: &Adjacency,
+        ws: &mut FmmBallWorkspace,
+        source: u32,
+        radius: f64,
+    ) -> Vec<(u32, f64)> {
+        self.grow(adj, ws, source, radius, None);
+        ws.accepted.clone()
+    }
+
+    /// Distance from `source` to `target` if it is at most `limit`: the
+    /// run stops as soon as `target` is accepted (so a near target costs a
+    /// small ball), or when the front passes `limit` (`None`; also `None`
+    /// when `target` is unreachable). Equal to `field(source)[target]`
+    /// whenever that is ≤ `limit`.
+    pub fn distance_within(
+        &self,
+        adj: &Adjacency,
+        ws: &mut FmmBallWorkspace,
+        source: u32,
+        target: u32,
+        limit: f64,
+    ) -> Option<f64> {
+        self.grow(adj, ws, source, limit, Some(target))
+    }
+
+    /// Core of [`ball`](Self::ball) and
+    /// [`distance_within`](Self::distance_within): the loop of
+    /// [`field`](Self::field), stopped at `radius` or at `stop_at`.
+    fn grow(
+        &self,
+        adj: &Adjacency,
+        ws: &mut FmmBallWorkspace,
+        source: u32,
+        radius: f64,
+        stop_at: Option<u32>,
+    ) -> Option<f64> {
+        assert_eq!(adj.n_vertices(), self.n, "adjacency of another mesh");
+        ws.reset(self.n);
+        let FmmBallWorkspace {
+            dist,
+            alive,
+            touched,
+            accepted,
+            heap,
+        } = ws;
+        let mut relax = |dist: &mut [f64], heap: &mut BinaryHeap<_>, v: u32, d: f64| {
+            if d <= radius && d < dist[v as usize] {
+                if dist[v as usize] == f64::INFINITY {
+                    touched.push(v);
+                }
+                dist[v as usize] = d;
+                heap.push(Reverse((d.to_bits(), v)));
+            }
+        };
+        relax(dist, heap, source, 0.0);
+        while let Some(Reverse((_, u))) = heap.pop() {
+            let ui = u as usize;
+            if alive[ui] {
+                continue; // stale entry
+            }
+            alive[ui] = true;
+            let du = dist[ui];
+            accepted.push((u, du));
+            if stop_at == Some(u) {
+                return Some(du);
+            }
+            let (nb, len) = adj.row(ui);
+            for (&v, &w) in nb.iter().zip(len) {
+                if !alive[v as usize] {
+                    relax(dist, heap, v, du + w);
+                }
+            }
+            let rows = &self.by_vertex[self.offsets[ui] as usize..self.offsets[ui + 1] as usize];
+            for &i in rows {
+                let t = &self.updates[i as usize];
+                if alive[t.c as usize] {
+                    continue;
+                }
+                if t.unfolded == u {
+                    relax(dist, heap, t.c, du + t.unfolded_edge);
+                }
+                let other = if t.p == u { t.q } else { t.p };
+                if !alive[other as usize] {
+                    continue;
+                }
+                let (dp, dq) = (dist[t.p as usize], dist[t.q as usize]);
+                if let Some(d) = triangle_update(dp, dq, t) {
+                    relax(dist, heap, t.c, d);
+                }
+            }
+        }
+        None
+    }
+}
+
+/// Reusable buffers for truncated fast-marching runs
+/// ([`FastMarching::ball`], [`FastMarching::distance_within`]): between
+/// runs only the entries the last run touched are reset, so a small ball
+/// costs time in proportion to its size.
+#[derive(Debug, Clone, Default)]
+pub struct FmmBallWorkspace {
+    dist: Vec<f64>,
+    alive: Vec<bool>,
+    touched: Vec<u32>,
+    accepted: Vec<(u32, f64)>,
+    heap: BinaryHeap<Reverse<(u64, u32)>>,
+}
+
+impl FmmBallWorkspace {
+    /// Empty buffers (sized on first use).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn reset(&mut self, n: usize) {
+        if self.dist.len() != n {
+            self.dist.clear();
+            self.dist.resize(n, f64::INFINITY);
+            self.alive.clear();
+            self.alive.resize(n, false);
+        } else {
+            for &v in &self.touched {
+                self.dist[v as usize] = f64::INFINITY;
+                self.alive[v as usize] = false;
+            }
+        }
+        self.touched.clear();
+        self.accepted.clear();
+        self.heap.clear();
+    }
+}
+
 /// Candidate distance of `t.c` from `t.p` and `t.q` at distances `dp`,
 /// `dq` across the flattened triangle (see the module doc), or `None` when
 /// the wave does not enter through pq or the candidate would not be causal.
@@ -526,6 +668,36 @@ mod tests {
             .mesh;
         check_bounds("cat0", &m);
         eprintln!("cat0: checked {} vertices", m.n_vertices());
+    }
+
+    #[test]
+    fn truncated_runs_equal_the_full_field_inside_the_ball() {
+        let m = synth::creature(&synth::Pose::numbered(2));
+        let adj = Adjacency::from_mesh(&m);
+        let fm = FastMarching::new(&m);
+        let (mut ws, mut bws) = (FmmWorkspace::new(), FmmBallWorkspace::new());
+        for (s, radius) in [(0u32, 0.3), (1234, 0.05), (3000, 1.0), (77, 0.0)] {
+            let full = fm.field(&adj, &mut ws, s).to_vec();
+            let ball = fm.ball(&adj, &mut bws, s, radius);
+            let inside: Vec<usize> = (0..full.len()).filter(|&v| full[v] <= radius).collect();
+            assert_eq!(ball.len(), inside.len(), "source {s}, radius {radius}");
+            assert!(ball.len() > 1 || radius == 0.0, "a trivial ball: {radius}");
+            for &(v, d) in &ball {
+                assert_eq!(d.to_bits(), full[v as usize].to_bits(), "{s} → {v}");
+            }
+            // acceptance order is non-decreasing, as in the full run
+            assert!(ball.windows(2).all(|w| w[0].1 <= w[1].1));
+            // distance_within: exact inside, None beyond, early stop
+            for v in (0..full.len() as u32).step_by(97) {
+                let got = fm.distance_within(&adj, &mut bws, s, v, radius);
+                let want = (full[v as usize] <= radius).then_some(full[v as usize]);
+                assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "{s} → {v}");
+            }
+        }
+        // unbounded: every vertex, exactly the full field
+        let full = fm.field(&adj, &mut ws, 500).to_vec();
+        let d = fm.distance_within(&adj, &mut bws, 500, 4321, f64::INFINITY);
+        assert_eq!(d, Some(full[4321]));
     }
 
     #[test]

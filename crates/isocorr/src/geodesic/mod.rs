@@ -17,7 +17,7 @@ use crate::Parallelism;
 use rayon::prelude::*;
 
 pub use dijkstra::DijkstraWorkspace;
-pub use fast_marching::{FastMarching, FmmWorkspace};
+pub use fast_marching::{FastMarching, FmmBallWorkspace, FmmWorkspace};
 
 /// Which geodesic solver to use. Names (CLI, JSON): `"dijkstra"`, `"fmm"`.
 #[derive(
@@ -146,6 +146,79 @@ impl<'a> GeodesicSolver<'a> {
             (Some(f), GeodesicWorkspace::FastMarching(w)) => f.field(self.adj, w, source.0),
             (_, GeodesicWorkspace::Dijkstra(w)) => w.field(self.adj, source.0),
             (None, GeodesicWorkspace::FastMarching(_)) => unreachable!("workspace replaced above"),
+        }
+    }
+}
+
+/// Reusable buffers for one thread's truncated runs of a
+/// [`GeodesicSolver`] ([`GeodesicSolver::distance_within`]): only what a
+/// run touched is reset, so a small ball costs time in proportion to it.
+#[derive(Debug, Clone)]
+pub enum BallWorkspace {
+    /// For [`Method::EdgeDijkstra`].
+    Dijkstra(DijkstraWorkspace),
+    /// For [`Method::FastMarching`].
+    FastMarching(FmmBallWorkspace),
+}
+
+impl GeodesicSolver<'_> {
+    /// Fresh buffers for [`distance_within`](Self::distance_within).
+    pub fn ball_workspace(&self) -> BallWorkspace {
+        match self.fmm {
+            None => BallWorkspace::Dijkstra(DijkstraWorkspace::new(self.adj.n_vertices())),
+            Some(_) => BallWorkspace::FastMarching(FmmBallWorkspace::new()),
+        }
+    }
+
+    /// Distance from `source` to `target` when it is at most `limit`
+    /// (`None` beyond it, or when unreachable), equal to
+    /// `field(source)[target]` bit for bit, at the cost of a ball around
+    /// `source` about as large as that distance: fast marching stops when
+    /// `target` is accepted; Dijkstra (label-correcting, no such moment)
+    /// searches balls of doubling radius. A workspace of the other method
+    /// is replaced.
+    pub fn distance_within(
+        &self,
+        ws: &mut BallWorkspace,
+        source: VertexId,
+        target: VertexId,
+        limit: f64,
+    ) -> Option<f64> {
+        let matches = matches!(
+            (&self.fmm, &*ws),
+            (None, BallWorkspace::Dijkstra(_)) | (Some(_), BallWorkspace::FastMarching(_))
+        );
+        if !matches {
+            *ws = self.ball_workspace();
+        }
+        match (&self.fmm, ws) {
+            (Some(f), BallWorkspace::FastMarching(w)) => {
+                f.distance_within(self.adj, w, source.0, target.0, limit)
+            }
+            (_, BallWorkspace::Dijkstra(w)) => {
+                // no path is longer than #V longest edges: beyond that,
+                // one search to `limit` settles it
+                let longest = self.adj.max_edge_length();
+                let reach = longest * self.adj.n_vertices() as f64;
+                let mut r = (4.0 * self.adj.mean_edge_length()).min(limit);
+                loop {
+                    let mut found = None;
+                    w.for_each_in_ball(self.adj, source.0, r, |v, d| {
+                        if v == target.0 {
+                            found = Some(d);
+                        }
+                    });
+                    if found.is_some() || r >= limit {
+                        return found;
+                    }
+                    r = if 2.0 * r >= reach || !(r > 0.0) {
+                        limit
+                    } else {
+                        (2.0 * r).min(limit)
+                    };
+                }
+            }
+            (None, BallWorkspace::FastMarching(_)) => unreachable!("workspace replaced above"),
         }
     }
 }
