@@ -97,6 +97,7 @@ def run_pair(source, target):
     from pyFM.mesh import TriMesh
 
     t = {}
+    cpu = time.process_time()
     start = time.perf_counter()
     mesh_t = TriMesh.load(str(target))
     mesh_s = TriMesh.load(str(source))
@@ -118,6 +119,9 @@ def run_pair(source, target):
     p2p_21 = model.get_p2p(fm_zo)
     t["zoomout"] = time.perf_counter() - s
     t["total"] = time.perf_counter() - start
+    # all threads' CPU time: unlike the wall time, not inflated when the
+    # machine is shared
+    t["cpu"] = time.process_time() - cpu
     if len(p2p_21) != mesh_s.n_vertices:
         raise RuntimeError(f"pyFM gave {len(p2p_21)} entries for {mesh_s.n_vertices} source vertices")
     return p2p_21, t, (mesh_s.n_vertices, mesh_t.n_vertices)
@@ -197,6 +201,8 @@ def main():
             "source_vertices": ns,
             "target_vertices": nt,
             "seconds": t["total"],
+            "cpu_seconds": t["cpu"],
+            "threads": {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
             "timings_s": t,
             "parameters": PARAMS,
             "versions": vers,
@@ -205,7 +211,7 @@ def main():
         }
         write_atomic(meta_path, json.dumps(meta, indent=2) + "\n")
         done_by_key[json.dumps(key, sort_keys=True)] = pair_dir
-        print(f"  {name:<22} {t['total']:.1f} s ({ns} -> {nt} vertices)")
+        print(f"  {name:<22} {t['total']:.1f} s wall, {t['cpu']:.1f} s CPU ({ns} -> {nt} vertices)", flush=True)
     if failed:
         sys.exit(f"{failed} pair(s) failed")
 

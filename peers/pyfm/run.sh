@@ -13,4 +13,4 @@ if [[ ! -x "$venv/bin/python" ]] || ! cmp -s "$here/requirements.txt" "$stamp"; 
     "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$here/requirements.txt"
     cp "$here/requirements.txt" "$stamp"
 fi
-exec "$venv/bin/python" "$here/run.py" "$@"
+exec "$venv/bin/python" -u "$here/run.py" "$@"

@@ -83,6 +83,12 @@ pub struct EvalArgs {
     /// Geodesics of the ground-truth measures: `fmm` (default) or `dijkstra`.
     #[arg(long, default_value = "fmm", value_parser = parse_method)]
     truth_geodesics: Method,
+    /// Score another method's dense maps too (repeatable): NAME=DIR reads
+    /// DIR/<pair>/dense.csv (`source_vertex,target_vertex`, one line per
+    /// source vertex in source order) and DIR/<pair>/peer.json (seconds)
+    /// for every pair with ground truth, e.g. pyfm=OUT of peers/pyfm/run.sh.
+    #[arg(long = "peer", value_name = "NAME=DIR", value_parser = crate::peer::parse_peer)]
+    peers: Vec<crate::peer::PeerArg>,
 }
 
 fn solver_name(m: Method) -> &'static str {
@@ -403,6 +409,54 @@ fn single_start(
     }
 }
 
+/// The row's ground truth on the loaded meshes.
+fn ground_truth(
+    row: &Row,
+    res: &Resolver,
+    sm: &TriMesh,
+    tm: &TriMesh,
+) -> Result<Option<GroundTruth>, String> {
+    Ok(match row.ground_truth.as_str() {
+        "none" => None,
+        "identity" => Some(GroundTruth::check_identity(sm, tm).map_err(|e| e.to_string())?),
+        file => Some(GroundTruth::from_file(&res.path(file), sm, tm).map_err(|e| e.to_string())?),
+    })
+}
+
+/// The pairs with ground truth, for scoring dense maps ([`crate::peer`]).
+fn dense_specs<'a>(
+    rows: &'a [Row],
+    res: &'a Resolver,
+    out_dir: &Path,
+) -> Vec<crate::peer::PairSpec<'a>> {
+    rows.iter()
+        .filter(|r| r.ground_truth != "none")
+        .map(|row| crate::peer::PairSpec {
+            name: &row.name,
+            group: &row.group,
+            load: Box::new(move || {
+                let opts = LoadOptions {
+                    largest_component: row.largest_component,
+                };
+                let (sm, tm) = rayon::join(
+                    || res.mesh(&row.source, &opts),
+                    || res.mesh(&row.target, &opts),
+                );
+                let ((source, ..), (target, ..)) = (sm?, tm?);
+                let truth = ground_truth(row, res, &source, &target)?
+                    .ok_or_else(|| "no ground truth".to_string())?;
+                Ok(crate::peer::LoadedPair {
+                    source,
+                    target,
+                    truth,
+                })
+            }),
+            result_file: out_dir.join("pairs").join(format!("{}.json", row.name)),
+            radius: row.radius,
+        })
+        .collect()
+}
+
 fn run_row(row: &Row, res: &Resolver, out_dir: &Path, resume: bool) -> Result<PairResult, String> {
     let file = out_dir.join("pairs").join(format!("{}.json", row.name));
     if resume {
@@ -419,11 +473,7 @@ fn run_row(row: &Row, res: &Resolver, out_dir: &Path, resume: bool) -> Result<Pa
         || res.mesh(&row.target, &load_opts),
     );
     let ((sm, sw, sp), (tm, tw, tp)) = (sm?, tm?);
-    let truth = match row.ground_truth.as_str() {
-        "none" => None,
-        "identity" => Some(GroundTruth::check_identity(&sm, &tm).map_err(|e| e.to_string())?),
-        file => Some(GroundTruth::from_file(&res.path(file), &sm, &tm).map_err(|e| e.to_string())?),
-    };
+    let truth = ground_truth(row, res, &sm, &tm)?;
     let landmarks = match (&row.landmarks, &row.symmetry) {
         (Some(l), Some(y)) => Some(
             Landmarks::from_files(&res.path(l), &res.path(y), sm.n_vertices())
@@ -504,8 +554,9 @@ fn cell(x: Option<f64>) -> String {
     x.map(|v| format!("{v:.6}")).unwrap_or_default()
 }
 
-/// The summary.csv header; [`csv_row`] writes its lines.
-const CSV_HEADER: &str = "name,group,stage,source_bases,target_bases,D_iso_r,d_iso_max_r,D_grd_r,d_grd_max_r,princeton_mean,princeton_le_0.25,flip,verdict,hypotheses,single_start_D_iso_r,single_start_D_grd_r,single_start_flip,seconds,error\n";
+/// The summary.csv header; [`csv_row`] writes its lines (method
+/// `isocorr`), [`crate::peer::csv_rows`] those of dense maps.
+const CSV_HEADER: &str = "name,group,stage,source_bases,target_bases,D_iso_r,d_iso_max_r,D_grd_r,d_grd_max_r,princeton_mean,princeton_le_0.25,flip,verdict,hypotheses,single_start_D_iso_r,single_start_D_grd_r,single_start_flip,seconds,error,method\n";
 
 /// One summary.csv line: of stage `stage` of a finished pair (`Some`:
 /// the result's measures of that stage and the single start's), or of a
@@ -530,7 +581,7 @@ fn csv_row(
     let d_grd = |m: &MapMeasures| m.ground_truth.as_ref().map(|g| g.D_grd_r);
     let _ = writeln!(
         s,
-        "{},{},{stage},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        "{},{},{stage},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},isocorr",
         row.name,
         row.group,
         known(&|r| r.bases.0.to_string()),
@@ -640,9 +691,25 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
             )
         })
     };
+    // dense maps: the peers' (`--peer`)
+    let dense = if a.peers.is_empty() {
+        Vec::new()
+    } else {
+        crate::peer::score_peers(
+            &a.peers,
+            &dense_specs(&rows, &res, &a.out),
+            a.geodesics,
+            a.truth_geodesics,
+        )
+    };
+    crate::peer::csv_rows(&mut csv, &dense);
     write("summary.csv", &csv)?;
     let view = outcomes_view(&outcomes);
-    let plot = match crate::report::princeton_plot(&a.out.join("princeton.png"), &view) {
+    let plot = match crate::report::princeton_plot(
+        &a.out.join("princeton.png"),
+        &view,
+        crate::peer::plot_series(&dense),
+    ) {
         Ok(written) => written.then_some("princeton.png"),
         Err(e) => {
             eprintln!("isocorr: warning: no Princeton plot: {e}");
@@ -661,8 +728,14 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
                 solver_name(a.truth_geodesics)
             ),
         );
+    let md = md + &crate::peer::markdown_section(&dense);
     write("summary.md", &md)?;
     let failed = outcomes.iter().filter(|o| o.result.is_err()).count();
+    let dense_failed = dense
+        .iter()
+        .flat_map(|m| &m.pairs)
+        .filter(|p| p.result.is_err())
+        .count();
     let mut text = format!(
         "isocorr eval: {} pair(s), {} failed, {:.1} s; wrote {}/summary.csv, summary.md and pairs/\n",
         outcomes.len(),
@@ -681,7 +754,17 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
             }
         }
     }
+    text += &crate::peer::stdout_lines(&dense);
     print_stdout(&text)?;
+    if dense_failed > 0 {
+        return Err(CliError::new(
+            Failure::BadInput,
+            anyhow::anyhow!(
+                "{dense_failed} dense map(s) of --peer could not be scored (see {}/summary.md)",
+                a.out.display()
+            ),
+        ));
+    }
     if failed > 0 {
         return Err(CliError::new(
             Failure::BadInput,

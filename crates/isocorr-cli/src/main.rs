@@ -4,6 +4,7 @@
 mod commands;
 mod eval_cmd;
 mod match_cmd;
+mod peer;
 mod render_cmd;
 mod report;
 mod result_file;

@@ -249,9 +249,14 @@ fn mean_curve<'a>(ms: impl Iterator<Item = &'a MapMeasures>) -> Option<Vec<(f64,
 }
 
 /// `princeton.png`: per group, the mean cumulative Princeton curve of the
-/// final many-to-one map (solid) and of the spectral baseline (dashed).
-/// `Ok(false)` when no pair had ground truth.
-pub fn princeton_plot(path: &Path, outcomes: &[PairOutcome]) -> anyhow::Result<bool> {
+/// final many-to-one map (solid) and of the spectral baseline (dashed),
+/// then the `extra` series (dense maps, [`crate::peer::plot_series`]).
+/// `Ok(false)` when there is no curve at all.
+pub fn princeton_plot(
+    path: &Path,
+    outcomes: &[PairOutcome],
+    extra: Vec<isocorr_render::Series>,
+) -> anyhow::Result<bool> {
     let mut groups: Vec<&str> = Vec::new();
     for o in outcomes {
         if !groups.contains(&o.group) {
@@ -280,6 +285,7 @@ pub fn princeton_plot(path: &Path, outcomes: &[PairOutcome]) -> anyhow::Result<b
             });
         }
     }
+    series.extend(extra);
     if series.is_empty() {
         return Ok(false);
     }

@@ -8,6 +8,8 @@ use std::process::{Command, Output};
 mod common;
 #[path = "cli/ground_truth.rs"]
 mod ground_truth;
+#[path = "cli/peer.rs"]
+mod peer;
 #[path = "cli/report.rs"]
 mod report;
 #[path = "cli/right_map.rs"]
@@ -224,7 +226,7 @@ fn data_dir() -> PathBuf {
     common::data_dir()
 }
 
-const CSV_COLUMNS: &str = "name,group,stage,source_bases,target_bases,D_iso_r,d_iso_max_r,D_grd_r,d_grd_max_r,princeton_mean,princeton_le_0.25,flip,verdict,hypotheses,single_start_D_iso_r,single_start_D_grd_r,single_start_flip,seconds,error";
+const CSV_COLUMNS: &str = "name,group,stage,source_bases,target_bases,D_iso_r,d_iso_max_r,D_grd_r,d_grd_max_r,princeton_mean,princeton_le_0.25,flip,verdict,hypotheses,single_start_D_iso_r,single_start_D_grd_r,single_start_flip,seconds,error,method";
 
 #[test]
 fn eval_on_the_creature_manifest_writes_every_file() {
@@ -242,7 +244,8 @@ fn eval_on_the_creature_manifest_writes_every_file() {
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     assert_eq!(rows.len(), 5 * 4, "5 pairs × 4 stages");
     for r in &rows {
-        assert_eq!(r.len(), 19);
+        assert_eq!(r.len(), 20);
+        assert_eq!(r[19], "isocorr");
         let d_grd: f64 = r[7].parse().unwrap();
         assert!(d_grd.is_finite() && d_grd >= 0.0);
     }

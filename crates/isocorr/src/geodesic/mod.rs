@@ -211,7 +211,7 @@ impl GeodesicSolver<'_> {
                     if found.is_some() || r >= limit {
                         return found;
                     }
-                    r = if 2.0 * r >= reach || !(r > 0.0) {
+                    r = if 2.0 * r >= reach || r <= 0.0 || r.is_nan() {
                         limit
                     } else {
                         (2.0 * r).min(limit)
