@@ -134,6 +134,11 @@ def main():
     ap.add_argument("--data", type=Path, help="data folder for $ISOCORR_DATA/ paths [default: $ISOCORR_DATA, else ../shared/data]")
     ap.add_argument("--only", help="comma-separated pair names to run (default: every pair with ground truth)")
     ap.add_argument("--force", action="store_true", help="run again pairs already done")
+    ap.add_argument(
+        "--smallest-first",
+        action="store_true",
+        help="run the pairs in order of their mesh files' size (most pairs done soonest)",
+    )
     a = ap.parse_args()
     data = a.data or Path(os.environ.get("ISOCORR_DATA", "../shared/data"))
     rows = parse_manifest(a.manifest)
@@ -142,6 +147,13 @@ def main():
         unknown = only - {r["name"] for r in rows}
         if unknown:
             sys.exit(f"{a.manifest}: no pair named {sorted(unknown)}")
+    if a.smallest_first:
+        def size(r):
+            try:
+                return sum(resolve(r[c], a.manifest.parent, data).stat().st_size for c in ("source", "target"))
+            except OSError:
+                return 0
+        rows.sort(key=size)  # stable: manifest order among equals
     a.out.mkdir(parents=True, exist_ok=True)
     vers = versions()
     done_by_key = {}

@@ -5,9 +5,12 @@
 //! cargo run --release -p isocorr-bench -- match       # the whole match, stage by stage; EM from 1 start vs the default
 //! cargo run --release -p isocorr-bench -- queues      # Dijkstra's priority queues
 //! cargo run --release -p isocorr-bench -- fmm         # fast marching vs Dijkstra per field
+//! cargo run --release -p isocorr-bench -- dense_measures  # cost of scoring a dense map, good and flipped
 //! ```
 //! Real meshes come from `ISOCORR_DATA` (default `../shared/data`).
 //! Times are the median of several runs, on the machine's thread pool.
+
+mod dense_measures;
 
 use isocorr::geodesic::{distance_fields, distance_fields_with, BaseGeodesics};
 use isocorr::mesh::io::read_mesh;
@@ -425,8 +428,11 @@ fn main() {
         "match" => match_pairs(),
         "queues" => queues(),
         "fmm" => fmm(),
+        "dense_measures" => dense_measures::run(),
         other => {
-            eprintln!("unknown benchmark {other:?}; try: geodesics, match, queues, fmm");
+            eprintln!(
+                "unknown benchmark {other:?}; try: geodesics, match, queues, fmm, dense_measures"
+            );
             std::process::exit(2);
         }
     }

@@ -153,6 +153,7 @@ pub fn score_peers(
                         &dir,
                         l,
                         &DenseTruth {
+                            target: &l.target,
                             solver: &solver,
                             truth: &l.truth,
                             target_area: *area,

@@ -61,7 +61,9 @@ impl Default for DenseMeasureOptions {
 /// The target side a dense map is measured on.
 #[derive(Debug, Clone, Copy)]
 pub struct DenseTruth<'a> {
-    /// The truth solver on the target (its method is recorded).
+    /// The target mesh (its positions bound errors from below).
+    pub target: &'a TriMesh,
+    /// The truth solver on `target` (its method is recorded).
     pub solver: &'a GeodesicSolver<'a>,
     /// The true target of each source vertex.
     pub truth: &'a GroundTruth,
@@ -282,6 +284,11 @@ pub fn dense_measures(
     par: Parallelism,
 ) -> Result<Option<DenseMeasures>, DenseMapError> {
     let n_target = on.solver.n_vertices();
+    assert_eq!(
+        on.target.n_vertices(),
+        n_target,
+        "the truth solver is of another mesh"
+    );
     check_dense_map(target_of, source.n_vertices(), n_target)?;
     let scale = on.target_area.sqrt();
     // a hair above the curve's end so that rounding cannot call a vertex
@@ -293,8 +300,15 @@ pub fn dense_measures(
             .target_of(VertexId(v as u32))
             .filter(|t| used[v] && t.idx() < n_target)
     };
+    let pos = &on.target.positions;
     let near = |ws: &mut _, v: usize| match truth_of(v) {
         None => Near::Skip,
+        // both solvers are never below the straight line (to rounding, see
+        // fast_marching's tests), so a vertex that far away in space is far
+        // without a run: a flipped map's far vertices cost nothing here
+        Some(t) if straight(pos[t.idx()], pos[target_of[v].idx()]) * (1.0 - 1e-9) > near_limit => {
+            Near::Far
+        }
         Some(t) => match on.solver.distance_within(ws, t, target_of[v], near_limit) {
             Some(d) => Near::Error(d),
             None => Near::Far,
@@ -364,6 +378,10 @@ pub fn dense_measures(
         far_sampled: far_errors.len(),
         far_exact: far_errors.len() == far.len(),
     }))
+}
+
+fn straight(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 /// `f(workspace, v)` for each of `vertices`, in their order, on one thread
@@ -504,6 +522,7 @@ mod tests {
         for method in Method::ALL {
             let solver = GeodesicSolver::new(method, &mesh, &adj);
             let on = DenseTruth {
+                target: &mesh,
                 solver: &solver,
                 truth: &truth,
                 target_area: area,
@@ -542,6 +561,7 @@ mod tests {
         let solver = GeodesicSolver::new(Method::FastMarching, &mesh, &adj);
         let truth = GroundTruth::Identity;
         let on = DenseTruth {
+            target: &mesh,
             solver: &solver,
             truth: &truth,
             target_area: surface_area(&mesh),
@@ -600,6 +620,7 @@ mod tests {
         let truth = GroundTruth::Table(t.iter().map(|&x| Some(VertexId(x as u32))).collect());
         let map: Vec<VertexId> = t.iter().map(|&x| VertexId(x as u32)).collect();
         let on = DenseTruth {
+            target: &mesh,
             solver: &solver,
             truth: &truth,
             target_area: surface_area(&mesh),
@@ -664,6 +685,7 @@ mod tests {
         let mean = per_row / (nx + 1) as f64;
         let truth = GroundTruth::Identity;
         let on = DenseTruth {
+            target: &mesh,
             solver: &solver,
             truth: &truth,
             target_area: w * h,
@@ -696,6 +718,7 @@ mod tests {
         let solver = GeodesicSolver::new(Method::FastMarching, &mesh, &adj);
         let truth = GroundTruth::Identity;
         let on = DenseTruth {
+            target: &mesh,
             solver: &solver,
             truth: &truth,
             target_area: 1.0,
