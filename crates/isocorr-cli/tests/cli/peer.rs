@@ -97,6 +97,21 @@ fn eval_scores_a_peers_dense_maps_and_names_a_bad_file() {
         "{bad:?}"
     );
 
+    // a target vertex beyond the target mesh
+    write_map(&peer, "c2-5", n, 0);
+    let mut text = std::fs::read_to_string(&file).unwrap();
+    text = text.replacen("\n3,3\n", &format!("\n3,{n}\n"), 1);
+    std::fs::write(&file, text).unwrap();
+    let out = run(&["--resume"]);
+    assert_eq!(out.status.code(), Some(3));
+    let csv = std::fs::read_to_string(out_dir.join("summary.csv")).unwrap();
+    let bad = csv_row(&csv, "c2-5", "pyfm");
+    let want = format!("source vertex 3 is mapped to target vertex {n}");
+    assert!(
+        bad[18].contains(s(&file)) && bad[18].contains(&want),
+        "{bad:?}"
+    );
+
     // a good map everywhere: success, and a shifted map scores above 0
     write_map(&peer, "c2-5", n, 1);
     let out = run(&["--resume"]);
