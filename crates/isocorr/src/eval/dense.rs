@@ -44,9 +44,12 @@ pub struct DenseMeasureOptions {
     /// Far vertices (error above `PRINCETON_CURVE_MAX` · √area) measured
     /// exactly at most; when more are far, this many, spread uniformly over
     /// them in source order, stand for all in the mean and the maximum.
-    /// `None`: every far vertex exactly. Default 2000: a flipped map on a
-    /// 25K-vertex pair then costs seconds instead of about a minute, and
-    /// its sampled mean far error has a standard error near 1 % of itself.
+    /// `None`: every far vertex exactly. Default 2000, measured on a
+    /// flipped map of TOSCA cat0 → cat2 (27 894 vertices, 13 602 far;
+    /// bench `dense_measures`): 32 CPU s instead of 89 exactly, the same
+    /// Princeton mean to four digits (0.2852). A good map has no far
+    /// vertex and costs well under a second (0.05 s for the truth moved
+    /// one edge).
     pub max_far_fields: Option<usize>,
 }
 
