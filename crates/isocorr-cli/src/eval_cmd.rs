@@ -89,6 +89,10 @@ pub struct EvalArgs {
     /// for every pair with ground truth, e.g. pyfm=OUT of peers/pyfm/run.sh.
     #[arg(long = "peer", value_name = "NAME=DIR", value_parser = crate::peer::parse_peer)]
     peers: Vec<crate::peer::PeerArg>,
+    /// No dense maps (by default every pair with ground truth also gets
+    /// isocorr's dense map, scored over all its vertices).
+    #[arg(long)]
+    no_dense: bool,
 }
 
 fn solver_name(m: Method) -> &'static str {
@@ -125,6 +129,9 @@ struct Row {
     /// with other solvers.
     geodesics: Method,
     truth_geodesics: Method,
+    /// From the command line (not `--no-dense`): a dense map for pairs
+    /// with ground truth.
+    dense: bool,
     table3: Option<crate::report::Table3>,
 }
 
@@ -148,6 +155,7 @@ impl Row {
             "starts": self.starts,
             "geodesics": self.geodesics,
             "truth_geodesics": self.truth_geodesics,
+            "dense": self.dense,
         })
     }
 }
@@ -277,6 +285,7 @@ fn parse_manifest(path: &Path) -> CliResult<Vec<Row>> {
             starts: num(path, line, "starts", get("starts"))?,
             geodesics: Method::default(),
             truth_geodesics: Method::FastMarching,
+            dense: true,
             table3: get("table3")
                 .map(crate::report::Table3::parse)
                 .transpose()
@@ -337,6 +346,28 @@ struct PairResult {
     bases: (usize, usize),
     /// Wall time of the pair (from its result file under `--resume`), s.
     seconds: f64,
+    /// The method's own time (loading to dense map; measuring against the
+    /// ground truth left out), s.
+    method_seconds: f64,
+}
+
+/// The method's own time of a result file's `timings_ms`, in seconds:
+/// every stage from loading to the dense map, measurement left out.
+fn method_seconds(t: &serde_json::Value) -> f64 {
+    [
+        "load",
+        "prepare",
+        "sampling",
+        "geodesics",
+        "spectral",
+        "em",
+        "refine",
+        "dense",
+    ]
+    .iter()
+    .filter_map(|k| t[*k].as_f64())
+    .sum::<f64>()
+        / 1e3
 }
 
 /// What one pair produced: its result, or why it failed.
@@ -371,6 +402,7 @@ fn finished(file: &Path, row: &Row) -> Option<PairResult> {
         em_ms: v["timings_ms"]["em"].as_f64()?,
         bases: (n("source")?, n("target")?),
         seconds: v["timings_ms"]["total"].as_f64()? / 1e3,
+        method_seconds: method_seconds(&v["timings_ms"]),
     })
 }
 
@@ -408,6 +440,7 @@ fn single_start(
         spectral_baseline: measures.spectral_baseline.clone(),
         // the single start is not refined: its row of `refined` stays empty
         refined: None,
+        dense: None,
     }
 }
 
@@ -500,9 +533,12 @@ fn run_row(row: &Row, res: &Resolver, out_dir: &Path, resume: bool) -> Result<Pa
         quiet: true,
         memory_limit_mib: 16384,
     };
-    let opts = method
-        .options(truth.is_some())
-        .map_err(|e| format!("{}", e.error))?;
+    let opts = isocorr::pipeline::MatchOptions {
+        dense: (row.dense && truth.is_some()).then(Default::default),
+        ..method
+            .options(truth.is_some())
+            .map_err(|e| format!("{}", e.error))?
+    };
     let (sp, tp) = (PathBuf::from(sp), PathBuf::from(tp));
     let meshes = (sm.clone(), tm.clone());
     let truth_kept = truth.clone();
@@ -550,6 +586,7 @@ fn run_row(row: &Row, res: &Resolver, out_dir: &Path, resume: bool) -> Result<Pa
         em_ms: m.timings.em,
         bases: (m.source_sample.len(), m.target_sample.len()),
         seconds: start.elapsed().as_secs_f64(),
+        method_seconds: method_seconds(&value["timings_ms"]),
     })
 }
 
@@ -611,6 +648,7 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
     for r in &mut rows {
         r.geodesics = a.geodesics;
         r.truth_geodesics = a.truth_geodesics;
+        r.dense = !a.no_dense;
     }
     if a.jobs == 0 {
         return Err(CliError::new(
@@ -694,17 +732,36 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
             )
         })
     };
-    // dense maps: the peers' (`--peer`)
-    let dense = if a.peers.is_empty() {
-        Vec::new()
-    } else {
-        crate::peer::score_peers(
+    // dense maps: isocorr's own, then the peers' (`--peer`)
+    let ours: Vec<crate::peer::DensePair> = outcomes
+        .iter()
+        .filter_map(|o| {
+            let r = o.result.as_ref().ok()?;
+            Some(crate::peer::DensePair {
+                name: o.row.name.clone(),
+                group: o.row.group.clone(),
+                result: Ok(crate::peer::DenseScore {
+                    measures: r.measures.dense.clone()?,
+                    seconds: Some(r.method_seconds),
+                }),
+            })
+        })
+        .collect();
+    let mut dense = Vec::new();
+    if !ours.is_empty() {
+        dense.push(crate::peer::DenseRows {
+            method: "isocorr".into(),
+            pairs: ours,
+        });
+    }
+    if !a.peers.is_empty() {
+        dense.extend(crate::peer::score_peers(
             &a.peers,
             &dense_specs(&rows, &res, &a.out),
             a.geodesics,
             a.truth_geodesics,
-        )
-    };
+        ));
+    }
     crate::peer::csv_rows(&mut csv, &dense);
     write("summary.csv", &csv)?;
     let view = outcomes_view(&outcomes);

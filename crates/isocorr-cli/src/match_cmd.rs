@@ -80,6 +80,12 @@ pub struct MatchArgs {
     /// `source_vertex,target_vertex` lines.
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// Also compute the dense map (every source vertex → a target vertex:
+    /// Laplace–Beltrami eigenpairs and ZoomOut seeded by the refined map)
+    /// and write it here as `source_vertex,target_vertex` lines, one per
+    /// source vertex in source order (also `maps.dense` in the JSON).
+    #[arg(long)]
+    dense: Option<PathBuf>,
     /// Also draw the many-to-one map as a PNG (like `isocorr render`).
     #[arg(long)]
     png: Option<PathBuf>,
@@ -169,6 +175,7 @@ impl MethodArgs {
             keep_target_fields,
             memory_limit: Some(self.memory_limit_mib << 20),
             refine: (!self.no_refine).then(Default::default),
+            dense: None,
         })
     }
 }
@@ -195,6 +202,15 @@ pub(crate) fn failure_of(e: &MatchError) -> Failure {
         MatchError::ResourceLimit { .. } => Failure::ResourceLimit,
         // the user's init map or anchors do not fit these meshes' bases
         MatchError::Steering { .. } => Failure::BadInput,
+        MatchError::Dense(d) => match d {
+            isocorr::dense::DenseError::EmptyMesh { .. } => Failure::BadInput,
+            isocorr::dense::DenseError::TooFewSeeds { .. }
+            | isocorr::dense::DenseError::Options(_) => Failure::BadOptions,
+            // seeds come from the pipeline and factorisations of valid
+            // meshes succeed: a bug
+            isocorr::dense::DenseError::SeedOutOfRange { .. }
+            | isocorr::dense::DenseError::Eigen { .. } => Failure::Internal,
+        },
     }
 }
 
@@ -258,6 +274,18 @@ pub fn result_vertex_map(m: &Match) -> VertexMap {
     }
 }
 
+/// The dense map as vertex pairs, one per source vertex in source order.
+fn dense_vertex_map(d: &isocorr::dense::DenseMap) -> VertexMap {
+    VertexMap {
+        pairs: d
+            .target_of
+            .iter()
+            .enumerate()
+            .map(|(s, &t)| (isocorr::mesh::VertexId(s as u32), t))
+            .collect(),
+    }
+}
+
 /// `pair_errors` of the refined map: d_iso per source base and, with
 /// ground truth, the error normalised by the target diameter (null where
 /// unknown), as its measures computed it.
@@ -267,9 +295,9 @@ fn refined_pair_errors_json(
     errors: Option<&[Option<f64>]>,
 ) -> serde_json::Value {
     let d_iso = isocorr::refine::map_pair_distortions(&m.source_geodesics, &r.target_distances);
-    let d_grd: Option<Vec<Option<f64>>> = errors.zip(m.truth_geodesics.as_ref()).map(|(e, g)| {
-        e.iter().map(|e| e.map(|e| e / g.diameter)).collect()
-    });
+    let d_grd: Option<Vec<Option<f64>>> = errors
+        .zip(m.truth_geodesics.as_ref())
+        .map(|(e, g)| e.iter().map(|e| e.map(|e| e / g.diameter)).collect());
     json!({ "d_iso": d_iso, "d_grd": d_grd })
 }
 
@@ -416,12 +444,14 @@ pub fn run_match(
             100.0 * gap
         ));
     }
+    let t_measures = Instant::now();
     let (measures, refined_errors) = m.measures_and_refined_errors(
         &source.prepared,
         &target.prepared,
         truth.as_ref(),
         landmarks,
     );
+    let measures_ms = t_measures.elapsed().as_secs_f64() * 1e3;
     if let Some(w) = truth
         .as_ref()
         .and_then(|t| crate::truth::coverage_warning(t, &source.prepared.mesh, &measures))
@@ -467,7 +497,15 @@ pub fn run_match(
             "many_to_one": pairs_json(&vmap(&m.em.many_to_one)),
             "spectral_baseline": pairs_json(&vmap(&m.spectral_baseline)),
             "refined": m.refined.as_ref().map(|r| pairs_json(&m.refined_vertex_map(r))),
+            // indexed by source vertex: maps.dense[v] = target vertex of v
+            "dense": m.dense.as_ref().map(|d| d.target_of.iter().map(|t| t.0).collect::<Vec<u32>>()),
         },
+        "dense": m.dense.as_ref().map(|d| json!({
+            "timings_ms": d.timings_ms,
+            "seeds_used": d.seeds_used,
+            "k_schedule": d.k_schedule,
+            "eigen_basis": d.eigen_basis,
+        })),
         "measures": measures,
         "pair_errors": {
             "initial_one_to_one": pair_errors_json(&m, &m.em.initial_one_to_one, truth.as_ref()),
@@ -486,7 +524,11 @@ pub fn run_match(
             "spectral": t.spectral,
             "em": t.em,
             "refine": t.refine,
+            "dense": t.dense,
             "truth_fields": t.truth_fields,
+            // computing the measures (ground-truth fields of the refined
+            // points, the dense map's errors): measurement, not method
+            "measures": measures_ms,
             "total": timing.total.elapsed().as_secs_f64() * 1e3,
         },
     });
@@ -606,6 +648,30 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
     s += &fmt_measures("final one-to-one", &measures.one_to_one);
     s += &fmt_measures("final many-to-one", &measures.many_to_one);
     s += &fmt_measures("spectral baseline", &measures.spectral_baseline);
+    if let Some(d) = &m.dense {
+        s += &match &measures.dense {
+            Some(dm) => format!(
+                "  dense map            {} source vertices  Princeton {:.4} (≤0.25: {:.0} %)  D_grd {:.3} r over {} vertices{}\n",
+                d.target_of.len(),
+                dm.ground_truth.princeton_mean,
+                100.0 * dm.ground_truth.princeton_le_025,
+                dm.ground_truth.D_grd_r,
+                dm.evaluated_vertices,
+                if dm.far_exact {
+                    String::new()
+                } else {
+                    format!(
+                        " ({} far vertices, their mean estimated from {} sampled)",
+                        dm.far_vertices, dm.far_sampled
+                    )
+                }
+            ),
+            None => format!(
+                "  dense map            {} source vertices (no ground truth to measure it)\n",
+                d.target_of.len()
+            ),
+        };
+    }
     if let Some(r) = &m.refined {
         s += &format!(
             "  refinement           {} of {} point(s) moved off the bases in {} round(s); D_iso {:.3} → {:.3} r\n",
@@ -618,7 +684,7 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
     }
     let t = &value["timings_ms"];
     s += &format!(
-        "  time                 {:.0} ms (load {:.0}, prepare {:.0}, sampling {:.0}, geodesics {:.0}, spectral {:.0}, EM {:.0} for all starts{})\n",
+        "  time                 {:.0} ms (load {:.0}, prepare {:.0}, sampling {:.0}, geodesics {:.0}, spectral {:.0}, EM {:.0} for all starts, refine {:.0}{}{})\n",
         t["total"].as_f64().unwrap_or(0.0),
         t["load"].as_f64().unwrap_or(0.0),
         t["prepare"].as_f64().unwrap_or(0.0),
@@ -626,10 +692,16 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
         t["geodesics"].as_f64().unwrap_or(0.0),
         t["spectral"].as_f64().unwrap_or(0.0),
         t["em"].as_f64().unwrap_or(0.0),
-        match t["truth_fields"].as_f64() {
-            Some(f) if f > 0.0 => format!(
-                "; ground-truth fields by {} {f:.0}",
-                value["options"]["truth_geodesic"].as_str().unwrap_or("?")
+        t["refine"].as_f64().unwrap_or(0.0),
+        match t["dense"].as_f64() {
+            Some(f) if f > 0.0 => format!(", dense {f:.0}"),
+            _ => String::new(),
+        },
+        match (t["truth_fields"].as_f64(), t["measures"].as_f64()) {
+            (Some(f), Some(me)) if f + me > 0.0 => format!(
+                "; measuring against the ground truth by {} {:.0}",
+                value["options"]["truth_geodesic"].as_str().unwrap_or("?"),
+                f + me
             ),
             _ => String::new(),
         }
@@ -661,6 +733,7 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
                                                // leave some outputs written and others not
     let outputs: Vec<&Path> = std::iter::once(&a.out)
         .chain(&a.csv)
+        .chain(&a.dense)
         .chain(&a.png)
         .chain(&a.html)
         .map(PathBuf::as_path)
@@ -694,6 +767,7 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
     let (init, anchors) = (pairs(&a.init, "init map")?, pairs(&a.anchors, "anchors")?);
     let opts = MatchOptions {
         keep_target_fields: truth.is_some(),
+        dense: a.dense.is_some().then(Default::default),
         hypotheses: isocorr::hypotheses::HypothesisOptions {
             init,
             init_file: a.init.clone(),
@@ -736,6 +810,9 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
     write_json(&a.out, &value)?;
     if let Some(csv) = &a.csv {
         write_csv(csv, &result_vertex_map(&m))?;
+    }
+    if let (Some(file), Some(d)) = (&a.dense, &m.dense) {
+        write_csv(file, &dense_vertex_map(d))?;
     }
     let rf = ResultFile::check(&value, &a.out)?;
     if let Some(png) = &a.png {
@@ -903,6 +980,7 @@ mod tests {
             starts: 64,
             geodesics: Method::EdgeDijkstra,
             truth_geodesics: Method::FastMarching,
+            no_refine: false,
             quiet: true,
             memory_limit_mib: 16384,
         };

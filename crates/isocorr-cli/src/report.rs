@@ -929,6 +929,8 @@ mod tests {
             one_to_one: map(d_iso_r + 0.1, d_grd_r.map(|g| g + 0.1), flipped),
             many_to_one: map(d_iso_r, d_grd_r, flipped),
             spectral_baseline: map(d_iso_r + 0.3, d_grd_r.map(|g| g + 0.3), flipped),
+            refined: None,
+            dense: None,
         }
     }
 

@@ -132,6 +132,114 @@ fn match_on_synth_files_with_csv() {
 }
 
 #[test]
+fn match_dense_writes_one_target_per_source_vertex_in_source_order() {
+    let d = tmp("match-dense");
+    let (a, b) = (d.join("a.off"), d.join("b.off"));
+    for (pose, f) in [("1", &a), ("4", &b)] {
+        assert!(
+            isocorr(&["synth", "creature", "--pose", pose, "--out", s(f)])
+                .status
+                .success()
+        );
+    }
+    let (res, csv, dense) = (d.join("r.json"), d.join("m.csv"), d.join("dense.csv"));
+    let out = isocorr(&[
+        "match",
+        s(&a),
+        s(&b),
+        "--out",
+        s(&res),
+        "--ground-truth",
+        "identity",
+        "--csv",
+        s(&csv),
+        "--dense",
+        s(&dense),
+        "-q",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = json(&res);
+    let nv = v["source"]["vertices"].as_u64().unwrap() as usize;
+    let nt = v["target"]["vertices"].as_u64().unwrap();
+    // the CSV: header, then source vertex k on line k, as maps.dense says
+    let text = std::fs::read_to_string(&dense).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("source_vertex,target_vertex"));
+    let in_json: Vec<u64> = v["maps"]["dense"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap())
+        .collect();
+    assert_eq!(in_json.len(), nv);
+    let mut k = 0;
+    for l in lines {
+        let (sv, tv) = l.split_once(',').unwrap();
+        assert_eq!(sv.parse::<usize>().unwrap(), k);
+        let tv: u64 = tv.parse().unwrap();
+        assert!(tv < nt);
+        assert_eq!(tv, in_json[k]);
+        k += 1;
+    }
+    assert_eq!(k, nv, "one line per source vertex");
+    // the answer is the refined map, and --csv writes it
+    assert_eq!(v["result_map"], "refined");
+    let refined = v["maps"]["refined"].as_array().unwrap();
+    let csv_pairs: Vec<serde_json::Value> = std::fs::read_to_string(&csv)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let (a, b) = l.split_once(',').unwrap();
+            serde_json::json!([a.parse::<u64>().unwrap(), b.parse::<u64>().unwrap()])
+        })
+        .collect();
+    assert_eq!(&csv_pairs, refined);
+    // measured over every vertex, and better than the base-to-base map
+    let m = &v["measures"];
+    assert_eq!(
+        m["dense"]["evaluated_vertices"].as_u64().unwrap() as usize,
+        nv
+    );
+    let p = |k: &str| m[k]["princeton_mean"].as_f64().unwrap();
+    assert!(
+        p("dense") < p("many_to_one"),
+        "dense {} against many-to-one {}",
+        p("dense"),
+        p("many_to_one")
+    );
+    assert!(v["timings_ms"]["dense"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn no_refine_gives_the_papers_many_to_one_map_as_the_result() {
+    let d = tmp("match-no-refine");
+    let (a, b) = (d.join("a.off"), d.join("b.off"));
+    for (pose, f) in [("1", &a), ("4", &b)] {
+        assert!(
+            isocorr(&["synth", "creature", "--pose", pose, "--out", s(f)])
+                .status
+                .success()
+        );
+    }
+    let res = d.join("r.json");
+    let out = isocorr(&["match", s(&a), s(&b), "--out", s(&res), "--no-refine", "-q"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = json(&res);
+    assert_eq!(v["result_map"], "many_to_one");
+    assert!(v["maps"]["refined"].is_null());
+    assert!(v["maps"]["dense"].is_null());
+}
+
+#[test]
 fn bad_mesh_exits_3_names_the_file_and_writes_nothing() {
     let d = tmp("bad");
     let good = d.join("good.off");
@@ -244,20 +352,25 @@ fn eval_on_the_creature_manifest_writes_every_file() {
     let mut lines = csv.lines();
     assert_eq!(lines.next(), Some(CSV_COLUMNS));
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
-    assert_eq!(rows.len(), 5 * 4, "5 pairs × 4 stages");
+    assert_eq!(
+        rows.len(),
+        5 * 6,
+        "5 pairs × (the paper's 3 maps and baseline, the refined map, the dense map)"
+    );
     for r in &rows {
         assert_eq!(r.len(), 20);
         assert_eq!(r[19], "isocorr");
         let d_grd: f64 = r[7].parse().unwrap();
         assert!(d_grd.is_finite() && d_grd >= 0.0);
     }
-    let stages: Vec<&str> = rows.iter().take(4).map(|r| r[2]).collect();
+    let stages: Vec<&str> = rows.iter().take(5).map(|r| r[2]).collect();
     assert_eq!(
         stages,
         [
             "initial_one_to_one",
             "one_to_one",
             "many_to_one",
+            "refined",
             "spectral_baseline"
         ]
     );
@@ -313,7 +426,8 @@ fn eval_keeps_going_when_a_pair_fails() {
         "a failed pair makes the exit code non-zero"
     );
     let csv = std::fs::read_to_string(d.join("out/summary.csv")).unwrap();
-    assert_eq!(csv.lines().filter(|l| l.starts_with("ok,")).count(), 4);
+    // 4 stages of the paper, the refined map, the dense map
+    assert_eq!(csv.lines().filter(|l| l.starts_with("ok,")).count(), 6);
     let missing = csv.lines().find(|l| l.starts_with("missing,")).unwrap();
     assert!(
         missing.contains(",failed,") && missing.contains("nowhere.off"),
@@ -844,7 +958,8 @@ fn eval_killed_mid_run_leaves_whole_files_and_resumes() {
             .unwrap()
             .lines()
             .count(),
-        1 + 12 * 4
+        // per pair: the paper's 4 stages, the refined map, the dense map
+        1 + 12 * 6
     );
 }
 

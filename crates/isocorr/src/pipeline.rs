@@ -237,6 +237,10 @@ pub struct MatchOptions {
     /// Vertex-level refinement of the result after EM (issue 11, map
     /// `refined`); `None`: the paper's maps only.
     pub refine: Option<crate::refine::RefineOptions>,
+    /// The dense map (every source vertex, issue 11, map `dense`), seeded by
+    /// the refined map (or the many-to-one map without refinement); `None`:
+    /// no dense map.
+    pub dense: Option<crate::dense::DenseOptions>,
 }
 
 impl Default for MatchOptions {
@@ -251,6 +255,7 @@ impl Default for MatchOptions {
             keep_target_fields: false,
             memory_limit: None,
             refine: Some(Default::default()),
+            dense: None,
         }
     }
 }
@@ -285,6 +290,9 @@ pub enum MatchError {
     /// The assignment failed (a non-finite cost).
     #[error("assignment: {0}")]
     Assign(#[from] crate::assign::AssignError),
+    /// The dense map could not be made.
+    #[error("dense map: {0}")]
+    Dense(crate::dense::DenseError),
     /// The run would need more memory than allowed.
     #[error("this run needs about {needed_mib} MiB for distance fields and base matrices ({source_bases} and {target_bases} bases), over the limit of {limit_mib} MiB; sample fewer bases (larger --radius) or raise the limit")]
     ResourceLimit {
@@ -311,6 +319,8 @@ pub enum Stage {
     Em,
     /// Vertex-level refinement of the chosen map.
     Refine,
+    /// The dense map (Laplacians, eigenpairs, ZoomOut).
+    Dense,
 }
 
 impl Stage {
@@ -321,6 +331,7 @@ impl Stage {
             Stage::Spectral => "spectral initialisation",
             Stage::Em => "EM iterations",
             Stage::Refine => "vertex-level refinement",
+            Stage::Dense => "dense map (Laplace–Beltrami eigenpairs, ZoomOut)",
         }
     }
 }
@@ -338,6 +349,9 @@ pub struct StageTimings {
     pub em: f64,
     /// Vertex-level refinement (0 when not asked).
     pub refine: f64,
+    /// The dense map (0 when not asked); its sub-stages are in
+    /// `Match::dense`'s timings.
+    pub dense: f64,
     /// Ground-truth fields from the target bases under the truth solver,
     /// when it differs from the method's (0 otherwise): measurement, not
     /// part of the method.
@@ -390,6 +404,9 @@ pub struct Match {
     pub refined: Option<crate::refine::RefinedMap>,
     /// The solver of the ground-truth measures (`MatchOptions::truth_geodesic`).
     pub truth_geodesic: Method,
+    /// The dense map, when `MatchOptions::dense` asked for it:
+    /// `target_of[source_vertex] = target_vertex`.
+    pub dense: Option<crate::dense::DenseMap>,
 }
 
 /// Measures of the three maps of a match.
@@ -406,6 +423,11 @@ pub struct MatchMeasures {
     /// The refined map (vertex level), when it was computed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub refined: Option<MapMeasures>,
+    /// The dense map over all source vertices, when it was computed and
+    /// the ground truth is known (only ground-truth measures: a dense map
+    /// has no base-to-base distortion).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dense: Option<crate::eval::DenseMeasures>,
 }
 
 impl MatchMeasures {
@@ -605,6 +627,33 @@ pub fn match_meshes(
     // the method's fields served refinement only
     target_geodesics.fields = None;
     let t_refine = ms(t);
+
+    let t = Instant::now();
+    let dense = match &opts.dense {
+        None => None,
+        Some(dopts) => {
+            progress(Stage::Dense);
+            // seeds: the refined points, else the many-to-one map's bases
+            let seeds: Vec<(crate::mesh::VertexId, crate::mesh::VertexId)> = match &refined {
+                Some(r) => source_sample
+                    .bases
+                    .iter()
+                    .copied()
+                    .zip(r.target_vertices.iter().copied())
+                    .collect(),
+                None => {
+                    em.many_to_one
+                        .to_vertices(&source_sample.bases, &target_sample.bases)
+                        .pairs
+                }
+            };
+            Some(
+                crate::dense::dense_map(&source.mesh, &target.mesh, &seeds, dopts, par)
+                    .map_err(MatchError::Dense)?,
+            )
+        }
+    };
+    let t_dense = ms(t);
     Ok(Match {
         source_sample,
         target_sample,
@@ -621,6 +670,7 @@ pub fn match_meshes(
         sampling_rounds,
         diameter_estimates,
         refined,
+        dense,
         truth_geodesic: opts.truth_geodesic,
         timings: StageTimings {
             sampling: t_sampling,
@@ -628,6 +678,7 @@ pub fn match_meshes(
             spectral: t_spectral,
             em: t_em,
             refine: t_refine,
+            dense: t_dense,
             truth_fields: t_truth,
         },
     })
@@ -816,7 +867,27 @@ impl Match {
             }
             None => (None, None),
         };
+        let dense = self.dense.as_ref().zip(truth).and_then(|(d, truth)| {
+            let solver = target.solver(self.truth_geodesic);
+            let on = crate::eval::DenseTruth {
+                target: &target.mesh,
+                solver: &solver,
+                truth,
+                target_area: target.area,
+                target_diameter: self.target_geodesics.diameter,
+                radius: self.radius(),
+            };
+            crate::eval::dense_measures(
+                &d.target_of,
+                &source.mesh,
+                &on,
+                &Default::default(),
+                Parallelism::Rayon,
+            )
+            .expect("the pipeline's dense map has one valid target per source vertex")
+        });
         let measures = MatchMeasures {
+            dense,
             initial_one_to_one: f(&self.em.initial_one_to_one),
             one_to_one: f(&self.em.one_to_one),
             many_to_one: f(&self.em.many_to_one),
@@ -828,7 +899,10 @@ impl Match {
 
     /// The refined map as mesh vertex pairs (source base vertex → target
     /// vertex), in source-base order.
-    pub fn refined_vertex_map(&self, refined: &crate::refine::RefinedMap) -> crate::mesh::VertexMap {
+    pub fn refined_vertex_map(
+        &self,
+        refined: &crate::refine::RefinedMap,
+    ) -> crate::mesh::VertexMap {
         crate::mesh::VertexMap {
             pairs: self
                 .source_sample

@@ -176,9 +176,25 @@ fn the_single_start_measures_of_a_default_run_equal_a_starts_1_run() {
     let single = json(&d.join("out/pairs/single.json"));
     assert_eq!(single["hypotheses"].as_array().unwrap().len(), 1);
     assert!(many["hypotheses"].as_array().unwrap().len() > 1);
-    // every stage, every number, bit for bit
-    assert_eq!(many["single_start"]["measures"], single["measures"]);
-    assert_eq!(single["single_start"]["measures"], single["measures"]);
+    // every stage of the paper, every number, bit for bit (the single
+    // start's maps are not refined or spread: the default run's refined
+    // and dense maps come from its chosen start)
+    for stage in [
+        "initial_one_to_one",
+        "one_to_one",
+        "many_to_one",
+        "spectral_baseline",
+    ] {
+        assert_eq!(
+            many["single_start"]["measures"][stage], single["measures"][stage],
+            "{stage}"
+        );
+        assert_eq!(
+            single["single_start"]["measures"][stage], single["measures"][stage],
+            "{stage}"
+        );
+    }
+    assert!(many["single_start"]["measures"]["refined"].is_null());
     assert_eq!(
         many["single_start"]["start"],
         single["confidence"]["chosen_start"]
