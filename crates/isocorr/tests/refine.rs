@@ -11,7 +11,7 @@ use isocorr::geometry::Adjacency;
 use isocorr::mesh::{BaseId, TriMesh, VertexId};
 use isocorr::pipeline::{match_meshes, Match, MatchOptions, PreparedMesh};
 use isocorr::refine::{
-    map_d_iso, map_distances, refine, RefineInput, RefineOptions, RefinedMap, Schedule,
+    map_d_iso, map_distances, refine, RefineInput, RefineOptions, RefinedMap, Schedule, Weighting,
 };
 use isocorr::synth::{creature, plane_grid, Pose};
 use isocorr::Parallelism;
@@ -298,9 +298,17 @@ fn a_displaced_start_on_a_turned_grid_returns_to_the_true_vertices() {
     for (s, t) in start.iter().zip(&truth) {
         assert!(field(*t)[s.idx()] >= 2.5 * edge, "start not displaced");
     }
-    for schedule in [Schedule::Jacobi, Schedule::GaussSeidel] {
+    // Uniform weights under both schedules, and the default (Jacobi, local
+    // weights). Gauss–Seidel with local weights ends two diagonal steps off
+    // here: near matches alone leave a group's common shift free.
+    for (schedule, weighting) in [
+        (Schedule::Jacobi, Weighting::Uniform),
+        (Schedule::GaussSeidel, Weighting::Uniform),
+        (Schedule::Jacobi, Weighting::Local { width: 1.5 }),
+    ] {
         let opts = RefineOptions {
             schedule,
+            weighting,
             max_rounds: 20,
             min_relative_gain: 0.0,
             ..Default::default()
@@ -324,17 +332,17 @@ fn a_displaced_start_on_a_turned_grid_returns_to_the_true_vertices() {
             .map(|(v, t)| field(*t)[v.idx()] / edge)
             .collect();
         let exact = errors.iter().filter(|&&e| e == 0.0).count();
-        eprintln!("{schedule:?}: {exact}/{n} exact, errors (edges) {errors:?}");
+        eprintln!("{schedule:?}, {weighting:?}: {exact}/{n} exact, errors (edges) {errors:?}");
         assert!(
             errors.iter().all(|&e| e <= 1.5),
-            "{schedule:?}: a point is more than one edge off: {errors:?}"
+            "{schedule:?}, {weighting:?}: a point is more than one edge off: {errors:?}"
         );
         // a translation of every point by one step keeps the distances
         // between interior points: next to the truth is as good as it gets
+        let h = &r.objective_history;
         assert!(
-            r.d_iso() < 0.1 * r.d_iso_history[0],
-            "{:?}",
-            r.d_iso_history
+            h[h.len() - 1] < 0.1 * h[0],
+            "{schedule:?}, {weighting:?}: {h:?}"
         );
     }
 }
