@@ -643,11 +643,6 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
     s += &format!(
         "  EM (chosen start)    {tried} iteration(s) after its start, {kept} kept (EM stops when D_iso of the many-to-one map no longer falls)\n"
     );
-    s += "  other maps (for study):\n";
-    s += &fmt_measures("initial one-to-one", &measures.initial_one_to_one);
-    s += &fmt_measures("final one-to-one", &measures.one_to_one);
-    s += &fmt_measures("final many-to-one", &measures.many_to_one);
-    s += &fmt_measures("spectral baseline", &measures.spectral_baseline);
     if let Some(d) = &m.dense {
         s += &match &measures.dense {
             Some(dm) => format!(
@@ -682,6 +677,11 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
             r.d_iso_history.last().copied().unwrap_or(0.0) / m.radius(),
         );
     }
+    s += "  other maps (for study):\n";
+    s += &fmt_measures("initial one-to-one", &measures.initial_one_to_one);
+    s += &fmt_measures("final one-to-one", &measures.one_to_one);
+    s += &fmt_measures("final many-to-one", &measures.many_to_one);
+    s += &fmt_measures("spectral baseline", &measures.spectral_baseline);
     let t = &value["timings_ms"];
     s += &format!(
         "  time                 {:.0} ms (load {:.0}, prepare {:.0}, sampling {:.0}, geodesics {:.0}, spectral {:.0}, EM {:.0} for all starts, refine {:.0}{}{})\n",
@@ -839,7 +839,11 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
 
 pub fn demo_command(a: DemoArgs) -> CliResult<()> {
     let start = Instant::now();
-    let opts = a.method.options(true)?;
+    // the demo shows every map, the dense one included
+    let opts = MatchOptions {
+        dense: Some(Default::default()),
+        ..a.method.options(true)?
+    };
     std::fs::create_dir_all(&a.out).map_err(|e| {
         CliError::new(
             Failure::Io,
@@ -881,7 +885,11 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
         render_result(
             &rf,
             &out,
-            MapChoice::ManyToOne,
+            if m.refined.is_some() {
+                MapChoice::Refined
+            } else {
+                MapChoice::ManyToOne
+            },
             &a.out.join("result.png"),
             (1600, 800),
             ViewChoice::Auto,
@@ -895,6 +903,10 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
         &a.out.join("many_to_one.csv"),
         &m.vertex_map(&m.em.many_to_one),
     )?;
+    write_csv(&a.out.join("result_map.csv"), &result_vertex_map(&m))?;
+    if let Some(d) = &m.dense {
+        write_csv(&a.out.join("dense.csv"), &dense_vertex_map(d))?;
+    }
     print_stdout(&format!(
         "Built-in creature, pose {} → pose {} (same vertex order: ground truth = identity)\n{}",
         a.source_pose,
