@@ -49,6 +49,7 @@ fn eigen(args: &[String]) {
     for k in args[1..].iter().map(|s| s.parse::<usize>().unwrap()) {
         let opts = EigenOptions {
             block_size: b,
+            tolerance: env("TOL", EigenOptions::default().tolerance),
             ..Default::default()
         };
         let t = Instant::now();
@@ -58,9 +59,10 @@ fn eigen(args: &[String]) {
             .into_iter()
             .fold(0.0f64, f64::max);
         println!(
-            "{} V={} k={k} b={b}: laplacian {t_lap:.0} ms, eigen {t_e:.0} ms, basis {}, est {:.1e}, true residual {worst:.1e}, λ·A/4π [1]={:.3} [k-1]={:.3}",
+            "{} V={} k={k} b={b}: laplacian {t_lap:.0} ms, eigen {t_e:.0} ms {:.0?}, basis {}, est {:.1e}, true residual {worst:.1e}, λ·A/4π [1]={:.3} [k-1]={:.3}",
             args[0],
             mesh.n_vertices(),
+            e.timings_ms,
             e.basis_dim,
             e.residual_estimate,
             e.values[1] * lap.area() / (4.0 * std::f64::consts::PI),

@@ -32,6 +32,7 @@ use faer::sparse::linalg::cholesky::{
 };
 use faer::sparse::SparseColMat;
 use faer::{Accum, Conj, Mat, MatMut, MatRef, Par};
+use std::time::Instant;
 
 /// Tuning of the eigen-solve. Defaults are what `match --dense` uses.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -73,6 +74,27 @@ pub struct Eigenpairs {
     pub basis_dim: usize,
     /// Largest residual estimate ‖Op ψ − θ ψ‖ / θ over the k pairs.
     pub residual_estimate: f64,
+    /// Where the time went (wall clock, milliseconds).
+    pub timings_ms: EigenTimings,
+}
+
+/// Wall-clock milliseconds of the eigen-solve's parts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct EigenTimings {
+    /// Sparse Cholesky factorisation of W + σM (symbolic and numeric).
+    pub factor: f64,
+    /// Applying the shift-invert operator (triangular solves).
+    pub solves: f64,
+    /// Orthogonalising each new block against the basis.
+    pub orthogonalisation: f64,
+    /// Rayleigh–Ritz (dense EVD of the projection) and convergence checks.
+    pub rayleigh_ritz: f64,
+    /// Forming the Ritz vectors V Q.
+    pub ritz_vectors: f64,
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
 }
 
 /// Why an eigen-solve failed.
@@ -219,6 +241,7 @@ pub fn smallest_eigenpairs(
             vectors: Mat::zeros(n, 0),
             basis_dim: 0,
             residual_estimate: 0.0,
+            timings_ms: EigenTimings::default(),
         });
     }
     if k + b > n {
@@ -226,7 +249,10 @@ pub fn smallest_eigenpairs(
     }
     let area = lap.area();
     let sigma = opts.shift * 4.0 * std::f64::consts::PI / area;
+    let mut timings = EigenTimings::default();
+    let t_f = Instant::now();
     let op = ShiftInvert::new(lap, sigma)?;
+    timings.factor = ms(t_f);
     // small k needs proportionally more room (clusters of near-equal
     // eigenvalues, e.g. the sphere's 2l+1-fold ones)
     let cap =
@@ -264,22 +290,34 @@ pub fn smallest_eigenpairs(
         let (done, mut next) = v.as_mut().split_at_col_mut(m + b);
         let mut y = next.rb_mut().get_mut(.., ..b);
         y.copy_from(done.rb().get(.., m..m + b));
+        let t_s = Instant::now();
         op.apply_in_place(y.rb_mut(), &mut mem);
-        // full reorthogonalisation against V[:, ..m+b], twice (CGS2)
+        timings.solves += ms(t_s);
+        let t_o = Instant::now();
+        // Orthogonalise against V[:, ..m+b]. First the block Lanczos
+        // recurrence (the current and previous block: by Op's symmetry the
+        // only ones Y has components along in exact arithmetic), then one
+        // full classical Gram–Schmidt pass against the whole basis, which
+        // removes the O(ε‖Op‖) rounding components; a second full pass only
+        // when that one cancelled much of Y (the DGKS criterion ‖after‖ <
+        // ‖before‖/√2). Each full pass reads all of V twice, and V (n × m)
+        // is the dominant memory traffic of the solve: measured, this halves
+        // the time against two unconditional full passes (CGS2).
         let basis = done.rb();
         let mut c = Mat::<f64>::zeros(m + b, b);
-        for _ in 0..2 {
-            let mut c1 = Mat::<f64>::zeros(m + b, b);
-            matmul(
-                c1.as_mut(),
-                Accum::Replace,
-                basis.transpose(),
-                y.rb(),
-                1.0,
-                Par::Seq,
-            );
-            matmul(y.rb_mut(), Accum::Add, basis, c1.as_ref(), -1.0, Par::Seq);
-            c += &c1;
+        let lo = m.saturating_sub(b);
+        gram_schmidt_pass(
+            basis.get(.., lo..),
+            y.rb_mut(),
+            c.as_mut().get_mut(lo.., ..),
+        );
+        for pass in 0..2 {
+            let before = max_col_norm(y.rb());
+            gram_schmidt_pass(basis, y.rb_mut(), c.as_mut());
+            let after = min_col_norm(y.rb());
+            if pass == 1 || after >= before * std::f64::consts::FRAC_1_SQRT_2 {
+                break;
+            }
         }
         let mut r = Mat::<f64>::zeros(b, b);
         orthonormalise_block(
@@ -289,6 +327,7 @@ pub fn smallest_eigenpairs(
             r.as_mut(),
             &mut rand,
         );
+        timings.orthogonalisation += ms(t_o);
         h.as_mut().get_mut(..m + b, m..m + b).copy_from(&c);
         h.as_mut().get_mut(m + b..m + 2 * b, m..m + b).copy_from(&r);
         m += b;
@@ -298,6 +337,7 @@ pub fn smallest_eigenpairs(
             continue;
         }
         next_check = m + (k / 8).max(b);
+        let t_r = Instant::now();
         // Rayleigh–Ritz on the m × m projection
         let t = Mat::from_fn(m, m, |i, j| 0.5 * (h[(i, j)] + h[(j, i)]));
         let (theta, q) = sym_evd(t.as_ref())?;
@@ -318,6 +358,7 @@ pub fn smallest_eigenpairs(
             worst = worst.max(s2.sqrt() / theta[col].abs());
         }
         last_res = worst;
+        timings.rayleigh_ritz += ms(t_r);
         if worst <= opts.tolerance {
             result = Some((theta, q, m));
             break;
@@ -330,6 +371,7 @@ pub fn smallest_eigenpairs(
         });
     };
     // Ritz vectors ψ = V Q (wanted columns, ascending λ), φ = M^{-1/2} ψ
+    let t_v = Instant::now();
     let qk = Mat::from_fn(m, k, |i, j| q[(i, m - 1 - j)]);
     let mut phi = Mat::<f64>::zeros(n, k);
     matmul(
@@ -346,12 +388,42 @@ pub fn smallest_eigenpairs(
         }
     }
     let values = (0..k).map(|j| 1.0 / theta[m - 1 - j] - sigma).collect();
+    timings.ritz_vectors = ms(t_v);
     Ok(Eigenpairs {
         values,
         vectors: phi,
         basis_dim: m,
         residual_estimate: last_res,
+        timings_ms: timings,
     })
+}
+
+/// One classical Gram–Schmidt pass of the block `y` against the orthonormal
+/// columns of `basis`: `c1 = basisᵀ y`, `y ← y − basis c1`, `c += c1`.
+fn gram_schmidt_pass(basis: MatRef<'_, f64>, mut y: MatMut<'_, f64>, mut c: MatMut<'_, f64>) {
+    let mut c1 = Mat::<f64>::zeros(basis.ncols(), y.ncols());
+    matmul(
+        c1.as_mut(),
+        Accum::Replace,
+        basis.transpose(),
+        y.rb(),
+        1.0,
+        Par::Seq,
+    );
+    matmul(y.rb_mut(), Accum::Add, basis, c1.as_ref(), -1.0, Par::Seq);
+    c += &c1;
+}
+
+fn max_col_norm(y: MatRef<'_, f64>) -> f64 {
+    (0..y.ncols())
+        .map(|j| y.col(j).norm_l2())
+        .fold(0.0, f64::max)
+}
+
+fn min_col_norm(y: MatRef<'_, f64>) -> f64 {
+    (0..y.ncols())
+        .map(|j| y.col(j).norm_l2())
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Orthonormalise columns `from..from+b` of `v` in place by modified
