@@ -50,6 +50,7 @@ fn eigen(args: &[String]) {
         let opts = EigenOptions {
             block_size: b,
             tolerance: env("TOL", EigenOptions::default().tolerance),
+            shift: env("SHIFT", EigenOptions::default().shift),
             ..Default::default()
         };
         let t = Instant::now();
@@ -58,6 +59,16 @@ fn eigen(args: &[String]) {
         let worst = relative_residuals(&lap, &e)
             .into_iter()
             .fold(0.0f64, f64::max);
+        let mut ortho: f64 = 0.0;
+        for a in 0..k {
+            for c in 0..=a {
+                let g: f64 = (0..lap.n_active())
+                    .map(|i| e.vectors[(i, a)] * lap.mass[i] * e.vectors[(i, c)])
+                    .sum();
+                ortho = ortho.max((g - if a == c { 1.0 } else { 0.0 }).abs());
+            }
+        }
+        eprintln!("M-orthonormality error {ortho:.1e}");
         println!(
             "{} V={} k={k} b={b}: laplacian {t_lap:.0} ms, eigen {t_e:.0} ms {:.0?}, basis {}, est {:.1e}, true residual {worst:.1e}, λ·A/4π [1]={:.3} [k-1]={:.3}",
             args[0],
@@ -159,6 +170,8 @@ fn dense(args: &[String]) {
         },
         eigen: EigenOptions {
             block_size: env("B", d.eigen.block_size),
+            shift: env("SHIFT", d.eigen.shift),
+            tolerance: env("TOL", d.eigen.tolerance),
             ..d.eigen
         },
     };
@@ -190,11 +203,112 @@ fn dense(args: &[String]) {
     );
 }
 
+/// faer's own Krylov–Schur (`matrix_free::eigen::partial_self_adjoint_eigen`)
+/// on the same shift-invert operator, for the eigen table in docs/dense.md.
+#[derive(Debug)]
+struct FaerOp(isocorr::dense::eigen::ShiftInvert, usize);
+
+impl faer::matrix_free::LinOp<f64> for FaerOp {
+    fn apply_scratch(&self, _cols: usize, _par: faer::Par) -> faer::dyn_stack::StackReq {
+        faer::dyn_stack::StackReq::EMPTY
+    }
+    fn nrows(&self) -> usize {
+        self.1
+    }
+    fn ncols(&self) -> usize {
+        self.1
+    }
+    fn apply(
+        &self,
+        mut out: faer::MatMut<'_, f64>,
+        rhs: faer::MatRef<'_, f64>,
+        _par: faer::Par,
+        _stack: &mut faer::dyn_stack::MemStack,
+    ) {
+        out.copy_from(rhs);
+        let mut mem = self.0.workspace(rhs.ncols());
+        self.0.apply_in_place(out, &mut mem);
+    }
+    fn conj_apply(
+        &self,
+        out: faer::MatMut<'_, f64>,
+        rhs: faer::MatRef<'_, f64>,
+        par: faer::Par,
+        stack: &mut faer::dyn_stack::MemStack,
+    ) {
+        self.apply(out, rhs, par, stack)
+    }
+}
+
+fn faer_eigen(args: &[String]) {
+    use faer::matrix_free::eigen::{
+        partial_self_adjoint_eigen, partial_self_adjoint_eigen_scratch, PartialEigenParams,
+    };
+    let mesh = load(&args[0]);
+    let lap = cotan_laplacian(&mesh);
+    let n = lap.n_active();
+    for k in args[1..].iter().map(|s| s.parse::<usize>().unwrap()) {
+        let t = Instant::now();
+        let sigma = 4.0 * std::f64::consts::PI / lap.area();
+        let op = FaerOp(
+            isocorr::dense::eigen::ShiftInvert::new(&lap, sigma).unwrap(),
+            n,
+        );
+        let mut vecs = faer::Mat::<f64>::zeros(n, k);
+        let mut vals = vec![0.0; k];
+        let v0 = faer::Col::<f64>::from_fn(n, |i| ((i * 7919) % 1000) as f64 / 1000.0 - 0.5);
+        let params = PartialEigenParams {
+            max_dim: env("MAXDIM", 2 * k),
+            ..Default::default()
+        };
+        let mut mem = faer::dyn_stack::MemBuffer::new(partial_self_adjoint_eigen_scratch(
+            &op,
+            k,
+            faer::Par::Seq,
+            params,
+        ));
+        let info = partial_self_adjoint_eigen(
+            vecs.as_mut(),
+            &mut vals,
+            &op,
+            v0.as_ref(),
+            env("TOL", 1e-8),
+            faer::Par::Seq,
+            faer::dyn_stack::MemStack::new(&mut mem),
+            params,
+        );
+        let t_e = ms(t);
+        // back to W φ = λ M φ, ascending, for the residual check
+        let mut order: Vec<usize> = (0..k).collect();
+        order.sort_by(|&a, &b| vals[b].total_cmp(&vals[a]));
+        let values: Vec<f64> = order.iter().map(|&j| 1.0 / vals[j] - sigma).collect();
+        let vectors = faer::Mat::from_fn(n, k, |i, j| vecs[(i, order[j])] / lap.mass[i].sqrt());
+        let e = isocorr::dense::eigen::Eigenpairs {
+            values,
+            vectors,
+            basis_dim: params.max_dim,
+            residual_estimate: 0.0,
+            timings_ms: Default::default(),
+        };
+        let worst = relative_residuals(&lap, &e)
+            .into_iter()
+            .fold(0.0f64, f64::max);
+        println!(
+            "faer Krylov–Schur {} k={k} max_dim={}: {t_e:.0} ms, converged {}, true residual {worst:.1e}, λ·A/4π [k-1]={:.3}",
+            args[0],
+            params.max_dim,
+            info.n_converged_eigen,
+            e.values[k - 1] * lap.area() / (4.0 * std::f64::consts::PI),
+        );
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
         Some("eigen") => eigen(&args[1..]),
         Some("dense") => dense(&args[1..]),
+        Some("faer") => faer_eigen(&args[1..]),
         _ => {
             eprintln!("usage: dense_probe eigen MESH K [K…]");
             std::process::exit(2);
