@@ -13,11 +13,14 @@
 //! partial_self_adjoint_eigen` (Krylov–Schur): that one applies the
 //! operator to one vector at a time and reorthogonalises with vector–vector
 //! products; a block of b vectors turns the triangular solves and the
-//! reorthogonalisation into matrix–matrix products, which is what makes
-//! k = 100–150 pairs on 25–52K vertices fit in a fraction of a second
-//! (docs/dense.md has both measured). No restart: the basis grows by one
-//! block until every wanted pair has converged, which at these k takes a
-//! basis of ≈ 1.5–2 k vectors (n × m doubles: 52K × 300 ≈ 125 MB at most).
+//! reorthogonalisation into matrix–matrix products. Timed on the same
+//! shift-invert operator (TOSCA dog0, 25K vertices, `dense_probe faer`):
+//! faer's takes 3.3 s for k = 50 and 13–14 s for k = 100, this one
+//! 0.55–1.0 s and 1.2–1.9 s (docs/dense.md). No restart: the basis grows by
+//! one block until every wanted pair has converged, which at these k takes
+//! a basis of ≈ 3k vectors (n × m doubles: 52K × 400 ≈ 170 MB at most).
+//! The cost is dominated by orthogonalising each new block against that
+//! basis (≈ 2·n·m² flops, two reads of V per block), then the m/b solves.
 //! The eigen crates on crates.io we looked at are dense-only or unmaintained.
 //!
 //! Every faer call runs with `Par::Seq`, so the result does not depend on
