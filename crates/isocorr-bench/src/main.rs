@@ -419,6 +419,80 @@ const PAIRS: &[(&str, &str)] = &[
     ("tosca/michael0.off", "tosca/michael2.off"),
 ];
 
+/// `match --dense` stage by stage (issue 11): the paper's stages, the
+/// refinement and the dense map's sub-stages, on TOSCA and remeshed pairs,
+/// median of 3 runs by total; the dense Princeton error over all vertices
+/// (fast-marching truth) measured once.
+fn dense_pairs() {
+    use isocorr::eval::GroundTruth;
+    use isocorr::pipeline::{match_meshes, MatchOptions};
+    const DENSE_PAIRS: &[(&str, &str, Option<&str>)] = &[
+        ("tosca/dog0.off", "tosca/dog3.off", None),
+        ("tosca/centaur0.off", "tosca/centaur3.off", None),
+        ("tosca/cat0.off", "tosca/cat2.off", None),
+        ("tosca/michael0.off", "tosca/michael2.off", None),
+        (
+            "remeshed/hg/source.off",
+            "remeshed/hg/target.off",
+            Some("remeshed/hg/gt.txt"),
+        ),
+    ];
+    println!("threads: {}", rayon::current_num_threads());
+    println!("| pair | V (S/T) | load+prepare ms | paper's stages ms | refine ms | laplacian ms | eigen ms | zoomout ms | nearest ms | dense ms | total ms | dense Princeton | peak MiB |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for &(a, b, gt) in DENSE_PAIRS {
+        let (pa, pb) = (data_dir().join(a), data_dir().join(b));
+        if !pa.is_file() || !pb.is_file() {
+            eprintln!("skipped {a} → {b} (not found)");
+            continue;
+        }
+        let read = |p: &std::path::Path| read_mesh(p, &LoadOptions::default()).unwrap().mesh;
+        let t = std::time::Instant::now();
+        let (ma, mb) = rayon::join(|| read(&pa), || read(&pb));
+        let (ps, pt) = rayon::join(
+            || PreparedMesh::new(ma, isocorr::Parallelism::Rayon),
+            || PreparedMesh::new(mb, isocorr::Parallelism::Rayon),
+        );
+        let t_prep = t.elapsed().as_secs_f64() * 1e3;
+        let truth = match gt {
+            None => GroundTruth::Identity,
+            Some(f) => GroundTruth::from_file(&data_dir().join(f), &ps.mesh, &pt.mesh).unwrap(),
+        };
+        let opts = MatchOptions {
+            keep_target_fields: true,
+            dense: Some(Default::default()),
+            ..Default::default()
+        };
+        let total = |m: &isocorr::pipeline::Match| {
+            let t = &m.timings;
+            t.sampling + t.geodesics + t.spectral + t.em + t.refine + t.dense
+        };
+        let mut runs: Vec<_> = (0..3)
+            .map(|_| match_meshes(&ps, &pt, &opts, Parallelism::Rayon, &mut |_| {}).unwrap())
+            .collect();
+        runs.sort_by(|x, y| total(x).total_cmp(&total(y)));
+        let m = &runs[1];
+        let t = &m.timings;
+        let d = m.dense.as_ref().expect("dense asked");
+        let dm = m.measures(&ps, &pt, Some(&truth), None).dense;
+        println!(
+            "| {a} → {b} | {}/{} | {t_prep:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {} | {:.0} |",
+            ps.mesh.n_vertices(),
+            pt.mesh.n_vertices(),
+            t.sampling + t.geodesics + t.spectral + t.em,
+            t.refine,
+            d.timings_ms.laplacian,
+            d.timings_ms.eigen,
+            d.timings_ms.zoomout,
+            d.timings_ms.nearest,
+            t.dense,
+            t_prep + total(m),
+            dm.map_or("—".into(), |x| format!("{:.4}", x.ground_truth.princeton_mean)),
+            peak_mib(),
+        );
+    }
+}
+
 fn main() {
     let what = std::env::args()
         .nth(1)
@@ -429,9 +503,10 @@ fn main() {
         "queues" => queues(),
         "fmm" => fmm(),
         "dense_measures" => dense_measures::run(),
+        "dense" => dense_pairs(),
         other => {
             eprintln!(
-                "unknown benchmark {other:?}; try: geodesics, match, queues, fmm, dense_measures"
+                "unknown benchmark {other:?}; try: geodesics, match, dense, queues, fmm, dense_measures"
             );
             std::process::exit(2);
         }

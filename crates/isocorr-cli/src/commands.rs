@@ -43,7 +43,7 @@ enum Command {
         load: LoadArgs,
     },
     /// Match SOURCE to TARGET: the paper's whole method; writes maps and measures as JSON.
-    Match(crate::match_cmd::MatchArgs),
+    Match(Box<crate::match_cmd::MatchArgs>),
     /// Match two poses of the built-in creature (no data needed) and print the summary.
     Demo(crate::match_cmd::DemoArgs),
     /// Run every pair of a manifest; write per-pair results, summary.csv and summary.md.
@@ -294,7 +294,7 @@ pub fn run(cli: Cli) -> CliResult<()> {
             out,
             load: la,
         } => sample(&mesh, &spacing, &out, &la),
-        Command::Match(a) => crate::match_cmd::match_command(a),
+        Command::Match(a) => crate::match_cmd::match_command(*a),
         Command::Demo(a) => crate::match_cmd::demo_command(a),
         Command::Eval(a) => crate::eval_cmd::eval_command(a),
         Command::Render(a) => crate::render_cmd::render_command(a),
