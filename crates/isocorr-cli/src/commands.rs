@@ -235,7 +235,37 @@ pub fn check_output(path: &Path) -> CliResult<()> {
 
 /// [`check_output`] for each path.
 pub fn check_outputs(paths: &[&Path]) -> CliResult<()> {
-    paths.iter().try_for_each(|p| check_output(p))
+    paths.iter().try_for_each(|p| check_output(p))?;
+    // two outputs on one path: the second would overwrite the first
+    for (i, a) in paths.iter().enumerate() {
+        if let Some(b) = paths[..i].iter().find(|b| same_file(a, b)) {
+            return Err(CliError::new(
+                Failure::BadOptions,
+                anyhow::anyhow!(
+                    "{} and {} are the same file: give each output its own; nothing was written",
+                    b.display(),
+                    a.display()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `true` when `a` and `b` name the same file: the same path once made
+/// absolute and stripped of `.` parts, or (when both exist) the same file.
+fn same_file(a: &Path, b: &Path) -> bool {
+    let norm = |p: &Path| {
+        let abs = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+        abs.components()
+            .filter(|c| !matches!(c, std::path::Component::CurDir))
+            .collect::<PathBuf>()
+    };
+    norm(a) == norm(b)
+        || matches!(
+            (std::fs::canonicalize(a), std::fs::canonicalize(b)),
+            (Ok(x), Ok(y)) if x == y
+        )
 }
 
 /// Print a loaded mesh's warnings.

@@ -590,6 +590,77 @@ fn run_row(row: &Row, res: &Resolver, out_dir: &Path, resume: bool) -> Result<Pa
     })
 }
 
+/// summary.md's table of the refined map beside the many-to-one map it
+/// started from (pairs with ground truth), with medians.
+fn refined_section(outcomes: &[Outcome]) -> String {
+    use std::fmt::Write as _;
+    let rows: Vec<(&str, &MapMeasures, &MapMeasures)> = outcomes
+        .iter()
+        .filter_map(|o| {
+            let r = o.result.as_ref().ok()?;
+            let refined = r.measures.refined.as_ref()?;
+            (refined.ground_truth.is_some() && !o.row.name.starts_with("table1-")).then_some((
+                o.row.name.as_str(),
+                &r.measures.many_to_one,
+                refined,
+            ))
+        })
+        .collect();
+    if rows.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from(
+        "\n## The refined map (vertex level) beside the many-to-one map it starts from\n\n\
+         D_iso and D_grd in multiples of r; Princeton: mean error / √area over the source bases. \
+         Table 1's sweep rows are left out (one pair at four N).\n\n\
+         | pair | D_iso many-1 | D_iso refined | D_grd many-1 | D_grd refined | Princeton many-1 | Princeton refined |\n\
+         |---|---|---|---|---|---|---|\n",
+    );
+    let g = |m: &MapMeasures| {
+        m.ground_truth
+            .as_ref()
+            .map(|g| (g.D_grd_r, g.princeton_mean))
+    };
+    let mut cols: [Vec<f64>; 6] = Default::default();
+    for (name, a, b) in &rows {
+        let (ga, gb) = (
+            g(a).unwrap_or((f64::NAN, f64::NAN)),
+            g(b).unwrap_or((f64::NAN, f64::NAN)),
+        );
+        let v = [a.D_iso_r, b.D_iso_r, ga.0, gb.0, ga.1, gb.1];
+        for (c, x) in cols.iter_mut().zip(v) {
+            c.push(x);
+        }
+        let _ = writeln!(
+            s,
+            "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {:.4} | {:.4} |",
+            v[0], v[1], v[2], v[3], v[4], v[5]
+        );
+    }
+    let med = |c: &mut Vec<f64>| {
+        c.sort_by(f64::total_cmp);
+        let n = c.len();
+        if n % 2 == 1 {
+            c[n / 2]
+        } else {
+            0.5 * (c[n / 2 - 1] + c[n / 2])
+        }
+    };
+    let m: Vec<f64> = cols.iter_mut().map(med).collect();
+    let _ = writeln!(
+        s,
+        "| **median over {} pairs** | {:.3} | {:.3} | {:.3} | {:.3} | {:.4} | {:.4} |",
+        rows.len(),
+        m[0],
+        m[1],
+        m[2],
+        m[3],
+        m[4],
+        m[5]
+    );
+    s
+}
+
 fn cell(x: Option<f64>) -> String {
     x.map(|v| format!("{v:.6}")).unwrap_or_default()
 }
@@ -788,7 +859,7 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
                 solver_name(a.truth_geodesics)
             ),
         );
-    let md = md + &crate::peer::markdown_section(&dense);
+    let md = md + &refined_section(&outcomes) + &crate::peer::markdown_section(&dense);
     write("summary.md", &md)?;
     let failed = outcomes.iter().filter(|o| o.result.is_err()).count();
     let dense_failed = dense
@@ -805,7 +876,16 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
     );
     for o in &outcomes {
         match &o.result {
-            Ok(r) => text += &fmt_measures(&o.row.name, &r.measures.many_to_one),
+            // the result map: refined, else the many-to-one map
+            Ok(r) => {
+                text += &fmt_measures(
+                    &o.row.name,
+                    r.measures
+                        .refined
+                        .as_ref()
+                        .unwrap_or(&r.measures.many_to_one),
+                )
+            }
             Err(e) => {
                 text += &format!(
                     "  {:<20} FAILED (manifest line {}): {e}\n",

@@ -274,6 +274,15 @@ pub fn result_vertex_map(m: &Match) -> VertexMap {
     }
 }
 
+/// Refined points that are not target bases.
+fn off_bases(m: &Match, r: &isocorr::refine::RefinedMap) -> usize {
+    let bases: std::collections::BTreeSet<_> = m.target_sample.bases.iter().collect();
+    r.target_vertices
+        .iter()
+        .filter(|v| !bases.contains(v))
+        .count()
+}
+
 /// The dense map as vertex pairs, one per source vertex in source order.
 fn dense_vertex_map(d: &isocorr::dense::DenseMap) -> VertexMap {
     VertexMap {
@@ -445,7 +454,11 @@ pub fn run_match(
         ));
     }
     let t_measures = Instant::now();
-    let (measures, refined_errors) = m.measures_and_refined_errors(
+    let isocorr::pipeline::Evaluation {
+        measures,
+        refined_errors,
+        dense_errors,
+    } = m.evaluate(
         &source.prepared,
         &target.prepared,
         truth.as_ref(),
@@ -469,6 +482,9 @@ pub fn run_match(
         "ground_truth": truth_label,
         "options": {
             "spacing": opts.spacing,
+            // null: skipped (`--no-refine`; no `--dense`)
+            "refine": opts.refine,
+            "dense": opts.dense,
             "geodesic": opts.geodesic,
             // the solver of D_grd, the Princeton error and the flip check
             "truth_geodesic": opts.truth_geodesic,
@@ -513,7 +529,21 @@ pub fn run_match(
             "many_to_one": pair_errors_json(&m, &m.em.many_to_one, truth.as_ref()),
             "spectral_baseline": pair_errors_json(&m, &m.spectral_baseline, truth.as_ref()),
             "refined": m.refined.as_ref().map(|r| refined_pair_errors_json(&m, r, refined_errors.as_deref())),
+            // per source vertex, normalised by the target diameter; null
+            // where unknown (or a far vertex beyond the measured sample)
+            "dense": dense_errors.map(|e| json!({
+                "d_grd": e.iter().map(|x| x.map(|x| x / m.target_geodesics.diameter)).collect::<Vec<_>>(),
+            })),
         },
+        "refinement": m.refined.as_ref().map(|r| json!({
+            "rounds": r.rounds,
+            "rounds_run": r.rounds_run,
+            "moved": r.moved,
+            "off_bases": off_bases(&m, r),
+            "D_iso_r_history": r.d_iso_history.iter().map(|d| d / m.radius()).collect::<Vec<_>>(),
+            "objective_history": r.objective_history,
+            "fields_computed": r.fields_computed,
+        })),
         "warnings": warnings,
         "iterations": m.em.iterations,
         "timings_ms": {
@@ -669,9 +699,10 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
     }
     if let Some(r) = &m.refined {
         s += &format!(
-            "  refinement           {} of {} point(s) moved off the bases in {} round(s); D_iso {:.3} → {:.3} r\n",
+            "  refinement           {} of {} point(s) moved ({} now off the target's bases) in {} round(s); D_iso {:.3} → {:.3} r\n",
             r.moved,
             r.target_vertices.len(),
+            off_bases(m, r),
             r.rounds,
             r.d_iso_history.first().copied().unwrap_or(0.0) / m.radius(),
             r.d_iso_history.last().copied().unwrap_or(0.0) / m.radius(),
@@ -693,8 +724,8 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
         t["spectral"].as_f64().unwrap_or(0.0),
         t["em"].as_f64().unwrap_or(0.0),
         t["refine"].as_f64().unwrap_or(0.0),
-        match t["dense"].as_f64() {
-            Some(f) if f > 0.0 => format!(", dense {f:.0}"),
+        match (&m.dense, t["dense"].as_f64()) {
+            (Some(_), Some(f)) => format!(", dense {f:.0}"),
             _ => String::new(),
         },
         match (t["truth_fields"].as_f64(), t["measures"].as_f64()) {
@@ -818,11 +849,15 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
     if let Some(png) = &a.png {
         use crate::render_cmd::{render_result, MapChoice, UpChoice, ViewChoice};
         // with ground truth, the error panel too
-        let truth = value["pair_errors"]["many_to_one"]["d_grd"].is_array();
+        let truth = value["pair_errors"][result_map(&m)]["d_grd"].is_array();
         render_result(
             &rf,
             &a.out,
-            MapChoice::ManyToOne,
+            if m.refined.is_some() {
+                MapChoice::Refined
+            } else {
+                MapChoice::ManyToOne
+            },
             png,
             (1600, 800),
             ViewChoice::Auto,

@@ -297,11 +297,31 @@ pub fn markdown_section(methods: &[DenseRows]) -> String {
         }
         let _ = writeln!(s, "{line}");
     }
-    let mut line = String::from("| **median** | |");
+    // medians over the pairs every method scored, so that they compare
+    let shared: Vec<&str> = methods
+        .first()
+        .map(|m| {
+            m.pairs
+                .iter()
+                .filter(|p| p.result.is_ok())
+                .map(|p| p.name.as_str())
+                .filter(|n| {
+                    methods
+                        .iter()
+                        .all(|o| o.pairs.iter().any(|q| q.name == *n && q.result.is_ok()))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let mut line = format!(
+        "| **median over the {} pairs every method scored** | |",
+        shared.len()
+    );
     for m in methods {
         let ok: Vec<&DenseScore> = m
             .pairs
             .iter()
+            .filter(|p| shared.contains(&p.name.as_str()))
             .filter_map(|p| p.result.as_ref().ok())
             .collect();
         let f = |x: Option<f64>, w: &dyn Fn(f64) -> String| x.map(w).unwrap_or_default();
@@ -331,6 +351,30 @@ pub fn markdown_section(methods: &[DenseRows]) -> String {
         );
     }
     let _ = writeln!(s, "{line}");
+    // the first method (isocorr's own, when it ran) against each other one
+    if let Some((first, others)) = methods.split_first() {
+        for o in others {
+            let score = |m: &DenseRows, n: &str| {
+                m.pairs
+                    .iter()
+                    .find(|p| p.name == n)
+                    .and_then(|p| p.result.as_ref().ok())
+                    .map(|r| r.measures.ground_truth.princeton_mean)
+            };
+            let both: Vec<(f64, f64)> = shared
+                .iter()
+                .filter_map(|n| Some((score(first, n)?, score(o, n)?)))
+                .collect();
+            let at_least = both.iter().filter(|(a, b)| a <= b).count();
+            let _ = writeln!(
+                s,
+                "\n{} is at least as good as {} (Princeton mean over all vertices) on {at_least} of {} shared pairs.",
+                first.method,
+                o.method,
+                both.len()
+            );
+        }
+    }
     if sampled {
         let _ = writeln!(
             s,

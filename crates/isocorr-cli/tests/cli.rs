@@ -216,6 +216,36 @@ fn match_dense_writes_one_target_per_source_vertex_in_source_order() {
 }
 
 #[test]
+fn two_outputs_on_one_path_are_refused_before_any_work() {
+    let d = tmp("same-path");
+    let a = d.join("a.off");
+    assert!(
+        isocorr(&["synth", "creature", "--pose", "1", "--out", s(&a)])
+            .status
+            .success()
+    );
+    let same = d.join("same.json");
+    // the same file, spelt two ways
+    let spelt = d.join(".").join("same.json");
+    for other in ["--dense", "--csv"] {
+        let out = isocorr(&[
+            "match",
+            s(&a),
+            s(&a),
+            "--out",
+            s(&same),
+            other,
+            s(&spelt),
+            "-q",
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{other}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("same file"), "{err}");
+        assert!(!same.exists(), "{other}: something was written");
+    }
+}
+
+#[test]
 fn no_refine_gives_the_papers_many_to_one_map_as_the_result() {
     let d = tmp("match-no-refine");
     let (a, b) = (d.join("a.off"), d.join("b.off"));

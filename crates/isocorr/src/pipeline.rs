@@ -409,6 +409,20 @@ pub struct Match {
     pub dense: Option<crate::dense::DenseMap>,
 }
 
+/// The measures of a match and, with ground truth, per-pair errors of its
+/// vertex-level maps ([`Match::evaluate`]).
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// Every map's measures.
+    pub measures: MatchMeasures,
+    /// The refined map's error per source base (raw target geodesic
+    /// distance; `None` where unknown).
+    pub refined_errors: Option<Vec<Option<f64>>>,
+    /// The dense map's error per source vertex (raw; `None` where unknown
+    /// or, for far vertices beyond the sample, not measured).
+    pub dense_errors: Option<Vec<Option<f64>>>,
+}
+
 /// Measures of the three maps of a match.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MatchMeasures {
@@ -460,20 +474,35 @@ impl MatchMeasures {
 
 /// Refuse a run whose distance fields and base matrices would need more
 /// than `limit` bytes (per-thread Dijkstra buffers aside): base matrices
-/// (f64), the E-step cost and gathers (f64), and the kept target fields (f32).
+/// (f64), the E-step cost and gathers (f64), the kept target fields (f32;
+/// twice when refinement and the ground truth each keep them), the
+/// refinement's scoring table (f32) and exact fields of moved points (f64),
+/// and the dense map's Krylov bases (f64, both meshes at once).
 fn check_memory(
     ns: usize,
     nt: usize,
-    target_vertices: usize,
+    vertices: (usize, usize),
     opts: &MatchOptions,
     limit: usize,
 ) -> Result<(), MatchError> {
-    let fields = if opts.keep_target_fields {
-        nt * target_vertices * 4
-    } else {
-        0
-    };
-    let needed = 8 * (ns * ns + nt * nt + 3 * ns * nt) + fields;
+    let (source_vertices, target_vertices) = vertices;
+    let refine = opts.refine.is_some();
+    let field = nt * target_vertices * 4;
+    let mut needed = 8 * (ns * ns + nt * nt + 3 * ns * nt);
+    if opts.keep_target_fields || refine {
+        needed += field;
+    }
+    if opts.keep_target_fields && refine {
+        needed += field;
+    }
+    if refine {
+        needed += ns * target_vertices * (4 + 8);
+    }
+    if let Some(d) = &opts.dense {
+        let basis =
+            ((d.eigen.max_basis_factor * d.k_final as f64) as usize).max(2 * d.k_final + 100);
+        needed += 8 * basis * (source_vertices + target_vertices);
+    }
     if needed > limit {
         return Err(MatchError::ResourceLimit {
             needed_mib: needed >> 20,
@@ -510,8 +539,9 @@ pub fn match_meshes(
         par,
         &mut |s| {
             // the source's own matrices, before the target's size is known
-            opts.memory_limit
-                .map_or(Ok(()), |limit| check_memory(s.len(), 0, 0, opts, limit))
+            opts.memory_limit.map_or(Ok(()), |limit| {
+                check_memory(s.len(), 0, (0, 0), opts, limit)
+            })
         },
     )?;
     let ns = source_side.sample.len();
@@ -523,8 +553,9 @@ pub fn match_meshes(
         (opts.keep_target_fields && opts.truth_geodesic == opts.geodesic) || opts.refine.is_some(),
         par,
         &mut |s| {
-            opts.memory_limit
-                .map_or(Ok(()), |limit| check_memory(ns, s.len(), nv, opts, limit))
+            opts.memory_limit.map_or(Ok(()), |limit| {
+                check_memory(ns, s.len(), (source.mesh.n_vertices(), nv), opts, limit)
+            })
         },
     )?;
     let t_sampling = source_side.sampling_ms + target_side.sampling_ms;
@@ -844,48 +875,49 @@ impl Match {
         truth: Option<&GroundTruth>,
         landmarks: Option<&Landmarks>,
     ) -> MatchMeasures {
-        self.measures_and_refined_errors(source, target, truth, landmarks)
-            .0
+        self.evaluate(source, target, truth, landmarks).measures
     }
 
-    /// [`Match::measures`] and, with ground truth, the refined map's error
-    /// per source base (raw target geodesic distance, `None` where
-    /// unknown), from the same fields.
-    #[allow(clippy::type_complexity)]
-    pub fn measures_and_refined_errors(
+    /// [`Match::measures`] and, with ground truth, the per-pair errors of
+    /// the refined and dense maps, from the same fields.
+    pub fn evaluate(
         &self,
         source: &PreparedMesh,
         target: &PreparedMesh,
         truth: Option<&GroundTruth>,
         landmarks: Option<&Landmarks>,
-    ) -> (MatchMeasures, Option<Vec<Option<f64>>>) {
+    ) -> Evaluation {
         let f = |map| self.measure(map, source, target, truth, landmarks);
-        let (refined, errors) = match &self.refined {
+        let (refined, refined_errors) = match &self.refined {
             Some(r) => {
                 let (m, e) = self.evaluate_refined(r, source, target, truth, landmarks);
                 (Some(m), e)
             }
             None => (None, None),
         };
-        let dense = self.dense.as_ref().zip(truth).and_then(|(d, truth)| {
-            let solver = target.solver(self.truth_geodesic);
-            let on = crate::eval::DenseTruth {
-                target: &target.mesh,
-                solver: &solver,
-                truth,
-                target_area: target.area,
-                target_diameter: self.target_geodesics.diameter,
-                radius: self.radius(),
-            };
-            crate::eval::dense_measures(
-                &d.target_of,
-                &source.mesh,
-                &on,
-                &Default::default(),
-                Parallelism::Rayon,
-            )
-            .expect("the pipeline's dense map has one valid target per source vertex")
-        });
+        let (dense, dense_errors) = match self.dense.as_ref().zip(truth) {
+            Some((d, truth)) => {
+                let solver = target.solver(self.truth_geodesic);
+                let on = crate::eval::DenseTruth {
+                    target: &target.mesh,
+                    solver: &solver,
+                    truth,
+                    target_area: target.area,
+                    target_diameter: self.target_geodesics.diameter,
+                    radius: self.radius(),
+                };
+                let (m, e) = crate::eval::dense_evaluation(
+                    &d.target_of,
+                    &source.mesh,
+                    &on,
+                    &Default::default(),
+                    Parallelism::Rayon,
+                )
+                .expect("the pipeline's dense map has one target on the surface per source vertex");
+                (m, Some(e))
+            }
+            None => (None, None),
+        };
         let measures = MatchMeasures {
             dense,
             initial_one_to_one: f(&self.em.initial_one_to_one),
@@ -894,7 +926,11 @@ impl Match {
             spectral_baseline: f(&self.spectral_baseline),
             refined,
         };
-        (measures, errors)
+        Evaluation {
+            measures,
+            refined_errors,
+            dense_errors,
+        }
     }
 
     /// The refined map as mesh vertex pairs (source base vertex → target

@@ -15,8 +15,10 @@
 //! for every vertex v, so scoring a candidate costs O(N). The candidates of
 //! base i are the vertices within a ball around t_i (a multiple of the
 //! sampling spacing r·diam); after a round, fields are recomputed only for
-//! the points that moved. A round is kept only when D_iso of the whole map
-//! falls, so refinement never raises D_iso; the best map is returned.
+//! the points that moved. A round is kept only when the objective (D_iso
+//! itself under uniform weights; by default a distortion weighted towards
+//! near matches, see [`Weighting`]) falls and D_iso of the whole map does
+//! not rise, so refinement never raises D_iso; the best map is returned.
 //!
 //! Target distances between the matched points follow one convention,
 //! [`map_distances`], shared with the measures of a vertex map
@@ -78,7 +80,8 @@ pub struct RefineOptions {
     /// Most rounds (each: score, move, recompute the moved fields).
     /// Default 6.
     pub max_rounds: usize,
-    /// Stop when a round lowers D_iso by less than this fraction of it.
+    /// Stop when a round lowers the objective by less than this fraction
+    /// of it.
     /// Default 0.005.
     pub min_relative_gain: f64,
     /// How the points move within a round. Default Jacobi.
@@ -434,10 +437,11 @@ impl<'a> State<'a> {
 
 /// Refine a sparse map to vertex level (see the module docs). Each source
 /// base's point moves to the vertex, within `opts.search_radius` · r · D
-/// of it, that minimises its d_iso against the others; rounds repeat while
-/// D_iso of the whole map falls by at least `opts.min_relative_gain`, and a
-/// round that would raise it is discarded, so the result's D_iso is never
-/// above the start's. Deterministic for any thread count.
+/// of it, that minimises its (weighted) distortion against the others;
+/// rounds repeat while the objective falls by at least
+/// `opts.min_relative_gain` of it, and a round that does not lower the
+/// objective or would raise D_iso is discarded, so the result's D_iso is
+/// never above the start's. Deterministic for any thread count.
 ///
 /// Panics when `input.start` is not one vertex per source base.
 pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> RefinedMap {

@@ -133,6 +133,15 @@ pub enum DenseMapError {
         /// Target vertices.
         n: usize,
     },
+    /// A target vertex that no face of the target uses: not a point of the
+    /// surface (e.g. of a component dropped on load), so no geodesic error.
+    #[error("source vertex {source_vertex} is mapped to target vertex {target_vertex}, which no face of the target uses")]
+    Unreferenced {
+        /// The source vertex.
+        source_vertex: usize,
+        /// Its target.
+        target_vertex: usize,
+    },
 }
 
 /// A dense map file could not be used.
@@ -286,6 +295,20 @@ pub fn dense_measures(
     opts: &DenseMeasureOptions,
     par: Parallelism,
 ) -> Result<Option<DenseMeasures>, DenseMapError> {
+    dense_evaluation(target_of, source, on, opts, par).map(|e| e.0)
+}
+
+/// [`dense_measures`] and the error of every source vertex (raw geodesic
+/// distance on the target; `None` where the truth is unknown, the matched
+/// vertex unreachable, or a far vertex was not among those sampled).
+#[allow(clippy::type_complexity)]
+pub fn dense_evaluation(
+    target_of: &[VertexId],
+    source: &TriMesh,
+    on: &DenseTruth,
+    opts: &DenseMeasureOptions,
+    par: Parallelism,
+) -> Result<(Option<DenseMeasures>, Vec<Option<f64>>), DenseMapError> {
     let n_target = on.solver.n_vertices();
     assert_eq!(
         on.target.n_vertices(),
@@ -293,6 +316,13 @@ pub fn dense_measures(
         "the truth solver is of another mesh"
     );
     check_dense_map(target_of, source.n_vertices(), n_target)?;
+    let used_by_faces = on.target.referenced();
+    if let Some(v) = target_of.iter().position(|t| !used_by_faces[t.idx()]) {
+        return Err(DenseMapError::Unreferenced {
+            source_vertex: v,
+            target_vertex: target_of[v].idx(),
+        });
+    }
     let scale = on.target_area.sqrt();
     // a hair above the curve's end so that rounding cannot call a vertex
     // with error / scale ≤ PRINCETON_CURVE_MAX far
@@ -323,7 +353,7 @@ pub fn dense_measures(
         Some(cap) if far.len() > cap => (0..cap).map(|i| far[i * far.len() / cap]).collect(),
         _ => far.clone(),
     };
-    let far_errors: Vec<Option<f64>> = map_vertices(on.solver, sampled, par, |ws, v| {
+    let far_errors: Vec<Option<f64>> = map_vertices(on.solver, sampled.clone(), par, |ws, v| {
         let t = truth_of(v).expect("a far vertex has a truth");
         on.solver
             .distance_within(ws, t, target_of[v], f64::INFINITY)
@@ -342,9 +372,19 @@ pub fn dense_measures(
     } else {
         far.len() as f64 / far_errors.len() as f64
     };
+    let mut per_vertex: Vec<Option<f64>> = near
+        .iter()
+        .map(|n| match n {
+            Near::Error(e) => Some(*e),
+            _ => None,
+        })
+        .collect();
+    for (&v, e) in sampled.iter().zip(&far_errors) {
+        per_vertex[v] = *e;
+    }
     let evaluated = near_errors.len() as f64 + weight * far_found.len() as f64;
     if evaluated == 0.0 {
-        return Ok(None);
+        return Ok((None, per_vertex));
     }
     let mean =
         (near_errors.iter().sum::<f64>() + weight * far_found.iter().sum::<f64>()) / evaluated;
@@ -370,17 +410,20 @@ pub fn dense_measures(
             .map(|k| (k as f64 / 100.0, share(k as f64 / 100.0)))
             .collect(),
     };
-    Ok(Some(DenseMeasures {
-        ground_truth,
-        source_vertices: target_of.len(),
-        evaluated_vertices: evaluated.round() as usize,
-        unreachable_vertices: far_errors.len() - far_found.len(),
-        truth_geodesic: on.solver.method(),
-        near_radius: PRINCETON_CURVE_MAX,
-        far_vertices: far.len(),
-        far_sampled: far_errors.len(),
-        far_exact: far_errors.len() == far.len(),
-    }))
+    Ok((
+        Some(DenseMeasures {
+            ground_truth,
+            source_vertices: target_of.len(),
+            evaluated_vertices: evaluated.round() as usize,
+            unreachable_vertices: far_errors.len() - far_found.len(),
+            truth_geodesic: on.solver.method(),
+            near_radius: PRINCETON_CURVE_MAX,
+            far_vertices: far.len(),
+            far_sampled: far_errors.len(),
+            far_exact: far_errors.len() == far.len(),
+        }),
+        per_vertex,
+    ))
 }
 
 fn straight(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -744,6 +787,38 @@ mod tests {
                 source_vertex: 9,
                 target_vertex: 16,
                 n: 16
+            })
+        );
+    }
+
+    #[test]
+    fn a_target_vertex_no_face_uses_is_refused() {
+        // the grid plus a loose vertex 16 on the target side: a map onto it
+        // has no geodesic error, so it must not vanish from the mean
+        let source = synth::plane_grid(3, 3, 1.0, 1.0);
+        let mut target = source.clone();
+        target.positions.push([9.0, 9.0, 0.0]);
+        let adj = Adjacency::from_mesh(&target);
+        let solver = GeodesicSolver::new(Method::FastMarching, &target, &adj);
+        let truth = GroundTruth::Identity;
+        let on = DenseTruth {
+            target: &target,
+            solver: &solver,
+            truth: &truth,
+            target_area: 1.0,
+            target_diameter: 1.5,
+            radius: 0.1,
+        };
+        let mut map: Vec<VertexId> = (0..16).map(VertexId).collect();
+        assert!(
+            dense_measures(&map, &source, &on, &Default::default(), Parallelism::Rayon).is_ok()
+        );
+        map[5] = VertexId(16);
+        assert_eq!(
+            dense_measures(&map, &source, &on, &Default::default(), Parallelism::Rayon),
+            Err(DenseMapError::Unreferenced {
+                source_vertex: 5,
+                target_vertex: 16
             })
         );
     }

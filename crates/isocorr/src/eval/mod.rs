@@ -10,8 +10,8 @@ mod symmetry;
 mod vertex_map;
 
 pub use dense::{
-    check_dense_map, dense_measures, read_dense_map, DenseMapError, DenseMapFileError,
-    DenseMeasureOptions, DenseMeasures, DenseTruth,
+    check_dense_map, dense_evaluation, dense_measures, read_dense_map, DenseMapError,
+    DenseMapFileError, DenseMeasureOptions, DenseMeasures, DenseTruth,
 };
 pub use ground_truth::{
     ground_truth_measures, pair_errors, read_vertex_pairs, GroundTruth, GroundTruthError,
