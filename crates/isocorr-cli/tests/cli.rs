@@ -650,12 +650,21 @@ fn html_page_loads_draws_and_answers_a_click_in_a_headless_browser() {
         );
         return;
     };
-    // the demo's page, and a page of a result with a dense map
+    // the demo's page (it has the dense map), a page of a hand-made dense
+    // map, and one of the demo's result without its dense map
     let dense = pictures::dense_result(&d.join("dense"));
     let dense_page = d.join("dense.html");
     let r = isocorr(&["render", s(&dense), "--html", s(&dense_page)]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    for (page, has_dense) in [(page, false), (dense_page, true)] {
+    let mut v = json(&d.join("result.json"));
+    v["maps"]["dense"] = serde_json::Value::Null;
+    v["pair_errors"]["dense"] = serde_json::Value::Null;
+    let plain = d.join("plain.json");
+    std::fs::write(&plain, serde_json::to_vec(&v).unwrap()).unwrap();
+    let plain_page = d.join("plain.html");
+    let r = isocorr(&["render", s(&plain), "--html", s(&plain_page)]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    for (page, has_dense) in [(page, true), (dense_page, true), (plain_page, false)] {
         let dom = selftest_dom(&chrome, &d.join("profile"), &page);
         // the page's own check: canvas drawn and filling both halves, the
         // worst pairs' red lines drawn, the headline numbers shown without
@@ -1174,6 +1183,9 @@ fn render_refuses_a_corrupted_result_with_a_message() {
                 // more vertices than the mesh the file names has
                 let n = v["source"]["vertices"].as_u64().unwrap();
                 v["source"]["vertices"] = (n + 100).into();
+                // (the dense map's length would give it away first)
+                v["maps"]["dense"] = serde_json::Value::Null;
+                v["pair_errors"]["dense"] = serde_json::Value::Null;
             }),
             "is this the right result",
         ),
