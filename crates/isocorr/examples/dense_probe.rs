@@ -13,7 +13,8 @@
 //! ```text
 //! ```
 
-use isocorr::dense::eigen::{relative_residuals, smallest_eigenpairs, EigenOptions};
+use isocorr::dense::coarse::{coarse_eigenpairs, CoarseOptions};
+use isocorr::dense::eigen::{relative_residuals, smallest_eigenpairs, EigenMethod, EigenOptions};
 use isocorr::dense::laplacian::cotan_laplacian;
 use isocorr::dense::{dense_map, DenseOptions, Nearest};
 use isocorr::eval::GroundTruth;
@@ -54,7 +55,16 @@ fn eigen(args: &[String]) {
             ..Default::default()
         };
         let t = Instant::now();
-        let e = smallest_eigenpairs(&lap, k, &opts).unwrap();
+        let e = if env("COARSE", 0) == 1 {
+            let pos: Vec<[f64; 3]> = lap
+                .vertices
+                .iter()
+                .map(|v| mesh.positions[v.idx()])
+                .collect();
+            coarse_eigenpairs(&lap, &pos, k, opts.shift, &coarse_opts()).unwrap()
+        } else {
+            smallest_eigenpairs(&lap, k, &opts).unwrap()
+        };
         let t_e = ms(t);
         let worst = relative_residuals(&lap, &e)
             .into_iter()
@@ -134,6 +144,18 @@ fn env<T: std::str::FromStr>(name: &str, default: T) -> T {
         .unwrap_or(default)
 }
 
+/// Coarse-space options from the environment (CS, CR, CX, CTOL, CIT).
+fn coarse_opts() -> CoarseOptions {
+    let d = CoarseOptions::default();
+    CoarseOptions {
+        samples: env("CS", d.samples),
+        radius: env("CR", d.radius),
+        extra: env("CX", d.extra),
+        tolerance: env("CTOL", d.tolerance),
+        max_iterations: env("CIT", d.max_iterations),
+    }
+}
+
 fn dense(args: &[String]) {
     let (source, target) = (load(&args[0]), load(&args[1]));
     let truth = match args.get(2) {
@@ -172,6 +194,12 @@ fn dense(args: &[String]) {
             block_size: env("B", d.eigen.block_size),
             shift: env("SHIFT", d.eigen.shift),
             tolerance: env("TOL", d.eigen.tolerance),
+            method: if env("COARSE", 0) == 1 {
+                EigenMethod::Coarse
+            } else {
+                EigenMethod::Lanczos
+            },
+            coarse: coarse_opts(),
             ..d.eigen
         },
     };

@@ -12,6 +12,7 @@
 //! entry per source vertex. (pyFM's `p2p_21` indexes the other way: entry
 //! i is the vertex of mesh 1 that vertex i of mesh 2 goes to.)
 
+pub mod coarse;
 pub mod eigen;
 pub mod laplacian;
 pub mod zoomout;
@@ -19,7 +20,7 @@ pub mod zoomout;
 use crate::geometry::Adjacency;
 use crate::mesh::{TriMesh, VertexId};
 use crate::Parallelism;
-use eigen::{smallest_eigenpairs, EigenError, EigenOptions, Eigenpairs};
+use eigen::{smallest_eigenpairs, EigenError, EigenMethod, EigenOptions, Eigenpairs};
 use laplacian::{cotan_laplacian, Laplacian};
 use std::time::Instant;
 
@@ -166,8 +167,23 @@ struct Spectrum {
     basis: usize,
 }
 
-fn spectrum(lap: Laplacian, k: usize, opts: &EigenOptions) -> Result<Spectrum, EigenError> {
-    let e: Eigenpairs = smallest_eigenpairs(&lap, k, opts)?;
+fn spectrum(
+    mesh: &TriMesh,
+    lap: Laplacian,
+    k: usize,
+    opts: &EigenOptions,
+) -> Result<Spectrum, EigenError> {
+    let e: Eigenpairs = match opts.method {
+        EigenMethod::Lanczos => smallest_eigenpairs(&lap, k, opts)?,
+        EigenMethod::Coarse => {
+            let pos: Vec<[f64; 3]> = lap
+                .vertices
+                .iter()
+                .map(|v| mesh.positions[v.idx()])
+                .collect();
+            coarse::coarse_eigenpairs(&lap, &pos, k, opts.shift, &opts.coarse)?
+        }
+    };
     let area = lap.area();
     let mut rows = zoomout::rows_of(e.vectors.as_ref(), k);
     let s = area.sqrt();
@@ -239,8 +255,8 @@ pub fn dense_map(
     let t0 = Instant::now();
     let k = opts.k_final;
     let (sp_s, sp_t) = par.join(
-        || spectrum(lap_s, k, &opts.eigen),
-        || spectrum(lap_t, k, &opts.eigen),
+        || spectrum(source, lap_s, k, &opts.eigen),
+        || spectrum(target, lap_t, k, &opts.eigen),
     );
     let sp_s = sp_s.map_err(|source| DenseError::Eigen {
         mesh: "source",
