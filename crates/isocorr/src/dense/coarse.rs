@@ -268,9 +268,6 @@ pub fn coarse_eigenpairs(
         }
     }
     timings.rayleigh_ritz += ms(t_c);
-    if std::env::var_os("COARSE_DEBUG").is_some() {
-        eprintln!("coarse m {m}: {:.0} ms", ms(t_c));
-    }
     let area = lap.area();
     let sigma = sigma_units * 4.0 * std::f64::consts::PI / area;
     let t_f = Instant::now();

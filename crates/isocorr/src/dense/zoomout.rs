@@ -146,26 +146,28 @@ pub fn nearest_rows(y: &[f64], cand: &[f64], k: usize, par: crate::Parallelism) 
     if k == 0 || m == 0 {
         return vec![0; n];
     }
-    let cm = Mat::from_fn(k, m, |j, t| cand[t * k + j]);
-    let norms: Vec<f64> = (0..m)
-        .map(|t| cand[t * k..(t + 1) * k].iter().map(|x| x * x).sum())
+    // f32 products: the argmin only needs the distances' order, and f32
+    // gemm is about twice as fast (measured in docs/dense.md)
+    let cm = Mat::<f32>::from_fn(k, m, |j, t| cand[t * k + j] as f32);
+    let norms: Vec<f32> = (0..m)
+        .map(|t| cand[t * k..(t + 1) * k].iter().map(|x| x * x).sum::<f64>() as f32)
         .collect();
     const CHUNK: usize = 256;
     let work = |(ci, out): (usize, &mut [u32])| {
         let r0 = ci * CHUNK;
         let rows = out.len();
-        let ym = Mat::from_fn(rows, k, |i, j| y[(r0 + i) * k + j]);
-        let mut s = Mat::<f64>::zeros(rows, m);
+        let ym = Mat::<f32>::from_fn(rows, k, |i, j| y[(r0 + i) * k + j] as f32);
+        let mut s = Mat::<f32>::zeros(rows, m);
         matmul(
             s.as_mut(),
             Accum::Replace,
             ym.as_ref(),
             cm.as_ref(),
-            -2.0,
+            -2.0f32,
             Par::Seq,
         );
         for (i, o) in out.iter_mut().enumerate() {
-            let mut best = f64::INFINITY;
+            let mut best = f32::INFINITY;
             let mut arg = 0u32;
             for t in 0..m {
                 let d = s[(i, t)] + norms[t];
@@ -336,16 +338,28 @@ pub fn spread_by_descent(
         }
     };
     let mut cur = run(&|s| descend(s, start[s]));
+    // rows whose own or some neighbour's target changed in the last round:
+    // any other row would only retry the starts it tried last round
+    // (every row's first round counts as a change)
+    let mut changed = vec![true; n];
     for _ in 0..sweeps {
         let prev = cur.clone();
         let (o, nb) = source_nbrs;
+        let nbrs = |s: usize| &nb[o[s] as usize..o[s + 1] as usize];
         cur = run(&|s| {
             let mut best = prev[s];
-            for &u in &nb[o[s] as usize..o[s + 1] as usize] {
+            if !changed[s] && nbrs(s).iter().all(|&u| !changed[u as usize]) {
+                return best;
+            }
+            // each distinct start once (neighbours mostly share targets)
+            let mut tried: Vec<u32> = Vec::with_capacity(8);
+            tried.push(best.0);
+            for &u in nbrs(s) {
                 let cand = prev[u as usize].0;
-                if cand == best.0 {
+                if tried.contains(&cand) {
                     continue;
                 }
+                tried.push(cand);
                 let r = descend(s, cand);
                 if r.1 < best.1 || (r.1 == best.1 && r.0 < best.0) {
                     best = r;
@@ -355,6 +369,9 @@ pub fn spread_by_descent(
         });
         if cur == prev {
             break;
+        }
+        for (c, (a, b)) in changed.iter_mut().zip(cur.iter().zip(&prev)) {
+            *c = a.0 != b.0;
         }
     }
     cur.into_iter().map(|(t, _)| t).collect()
