@@ -195,11 +195,10 @@ fn dense(args: &[String]) {
             shift: env("SHIFT", d.eigen.shift),
             tolerance: env("TOL", d.eigen.tolerance),
             method: if env("COARSE", 0) == 1 {
-                EigenMethod::Coarse
+                EigenMethod::Coarse(coarse_opts())
             } else {
                 EigenMethod::Lanczos
             },
-            coarse: coarse_opts(),
             ..d.eigen
         },
     };

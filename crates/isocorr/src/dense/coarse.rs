@@ -9,7 +9,10 @@
 //! Why: the block Lanczos of [`super::eigen`] needs a basis of ≈ 3k
 //! vectors and so ≈ 18·n·k² flops of orthogonalisation; a subspace
 //! iteration on p ≈ k + k/4 vectors costs ≈ 6·n·p² per step, so it wins
-//! only when a good start needs very few steps. Measured in docs/dense.md.
+//! only when a good start needs very few steps. Measured (docs/dense.md):
+//! it does not — the prolonged start needs ≈ 5 steps for the dense map's
+//! accuracy, which is slower than the Lanczos on 25K meshes — so this is an
+//! option ([`super::eigen::EigenMethod::Coarse`]), not the default.
 
 use super::eigen::{sym_evd, EigenError, EigenTimings, Eigenpairs, ShiftInvert};
 use super::laplacian::Laplacian;

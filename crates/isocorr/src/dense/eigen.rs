@@ -52,22 +52,21 @@ pub struct EigenOptions {
     /// Give up when the basis reaches this many times k (at least
     /// 2k + 100, + a block) and some pair is still unconverged. Default 4.
     pub max_basis_factor: f64,
-    /// Which solver. Default [`EigenMethod::Lanczos`].
+    /// Which solver (with its own tuning). Default [`EigenMethod::Lanczos`].
     pub method: EigenMethod,
-    /// Tuning of [`EigenMethod::Coarse`].
-    pub coarse: super::coarse::CoarseOptions,
 }
 
 /// Which eigen-solver [`super::dense_map`] runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum EigenMethod {
-    /// Shift-invert block Lanczos ([`smallest_eigenpairs`]).
+    /// Shift-invert block Lanczos ([`smallest_eigenpairs`]) with the
+    /// block size, tolerance and basis cap above.
     #[default]
     Lanczos,
     /// Coarse-space start + shift-invert subspace iteration
-    /// ([`super::coarse::coarse_eigenpairs`]).
-    Coarse,
+    /// ([`super::coarse::coarse_eigenpairs`]); uses only the shift above.
+    Coarse(super::coarse::CoarseOptions),
 }
 
 impl Default for EigenOptions {
@@ -78,7 +77,6 @@ impl Default for EigenOptions {
             shift: 1.0,
             max_basis_factor: 4.0,
             method: EigenMethod::Lanczos,
-            coarse: Default::default(),
         }
     }
 }

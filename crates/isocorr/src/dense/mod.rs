@@ -175,13 +175,13 @@ fn spectrum(
 ) -> Result<Spectrum, EigenError> {
     let e: Eigenpairs = match opts.method {
         EigenMethod::Lanczos => smallest_eigenpairs(&lap, k, opts)?,
-        EigenMethod::Coarse => {
+        EigenMethod::Coarse(coarse_opts) => {
             let pos: Vec<[f64; 3]> = lap
                 .vertices
                 .iter()
                 .map(|v| mesh.positions[v.idx()])
                 .collect();
-            coarse::coarse_eigenpairs(&lap, &pos, k, opts.shift, &opts.coarse)?
+            coarse::coarse_eigenpairs(&lap, &pos, k, opts.shift, &coarse_opts)?
         }
     };
     let area = lap.area();
