@@ -376,3 +376,119 @@ pub fn spread_by_descent(
     }
     cur.into_iter().map(|(t, _)| t).collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Adjacency;
+    use crate::synth::{creature, Pose};
+    use crate::Parallelism;
+
+    /// The descent with propagation written plainly (every neighbour's
+    /// target retried every sweep): the reference the skipping version
+    /// must reproduce exactly.
+    fn plain_descent(
+        y: &[f64],
+        z: &[f64],
+        k: usize,
+        start: &[u32],
+        src: &Adjacency,
+        tgt: &Adjacency,
+        sweeps: usize,
+    ) -> Vec<u32> {
+        let dist = |s: usize, t: u32| -> f64 {
+            (0..k)
+                .map(|j| (y[s * k + j] - z[t as usize * k + j]).powi(2))
+                .sum()
+        };
+        let descend = |s: usize, mut t: u32| -> (u32, f64) {
+            let mut d = dist(s, t);
+            loop {
+                let mut best = (t, d);
+                for &u in tgt.row(t as usize).0 {
+                    let du = dist(s, u);
+                    if du < best.1 || (du == best.1 && u < best.0) {
+                        best = (u, du);
+                    }
+                }
+                if best.0 == t {
+                    return (t, d);
+                }
+                (t, d) = best;
+            }
+        };
+        let mut cur: Vec<(u32, f64)> = (0..start.len()).map(|s| descend(s, start[s])).collect();
+        for _ in 0..sweeps {
+            let prev = cur.clone();
+            cur = (0..start.len())
+                .map(|s| {
+                    let mut best = prev[s];
+                    for &u in src.row(s).0 {
+                        let r = descend(s, prev[u as usize].0);
+                        if r.1 < best.1 || (r.1 == best.1 && r.0 < best.0) {
+                            best = r;
+                        }
+                    }
+                    best
+                })
+                .collect();
+        }
+        cur.into_iter().map(|(t, _)| t).collect()
+    }
+
+    #[test]
+    fn descent_with_skipped_rows_equals_the_plain_propagation() {
+        let (src, tgt) = (creature(&Pose::numbered(1)), creature(&Pose::numbered(4)));
+        let (adj_s, adj_t) = (Adjacency::from_mesh(&src), Adjacency::from_mesh(&tgt));
+        // a bumpy embedding, so that the descent stops in local minima
+        // and the propagation has work to do
+        let k = 5;
+        let embed = |p: [f64; 3]| {
+            [
+                p[0],
+                p[1],
+                p[2],
+                (7.0 * p[0]).sin() * 0.3,
+                (5.0 * p[1] + 3.0 * p[2]).cos() * 0.3,
+            ]
+        };
+        let y: Vec<f64> = src.positions.iter().flat_map(|&p| embed(p)).collect();
+        let z: Vec<f64> = tgt.positions.iter().flat_map(|&p| embed(p)).collect();
+        let start: Vec<u32> = (0..src.n_vertices() as u32).map(|s| (s * 7) % 5).collect();
+        let rows = |a: &Adjacency| (a.offsets.clone(), a.neighbours.clone());
+        let (rs, rt) = (rows(&adj_s), rows(&adj_t));
+        let mut differs_from_no_sweep = false;
+        let none = spread_by_descent(
+            &y,
+            &z,
+            k,
+            k,
+            &start,
+            (&rs.0, &rs.1),
+            (&rt.0, &rt.1),
+            0,
+            Parallelism::Sequential,
+        );
+        for sweeps in [1, 2, 4] {
+            let got = spread_by_descent(
+                &y,
+                &z,
+                k,
+                k,
+                &start,
+                (&rs.0, &rs.1),
+                (&rt.0, &rt.1),
+                sweeps,
+                Parallelism::Rayon,
+            );
+            let want = plain_descent(&y, &z, k, &start, &adj_s, &adj_t, sweeps);
+            let differ = got.iter().zip(&want).filter(|(a, b)| a != b).count();
+            assert_eq!(differ, 0, "{sweeps} sweeps: {differ} rows differ");
+            differs_from_no_sweep |= got != none;
+        }
+        assert!(
+            differs_from_no_sweep,
+            "the propagation changed nothing: a weak test"
+        );
+    }
+}
