@@ -146,26 +146,28 @@ pub fn nearest_rows(y: &[f64], cand: &[f64], k: usize, par: crate::Parallelism) 
     if k == 0 || m == 0 {
         return vec![0; n];
     }
-    let cm = Mat::from_fn(k, m, |j, t| cand[t * k + j]);
-    let norms: Vec<f64> = (0..m)
-        .map(|t| cand[t * k..(t + 1) * k].iter().map(|x| x * x).sum())
+    // f32 products: the argmin only needs the distances' order, and f32
+    // gemm is about twice as fast (measured in docs/dense.md)
+    let cm = Mat::<f32>::from_fn(k, m, |j, t| cand[t * k + j] as f32);
+    let norms: Vec<f32> = (0..m)
+        .map(|t| cand[t * k..(t + 1) * k].iter().map(|x| x * x).sum::<f64>() as f32)
         .collect();
     const CHUNK: usize = 256;
     let work = |(ci, out): (usize, &mut [u32])| {
         let r0 = ci * CHUNK;
         let rows = out.len();
-        let ym = Mat::from_fn(rows, k, |i, j| y[(r0 + i) * k + j]);
-        let mut s = Mat::<f64>::zeros(rows, m);
+        let ym = Mat::<f32>::from_fn(rows, k, |i, j| y[(r0 + i) * k + j] as f32);
+        let mut s = Mat::<f32>::zeros(rows, m);
         matmul(
             s.as_mut(),
             Accum::Replace,
             ym.as_ref(),
             cm.as_ref(),
-            -2.0,
+            -2.0f32,
             Par::Seq,
         );
         for (i, o) in out.iter_mut().enumerate() {
-            let mut best = f64::INFINITY;
+            let mut best = f32::INFINITY;
             let mut arg = 0u32;
             for t in 0..m {
                 let d = s[(i, t)] + norms[t];
@@ -336,16 +338,28 @@ pub fn spread_by_descent(
         }
     };
     let mut cur = run(&|s| descend(s, start[s]));
+    // rows whose own or some neighbour's target changed in the last round:
+    // any other row would only retry the starts it tried last round
+    // (every row's first round counts as a change)
+    let mut changed = vec![true; n];
     for _ in 0..sweeps {
         let prev = cur.clone();
         let (o, nb) = source_nbrs;
+        let nbrs = |s: usize| &nb[o[s] as usize..o[s + 1] as usize];
         cur = run(&|s| {
             let mut best = prev[s];
-            for &u in &nb[o[s] as usize..o[s + 1] as usize] {
+            if !changed[s] && nbrs(s).iter().all(|&u| !changed[u as usize]) {
+                return best;
+            }
+            // each distinct start once (neighbours mostly share targets)
+            let mut tried: Vec<u32> = Vec::with_capacity(8);
+            tried.push(best.0);
+            for &u in nbrs(s) {
                 let cand = prev[u as usize].0;
-                if cand == best.0 {
+                if tried.contains(&cand) {
                     continue;
                 }
+                tried.push(cand);
                 let r = descend(s, cand);
                 if r.1 < best.1 || (r.1 == best.1 && r.0 < best.0) {
                     best = r;
@@ -356,6 +370,125 @@ pub fn spread_by_descent(
         if cur == prev {
             break;
         }
+        for (c, (a, b)) in changed.iter_mut().zip(cur.iter().zip(&prev)) {
+            *c = a.0 != b.0;
+        }
     }
     cur.into_iter().map(|(t, _)| t).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Adjacency;
+    use crate::synth::{creature, Pose};
+    use crate::Parallelism;
+
+    /// The descent with propagation written plainly (every neighbour's
+    /// target retried every sweep): the reference the skipping version
+    /// must reproduce exactly.
+    fn plain_descent(
+        y: &[f64],
+        z: &[f64],
+        k: usize,
+        start: &[u32],
+        src: &Adjacency,
+        tgt: &Adjacency,
+        sweeps: usize,
+    ) -> Vec<u32> {
+        let dist = |s: usize, t: u32| -> f64 {
+            (0..k)
+                .map(|j| (y[s * k + j] - z[t as usize * k + j]).powi(2))
+                .sum()
+        };
+        let descend = |s: usize, mut t: u32| -> (u32, f64) {
+            let mut d = dist(s, t);
+            loop {
+                let mut best = (t, d);
+                for &u in tgt.row(t as usize).0 {
+                    let du = dist(s, u);
+                    if du < best.1 || (du == best.1 && u < best.0) {
+                        best = (u, du);
+                    }
+                }
+                if best.0 == t {
+                    return (t, d);
+                }
+                (t, d) = best;
+            }
+        };
+        let mut cur: Vec<(u32, f64)> = (0..start.len()).map(|s| descend(s, start[s])).collect();
+        for _ in 0..sweeps {
+            let prev = cur.clone();
+            cur = (0..start.len())
+                .map(|s| {
+                    let mut best = prev[s];
+                    for &u in src.row(s).0 {
+                        let r = descend(s, prev[u as usize].0);
+                        if r.1 < best.1 || (r.1 == best.1 && r.0 < best.0) {
+                            best = r;
+                        }
+                    }
+                    best
+                })
+                .collect();
+        }
+        cur.into_iter().map(|(t, _)| t).collect()
+    }
+
+    #[test]
+    fn descent_with_skipped_rows_equals_the_plain_propagation() {
+        let (src, tgt) = (creature(&Pose::numbered(1)), creature(&Pose::numbered(4)));
+        let (adj_s, adj_t) = (Adjacency::from_mesh(&src), Adjacency::from_mesh(&tgt));
+        // a bumpy embedding, so that the descent stops in local minima
+        // and the propagation has work to do
+        let k = 5;
+        let embed = |p: [f64; 3]| {
+            [
+                p[0],
+                p[1],
+                p[2],
+                (7.0 * p[0]).sin() * 0.3,
+                (5.0 * p[1] + 3.0 * p[2]).cos() * 0.3,
+            ]
+        };
+        let y: Vec<f64> = src.positions.iter().flat_map(|&p| embed(p)).collect();
+        let z: Vec<f64> = tgt.positions.iter().flat_map(|&p| embed(p)).collect();
+        let start: Vec<u32> = (0..src.n_vertices() as u32).map(|s| (s * 7) % 5).collect();
+        let rows = |a: &Adjacency| (a.offsets.clone(), a.neighbours.clone());
+        let (rs, rt) = (rows(&adj_s), rows(&adj_t));
+        let mut differs_from_no_sweep = false;
+        let none = spread_by_descent(
+            &y,
+            &z,
+            k,
+            k,
+            &start,
+            (&rs.0, &rs.1),
+            (&rt.0, &rt.1),
+            0,
+            Parallelism::Sequential,
+        );
+        for sweeps in [1, 2, 4] {
+            let got = spread_by_descent(
+                &y,
+                &z,
+                k,
+                k,
+                &start,
+                (&rs.0, &rs.1),
+                (&rt.0, &rt.1),
+                sweeps,
+                Parallelism::Rayon,
+            );
+            let want = plain_descent(&y, &z, k, &start, &adj_s, &adj_t, sweeps);
+            let differ = got.iter().zip(&want).filter(|(a, b)| a != b).count();
+            assert_eq!(differ, 0, "{sweeps} sweeps: {differ} rows differ");
+            differs_from_no_sweep |= got != none;
+        }
+        assert!(
+            differs_from_no_sweep,
+            "the propagation changed nothing: a weak test"
+        );
+    }
 }
