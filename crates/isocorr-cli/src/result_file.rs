@@ -437,10 +437,17 @@ impl ResultFile {
 
     /// The map stored under `key`.
     pub fn map(&self, key: &str, path: &Path) -> CliResult<&ResultMap> {
-        self.maps
-            .iter()
-            .find(|m| m.key == key)
-            .ok_or_else(|| bad(path, format!("no map '{key}'")))
+        self.maps.iter().find(|m| m.key == key).ok_or_else(|| {
+            // a whole result without this map: say why it is missing
+            let why = match key {
+                "refined" => ": the match ran with --no-refine",
+                _ => "",
+            };
+            CliError::new(
+                Failure::BadInput,
+                anyhow::anyhow!("{}: has no map '{key}'{why}", path.display()),
+            )
+        })
     }
 
     /// Check that meshes are the ones the result was made on (by vertex

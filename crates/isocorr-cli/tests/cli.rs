@@ -267,6 +267,13 @@ fn no_refine_gives_the_papers_many_to_one_map_as_the_result() {
     assert_eq!(v["result_map"], "many_to_one");
     assert!(v["maps"]["refined"].is_null());
     assert!(v["maps"]["dense"].is_null());
+    // a picture of the missing map says why it is missing
+    let png = d.join("r.png");
+    let r = isocorr(&["render", s(&res), "--png", s(&png), "--map", "refined"]);
+    assert_eq!(r.status.code(), Some(3));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("--no-refine"), "{err}");
+    assert!(!png.exists());
 }
 
 #[test]
