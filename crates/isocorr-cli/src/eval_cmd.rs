@@ -637,16 +637,7 @@ fn refined_section(outcomes: &[Outcome]) -> String {
             v[0], v[1], v[2], v[3], v[4], v[5]
         );
     }
-    let med = |c: &mut Vec<f64>| {
-        c.sort_by(f64::total_cmp);
-        let n = c.len();
-        if n % 2 == 1 {
-            c[n / 2]
-        } else {
-            0.5 * (c[n / 2 - 1] + c[n / 2])
-        }
-    };
-    let m: Vec<f64> = cols.iter_mut().map(med).collect();
+    let m: Vec<f64> = cols.iter().map(|c| crate::report::median(c)).collect();
     let _ = writeln!(
         s,
         "| **median over {} pairs** | {:.3} | {:.3} | {:.3} | {:.3} | {:.4} | {:.4} |",

@@ -523,7 +523,7 @@ fn mean(xs: &[f64]) -> f64 {
 }
 
 /// The median (the mean of the middle two for an even count); NaN for none.
-fn median(xs: &[f64]) -> f64 {
+pub(crate) fn median(xs: &[f64]) -> f64 {
     let mut v = xs.to_vec();
     v.sort_by(f64::total_cmp);
     match v.len() {
