@@ -296,40 +296,62 @@ impl FastMarching {
         };
         relax(dist, heap, source, 0.0);
         while let Some(Reverse((_, u))) = heap.pop() {
-            let ui = u as usize;
-            if alive[ui] {
+            if alive[u as usize] {
                 continue; // a stale entry: u was accepted at a lower key
             }
-            alive[ui] = true;
-            let du = dist[ui];
-            let (nb, len) = adj.row(ui);
-            for (&v, &w) in nb.iter().zip(len) {
-                if !alive[v as usize] {
-                    relax(dist, heap, v, du + w);
-                }
-            }
-            let rows = &self.by_vertex[self.offsets[ui] as usize..self.offsets[ui + 1] as usize];
-            for &i in rows {
-                let t = &self.updates[i as usize];
-                if alive[t.c as usize] {
-                    continue;
-                }
-                if t.unfolded == u {
-                    // the split's new edge, straight across the unfolded
-                    // triangles: a surface path of that length
-                    relax(dist, heap, t.c, du + t.unfolded_edge);
-                }
-                let other = if t.p == u { t.q } else { t.p };
-                if !alive[other as usize] {
-                    continue;
-                }
-                let (dp, dq) = (dist[t.p as usize], dist[t.q as usize]);
-                if let Some(d) = triangle_update(dp, dq, t) {
-                    relax(dist, heap, t.c, d);
-                }
-            }
+            alive[u as usize] = true;
+            self.accept(adj, u, dist, alive, heap, relax);
         }
         &ws.dist
+    }
+}
+
+impl FastMarching {
+    /// The step after `u` is accepted (its distance final), shared by
+    /// [`field`](Self::field) and the truncated runs so that both accept
+    /// vertices in the same order with the same values: offer every
+    /// neighbour not yet accepted its edge path, and the far corner of
+    /// every triangle update whose two near corners are now accepted its
+    /// triangle (or unfolded-edge) value. `relax` lowers a vertex's
+    /// tentative distance and queues it (the truncated runs also cut at
+    /// their radius there).
+    fn accept<H>(
+        &self,
+        adj: &Adjacency,
+        u: u32,
+        dist: &mut [f64],
+        alive: &[bool],
+        heap: &mut H,
+        mut relax: impl FnMut(&mut [f64], &mut H, u32, f64),
+    ) {
+        let ui = u as usize;
+        let du = dist[ui];
+        let (nb, len) = adj.row(ui);
+        for (&v, &w) in nb.iter().zip(len) {
+            if !alive[v as usize] {
+                relax(dist, heap, v, du + w);
+            }
+        }
+        let rows = &self.by_vertex[self.offsets[ui] as usize..self.offsets[ui + 1] as usize];
+        for &i in rows {
+            let t = &self.updates[i as usize];
+            if alive[t.c as usize] {
+                continue;
+            }
+            if t.unfolded == u {
+                // the split's new edge, straight across the unfolded
+                // triangles: a surface path of that length
+                relax(dist, heap, t.c, du + t.unfolded_edge);
+            }
+            let other = if t.p == u { t.q } else { t.p };
+            if !alive[other as usize] {
+                continue;
+            }
+            let (dp, dq) = (dist[t.p as usize], dist[t.q as usize]);
+            if let Some(d) = triangle_update(dp, dq, t) {
+                relax(dist, heap, t.c, d);
+            }
+        }
     }
 }
 
@@ -399,40 +421,15 @@ impl FastMarching {
         };
         relax(dist, heap, source, 0.0);
         while let Some(Reverse((_, u))) = heap.pop() {
-            let ui = u as usize;
-            if alive[ui] {
+            if alive[u as usize] {
                 continue; // stale entry
             }
-            alive[ui] = true;
-            let du = dist[ui];
-            accepted.push((u, du));
+            alive[u as usize] = true;
+            accepted.push((u, dist[u as usize]));
             if stop_at == Some(u) {
-                return Some(du);
+                return Some(dist[u as usize]);
             }
-            let (nb, len) = adj.row(ui);
-            for (&v, &w) in nb.iter().zip(len) {
-                if !alive[v as usize] {
-                    relax(dist, heap, v, du + w);
-                }
-            }
-            let rows = &self.by_vertex[self.offsets[ui] as usize..self.offsets[ui + 1] as usize];
-            for &i in rows {
-                let t = &self.updates[i as usize];
-                if alive[t.c as usize] {
-                    continue;
-                }
-                if t.unfolded == u {
-                    relax(dist, heap, t.c, du + t.unfolded_edge);
-                }
-                let other = if t.p == u { t.q } else { t.p };
-                if !alive[other as usize] {
-                    continue;
-                }
-                let (dp, dq) = (dist[t.p as usize], dist[t.q as usize]);
-                if let Some(d) = triangle_update(dp, dq, t) {
-                    relax(dist, heap, t.c, d);
-                }
-            }
+            self.accept(adj, u, dist, alive, heap, &mut relax);
         }
         None
     }
