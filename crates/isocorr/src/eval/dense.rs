@@ -396,20 +396,12 @@ pub fn dense_evaluation(
     // far errors are above every threshold of the curve
     let share = |x: f64| near_errors.iter().filter(|&&e| e / scale <= x).count() as f64 / evaluated;
     let diam = on.target_diameter;
-    let ground_truth = GroundTruthMeasures {
-        evaluated_pairs: evaluated.round() as usize,
-        D_grd: mean / diam,
-        d_grd_max: max / diam,
-        D_grd_r: mean / diam / on.radius,
-        d_grd_max_r: max / diam / on.radius,
-        princeton_mean: mean / scale,
-        princeton_le_005: share(0.05),
-        princeton_le_010: share(0.10),
-        princeton_le_025: share(0.25),
-        princeton_curve: (0..=25)
-            .map(|k| (k as f64 / 100.0, share(k as f64 / 100.0)))
-            .collect(),
-    };
+    let ground_truth = GroundTruthMeasures::from_errors(
+        evaluated.round() as usize,
+        (mean, max),
+        (diam, on.radius, scale),
+        share,
+    );
     Ok((
         Some(DenseMeasures {
             ground_truth,

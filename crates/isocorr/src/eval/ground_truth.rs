@@ -357,20 +357,41 @@ pub fn ground_truth_measures(
     let max = errors.iter().copied().fold(0.0, f64::max);
     let scale = target_area.sqrt();
     let share = |x: f64| errors.iter().filter(|&&e| e / scale <= x).count() as f64 / n;
-    Some(GroundTruthMeasures {
-        evaluated_pairs: errors.len(),
-        D_grd: mean / diam,
-        d_grd_max: max / diam,
-        D_grd_r: mean / diam / radius,
-        d_grd_max_r: max / diam / radius,
-        princeton_mean: mean / scale,
-        princeton_le_005: share(0.05),
-        princeton_le_010: share(0.10),
-        princeton_le_025: share(0.25),
-        princeton_curve: (0..=25)
-            .map(|k| (k as f64 / 100.0, share(k as f64 / 100.0)))
-            .collect(),
-    })
+    Some(GroundTruthMeasures::from_errors(
+        errors.len(),
+        (mean, max),
+        (diam, radius, scale),
+        share,
+    ))
+}
+
+impl GroundTruthMeasures {
+    /// The measures from a map's error statistics, one formula for the base
+    /// maps and the dense maps: `mean` and `max` error (raw, in the mesh's
+    /// length unit), the target's `diameter`, r (`radius`, a fraction of the
+    /// diameter) and `scale` = √area; `share(x)` = the share of evaluated
+    /// vertices whose error / scale is ≤ x.
+    pub(crate) fn from_errors(
+        evaluated_pairs: usize,
+        (mean, max): (f64, f64),
+        (diameter, radius, scale): (f64, f64, f64),
+        share: impl Fn(f64) -> f64,
+    ) -> Self {
+        GroundTruthMeasures {
+            evaluated_pairs,
+            D_grd: mean / diameter,
+            d_grd_max: max / diameter,
+            D_grd_r: mean / diameter / radius,
+            d_grd_max_r: max / diameter / radius,
+            princeton_mean: mean / scale,
+            princeton_le_005: share(0.05),
+            princeton_le_010: share(0.10),
+            princeton_le_025: share(0.25),
+            princeton_curve: (0..=25)
+                .map(|k| (k as f64 / 100.0, share(k as f64 / 100.0)))
+                .collect(),
+        }
+    }
 }
 
 #[cfg(test)]
