@@ -95,6 +95,14 @@ fn main() {
     let mut method = Method::EdgeDijkstra;
     let mut threads = 0usize;
     let mut names = Vec::new();
+    let mut floor = false;
+    // widths of a chain of refinements, each started from the last's map
+    let mut chain: Vec<f64> = Vec::new();
+    // "--variants 1.5|4,2,1": chains of widths compared on each pair
+    let mut variants: Vec<Vec<f64>> = Vec::new();
+    // "--spectral 30,50": dense maps at these k, read at the source bases
+    let mut spectral: Vec<usize> = Vec::new();
+    let mut spectral_tol = 1e-8;
     while !args.is_empty() {
         let a = args.remove(0);
         let mut val = || args.remove(0);
@@ -120,6 +128,16 @@ fn main() {
             "--gain" => opts.min_relative_gain = val().parse().unwrap(),
             "--method" => method = val().parse().unwrap(),
             "--threads" => threads = val().parse().unwrap(),
+            "--floor" => floor = true,
+            "--spectral" => spectral = val().split(',').map(|k| k.parse().unwrap()).collect(),
+            "--spectral-tol" => spectral_tol = val().parse().unwrap(),
+            "--variants" => {
+                variants = val()
+                    .split('|')
+                    .map(|c| c.split(',').map(|w| w.parse().unwrap()).collect())
+                    .collect()
+            }
+            "--chain" => chain = val().split(',').map(|w| w.parse().unwrap()).collect(),
             s if s.ends_with(".csv") => manifest = s.to_string(),
             s => names.push(s.to_string()),
         }
@@ -223,7 +241,34 @@ fn main() {
             start: &start,
             radius: m.radius(),
         };
-        let refined = refine(input, &opts, par);
+        let mut refined = refine(input, &opts, par);
+        for &width in &chain {
+            let o = RefineOptions {
+                weighting: isocorr::refine::Weighting::Local { width },
+                ..opts.clone()
+            };
+            let prev = refined.target_vertices.clone();
+            let next = refine(
+                RefineInput {
+                    start: &prev,
+                    ..input
+                },
+                &o,
+                par,
+            );
+            refined = isocorr::refine::RefinedMap {
+                time_ms: refined.time_ms + next.time_ms,
+                fields_computed: refined.fields_computed + next.fields_computed,
+                rounds: refined.rounds + next.rounds,
+                moved: next
+                    .target_vertices
+                    .iter()
+                    .zip(&start)
+                    .filter(|(a, b)| a != b)
+                    .count(),
+                ..next
+            };
+        }
         let truth_solver = pt.solver(mopts.truth_geodesic);
         let vt = VertexMapTruth {
             truth: &truth,
@@ -304,6 +349,230 @@ fn main() {
                 );
             }
         }
+        if floor {
+            let true_points: Option<Vec<VertexId>> = m
+                .source_sample
+                .bases
+                .iter()
+                .map(|&v| truth.target_of(v))
+                .collect();
+            if let Some(tp) = true_points {
+                let diam = m.target_geodesics.diameter;
+                let truth_fields = isocorr::geodesic::distance_fields_with(&truth_solver, &tp, par);
+                let err_r = |pts: &[VertexId]| -> f64 {
+                    pts.iter()
+                        .zip(&truth_fields)
+                        .map(|(v, f)| f[v.idx()] / diam / m.radius())
+                        .sum::<f64>()
+                        / pts.len() as f64
+                };
+                let method_fields = isocorr::geodesic::distance_fields_with(&solver, &tp, par);
+                let sigma = (ps.area / pt.area).sqrt() * diam / m.source_geodesics.diameter;
+                let mut line = format!("    floor {}:", row.name);
+                let q = |v: &[VertexId], p: f64| -> f64 {
+                    let mut e: Vec<f64> = v
+                        .iter()
+                        .zip(&truth_fields)
+                        .map(|(v, f)| f[v.idx()] / diam / m.radius())
+                        .collect();
+                    e.sort_by(f64::total_cmp);
+                    e[((e.len() - 1) as f64 * p) as usize]
+                };
+                // least-squares scale of the true map's target distances
+                let fit = {
+                    let n = tp.len();
+                    let (mut sgt, mut tt) = (0.0, 0.0);
+                    for i in 0..n {
+                        for j in 0..n {
+                            let gt_ = method_fields[j][tp[i].idx()] / diam;
+                            sgt += m.source_geodesics.get(i, j) * gt_;
+                            tt += gt_ * gt_;
+                        }
+                    }
+                    sgt / tt
+                };
+                line += &format!(" [sigma {sigma:.4} fit {fit:.4}]");
+                let variants: Vec<(&str, &Vec<Vec<f64>>, Option<f64>, f64, f64)> = vec![
+                    ("edge/uni", &method_fields, None, 1.0, 1.0),
+                    ("edge/uni/area", &method_fields, None, sigma, 1.0),
+                    ("edge/uni/fit", &method_fields, None, fit, 1.0),
+                    ("edge/w3", &method_fields, Some(3.0), 1.0, 1.0),
+                    ("edge/w3/fit", &method_fields, Some(3.0), fit, 1.0),
+                    ("edge/w1", &method_fields, Some(1.0), 1.0, 1.0),
+                    ("edge/w1/fit", &method_fields, Some(1.0), fit, 1.0),
+                    ("edge/w1.5/fit", &method_fields, Some(1.5), fit, 1.0),
+                ];
+                for (name, fields, width, scale, power) in variants {
+                    let pts = floor_map(
+                        &solver,
+                        &tp,
+                        fields,
+                        &m.source_geodesics,
+                        diam / scale,
+                        m.radius(),
+                        width,
+                        power,
+                    );
+                    line += &format!(
+                        " {name} {:.3} ({:.2}/{:.2})",
+                        err_r(&pts),
+                        q(&pts, 0.5),
+                        q(&pts, 0.9)
+                    );
+                }
+                // the objective's fixpoint near the truth: refine started there
+                for (wname, w) in [
+                    ("w1.5", isocorr::refine::Weighting::Local { width: 1.5 }),
+                    ("w1", isocorr::refine::Weighting::Local { width: 1.0 }),
+                ] {
+                    let o = RefineOptions {
+                        weighting: w,
+                        ..opts.clone()
+                    };
+                    let from_truth = refine(
+                        RefineInput {
+                            start: &tp,
+                            ..input
+                        },
+                        &o,
+                        par,
+                    );
+                    line += &format!(
+                        " | refine-from-truth {wname} {:.3} ({} rounds)",
+                        err_r(&from_truth.target_vertices),
+                        from_truth.rounds
+                    );
+                }
+                println!("{line}");
+            }
+        }
+        if !spectral.is_empty() {
+            let tp: Vec<VertexId> = m
+                .source_sample
+                .bases
+                .iter()
+                .map(|&v| truth.target_of(v).unwrap())
+                .collect();
+            let diam = m.target_geodesics.diameter;
+            let truth_fields = isocorr::geodesic::distance_fields_with(&truth_solver, &tp, par);
+            let err_r = |pts: &[VertexId]| -> f64 {
+                pts.iter()
+                    .zip(&truth_fields)
+                    .map(|(v, f)| f[v.idx()] / diam / m.radius())
+                    .sum::<f64>()
+                    / pts.len() as f64
+            };
+            let mut line = format!(
+                "    spectral {}: refined {:.3}",
+                row.name,
+                err_r(&refined.target_vertices)
+            );
+            let seeds: Vec<(VertexId, VertexId)> = m
+                .source_sample
+                .bases
+                .iter()
+                .copied()
+                .zip(refined.target_vertices.iter().copied())
+                .collect();
+            for &k in &spectral {
+                let mut d = isocorr::dense::DenseOptions {
+                    k_final: k,
+                    k_init: 20.min(k),
+                    ..Default::default()
+                };
+                d.eigen.tolerance = spectral_tol;
+                let t = Instant::now();
+                let dm = isocorr::dense::dense_map(&ps.mesh, &pt.mesh, &seeds, &d, par).unwrap();
+                let total = t.elapsed().as_secs_f64() * 1e3;
+                let at: Vec<VertexId> = m
+                    .source_sample
+                    .bases
+                    .iter()
+                    .map(|&v| dm.target_of[v.idx()])
+                    .collect();
+                let tm = dm.timings_ms;
+                line += &format!(
+                    " | k{k} {:.3} ({total:.0} ms: eigen {:.0}, zoomout {:.0}, nearest {:.0})",
+                    err_r(&at),
+                    tm.eigen,
+                    tm.zoomout,
+                    tm.nearest
+                );
+                // a distortion polish of the spectral map at the bases
+                for width in [1.0, 1.5] {
+                    let o = RefineOptions {
+                        weighting: isocorr::refine::Weighting::Local { width },
+                        ..opts.clone()
+                    };
+                    let r = refine(
+                        RefineInput {
+                            start: &at,
+                            ..input
+                        },
+                        &o,
+                        par,
+                    );
+                    line += &format!(
+                        " polish w{width} {:.3} ({:.0} ms; D_iso spectral {:.3} r, EM {:.3} r, refined {:.3} r)",
+                        err_r(&r.target_vertices),
+                        r.time_ms,
+                        r.d_iso_history[0] / m.radius(),
+                        refined.d_iso_history[0] / m.radius(),
+                        refined.d_iso() / m.radius(),
+                    );
+                }
+            }
+            println!("{line}");
+        }
+        if !variants.is_empty() {
+            let tp: Vec<VertexId> = m
+                .source_sample
+                .bases
+                .iter()
+                .map(|&v| truth.target_of(v).unwrap())
+                .collect();
+            let diam = m.target_geodesics.diameter;
+            let truth_fields = isocorr::geodesic::distance_fields_with(&truth_solver, &tp, par);
+            let err_r = |pts: &[VertexId]| -> f64 {
+                pts.iter()
+                    .zip(&truth_fields)
+                    .map(|(v, f)| f[v.idx()] / diam / m.radius())
+                    .sum::<f64>()
+                    / pts.len() as f64
+            };
+            let mut line = format!("    variants {}: start {:.3}", row.name, err_r(&start));
+            for chain in &variants {
+                let mut pts = start.clone();
+                let mut ms = 0.0;
+                let mut d_iso = 0.0;
+                for &width in chain {
+                    let o = RefineOptions {
+                        weighting: if width > 0.0 {
+                            isocorr::refine::Weighting::Local { width }
+                        } else {
+                            isocorr::refine::Weighting::Uniform
+                        },
+                        ..opts.clone()
+                    };
+                    let r = refine(
+                        RefineInput {
+                            start: &pts,
+                            ..input
+                        },
+                        &o,
+                        par,
+                    );
+                    ms += r.time_ms;
+                    d_iso = r.d_iso() / m.radius();
+                    pts = r.target_vertices;
+                }
+                line += &format!(
+                    " | {chain:?} {:.3} (D_iso {d_iso:.3}, {ms:.0} ms)",
+                    err_r(&pts)
+                );
+            }
+            println!("{line}");
+        }
         agree_all &= agree;
         let (gb, pb, fb) = gt_summary(&before);
         let (ga, pa, fa) = gt_summary(&after);
@@ -337,4 +606,52 @@ fn main() {
         median(after_all),
         median(time_all)
     );
+}
+
+/// The objective's floor: each base's best vertex within `ball` r of its
+/// true point, scored against the TRUE points of all other bases (fields
+/// from them, `fields[j]`, raw; normalised by `diam`). `width`: Gaussian
+/// weights in multiples of r (`None`: uniform).
+#[allow(clippy::too_many_arguments)]
+fn floor_map(
+    solver: &isocorr::geodesic::GeodesicSolver,
+    tp: &[VertexId],
+    fields: &[Vec<f64>],
+    gs: &BaseGeodesics,
+    diam: f64,
+    radius: f64,
+    width: Option<f64>,
+    power: f64,
+) -> Vec<VertexId> {
+    let ball = 1.0;
+    let n = tp.len();
+    let adj = solver.adjacency();
+    let mut ws = isocorr::geodesic::DijkstraWorkspace::new(solver.n_vertices());
+    (0..n)
+        .map(|i| {
+            let row = gs.row(i);
+            let w = |j: usize| match width {
+                None => 1.0,
+                Some(s) => {
+                    let s = s * radius;
+                    (-(row[j] * row[j]) / (2.0 * s * s)).exp()
+                }
+            };
+            let score = |v: u32| -> f64 {
+                (0..n)
+                    .filter(|&j| j != i)
+                    .map(|j| w(j) * (row[j] - fields[j][v as usize] / diam).abs().powf(power))
+                    .sum()
+            };
+            let cand = ws.ball(adj, tp[i].0, ball * radius * diam);
+            let mut best = (score(tp[i].0), tp[i].0);
+            for (v, _) in cand {
+                let c = score(v);
+                if c < best.0 {
+                    best = (c, v);
+                }
+            }
+            VertexId(best.1)
+        })
+        .collect()
 }
