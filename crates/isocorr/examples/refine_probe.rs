@@ -382,9 +382,9 @@ fn main() {
                 let fit = {
                     let n = tp.len();
                     let (mut sgt, mut tt) = (0.0, 0.0);
-                    for i in 0..n {
-                        for j in 0..n {
-                            let gt_ = method_fields[j][tp[i].idx()] / diam;
+                    for (i, ti) in tp.iter().enumerate() {
+                        for (j, fj) in method_fields.iter().enumerate().take(n) {
+                            let gt_ = fj[ti.idx()] / diam;
                             sgt += m.source_geodesics.get(i, j) * gt_;
                             tt += gt_ * gt_;
                         }
@@ -392,7 +392,9 @@ fn main() {
                     sgt / tt
                 };
                 line += &format!(" [sigma {sigma:.4} fit {fit:.4}]");
-                let variants: Vec<(&str, &Vec<Vec<f64>>, Option<f64>, f64, f64)> = vec![
+                // (name, fields, Gaussian width in r, scale of target distances, power)
+                type Variant<'f> = (&'static str, &'f Vec<Vec<f64>>, Option<f64>, f64, f64);
+                let variants: Vec<Variant> = vec![
                     ("edge/uni", &method_fields, None, 1.0, 1.0),
                     ("edge/uni/area", &method_fields, None, sigma, 1.0),
                     ("edge/uni/fit", &method_fields, None, fit, 1.0),
@@ -497,6 +499,14 @@ fn main() {
                     tm.eigen,
                     tm.zoomout,
                     tm.nearest
+                );
+                // what refine::adopt costs on top of the dense map
+                let t = Instant::now();
+                let adopted = isocorr::refine::adopt(input, refined.clone(), &at, &opts, par);
+                line += &format!(
+                    " adopt {:.0} ms ({})",
+                    t.elapsed().as_secs_f64() * 1e3,
+                    if adopted.adopted { "adopted" } else { "kept" }
                 );
                 // a distortion polish of the spectral map at the bases
                 for width in [1.0, 1.5] {

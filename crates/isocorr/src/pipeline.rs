@@ -685,6 +685,37 @@ pub fn match_meshes(
         }
     };
     let t_dense = ms(t);
+    // issue 11: the dense map read at the source bases replaces the
+    // refined map when it does not raise D_iso above the start's
+    // (refine::adopt; docs/refine.md says why)
+    let t = Instant::now();
+    let refined = match (refined, &dense, &opts.refine) {
+        (Some(r), Some(d), Some(ro)) if ro.adopt_dense => {
+            let solver = target.solver(opts.geodesic);
+            let start: Vec<crate::mesh::VertexId> = em
+                .many_to_one
+                .pairs
+                .iter()
+                .map(|&(_, t)| target_sample.bases[t.idx()])
+                .collect();
+            let at: Vec<crate::mesh::VertexId> = source_sample
+                .bases
+                .iter()
+                .map(|&v| d.target_of[v.idx()])
+                .collect();
+            let input = crate::refine::RefineInput {
+                solver: &solver,
+                target_bases: &target_sample.bases,
+                target_geodesics: &target_geodesics,
+                source_geodesics: &source_geodesics,
+                start: &start,
+                radius: source_sample.radius,
+            };
+            Some(crate::refine::adopt(input, r, &at, ro, par))
+        }
+        (r, _, _) => r,
+    };
+    let t_refine = t_refine + ms(t);
     Ok(Match {
         source_sample,
         target_sample,

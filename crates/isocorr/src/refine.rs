@@ -90,6 +90,13 @@ pub struct RefineOptions {
     /// weights of width 1.5 r: distances to far bases carry the stretch of
     /// every joint between, so near matches place a point better.
     pub weighting: Weighting,
+    /// When the match also makes a dense map, the refined map becomes the
+    /// dense map read at the source bases if that map's D_iso is at most
+    /// the start's ([`adopt`]). Default true: measured (docs/refine.md),
+    /// the spectral placement is nearer the truth than any distortion
+    /// minimum (D_grd median 0.153 r against 0.334 r on 14 pairs), and a
+    /// distortion polish of it moves it away again.
+    pub adopt_dense: bool,
 }
 
 impl Default for RefineOptions {
@@ -103,6 +110,7 @@ impl Default for RefineOptions {
             // truth (docs/refine.md): median D_grd 0.483 r (EM) → 0.322 r,
             // against 0.398 r with uniform weights (D_iso itself)
             weighting: Weighting::Local { width: 1.5 },
+            adopt_dense: true,
         }
     }
 }
@@ -145,7 +153,8 @@ pub struct RefinedMap {
     pub d_iso_history: Vec<f64>,
     /// The objective (see [`Weighting`]) of the start, then after each kept
     /// round (strictly decreasing; equal to `d_iso_history` under uniform
-    /// weights).
+    /// weights). When `adopted`: the start's and the adopted map's (which
+    /// may be higher: only D_iso is guarded then).
     pub objective_history: Vec<f64>,
     /// N_S × N_S row-major normalised target distances between the refined
     /// points (row = source base), by the convention of [`map_distances`].
@@ -154,8 +163,12 @@ pub struct RefinedMap {
     pub moved: usize,
     /// Distance fields computed (start fields not kept, then moved points).
     pub fields_computed: usize,
-    /// Wall time of the refinement, ms.
+    /// Wall time of the refinement, ms (with [`adopt`]'s when it ran).
     pub time_ms: f64,
+    /// The points came from elsewhere (the dense map at the source bases,
+    /// [`adopt`]); the histories are then the start's values and the
+    /// adopted map's.
+    pub adopted: bool,
 }
 
 impl RefinedMap {
@@ -619,5 +632,73 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
         moved,
         fields_computed: st.fields_computed,
         time_ms: t0.elapsed().as_secs_f64() * 1e3,
+        adopted: false,
+    }
+}
+
+/// The refined map replaced by `candidate` (one target vertex per source
+/// base, e.g. the dense map read at the source bases) when the
+/// candidate's D_iso is at most the start's (`refined.d_iso_history[0]`),
+/// so that refinement still never raises D_iso above its start; else
+/// `refined` unchanged. `input` is what `refined` was made from (its
+/// `start` counts the moved points). Costs one field per distinct candidate point that is
+/// not a target base (for its distances).
+///
+/// Why the start's D_iso and not the refined one's: the distortion
+/// minimum is not at the truth (docs/refine.md), so a map nearer the
+/// truth has, as a rule, a higher D_iso than the refined one and a lower
+/// one than the EM start.
+///
+/// Panics when `candidate` is not one vertex per source base.
+pub fn adopt(
+    input: RefineInput,
+    refined: RefinedMap,
+    candidate: &[VertexId],
+    opts: &RefineOptions,
+    par: Parallelism,
+) -> RefinedMap {
+    let t0 = Instant::now();
+    let n = input.source_geodesics.n;
+    assert_eq!(candidate.len(), n, "one candidate vertex per source base");
+    let distances = map_distances(
+        input.solver,
+        input.target_bases,
+        input.target_geodesics,
+        candidate,
+        par,
+    );
+    let d_iso = map_d_iso(input.source_geodesics, &distances);
+    let start_d_iso = refined.d_iso_history[0];
+    let fields = candidate
+        .iter()
+        .filter(|v| !input.target_bases.contains(v))
+        .collect::<std::collections::BTreeSet<_>>()
+        .len();
+    let time_ms = refined.time_ms + t0.elapsed().as_secs_f64() * 1e3;
+    if d_iso > start_d_iso {
+        return RefinedMap {
+            time_ms,
+            fields_computed: refined.fields_computed + fields,
+            ..refined
+        };
+    }
+    let objective = match weights(input.source_geodesics, input.radius, opts.weighting) {
+        None => d_iso,
+        Some(w) => weighted_distortion(input.source_geodesics, &w, &distances),
+    };
+    RefinedMap {
+        moved: candidate
+            .iter()
+            .zip(input.start)
+            .filter(|(a, b)| a != b)
+            .count(),
+        target_vertices: candidate.to_vec(),
+        d_iso_history: vec![start_d_iso, d_iso],
+        objective_history: vec![refined.objective_history[0], objective],
+        target_distances: distances,
+        fields_computed: refined.fields_computed + fields,
+        time_ms,
+        adopted: true,
+        ..refined
     }
 }

@@ -496,3 +496,119 @@ fn refinement_and_its_measures_are_deterministic_for_1_and_2_threads() {
         assert!(reference.moved > 0, "{schedule:?}: nothing moved");
     }
 }
+
+/// D_grd (multiples of r) of a vertex map on a creature match (identity
+/// truth).
+fn d_grd(ps: &PreparedMesh, pt: &PreparedMesh, m: &Match, r: &RefinedMap) -> f64 {
+    measures(
+        (ps, pt, m),
+        &r.target_vertices,
+        &r.target_distances,
+        &GroundTruth::Identity,
+        None,
+        Parallelism::Rayon,
+    )
+    .ground_truth
+    .unwrap()
+    .D_grd_r
+}
+
+#[test]
+fn with_a_dense_map_the_refined_map_is_read_from_it_without_raising_d_iso() {
+    for (a, b) in [(1, 4), (2, 5)] {
+        let ps = PreparedMesh::new(creature(&Pose::numbered(a)), Parallelism::Rayon);
+        let pt = PreparedMesh::new(creature(&Pose::numbered(b)), Parallelism::Rayon);
+        let run_with = |dense: bool| {
+            let opts = MatchOptions {
+                keep_target_fields: true,
+                dense: dense.then(Default::default),
+                ..Default::default()
+            };
+            match_meshes(&ps, &pt, &opts, Parallelism::Rayon, &mut |_| {}).unwrap()
+        };
+        let (sparse, with_dense) = (run_with(false), run_with(true));
+        let (r0, r1) = (
+            sparse.refined.as_ref().unwrap(),
+            with_dense.refined.as_ref().unwrap(),
+        );
+        let what = format!("creature {a}→{b}");
+        // the distortion refinement is the same either way; only the dense
+        // map's points replace it
+        assert!(!r0.adopted, "{what}: no dense map, nothing to adopt");
+        assert_eq!(r0.d_iso_history[0], r1.d_iso_history[0], "{what}");
+        let dense = with_dense.dense.as_ref().unwrap();
+        let at: Vec<VertexId> = with_dense
+            .source_sample
+            .bases
+            .iter()
+            .map(|&v| dense.target_of[v.idx()])
+            .collect();
+        assert!(
+            r1.adopted,
+            "{what}: the dense map's points were not adopted"
+        );
+        assert_eq!(r1.target_vertices, at, "{what}");
+        assert!(r1.d_iso() <= r1.d_iso_history[0], "{what}: {r1:?}");
+        // its distances are the map's own, from scratch
+        let solver = pt.solver(Method::EdgeDijkstra);
+        let fresh = map_distances(
+            &solver,
+            &with_dense.target_sample.bases,
+            &with_dense.target_geodesics,
+            &r1.target_vertices,
+            Parallelism::Rayon,
+        );
+        assert_eq!(r1.target_distances, fresh, "{what}");
+        assert_eq!(
+            r1.d_iso(),
+            map_d_iso(&with_dense.source_geodesics, &fresh),
+            "{what}"
+        );
+        // Not asserted: which is nearer the truth. On real pairs the dense
+        // map's points are (docs/refine.md: D_grd median 0.153 r against
+        // 0.339 r on 14 pairs); on this synthetic creature it goes both
+        // ways (1→4 0.144 → 0.106 r, 2→5 0.110 → 0.129 r).
+        let (g0, g1) = (
+            d_grd(&ps, &pt, &sparse, r0),
+            d_grd(&ps, &pt, &with_dense, r1),
+        );
+        eprintln!("{what}: refined D_grd {g0:.3} r, read from the dense map {g1:.3} r");
+    }
+}
+
+#[test]
+fn a_candidate_that_would_raise_d_iso_is_not_adopted() {
+    let (_, pt, m) = creature_match(1, 4);
+    let solver = pt.solver(Method::EdgeDijkstra);
+    let start = em_start(&m);
+    let input = RefineInput {
+        solver: &solver,
+        target_bases: &m.target_sample.bases,
+        target_geodesics: &m.target_geodesics,
+        source_geodesics: &m.source_geodesics,
+        start: &start,
+        radius: m.radius(),
+    };
+    let opts = RefineOptions::default();
+    let refined = refine(input, &opts, Parallelism::Rayon);
+    // scrambled: source base i on target base (i · 7) mod N_T
+    let bases = &m.target_sample.bases;
+    let scrambled: Vec<VertexId> = (0..start.len())
+        .map(|i| bases[(i * 7) % bases.len()])
+        .collect();
+    let kept = isocorr::refine::adopt(
+        input,
+        refined.clone(),
+        &scrambled,
+        &opts,
+        Parallelism::Rayon,
+    );
+    assert!(!kept.adopted);
+    assert_eq!(kept.target_vertices, refined.target_vertices);
+    assert_eq!(kept.d_iso_history, refined.d_iso_history);
+    // the start itself is at most its own D_iso: adopted, with nothing moved
+    let same = isocorr::refine::adopt(input, refined, &start, &opts, Parallelism::Rayon);
+    assert!(same.adopted);
+    assert_eq!(same.moved, 0);
+    assert_eq!(same.d_iso(), same.d_iso_history[0]);
+}
