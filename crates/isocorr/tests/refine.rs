@@ -566,7 +566,7 @@ fn with_a_dense_map_the_refined_map_is_read_from_it_without_raising_d_iso() {
         );
         // Not asserted: which is nearer the truth. On real pairs the dense
         // map's points are (docs/refine.md: D_grd median 0.153 r against
-        // 0.339 r on 14 pairs); on this synthetic creature it goes both
+        // 0.334 r on 14 pairs); on this synthetic creature it goes both
         // ways (1→4 0.144 → 0.106 r, 2→5 0.110 → 0.129 r).
         let (g0, g1) = (
             d_grd(&ps, &pt, &sparse, r0),
