@@ -11,7 +11,17 @@
 //! STEP, SAMPLES, MU, SWEEPS, B.
 //!
 //! ```text
+//! cargo run --release -p isocorr --example dense_probe -- sweep SUBSET.csv [PEER_DIR]
 //! ```
+//!
+//! `sweep` runs the dense map (options from the environment, as `dense`)
+//! on every row of an eval manifest (name, source, target, ground_truth;
+//! `$ISOCORR_DATA/` resolved as `isocorr eval` does), seeded exactly as
+//! `match --dense` seeds it (the refined map, cached in SEEDS_DIR, default
+//! /tmp/dense_probe_seeds, so that variants are compared on the same
+//! seeds), and prints its Princeton mean over all vertices (the eval's
+//! `dense_measures`, fast-marching truth) beside a peer's map from
+//! PEER_DIR/<name>/dense.csv, then the medians.
 
 use isocorr::dense::coarse::{coarse_eigenpairs, CoarseOptions};
 use isocorr::dense::eigen::{relative_residuals, smallest_eigenpairs, EigenMethod, EigenOptions};
@@ -179,6 +189,8 @@ fn dense(args: &[String]) {
     let seeds = m.vertex_map(&m.em.many_to_one).pairs;
     let d = DenseOptions::default();
     let opts = DenseOptions {
+        full_steps: env("FULL", d.full_steps),
+        bijective: env("BIJ", 0) == 1,
         k_init: env("K0", d.k_init),
         k_final: env("K", d.k_final),
         step: env("STEP", d.step),
@@ -330,12 +342,252 @@ fn faer_eigen(args: &[String]) {
     }
 }
 
+/// The pipeline's dense-map seeds (refined points) of a pair, cached.
+fn pipeline_seeds(name: &str, source: &TriMesh, target: &TriMesh) -> Vec<(VertexId, VertexId)> {
+    let dir = std::path::PathBuf::from(env("SEEDS_DIR", "/tmp/dense_probe_seeds".to_string()));
+    let file = dir.join(format!("{name}.txt"));
+    if let Ok(text) = std::fs::read_to_string(&file) {
+        return text
+            .lines()
+            .map(|l| {
+                let mut it = l.split_whitespace().map(|x| x.parse::<u32>().unwrap());
+                (VertexId(it.next().unwrap()), VertexId(it.next().unwrap()))
+            })
+            .collect();
+    }
+    let (ps, pt) = (
+        PreparedMesh::new(source.clone(), Parallelism::Rayon),
+        PreparedMesh::new(target.clone(), Parallelism::Rayon),
+    );
+    let m = match_meshes(
+        &ps,
+        &pt,
+        &MatchOptions::default(),
+        Parallelism::Rayon,
+        &mut |_| {},
+    )
+    .expect("match");
+    let seeds: Vec<(VertexId, VertexId)> = match &m.refined {
+        Some(r) => m
+            .source_sample
+            .bases
+            .iter()
+            .copied()
+            .zip(r.target_vertices.iter().copied())
+            .collect(),
+        None => m.vertex_map(&m.em.many_to_one).pairs,
+    };
+    std::fs::create_dir_all(&dir).unwrap();
+    let text: String = seeds
+        .iter()
+        .map(|(s, t)| format!("{} {}\n", s.0, t.0))
+        .collect();
+    std::fs::write(&file, text).unwrap();
+    seeds
+}
+
+fn dense_options() -> DenseOptions {
+    let d = DenseOptions::default();
+    DenseOptions {
+        k_init: env("K0", d.k_init),
+        k_final: env("K", d.k_final),
+        step: env("STEP", d.step),
+        samples: env("SAMPLES", d.samples),
+        full_steps: env("FULL", d.full_steps),
+        bijective: env("BIJ", 0) == 1,
+        commutativity: env("MU", d.commutativity),
+        sweeps: env("SWEEPS", d.sweeps),
+        nearest: if env("EXACT", 0) == 1 {
+            Nearest::Exact
+        } else {
+            Nearest::Descent
+        },
+        eigen: EigenOptions {
+            block_size: env("B", d.eigen.block_size),
+            shift: env("SHIFT", d.eigen.shift),
+            tolerance: env("TOL", d.eigen.tolerance),
+            ..d.eigen
+        },
+    }
+}
+
+fn sweep(args: &[String]) {
+    use isocorr::eval::{dense_evaluation, read_dense_map, DenseMeasureOptions, DenseTruth};
+    use isocorr::geodesic::{GeodesicSolver, Method};
+    let manifest = std::path::Path::new(&args[0]);
+    let peer = args.get(1).map(std::path::PathBuf::from);
+    let data = std::path::PathBuf::from(
+        std::env::var("ISOCORR_DATA").unwrap_or_else(|_| "../shared/data".to_string()),
+    );
+    let resolve = |cell: &str| match cell.strip_prefix("$ISOCORR_DATA/") {
+        Some(rest) => data.join(rest),
+        None => manifest.parent().unwrap().join(cell),
+    };
+    let text = std::fs::read_to_string(manifest).unwrap();
+    let mut lines = text
+        .lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with('#'));
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (cn, cs, ct, cg) = (
+        col("name"),
+        col("source"),
+        col("target"),
+        col("ground_truth"),
+    );
+    let opts = dense_options();
+    eprintln!("{opts:?}");
+    let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+    let mut cpu_total = 0.0;
+    for line in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        let name = cells[cn];
+        let (source, target) = (
+            load(resolve(cells[cs]).to_str().unwrap()),
+            load(resolve(cells[ct]).to_str().unwrap()),
+        );
+        let truth = match cells[cg] {
+            "identity" => GroundTruth::Identity,
+            f => GroundTruth::from_file(&resolve(f), &source, &target).unwrap(),
+        };
+        let mut seeds = pipeline_seeds(name, &source, &target);
+        if env("PEER_SEEDS", 0) == 1 {
+            // every source vertex with the peer's target: how well our
+            // spectra reproduce the peer's map (K0 = K, MU = 0)
+            let map = read_dense_map(
+                &peer.as_ref().unwrap().join(name).join("dense.csv"),
+                source.n_vertices(),
+                target.n_vertices(),
+            )
+            .unwrap();
+            seeds = map
+                .iter()
+                .enumerate()
+                .map(|(s, &t)| (VertexId(s as u32), t))
+                .collect();
+        }
+        let cpu0 = cpu_seconds();
+        let t = Instant::now();
+        let dm = dense_map(&source, &target, &seeds, &opts, Parallelism::Rayon).expect("dense");
+        let dense_ms = ms(t);
+        let cpu = cpu_seconds() - cpu0;
+        cpu_total += cpu;
+        let adj = Adjacency::from_mesh(&target);
+        let solver = GeodesicSolver::new(Method::FastMarching, &target, &adj);
+        let on = DenseTruth {
+            target: &target,
+            solver: &solver,
+            truth: &truth,
+            target_area: isocorr::geometry::surface_area(&target),
+            target_diameter: 1.0,
+            radius: 1.0,
+        };
+        let quiet = env("HIST", 0) == 0;
+        let score = |map: &[VertexId]| {
+            let (m, errs) = dense_evaluation(
+                map,
+                &source,
+                &on,
+                &DenseMeasureOptions::default(),
+                Parallelism::Rayon,
+            )
+            .unwrap();
+            if !quiet {
+                // the error's shape: quantiles of error / sqrt(area)
+                let a = on.target_area.sqrt();
+                let mut e: Vec<f64> = errs.iter().flatten().map(|x| x / a).collect();
+                e.sort_by(f64::total_cmp);
+                let q = |f: f64| e[((e.len() - 1) as f64 * f) as usize];
+                eprintln!(
+                    "  {name}: q25 {:.4} median {:.4} q75 {:.4} q90 {:.4} q99 {:.4} max {:.3}; share 0: {:.3}",
+                    q(0.25),
+                    q(0.5),
+                    q(0.75),
+                    q(0.9),
+                    q(0.99),
+                    q(1.0),
+                    e.iter().filter(|&&x| x == 0.0).count() as f64 / e.len() as f64
+                );
+            }
+            m.unwrap().ground_truth.princeton_mean
+        };
+        let e = score(&dm.target_of);
+        let p = peer.as_ref().and_then(|dir| {
+            // the peer's score, cached beside the seeds
+            let cache =
+                std::path::PathBuf::from(env("SEEDS_DIR", "/tmp/dense_probe_seeds".to_string()))
+                    .join(format!("{name}.peer"));
+            if let Some(v) = std::fs::read_to_string(&cache)
+                .ok()
+                .and_then(|s| s.trim().parse::<f64>().ok())
+                .filter(|_| quiet)
+            {
+                return Some(v);
+            }
+            // no peer map for this pair: no score
+            let map = read_dense_map(
+                &dir.join(name).join("dense.csv"),
+                source.n_vertices(),
+                target.n_vertices(),
+            )
+            .ok()?;
+            let v = score(&map);
+            std::fs::write(&cache, format!("{v}\n")).unwrap();
+            Some(v)
+        });
+        let tm = dm.timings_ms;
+        println!(
+            "{name:20} V {:6} seeds {:3} ours {e:.4} peer {} | dense {dense_ms:.0} ms (cpu {cpu:.2} s) = lap {:.0} + eigen {:.0} + zoomout {:.0} + nearest {:.0}",
+            source.n_vertices(),
+            dm.seeds_used,
+            p.map_or("-".to_string(), |p| format!("{p:.4}{}", if e <= p { " WIN" } else { "" })),
+            tm.laplacian,
+            tm.eigen,
+            tm.zoomout,
+            tm.nearest
+        );
+        ours.push(e);
+        if let Some(p) = p {
+            theirs.push(p);
+        }
+    }
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        }
+    };
+    let wins = ours.iter().zip(&theirs).filter(|(a, b)| a <= b).count();
+    println!(
+        "median ours {:.4} peer {:.4}; ours <= peer on {wins}/{}; mean ours {:.4}; dense cpu total {cpu_total:.1} s",
+        median(&ours),
+        if theirs.is_empty() { f64::NAN } else { median(&theirs) },
+        ours.len(),
+        ours.iter().sum::<f64>() / ours.len() as f64
+    );
+}
+
+/// User + system CPU seconds of this process so far (all threads).
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // fields after the parenthesised command: utime is the 14th field
+    let rest = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
+    (ticks(11) + ticks(12)) / 100.0
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
         Some("eigen") => eigen(&args[1..]),
         Some("dense") => dense(&args[1..]),
         Some("faer") => faer_eigen(&args[1..]),
+        Some("sweep") => sweep(&args[1..]),
         _ => {
             eprintln!("usage: dense_probe eigen MESH K [K…]");
             std::process::exit(2);

@@ -38,6 +38,15 @@ pub struct DenseOptions {
     /// About this many vertices per mesh carry the ZoomOut iterations
     /// (a grid subsample, one vertex per occupied cell). Default 2000.
     pub samples: usize,
+    /// The last this many ZoomOut iterations run on **all** vertices (the
+    /// point map of every source vertex by descent, warm-started from the
+    /// previous iteration's map, then C refitted with the full mass)
+    /// instead of the samples. Default 0 (all on the samples).
+    pub full_steps: usize,
+    /// Read every point map with the bijective term too and run ZoomOut
+    /// in both directions ([`zoomout::bijective_embeddings`]). Default
+    /// false.
+    pub bijective: bool,
     /// Weight μ of the Laplacian-commutativity penalty in the seed fit
     /// (see [`zoomout::fit_from_seeds`]). Default 0.1.
     pub commutativity: f64,
@@ -71,6 +80,8 @@ impl Default for DenseOptions {
             k_final: 100,
             step: 5,
             samples: 2000,
+            full_steps: 0,
+            bijective: false,
             commutativity: 0.1,
             sweeps: 2,
             nearest: Nearest::Descent,
@@ -291,42 +302,182 @@ pub fn dense_map(
         k0,
         opts.commutativity,
     );
-    let c = zoomout::zoomout_on_samples(
-        &sp_s.rows, &sp_t.rows, k, &samples_s, &weights, &samples_t, c0, k, opts.step, par,
-    );
     let mut k_schedule: Vec<usize> = (k0..k).step_by(opts.step).collect();
     k_schedule.push(k);
-    let zoomout_ms = ms(t0);
-
-    let t0 = Instant::now();
-    let all_s: Vec<u32> = (0..sp_s.lap.n_active() as u32).collect();
-    let all_t: Vec<u32> = (0..sp_t.lap.n_active() as u32).collect();
-    // queries Φ_S, candidates Φ_T Cᵀ (see zoomout::sample_embeddings)
-    let (y, z) = zoomout::sample_embeddings(&sp_s.rows, &sp_t.rows, k, &all_s, &all_t, c.as_ref());
-    // the samples' own targets under the final C, as starts
-    let y_samples = zoomout::gather(&y, k, &samples_s, k);
-    let cand = zoomout::gather(&z, k, &samples_t, k);
-    let nn = zoomout::nearest_rows(&y_samples, &cand, k, par);
-    let start: Vec<u32> = cell
-        .iter()
-        .map(|&q| samples_t[nn[q as usize] as usize])
-        .collect();
-    let target_rows = match opts.nearest {
-        Nearest::Descent => zoomout::spread_by_descent(
-            &y,
-            &z,
+    // the schedule's last `full_steps` growths run on all rows
+    let n_full = opts.full_steps.min(k_schedule.len() - 1);
+    let k_samples = k_schedule[k_schedule.len() - 1 - n_full];
+    let nbrs = ((&nb_s.0[..], &nb_s.1[..]), (&nb_t.0[..], &nb_t.1[..]));
+    let full_ks = &k_schedule[k_schedule.len() - n_full..];
+    let (target_rows, zoomout_ms, nearest_ms) = if opts.bijective {
+        let (cell_t, weights_t) = voronoi_cells(&adj_t, &sp_t.lap, &samples_t);
+        let reversed: Vec<(u32, u32)> = rows.iter().map(|&(s, t)| (t, s)).collect();
+        let d0 = zoomout::fit_from_seeds(
+            faer::MatRef::from_row_major_slice(&sp_t.rows, sp_t.lap.n_active(), k).get(.., ..),
+            faer::MatRef::from_row_major_slice(&sp_s.rows, sp_s.lap.n_active(), k).get(.., ..),
+            &sp_t.values,
+            &sp_s.values,
+            &reversed,
+            k0,
+            opts.commutativity,
+        );
+        let (mut c, mut d) = zoomout::zoomout_on_samples_bijective(
+            &sp_s.rows,
+            &sp_t.rows,
             k,
+            (&samples_s, &weights),
+            (&samples_t, &weights_t),
+            c0,
+            d0,
+            k_samples,
+            opts.step,
+            par,
+        );
+        // each row of either mesh starts from where its Voronoi sample goes
+        let starts = |c: &faer::Mat<f64>, d: &faer::Mat<f64>| {
+            let kc = c.nrows();
+            let (y, z) = zoomout::bijective_embeddings(
+                &sp_s.rows,
+                &sp_t.rows,
+                k,
+                &samples_s,
+                &samples_t,
+                c.as_ref(),
+                d.as_ref(),
+            );
+            let nn_f = zoomout::nearest_rows(&y, &z, 2 * kc, par);
+            let (y, z) = zoomout::bijective_embeddings(
+                &sp_t.rows,
+                &sp_s.rows,
+                k,
+                &samples_t,
+                &samples_s,
+                d.as_ref(),
+                c.as_ref(),
+            );
+            let nn_b = zoomout::nearest_rows(&y, &z, 2 * kc, par);
+            (
+                cell.iter()
+                    .map(|&q| samples_t[nn_f[q as usize] as usize])
+                    .collect::<Vec<u32>>(),
+                cell_t
+                    .iter()
+                    .map(|&q| samples_s[nn_b[q as usize] as usize])
+                    .collect::<Vec<u32>>(),
+            )
+        };
+        let (mut start_f, mut start_b) = starts(&c, &d);
+        for &k2 in full_ks {
+            let map_f = zoomout::point_map_all_rows_bijective(
+                &sp_s.rows,
+                &sp_t.rows,
+                k,
+                c.as_ref(),
+                d.as_ref(),
+                &start_f,
+                nbrs.0,
+                nbrs.1,
+                opts.sweeps,
+                par,
+            );
+            let map_b = zoomout::point_map_all_rows_bijective(
+                &sp_t.rows,
+                &sp_s.rows,
+                k,
+                d.as_ref(),
+                c.as_ref(),
+                &start_b,
+                nbrs.1,
+                nbrs.0,
+                opts.sweeps,
+                par,
+            );
+            c = zoomout::refit_all_rows(&sp_s.rows, &sp_t.rows, k, &sp_s.lap.mass, &map_f, k2, par);
+            d = zoomout::refit_all_rows(&sp_t.rows, &sp_s.rows, k, &sp_t.lap.mass, &map_b, k2, par);
+            (start_f, start_b) = (map_f, map_b);
+        }
+        let zoomout_ms = ms(t0);
+        let t0 = Instant::now();
+        let target_rows = zoomout::point_map_all_rows_bijective(
+            &sp_s.rows,
+            &sp_t.rows,
             k,
-            &start,
-            (&nb_s.0, &nb_s.1),
-            (&nb_t.0, &nb_t.1),
+            c.as_ref(),
+            d.as_ref(),
+            &start_f,
+            nbrs.0,
+            nbrs.1,
             opts.sweeps,
             par,
-        ),
-        Nearest::Exact => zoomout::nearest_rows(&y, &z, k, par),
+        );
+        (target_rows, zoomout_ms, ms(t0))
+    } else {
+        let mut c = zoomout::zoomout_on_samples(
+            &sp_s.rows, &sp_t.rows, k, &samples_s, &weights, &samples_t, c0, k_samples, opts.step,
+            par,
+        );
+        // each source row starts from where its Voronoi sample goes under C
+        let mut start = {
+            let kc = c.nrows();
+            let (y_samples, cand) = zoomout::sample_embeddings(
+                &sp_s.rows,
+                &sp_t.rows,
+                k,
+                &samples_s,
+                &samples_t,
+                c.as_ref(),
+            );
+            let nn = zoomout::nearest_rows(&y_samples, &cand, kc, par);
+            cell.iter()
+                .map(|&q| samples_t[nn[q as usize] as usize])
+                .collect::<Vec<u32>>()
+        };
+        for &k2 in full_ks {
+            let map = zoomout::point_map_all_rows(
+                &sp_s.rows,
+                &sp_t.rows,
+                k,
+                c.as_ref(),
+                &start,
+                nbrs.0,
+                nbrs.1,
+                opts.sweeps,
+                par,
+            );
+            c = zoomout::refit_all_rows(&sp_s.rows, &sp_t.rows, k, &sp_s.lap.mass, &map, k2, par);
+            start = map;
+        }
+        let zoomout_ms = ms(t0);
+        let t0 = Instant::now();
+        let target_rows = match opts.nearest {
+            Nearest::Descent => zoomout::point_map_all_rows(
+                &sp_s.rows,
+                &sp_t.rows,
+                k,
+                c.as_ref(),
+                &start,
+                nbrs.0,
+                nbrs.1,
+                opts.sweeps,
+                par,
+            ),
+            Nearest::Exact => {
+                let all_s: Vec<u32> = (0..sp_s.lap.n_active() as u32).collect();
+                let all_t: Vec<u32> = (0..sp_t.lap.n_active() as u32).collect();
+                let (y, z) = zoomout::sample_embeddings(
+                    &sp_s.rows,
+                    &sp_t.rows,
+                    k,
+                    &all_s,
+                    &all_t,
+                    c.as_ref(),
+                );
+                zoomout::nearest_rows(&y, &z, k, par)
+            }
+        };
+        (target_rows, zoomout_ms, ms(t0))
     };
     let target_of = complete_map(source, &sp_s.lap, &sp_t.lap, &target_rows);
-    let nearest_ms = ms(t0);
     Ok(DenseMap {
         target_of,
         timings_ms: DenseTimings {
@@ -547,6 +698,51 @@ mod tests {
         assert_eq!(a.target_of, b.target_of);
         let seq = dense_map(&s, &t, &seeds, &small_opts(), Parallelism::Sequential).unwrap();
         assert_eq!(a.target_of, seq.target_of);
+    }
+
+    /// The variants with ZoomOut steps over all vertices (forward only and
+    /// bijective): the same map for 1 and 2 threads and sequentially,
+    /// complete, and better than the sparse map spread by nearest base.
+    #[test]
+    fn full_resolution_steps_are_deterministic_complete_and_accurate() {
+        let (s, t, seeds) = creature_pair();
+        let adj_s = Adjacency::from_mesh(&s);
+        let bases: Vec<u32> = seeds.iter().map(|p| p.0 .0).collect();
+        let (_, label) = crate::geodesic::dijkstra::multi_source(&adj_s, &bases);
+        let baseline: Vec<VertexId> = label.iter().map(|&l| seeds[l as usize].1).collect();
+        let samples_only = dense_map(&s, &t, &seeds, &small_opts(), Parallelism::Rayon).unwrap();
+        for bijective in [false, true] {
+            let o = DenseOptions {
+                full_steps: 3,
+                bijective,
+                ..small_opts()
+            };
+            let run = |threads: usize| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| dense_map(&s, &t, &seeds, &o, Parallelism::Rayon).unwrap())
+            };
+            let (a, b) = (run(1), run(2));
+            assert_eq!(a.target_of, b.target_of, "bijective {bijective}");
+            let seq = dense_map(&s, &t, &seeds, &o, Parallelism::Sequential).unwrap();
+            assert_eq!(a.target_of, seq.target_of, "bijective {bijective}");
+            assert_eq!(a.target_of.len(), s.n_vertices());
+            let used = t.referenced();
+            assert!(a.target_of.iter().all(|v| used[v.idx()]));
+            assert_eq!(a.k_schedule.last(), Some(&o.k_final));
+            assert_ne!(
+                a.target_of, samples_only.target_of,
+                "bijective {bijective}: the full-resolution steps changed nothing"
+            );
+            let e = errors(&t, &[&a.target_of, &baseline, &samples_only.target_of]);
+            eprintln!(
+                "creature, full steps, bijective {bijective}: {:.4} (samples only {:.4}, nearest base {:.4})",
+                e[0], e[2], e[1]
+            );
+            assert!(e[0] < 0.8 * e[1], "{:.4} vs nearest base {:.4}", e[0], e[1]);
+        }
     }
 
     #[test]

@@ -263,12 +263,12 @@ pub fn zoomout_on_samples(
     let mut c = c0;
     loop {
         let k = c.nrows();
-        let (y, cand) =
-            sample_embeddings(phi_s_rows, phi_t_rows, kk, samples_s, samples_t, c.as_ref());
-        let nn = nearest_rows(&y, &cand, k, par);
         if k >= k_final {
             return c;
         }
+        let (y, cand) =
+            sample_embeddings(phi_s_rows, phi_t_rows, kk, samples_s, samples_t, c.as_ref());
+        let nn = nearest_rows(&y, &cand, k, par);
         let k2 = (k + step.max(1)).min(k_final);
         let targets: Vec<u32> = nn.iter().map(|&i| samples_t[i as usize]).collect();
         let b = Mat::from_fn(samples_s.len(), k2, |i, j| {
@@ -285,6 +285,272 @@ pub fn zoomout_on_samples(
         );
         c = spd_solve(gram.as_ref().get(..k2, ..k2), atb.as_ref());
     }
+}
+
+/// Row-major side-by-side `[a | b]` of two n × k row-major blocks.
+fn side_by_side(a: &[f64], b: &[f64], k: usize) -> Vec<f64> {
+    let mut out = Vec::with_capacity(a.len() + b.len());
+    for (ra, rb) in a.chunks_exact(k.max(1)).zip(b.chunks_exact(k.max(1))) {
+        out.extend_from_slice(ra);
+        out.extend_from_slice(rb);
+    }
+    out
+}
+
+/// The embeddings of the **bijective** read-out of the map S → T from the
+/// forward map C (Φ_S C ≈ Φ_T ∘ t) and the backward map D (Φ_T D ≈ Φ_S ∘
+/// u), both k × k: t(s) = argmin_τ ‖Φ_S[s] − Φ_T[τ] Cᵀ‖² + ‖Φ_S[s] −
+/// Φ_T[τ] D‖², i.e. queries `[Φ_S[s] | Φ_S[s]]` against candidates
+/// `[Φ_T[τ] Cᵀ | Φ_T[τ] D]` (2k wide). The first term is the adjoint
+/// read-out of [`sample_embeddings`]; the second asks that τ go back to s
+/// under the backward map (the bijectivity term of Ren et al. 2021,
+/// "Discrete optimization for shape matching"). The map T → S is the
+/// same call with the meshes and maps swapped.
+pub fn bijective_embeddings(
+    phi_s_rows: &[f64],
+    phi_t_rows: &[f64],
+    kk: usize,
+    rows_s: &[u32],
+    rows_t: &[u32],
+    c: MatRef<'_, f64>,
+    d: MatRef<'_, f64>,
+) -> (Vec<f64>, Vec<f64>) {
+    let k = c.nrows();
+    let y = gather(phi_s_rows, kk, rows_s, k);
+    let z1 = embed_rows(phi_t_rows, kk, rows_t, c.transpose());
+    let z2 = embed_rows(phi_t_rows, kk, rows_t, d);
+    (side_by_side(&y, &y, k), side_by_side(&z1, &z2, k))
+}
+
+/// Weighted Gram matrix `Σ_q w_q Φ[q, ..k]ᵀ Φ[q, ..k]` of sample rows and
+/// the weighted sample block itself (rows scaled by √w).
+fn weighted_block(
+    phi_rows: &[f64],
+    kk: usize,
+    rows: &[u32],
+    w: &[f64],
+    k: usize,
+) -> (Mat<f64>, Mat<f64>) {
+    let a = Mat::from_fn(rows.len(), k, |i, j| {
+        phi_rows[rows[i] as usize * kk + j] * w[i].sqrt()
+    });
+    let mut gram = Mat::<f64>::zeros(k, k);
+    matmul(
+        gram.as_mut(),
+        Accum::Replace,
+        a.transpose(),
+        a.as_ref(),
+        1.0,
+        Par::Seq,
+    );
+    (gram, a)
+}
+
+/// Weighted least-squares refit at size k2 of the map sending sample i
+/// (row `a` of the weighted block) to target row `targets[i]`.
+fn refit_samples(
+    gram: MatRef<'_, f64>,
+    a: MatRef<'_, f64>,
+    phi_t_rows: &[f64],
+    kk: usize,
+    targets: &[u32],
+    w: &[f64],
+    k2: usize,
+) -> Mat<f64> {
+    let b = Mat::from_fn(targets.len(), k2, |i, j| {
+        phi_t_rows[targets[i] as usize * kk + j] * w[i].sqrt()
+    });
+    let mut atb = Mat::<f64>::zeros(k2, k2);
+    matmul(
+        atb.as_mut(),
+        Accum::Replace,
+        a.get(.., ..k2).transpose(),
+        b.as_ref(),
+        1.0,
+        Par::Seq,
+    );
+    spd_solve(gram.get(..k2, ..k2), atb.as_ref())
+}
+
+/// [`zoomout_on_samples`] with the bijective read-out
+/// ([`bijective_embeddings`]) in both directions: each step reads the
+/// source samples' map from (C, D) and the target samples' map from
+/// (D, C), then refits C from the first (source cell weights) and D from
+/// the second (target cell weights) one size up. Returns (C, D) at
+/// k_final.
+#[allow(clippy::too_many_arguments)]
+pub fn zoomout_on_samples_bijective(
+    phi_s_rows: &[f64],
+    phi_t_rows: &[f64],
+    kk: usize,
+    (samples_s, weights_s): (&[u32], &[f64]),
+    (samples_t, weights_t): (&[u32], &[f64]),
+    c0: Mat<f64>,
+    d0: Mat<f64>,
+    k_final: usize,
+    step: usize,
+    par: crate::Parallelism,
+) -> (Mat<f64>, Mat<f64>) {
+    let k_final = k_final.min(kk);
+    let (gram_s, a_s) = weighted_block(phi_s_rows, kk, samples_s, weights_s, k_final);
+    let (gram_t, a_t) = weighted_block(phi_t_rows, kk, samples_t, weights_t, k_final);
+    let (mut c, mut d) = (c0, d0);
+    loop {
+        let k = c.nrows();
+        if k >= k_final {
+            return (c, d);
+        }
+        let (y, z) = bijective_embeddings(
+            phi_s_rows,
+            phi_t_rows,
+            kk,
+            samples_s,
+            samples_t,
+            c.as_ref(),
+            d.as_ref(),
+        );
+        let nn_f = nearest_rows(&y, &z, 2 * k, par);
+        let (y, z) = bijective_embeddings(
+            phi_t_rows,
+            phi_s_rows,
+            kk,
+            samples_t,
+            samples_s,
+            d.as_ref(),
+            c.as_ref(),
+        );
+        let nn_b = nearest_rows(&y, &z, 2 * k, par);
+        let k2 = (k + step.max(1)).min(k_final);
+        let t_f: Vec<u32> = nn_f.iter().map(|&i| samples_t[i as usize]).collect();
+        let t_b: Vec<u32> = nn_b.iter().map(|&i| samples_s[i as usize]).collect();
+        c = refit_samples(
+            gram_s.as_ref(),
+            a_s.as_ref(),
+            phi_t_rows,
+            kk,
+            &t_f,
+            weights_s,
+            k2,
+        );
+        d = refit_samples(
+            gram_t.as_ref(),
+            a_t.as_ref(),
+            phi_s_rows,
+            kk,
+            &t_b,
+            weights_t,
+            k2,
+        );
+    }
+}
+
+/// [`point_map_all_rows`] with the bijective read-out from (C, D).
+#[allow(clippy::too_many_arguments)]
+pub fn point_map_all_rows_bijective(
+    phi_s_rows: &[f64],
+    phi_t_rows: &[f64],
+    kk: usize,
+    c: MatRef<'_, f64>,
+    d: MatRef<'_, f64>,
+    start: &[u32],
+    source_nbrs: (&[u32], &[u32]),
+    target_nbrs: (&[u32], &[u32]),
+    sweeps: usize,
+    par: crate::Parallelism,
+) -> Vec<u32> {
+    let k = c.nrows();
+    let n_t = phi_t_rows.len() / kk.max(1);
+    let all_s: Vec<u32> = (0..start.len() as u32).collect();
+    let all_t: Vec<u32> = (0..n_t as u32).collect();
+    let (y, z) = bijective_embeddings(phi_s_rows, phi_t_rows, kk, &all_s, &all_t, c, d);
+    spread_by_descent(
+        &y,
+        &z,
+        2 * k,
+        2 * k,
+        start,
+        source_nbrs,
+        target_nbrs,
+        sweeps,
+        par,
+    )
+}
+
+/// The functional map (k2 × k2) of a point map over **all** source rows,
+/// `target_rows[s]` = the target row of source row s: the mass-weighted
+/// least squares `Σ_s m_s ‖Φ_S[s, ..k2] C − Φ_T[t(s), ..k2]‖²`. The rows
+/// are M-orthonormal eigenvectors scaled to unit area (Φᵀ M Φ = area · I),
+/// so the normal equations are diagonal and C = Φ_Sᵀ M Φ_T[t] / area
+/// (pyFM's `p2p_to_FM` with the mass does the same), computed without
+/// the n × k2² Gram matrix.
+///
+/// The sum over rows runs in fixed chunks added in chunk order, so the
+/// result does not depend on the thread count.
+#[allow(clippy::too_many_arguments)]
+pub fn refit_all_rows(
+    phi_s_rows: &[f64],
+    phi_t_rows: &[f64],
+    kk: usize,
+    mass_s: &[f64],
+    target_rows: &[u32],
+    k2: usize,
+    par: crate::Parallelism,
+) -> Mat<f64> {
+    let n = target_rows.len();
+    let area: f64 = mass_s.iter().sum();
+    const CHUNK: usize = 4096;
+    let part = |c0: usize| -> Mat<f64> {
+        let rows = CHUNK.min(n - c0);
+        let a = Mat::from_fn(rows, k2, |i, j| {
+            phi_s_rows[(c0 + i) * kk + j] * mass_s[c0 + i]
+        });
+        let b = Mat::from_fn(rows, k2, |i, j| {
+            phi_t_rows[target_rows[c0 + i] as usize * kk + j]
+        });
+        let mut atb = Mat::<f64>::zeros(k2, k2);
+        matmul(
+            atb.as_mut(),
+            Accum::Replace,
+            a.transpose(),
+            b.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        atb
+    };
+    let starts: Vec<usize> = (0..n).step_by(CHUNK).collect();
+    let parts: Vec<Mat<f64>> = match par {
+        crate::Parallelism::Sequential => starts.iter().map(|&c0| part(c0)).collect(),
+        crate::Parallelism::Rayon => starts.par_iter().map(|&c0| part(c0)).collect(),
+    };
+    let mut c = Mat::<f64>::zeros(k2, k2);
+    for p in &parts {
+        c += p;
+    }
+    c * faer::Scale(1.0 / area)
+}
+
+/// The point map over all source rows read from C (k × k) by the adjoint
+/// read-out (see [`sample_embeddings`]): each source row's target found by
+/// [`spread_by_descent`] from `start[s]`.
+#[allow(clippy::too_many_arguments)]
+pub fn point_map_all_rows(
+    phi_s_rows: &[f64],
+    phi_t_rows: &[f64],
+    kk: usize,
+    c: MatRef<'_, f64>,
+    start: &[u32],
+    source_nbrs: (&[u32], &[u32]),
+    target_nbrs: (&[u32], &[u32]),
+    sweeps: usize,
+    par: crate::Parallelism,
+) -> Vec<u32> {
+    let k = c.nrows();
+    let n_t = phi_t_rows.len() / kk.max(1);
+    let all_s: Vec<u32> = (0..start.len() as u32).collect();
+    let all_t: Vec<u32> = (0..n_t as u32).collect();
+    let (y, z) = sample_embeddings(phi_s_rows, phi_t_rows, kk, &all_s, &all_t, c);
+    spread_by_descent(&y, &z, k, k, start, source_nbrs, target_nbrs, sweeps, par)
 }
 
 /// Final point map over all source rows: for each source row s, descend
@@ -434,6 +700,119 @@ mod tests {
                 .collect();
         }
         cur.into_iter().map(|(t, _)| t).collect()
+    }
+
+    /// Unit-area spectrum rows (#A × k, row-major) and masses of a mesh.
+    fn unit_spectrum(mesh: &crate::mesh::TriMesh, k: usize) -> (Vec<f64>, Vec<f64>) {
+        let lap = crate::dense::laplacian::cotan_laplacian(mesh);
+        let e = crate::dense::eigen::smallest_eigenpairs(&lap, k, &Default::default()).unwrap();
+        let s = lap.area().sqrt();
+        let rows = rows_of(e.vectors.as_ref(), k)
+            .iter()
+            .map(|x| x * s)
+            .collect();
+        (rows, lap.mass)
+    }
+
+    #[test]
+    fn refit_over_all_rows_is_the_mass_weighted_least_squares_fit() {
+        let (src, tgt) = (creature(&Pose::numbered(1)), creature(&Pose::numbered(4)));
+        let k = 12;
+        let (phi_s, mass_s) = unit_spectrum(&src, k);
+        let (phi_t, _) = unit_spectrum(&tgt, k);
+        let n_s = mass_s.len();
+        let n_t = phi_t.len() / k;
+        // a scrambled map, so that C is far from the identity
+        let map: Vec<u32> = (0..n_s as u32)
+            .map(|s| (s * 37 + 11) % n_t as u32)
+            .collect();
+        let k2 = 9;
+        let got = refit_all_rows(&phi_s, &phi_t, k, &mass_s, &map, k2, Parallelism::Rayon);
+        // the normal equations written out: (Aᵀ M A) C = Aᵀ M B
+        let a = Mat::from_fn(n_s, k2, |i, j| phi_s[i * k + j] * mass_s[i].sqrt());
+        let b = Mat::from_fn(n_s, k2, |i, j| {
+            phi_t[map[i] as usize * k + j] * mass_s[i].sqrt()
+        });
+        let gram = a.transpose() * &a;
+        let atb = a.transpose() * &b;
+        let want = spd_solve(gram.as_ref(), atb.as_ref());
+        let scale = (0..k2)
+            .flat_map(|i| (0..k2).map(move |j| (i, j)))
+            .map(|(i, j)| want[(i, j)].abs())
+            .fold(0.0f64, f64::max);
+        assert!(scale > 0.05, "a weak test: C is nearly zero ({scale})");
+        for i in 0..k2 {
+            for j in 0..k2 {
+                assert!(
+                    (got[(i, j)] - want[(i, j)]).abs() < 1e-6 * scale,
+                    "C[{i},{j}]: {} vs {}",
+                    got[(i, j)],
+                    want[(i, j)]
+                );
+            }
+        }
+        // the identity map of a mesh to itself is the identity
+        let id: Vec<u32> = (0..n_s as u32).collect();
+        let c = refit_all_rows(&phi_s, &phi_s, k, &mass_s, &id, k, Parallelism::Sequential);
+        for i in 0..k {
+            for j in 0..k {
+                let e = if i == j { 1.0 } else { 0.0 };
+                assert!(
+                    (c[(i, j)] - e).abs() < 1e-6,
+                    "identity C[{i},{j}] = {}",
+                    c[(i, j)]
+                );
+            }
+        }
+        // the same bits for any thread count
+        let seq = refit_all_rows(
+            &phi_s,
+            &phi_t,
+            k,
+            &mass_s,
+            &map,
+            k2,
+            Parallelism::Sequential,
+        );
+        assert_eq!(seq, got);
+    }
+
+    #[test]
+    fn bijective_read_out_of_the_identity_is_the_identity_and_penalises_a_bad_backward_map() {
+        let src = creature(&Pose::numbered(2));
+        let k = 10;
+        let (phi, _) = unit_spectrum(&src, k);
+        let n = phi.len() / k;
+        let rows: Vec<u32> = (0..n as u32).collect();
+        let eye = Mat::<f64>::identity(k, k);
+        let (y, z) = bijective_embeddings(&phi, &phi, k, &rows, &rows, eye.as_ref(), eye.as_ref());
+        assert_eq!((y.len(), z.len()), (n * 2 * k, n * 2 * k));
+        let nn = nearest_rows(&y, &z, 2 * k, Parallelism::Rayon);
+        // each row goes to itself, or to a row whose embedding is as near
+        // (f32 distances: within their rounding)
+        let dist = |a: usize, b: usize| -> f64 {
+            (0..2 * k)
+                .map(|j| (y[a * 2 * k + j] - z[b * 2 * k + j]).powi(2))
+                .sum()
+        };
+        let norm2 = |a: usize| -> f64 { (0..2 * k).map(|j| y[a * 2 * k + j].powi(2)).sum() };
+        for (s, &t) in nn.iter().enumerate() {
+            assert!(
+                dist(s, t as usize) <= 1e-5 * norm2(s),
+                "row {s} sent to {t} at {:.2e} (own distance 0)",
+                dist(s, t as usize)
+            );
+        }
+        // a backward map that negates the non-constant functions moves the
+        // candidates' second half, and with it the read-out
+        let flip = Mat::<f64>::from_fn(k, k, |i, j| match (i == j, i) {
+            (true, 0) => 1.0,
+            (true, _) => -1.0,
+            _ => 0.0,
+        });
+        let (y, z) = bijective_embeddings(&phi, &phi, k, &rows, &rows, eye.as_ref(), flip.as_ref());
+        let nn2 = nearest_rows(&y, &z, 2 * k, Parallelism::Rayon);
+        assert_ne!(nn, nn2, "the backward map did not enter the read-out");
     }
 
     #[test]
