@@ -41,7 +41,9 @@ pub struct DenseOptions {
     /// The last this many ZoomOut iterations run on **all** vertices (the
     /// point map of every source vertex by descent, warm-started from the
     /// previous iteration's map, then C refitted with the full mass)
-    /// instead of the samples. Default 0 (all on the samples).
+    /// instead of the samples. Default 3 (measured in docs/dense.md: over
+    /// the 52 pairs of manifests/paper.csv the median Princeton mean went
+    /// 0.0152 → 0.0149 and ours ≤ pyFM's on 19 instead of 14 pairs).
     pub full_steps: usize,
     /// Read every point map with the bijective term too and run ZoomOut
     /// in both directions ([`zoomout::bijective_embeddings`]). Default
@@ -80,7 +82,7 @@ impl Default for DenseOptions {
             k_final: 100,
             step: 5,
             samples: 2000,
-            full_steps: 0,
+            full_steps: 3,
             bijective: false,
             commutativity: 0.1,
             sweeps: 2,
@@ -710,7 +712,11 @@ mod tests {
         let bases: Vec<u32> = seeds.iter().map(|p| p.0 .0).collect();
         let (_, label) = crate::geodesic::dijkstra::multi_source(&adj_s, &bases);
         let baseline: Vec<VertexId> = label.iter().map(|&l| seeds[l as usize].1).collect();
-        let samples_only = dense_map(&s, &t, &seeds, &small_opts(), Parallelism::Rayon).unwrap();
+        let samples_only = DenseOptions {
+            full_steps: 0,
+            ..small_opts()
+        };
+        let samples_only = dense_map(&s, &t, &seeds, &samples_only, Parallelism::Rayon).unwrap();
         for bijective in [false, true] {
             let o = DenseOptions {
                 full_steps: 3,
