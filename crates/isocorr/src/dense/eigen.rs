@@ -26,6 +26,8 @@
 //! Every faer call runs with `Par::Seq`, so the result does not depend on
 //! the thread count; the start block is a fixed pseudo-random sequence.
 
+mod ortho;
+
 use super::laplacian::Laplacian;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
@@ -419,29 +421,64 @@ pub fn smallest_eigenpairs(
 
 /// One classical Gram–Schmidt pass of the block `y` against the orthonormal
 /// columns of `basis`: `c1 = basisᵀ y`, `y ← y − basis c1`, `c += c1`.
+/// Blocks up to [`ortho::MAX_SIMD_BLOCK`] wide use the streaming kernels of
+/// [`ortho`] (each basis column read once per product); wider ones faer's
+/// gemm.
 fn gram_schmidt_pass(basis: MatRef<'_, f64>, mut y: MatMut<'_, f64>, mut c: MatMut<'_, f64>) {
-    let mut c1 = Mat::<f64>::zeros(basis.ncols(), y.ncols());
-    matmul(
-        c1.as_mut(),
-        Accum::Replace,
-        basis.transpose(),
-        y.rb(),
-        1.0,
-        Par::Seq,
-    );
-    matmul(y.rb_mut(), Accum::Add, basis, c1.as_ref(), -1.0, Par::Seq);
+    let (m, b) = (basis.ncols(), y.ncols());
+    let mut c1 = Mat::<f64>::zeros(m, b);
+    if b <= ortho::MAX_SIMD_BLOCK {
+        let cols: Vec<&[f64]> = (0..m).map(|i| col_slice(basis, i)).collect();
+        let mut flat = vec![0.0; m * b];
+        {
+            let yr: Vec<&[f64]> = (0..b).map(|a| col_slice(y.rb(), a)).collect();
+            ortho::dots(&cols, &yr, &mut flat);
+        }
+        let mut ym: Vec<&mut [f64]> = y
+            .rb_mut()
+            .col_iter_mut()
+            .map(|col| {
+                col.try_as_col_major_mut()
+                    .expect("the Krylov basis is column-major")
+                    .as_slice_mut()
+            })
+            .collect();
+        ortho::subtract(&cols, &flat, &mut ym);
+        for a in 0..b {
+            for i in 0..m {
+                c1[(i, a)] = flat[i + a * m];
+            }
+        }
+    } else {
+        matmul(
+            c1.as_mut(),
+            Accum::Replace,
+            basis.transpose(),
+            y.rb(),
+            1.0,
+            Par::Seq,
+        );
+        matmul(y.rb_mut(), Accum::Add, basis, c1.as_ref(), -1.0, Par::Seq);
+    }
     c += &c1;
+}
+
+fn col_slice(a: MatRef<'_, f64>, j: usize) -> &[f64] {
+    a.col(j)
+        .try_as_col_major()
+        .expect("the Krylov basis is column-major")
+        .as_slice()
 }
 
 fn max_col_norm(y: MatRef<'_, f64>) -> f64 {
     (0..y.ncols())
-        .map(|j| y.col(j).norm_l2())
+        .map(|j| ortho::norm(col_slice(y, j)))
         .fold(0.0, f64::max)
 }
 
 fn min_col_norm(y: MatRef<'_, f64>) -> f64 {
     (0..y.ncols())
-        .map(|j| y.col(j).norm_l2())
+        .map(|j| ortho::norm(col_slice(y, j)))
         .fold(f64::INFINITY, f64::min)
 }
 
@@ -460,7 +497,7 @@ fn orthonormalise_block(
 ) {
     for j in 0..b {
         let cj = from + j;
-        let before = v.rb().col(cj).norm_l2();
+        let before = ortho::norm(col_slice(v.rb(), cj));
         for _ in 0..2 {
             for i in 0..j {
                 let ci = from + i;
@@ -470,7 +507,7 @@ fn orthonormalise_block(
                 r[(i, j)] += d;
             }
         }
-        let norm = v.rb().col(cj).norm_l2();
+        let norm = ortho::norm(col_slice(v.rb(), cj));
         if norm > 1e-10 * before.max(f64::MIN_POSITIVE) && norm > 0.0 {
             r[(j, j)] = norm;
             let mut c = v.rb_mut().col_mut(cj);
