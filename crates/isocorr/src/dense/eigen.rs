@@ -27,6 +27,7 @@
 //! the thread count; the start block is a fixed pseudo-random sequence.
 
 mod ortho;
+mod solve;
 
 use super::laplacian::Laplacian;
 use faer::dyn_stack::{MemBuffer, MemStack};
@@ -152,6 +153,9 @@ pub struct ShiftInvert {
     symbolic: SymbolicCholesky<u32>,
     values: Vec<f64>,
     sqrt_mass: Vec<f64>,
+    /// The interleaved solve ([`solve`]) when faer chose a simplicial
+    /// factor (a supernodal one goes through faer's own solve).
+    interleaved: Option<solve::Interleaved>,
     /// The shift σ (1 / squared mesh units).
     pub sigma: f64,
 }
@@ -208,10 +212,23 @@ impl ShiftInvert {
                 Default::default(),
             )
             .map_err(|e| err(&e))?;
+        let interleaved = match symbolic.raw() {
+            faer::sparse::linalg::cholesky::SymbolicCholeskyRaw::Simplicial(s) => {
+                let f = s.factor();
+                Some(solve::Interleaved::new(
+                    f.col_ptr(),
+                    f.row_idx(),
+                    &values,
+                    symbolic.perm().map(|p| p.arrays().0),
+                ))
+            }
+            faer::sparse::linalg::cholesky::SymbolicCholeskyRaw::Supernodal(_) => None,
+        };
         Ok(ShiftInvert {
             symbolic,
             values,
             sqrt_mass: lap.mass.iter().map(|m| m.sqrt()).collect(),
+            interleaved,
             sigma,
         })
     }
@@ -222,7 +239,30 @@ impl ShiftInvert {
     }
 
     /// `x ← M^{1/2} (W + σM)^{-1} M^{1/2} x`, for an #A × b block.
-    pub fn apply_in_place(&self, mut x: MatMut<'_, f64>, mem: &mut MemBuffer) {
+    pub fn apply_in_place(&self, x: MatMut<'_, f64>, mem: &mut MemBuffer) {
+        let d = &self.sqrt_mass;
+        if let Some(fast) = self
+            .interleaved
+            .as_ref()
+            .filter(|_| x.ncols() <= solve::MAX_BLOCK && x.row_stride() == 1)
+        {
+            let mut cols: Vec<&mut [f64]> = x
+                .col_iter_mut()
+                .map(|c| {
+                    c.try_as_col_major_mut()
+                        .expect("row stride 1")
+                        .as_slice_mut()
+                })
+                .collect();
+            fast.apply(&self.values, d, &mut cols);
+        } else {
+            self.apply_with_faer(x, mem);
+        }
+    }
+
+    /// [`Self::apply_in_place`] through faer's own sparse solve (blocks
+    /// the interleaved solve does not take; the reference in tests).
+    fn apply_with_faer(&self, mut x: MatMut<'_, f64>, mem: &mut MemBuffer) {
         let d = &self.sqrt_mass;
         for j in 0..x.ncols() {
             for (i, &di) in d.iter().enumerate() {
@@ -687,6 +727,34 @@ mod tests {
                 (dot.abs() - 1.0).abs() < 1e-6,
                 "φ_{j}: |cos| = {}",
                 dot.abs()
+            );
+        }
+    }
+
+    #[test]
+    fn interleaved_solve_agrees_with_faers() {
+        let lap = cotan_laplacian(&creature(&Pose::numbered(2)));
+        let op = ShiftInvert::new(&lap, 4.0 * std::f64::consts::PI / lap.area()).unwrap();
+        assert!(
+            op.interleaved.is_some(),
+            "faer chose a simplicial factor here"
+        );
+        let n = lap.n_active();
+        for b in [1, 4, 7] {
+            let x0 = Mat::<f64>::from_fn(n, b, |i, j| ((i * 7 + j * 13) % 17) as f64 - 8.0);
+            let (mut fast, mut reference) = (x0.clone(), x0.clone());
+            let mut mem = op.workspace(b);
+            op.apply_in_place(fast.as_mut(), &mut mem);
+            op.apply_with_faer(reference.as_mut(), &mut mem);
+            let scale = reference.norm_max();
+            let diff = (&fast - &reference).norm_max();
+            assert!(
+                diff <= 1e-12 * scale,
+                "b = {b}: differs by {diff:.2e} of {scale:.2e}"
+            );
+            assert!(
+                (&fast - &x0).norm_max() > 1e-3 * scale,
+                "the operator was applied"
             );
         }
     }
