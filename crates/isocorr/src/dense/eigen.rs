@@ -26,6 +26,9 @@
 //! Every faer call runs with `Par::Seq`, so the result does not depend on
 //! the thread count; the start block is a fixed pseudo-random sequence.
 
+mod ortho;
+mod solve;
+
 use super::laplacian::Laplacian;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
@@ -150,6 +153,9 @@ pub struct ShiftInvert {
     symbolic: SymbolicCholesky<u32>,
     values: Vec<f64>,
     sqrt_mass: Vec<f64>,
+    /// The interleaved solve ([`solve`]) when faer chose a simplicial
+    /// factor (a supernodal one goes through faer's own solve).
+    interleaved: Option<solve::Interleaved>,
     /// The shift σ (1 / squared mesh units).
     pub sigma: f64,
 }
@@ -206,10 +212,23 @@ impl ShiftInvert {
                 Default::default(),
             )
             .map_err(|e| err(&e))?;
+        let interleaved = match symbolic.raw() {
+            faer::sparse::linalg::cholesky::SymbolicCholeskyRaw::Simplicial(s) => {
+                let f = s.factor();
+                Some(solve::Interleaved::new(
+                    f.col_ptr(),
+                    f.row_idx(),
+                    &values,
+                    symbolic.perm().map(|p| p.arrays().0),
+                ))
+            }
+            faer::sparse::linalg::cholesky::SymbolicCholeskyRaw::Supernodal(_) => None,
+        };
         Ok(ShiftInvert {
             symbolic,
             values,
             sqrt_mass: lap.mass.iter().map(|m| m.sqrt()).collect(),
+            interleaved,
             sigma,
         })
     }
@@ -220,7 +239,30 @@ impl ShiftInvert {
     }
 
     /// `x ← M^{1/2} (W + σM)^{-1} M^{1/2} x`, for an #A × b block.
-    pub fn apply_in_place(&self, mut x: MatMut<'_, f64>, mem: &mut MemBuffer) {
+    pub fn apply_in_place(&self, x: MatMut<'_, f64>, mem: &mut MemBuffer) {
+        let d = &self.sqrt_mass;
+        if let Some(fast) = self
+            .interleaved
+            .as_ref()
+            .filter(|_| x.ncols() <= solve::MAX_BLOCK && x.row_stride() == 1)
+        {
+            let mut cols: Vec<&mut [f64]> = x
+                .col_iter_mut()
+                .map(|c| {
+                    c.try_as_col_major_mut()
+                        .expect("row stride 1")
+                        .as_slice_mut()
+                })
+                .collect();
+            fast.apply(&self.values, d, &mut cols);
+        } else {
+            self.apply_with_faer(x, mem);
+        }
+    }
+
+    /// [`Self::apply_in_place`] through faer's own sparse solve (blocks
+    /// the interleaved solve does not take; the reference in tests).
+    fn apply_with_faer(&self, mut x: MatMut<'_, f64>, mem: &mut MemBuffer) {
         let d = &self.sqrt_mass;
         for j in 0..x.ncols() {
             for (i, &di) in d.iter().enumerate() {
@@ -419,29 +461,64 @@ pub fn smallest_eigenpairs(
 
 /// One classical Gram–Schmidt pass of the block `y` against the orthonormal
 /// columns of `basis`: `c1 = basisᵀ y`, `y ← y − basis c1`, `c += c1`.
+/// Blocks up to [`ortho::MAX_SIMD_BLOCK`] wide use the streaming kernels of
+/// [`ortho`] (each basis column read once per product); wider ones faer's
+/// gemm.
 fn gram_schmidt_pass(basis: MatRef<'_, f64>, mut y: MatMut<'_, f64>, mut c: MatMut<'_, f64>) {
-    let mut c1 = Mat::<f64>::zeros(basis.ncols(), y.ncols());
-    matmul(
-        c1.as_mut(),
-        Accum::Replace,
-        basis.transpose(),
-        y.rb(),
-        1.0,
-        Par::Seq,
-    );
-    matmul(y.rb_mut(), Accum::Add, basis, c1.as_ref(), -1.0, Par::Seq);
+    let (m, b) = (basis.ncols(), y.ncols());
+    let mut c1 = Mat::<f64>::zeros(m, b);
+    if b <= ortho::MAX_SIMD_BLOCK {
+        let cols: Vec<&[f64]> = (0..m).map(|i| col_slice(basis, i)).collect();
+        let mut flat = vec![0.0; m * b];
+        {
+            let yr: Vec<&[f64]> = (0..b).map(|a| col_slice(y.rb(), a)).collect();
+            ortho::dots(&cols, &yr, &mut flat);
+        }
+        let mut ym: Vec<&mut [f64]> = y
+            .rb_mut()
+            .col_iter_mut()
+            .map(|col| {
+                col.try_as_col_major_mut()
+                    .expect("the Krylov basis is column-major")
+                    .as_slice_mut()
+            })
+            .collect();
+        ortho::subtract(&cols, &flat, &mut ym);
+        for a in 0..b {
+            for i in 0..m {
+                c1[(i, a)] = flat[i + a * m];
+            }
+        }
+    } else {
+        matmul(
+            c1.as_mut(),
+            Accum::Replace,
+            basis.transpose(),
+            y.rb(),
+            1.0,
+            Par::Seq,
+        );
+        matmul(y.rb_mut(), Accum::Add, basis, c1.as_ref(), -1.0, Par::Seq);
+    }
     c += &c1;
+}
+
+fn col_slice(a: MatRef<'_, f64>, j: usize) -> &[f64] {
+    a.col(j)
+        .try_as_col_major()
+        .expect("the Krylov basis is column-major")
+        .as_slice()
 }
 
 fn max_col_norm(y: MatRef<'_, f64>) -> f64 {
     (0..y.ncols())
-        .map(|j| y.col(j).norm_l2())
+        .map(|j| ortho::norm(col_slice(y, j)))
         .fold(0.0, f64::max)
 }
 
 fn min_col_norm(y: MatRef<'_, f64>) -> f64 {
     (0..y.ncols())
-        .map(|j| y.col(j).norm_l2())
+        .map(|j| ortho::norm(col_slice(y, j)))
         .fold(f64::INFINITY, f64::min)
 }
 
@@ -460,7 +537,7 @@ fn orthonormalise_block(
 ) {
     for j in 0..b {
         let cj = from + j;
-        let before = v.rb().col(cj).norm_l2();
+        let before = ortho::norm(col_slice(v.rb(), cj));
         for _ in 0..2 {
             for i in 0..j {
                 let ci = from + i;
@@ -470,7 +547,7 @@ fn orthonormalise_block(
                 r[(i, j)] += d;
             }
         }
-        let norm = v.rb().col(cj).norm_l2();
+        let norm = ortho::norm(col_slice(v.rb(), cj));
         if norm > 1e-10 * before.max(f64::MIN_POSITIVE) && norm > 0.0 {
             r[(j, j)] = norm;
             let mut c = v.rb_mut().col_mut(cj);
@@ -650,6 +727,34 @@ mod tests {
                 (dot.abs() - 1.0).abs() < 1e-6,
                 "φ_{j}: |cos| = {}",
                 dot.abs()
+            );
+        }
+    }
+
+    #[test]
+    fn interleaved_solve_agrees_with_faers() {
+        let lap = cotan_laplacian(&creature(&Pose::numbered(2)));
+        let op = ShiftInvert::new(&lap, 4.0 * std::f64::consts::PI / lap.area()).unwrap();
+        assert!(
+            op.interleaved.is_some(),
+            "faer chose a simplicial factor here"
+        );
+        let n = lap.n_active();
+        for b in [1, 4, 7] {
+            let x0 = Mat::<f64>::from_fn(n, b, |i, j| ((i * 7 + j * 13) % 17) as f64 - 8.0);
+            let (mut fast, mut reference) = (x0.clone(), x0.clone());
+            let mut mem = op.workspace(b);
+            op.apply_in_place(fast.as_mut(), &mut mem);
+            op.apply_with_faer(reference.as_mut(), &mut mem);
+            let scale = reference.norm_max();
+            let diff = (&fast - &reference).norm_max();
+            assert!(
+                diff <= 1e-12 * scale,
+                "b = {b}: differs by {diff:.2e} of {scale:.2e}"
+            );
+            assert!(
+                (&fast - &x0).norm_max() > 1e-3 * scale,
+                "the operator was applied"
             );
         }
     }
