@@ -211,9 +211,88 @@ fn spectrum(
     })
 }
 
+/// Both meshes' Laplacians and eigenpairs: the part of the dense map that
+/// does not depend on the seeds, so that the pipeline can compute it while
+/// the sparse stages run, and a second dense map from other seeds (a
+/// runner-up hypothesis) reuses it. Make it with [`spectra`].
+pub struct Spectra {
+    source: Spectrum,
+    target: Spectrum,
+    /// Wall time of the two Laplacians, ms.
+    pub laplacian_ms: f64,
+    /// Wall time of the two eigen-solves, ms.
+    pub eigen_ms: f64,
+    /// The meshes' vertex counts, to refuse use with other meshes.
+    n_vertices: (usize, usize),
+    k: usize,
+}
+
+impl std::fmt::Debug for Spectra {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Spectra")
+            .field("n_vertices", &self.n_vertices)
+            .field("k", &self.k)
+            .field("laplacian_ms", &self.laplacian_ms)
+            .field("eigen_ms", &self.eigen_ms)
+            .finish_non_exhaustive()
+    }
+}
+
+fn check_options(opts: &DenseOptions) -> Result<(), DenseError> {
+    if opts.k_init == 0 || opts.k_final < opts.k_init || opts.step == 0 || opts.samples == 0 {
+        return Err(DenseError::Options(format!(
+            "need 0 < k_init ≤ k_final, step > 0, samples > 0 (got k_init {}, k_final {}, step {}, samples {})",
+            opts.k_init, opts.k_final, opts.step, opts.samples
+        )));
+    }
+    Ok(())
+}
+
+/// The Laplacians and the `opts.k_final` smallest eigenpairs of both
+/// meshes (stages 1–2 of the module docs).
+pub fn spectra(
+    source: &TriMesh,
+    target: &TriMesh,
+    opts: &DenseOptions,
+    par: Parallelism,
+) -> Result<Spectra, DenseError> {
+    check_options(opts)?;
+    let t0 = Instant::now();
+    let (lap_s, lap_t) = par.join(|| cotan_laplacian(source), || cotan_laplacian(target));
+    for (mesh, lap) in [("source", &lap_s), ("target", &lap_t)] {
+        if lap.n_active() == 0 {
+            return Err(DenseError::EmptyMesh { mesh });
+        }
+    }
+    let laplacian_ms = ms(t0);
+    let t0 = Instant::now();
+    let k = opts.k_final;
+    let (sp_s, sp_t) = par.join(
+        || spectrum(source, lap_s, k, &opts.eigen),
+        || spectrum(target, lap_t, k, &opts.eigen),
+    );
+    let sp_s = sp_s.map_err(|source| DenseError::Eigen {
+        mesh: "source",
+        source,
+    })?;
+    let sp_t = sp_t.map_err(|source| DenseError::Eigen {
+        mesh: "target",
+        source,
+    })?;
+    Ok(Spectra {
+        source: sp_s,
+        target: sp_t,
+        laplacian_ms,
+        eigen_ms: ms(t0),
+        n_vertices: (source.n_vertices(), target.n_vertices()),
+        k,
+    })
+}
+
 /// The dense map from `source` to `target` seeded by `seeds` (source
 /// vertex, target vertex) pairs — in the pipeline the refined sparse map.
 /// See the module docs for the stages and the direction convention.
+/// [`spectra`] then [`dense_map_from`].
 pub fn dense_map(
     source: &TriMesh,
     target: &TriMesh,
@@ -221,12 +300,17 @@ pub fn dense_map(
     opts: &DenseOptions,
     par: Parallelism,
 ) -> Result<DenseMap, DenseError> {
-    if opts.k_init == 0 || opts.k_final < opts.k_init || opts.step == 0 || opts.samples == 0 {
-        return Err(DenseError::Options(format!(
-            "need 0 < k_init ≤ k_final, step > 0, samples > 0 (got k_init {}, k_final {}, step {}, samples {})",
-            opts.k_init, opts.k_final, opts.step, opts.samples
-        )));
-    }
+    check_options(opts)?;
+    check_seeds(source, target, seeds)?;
+    let sp = spectra(source, target, opts, par)?;
+    dense_map_from(&sp, source, target, seeds, opts, par)
+}
+
+fn check_seeds(
+    source: &TriMesh,
+    target: &TriMesh,
+    seeds: &[(VertexId, VertexId)],
+) -> Result<(), DenseError> {
     for (index, &(s, t)) in seeds.iter().enumerate() {
         for (mesh, v, n) in [
             ("source", s, source.n_vertices()),
@@ -242,18 +326,37 @@ pub fn dense_map(
             }
         }
     }
-    let t0 = Instant::now();
-    let (lap_s, lap_t) = par.join(|| cotan_laplacian(source), || cotan_laplacian(target));
-    for (mesh, lap) in [("source", &lap_s), ("target", &lap_t)] {
-        if lap.n_active() == 0 {
-            return Err(DenseError::EmptyMesh { mesh });
-        }
-    }
+    Ok(())
+}
+
+/// The dense map (stages 3–4 of the module docs) from spectra made by
+/// [`spectra`] for the same meshes and options (`k_final`); its timings
+/// repeat the spectra's Laplacian and eigen times.
+///
+/// Panics when `spectra` was made for meshes of other sizes or another
+/// `k_final` (a programming error, not an input error).
+pub fn dense_map_from(
+    spectra: &Spectra,
+    source: &TriMesh,
+    target: &TriMesh,
+    seeds: &[(VertexId, VertexId)],
+    opts: &DenseOptions,
+    par: Parallelism,
+) -> Result<DenseMap, DenseError> {
+    check_options(opts)?;
+    assert_eq!(
+        (spectra.n_vertices, spectra.k),
+        ((source.n_vertices(), target.n_vertices()), opts.k_final),
+        "spectra of other meshes or another k_final"
+    );
+    check_seeds(source, target, seeds)?;
+    let (sp_s, sp_t) = (&spectra.source, &spectra.target);
+    let k = spectra.k;
     // distinct seeds on active vertices, in the given order
     let mut seen = std::collections::HashSet::new();
     let rows: Vec<(u32, u32)> = seeds
         .iter()
-        .filter_map(|&(s, t)| Some((lap_s.row_of[s.idx()]?, lap_t.row_of[t.idx()]?)))
+        .filter_map(|&(s, t)| Some((sp_s.lap.row_of[s.idx()]?, sp_t.lap.row_of[t.idx()]?)))
         .filter(|p| seen.insert(*p))
         .collect();
     if rows.len() < MIN_SEEDS {
@@ -263,23 +366,7 @@ pub fn dense_map(
             needed: MIN_SEEDS,
         });
     }
-    let laplacian_ms = ms(t0);
-
-    let t0 = Instant::now();
-    let k = opts.k_final;
-    let (sp_s, sp_t) = par.join(
-        || spectrum(source, lap_s, k, &opts.eigen),
-        || spectrum(target, lap_t, k, &opts.eigen),
-    );
-    let sp_s = sp_s.map_err(|source| DenseError::Eigen {
-        mesh: "source",
-        source,
-    })?;
-    let sp_t = sp_t.map_err(|source| DenseError::Eigen {
-        mesh: "target",
-        source,
-    })?;
-    let eigen_ms = ms(t0);
+    let (laplacian_ms, eigen_ms) = (spectra.laplacian_ms, spectra.eigen_ms);
 
     let t0 = Instant::now();
     let (adj_s, adj_t) = par.join(
