@@ -512,6 +512,74 @@ pub struct Confidence {
     /// alternative target (the cheapest target more than r from its own,
     /// under the chosen map) than at its own. Small or negative: shaky.
     pub base_margins_r: Vec<f64>,
+    /// When a dense map was made from both the sparse choice and its
+    /// runner-up (an `ambiguous` verdict, issue 11): how the two dense maps
+    /// compared and which won. `None` when no such comparison ran.
+    pub dense_decision: Option<DenseDecision>,
+}
+
+/// Ground-truth-free scores of one dense map (see
+/// [`crate::dense::select`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct DenseScores {
+    /// Hypothesis whose (refined) map seeded the dense map.
+    pub hypothesis: usize,
+    /// Share of source faces whose image keeps its orientation
+    /// ([`crate::dense::select::dense_handedness`]).
+    pub handedness: Option<f64>,
+    /// Mean |g_S − g_T| over base pairs and their dense images, / r
+    /// ([`crate::dense::select::sampled_distortion`]).
+    pub distortion_r: f64,
+}
+
+/// The dense-level decision between the sparse choice and its runner-up.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct DenseDecision {
+    /// The rule that decided, in words.
+    pub criterion: &'static str,
+    /// Scores of the dense map from the sparse choice.
+    pub sparse_choice: DenseScores,
+    /// Scores of the dense map from the runner-up.
+    pub runner_up: DenseScores,
+    /// The winner's hypothesis index (now `Confidence::chosen`).
+    pub winner: usize,
+    /// Whether the runner-up won, so that every map of the result (EM,
+    /// refined, dense) is now the runner-up's.
+    pub overturned: bool,
+}
+
+impl Confidence {
+    /// Record `decision`; when it overturned the sparse choice, the chosen
+    /// and runner-up records trade places (so that `chosen` indexes the
+    /// hypothesis every map of the result comes from) and the reason says
+    /// so. The verdict stays as the sparse evidence left it.
+    pub fn record_dense_decision(&mut self, hyps: &[Hypothesis], decision: DenseDecision) {
+        if decision.overturned {
+            if let Some(ru) = self.runner_up.as_mut() {
+                let old = self.chosen;
+                let (old_start, old_d, old_h) = (self.chosen_start, self.D_iso_r, self.handedness);
+                self.chosen = ru.index;
+                self.chosen_start = ru.start;
+                self.D_iso_r = ru.D_iso_r;
+                self.handedness = ru.handedness;
+                *ru = RunnerUp {
+                    index: old,
+                    start: old_start,
+                    D_iso_r: old_d,
+                    handedness: old_h,
+                    distance_r: ru.distance_r,
+                };
+                self.init_won = self
+                    .init_won
+                    .map(|_| hyps[self.chosen].start.from == StartFrom::Init);
+            }
+            self.reason = format!(
+                "{}; the dense maps decided for the runner-up ({})",
+                self.reason, decision.criterion
+            );
+        }
+        self.dense_decision = Some(decision);
+    }
 }
 
 /// The choice and its confidence.
@@ -632,6 +700,7 @@ pub fn choose(
             verdict,
             reason,
             base_margins_r: base_margins(p, &h.em.many_to_one, par),
+            dense_decision: None,
         },
     }
 }

@@ -241,6 +241,25 @@ pub struct MatchOptions {
     /// the refined map (or the many-to-one map without refinement); `None`:
     /// no dense map.
     pub dense: Option<crate::dense::DenseOptions>,
+    /// When to make a second dense map from the runner-up hypothesis and
+    /// let the dense maps decide between it and the sparse choice (see
+    /// [`DenseTieBreak`]); only with `dense`.
+    pub dense_tie_break: DenseTieBreak,
+}
+
+/// When the dense maps decide between the sparse choice and its runner-up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DenseTieBreak {
+    /// Never: the dense map follows the sparse choice.
+    Off,
+    /// When the sparse verdict is `ambiguous` and there is a runner-up
+    /// (costs a second refinement and dense map on those pairs only).
+    #[default]
+    Ambiguous,
+    /// Whenever there is a runner-up (a diagnostic: on confident pairs it
+    /// should keep the sparse choice).
+    Always,
 }
 
 impl Default for MatchOptions {
@@ -256,6 +275,7 @@ impl Default for MatchOptions {
             memory_limit: None,
             refine: Some(Default::default()),
             dense: None,
+            dense_tie_break: DenseTieBreak::default(),
         }
     }
 }
@@ -624,6 +644,7 @@ pub fn match_meshes(
         opts,
         par,
     )?;
+    let mut multi = multi;
     let em = multi.hypotheses[multi.confidence.chosen].em.clone();
     let signs = {
         let st = multi.confidence.chosen_start;
@@ -684,6 +705,29 @@ pub fn match_meshes(
             )
         }
     };
+    // ---- issue 11 (TIE): an ambiguous sparse choice decided by dense maps ----
+    let (em, refined, dense, signs) = match (&opts.dense, dense) {
+        (Some(dopts), Some(d)) => {
+            let tie = TieInput {
+                source,
+                target,
+                source_sample: &source_sample,
+                target_sample: &target_sample,
+                source_geodesics: &source_geodesics,
+                target_geodesics: &target_geodesics,
+                dense: dopts,
+            };
+            let (em, refined, d, flipped) =
+                dense_tie_break(&tie, &mut multi, em, refined, d, opts, par)?;
+            let signs = match flipped {
+                Some(st) => crate::spectral::pattern_signs(st.pattern, signs.len()),
+                None => signs,
+            };
+            (em, refined, Some(d), signs)
+        }
+        (_, d) => (em, refined, d, signs),
+    };
+    // ---- end of TIE's block ----
     let t_dense = ms(t);
     // issue 11: the dense map read at the source bases replaces the
     // refined map when it does not raise D_iso above the start's
@@ -743,6 +787,155 @@ pub fn match_meshes(
             dense: t_dense,
             truth_fields: t_truth,
         },
+    })
+}
+
+/// What [`dense_tie_break`] reads.
+struct TieInput<'a> {
+    source: &'a PreparedMesh,
+    target: &'a PreparedMesh,
+    source_sample: &'a Sample,
+    target_sample: &'a Sample,
+    source_geodesics: &'a BaseGeodesics,
+    /// The method's target geodesics (fields may be gone: refinement then
+    /// computes the ones it needs).
+    target_geodesics: &'a BaseGeodesics,
+    dense: &'a crate::dense::DenseOptions,
+}
+
+/// The refined map of `em`'s many-to-one map (`None` without refinement).
+fn refine_em(
+    t: &TieInput,
+    em: &EmResult,
+    opts: &MatchOptions,
+    par: Parallelism,
+) -> Option<crate::refine::RefinedMap> {
+    opts.refine.as_ref().map(|ro| {
+        let solver = t.target.solver(opts.geodesic);
+        let start: Vec<crate::mesh::VertexId> = em
+            .many_to_one
+            .pairs
+            .iter()
+            .map(|&(_, tb)| t.target_sample.bases[tb.idx()])
+            .collect();
+        crate::refine::refine(
+            crate::refine::RefineInput {
+                solver: &solver,
+                target_bases: &t.target_sample.bases,
+                target_geodesics: t.target_geodesics,
+                source_geodesics: t.source_geodesics,
+                start: &start,
+                radius: t.source_sample.radius,
+            },
+            ro,
+            par,
+        )
+    })
+}
+
+/// The dense map seeded by the refined points, else by `em`'s many-to-one
+/// map at the bases.
+fn dense_from(
+    t: &TieInput,
+    em: &EmResult,
+    refined: Option<&crate::refine::RefinedMap>,
+    par: Parallelism,
+) -> Result<crate::dense::DenseMap, MatchError> {
+    let seeds: Vec<(crate::mesh::VertexId, crate::mesh::VertexId)> = match refined {
+        Some(r) => t
+            .source_sample
+            .bases
+            .iter()
+            .copied()
+            .zip(r.target_vertices.iter().copied())
+            .collect(),
+        None => {
+            em.many_to_one
+                .to_vertices(&t.source_sample.bases, &t.target_sample.bases)
+                .pairs
+        }
+    };
+    crate::dense::dense_map(&t.source.mesh, &t.target.mesh, &seeds, t.dense, par)
+        .map_err(MatchError::Dense)
+}
+
+/// The rule that decides between two dense maps, as recorded.
+const TIE_CRITERION: &str = "lower sampled dense distortion (mean |g_S - g_T| over base pairs and their dense images)";
+
+/// Issue 11: when the sparse choice is ambiguous (or always, under
+/// [`DenseTieBreak::Always`]) and has a runner-up, make the runner-up's
+/// refined and dense maps too, score both dense maps
+/// ([`crate::dense::select`]) and keep the better; the decision goes into
+/// `multi.confidence`. Returns the EM result, refined map and dense map to
+/// use (the runner-up's when it won) and, when it won, its start.
+#[allow(clippy::type_complexity)]
+fn dense_tie_break(
+    t: &TieInput,
+    multi: &mut MultiStart,
+    em: EmResult,
+    refined: Option<crate::refine::RefinedMap>,
+    dense: crate::dense::DenseMap,
+    opts: &MatchOptions,
+    par: Parallelism,
+) -> Result<
+    (
+        EmResult,
+        Option<crate::refine::RefinedMap>,
+        crate::dense::DenseMap,
+        Option<crate::hypotheses::Start>,
+    ),
+    MatchError,
+> {
+    use crate::dense::select::{dense_handedness, sampled_distortion};
+    use crate::hypotheses::{DenseDecision, DenseScores, Verdict};
+    let run = match opts.dense_tie_break {
+        DenseTieBreak::Off => false,
+        DenseTieBreak::Ambiguous => multi.confidence.verdict == Verdict::Ambiguous,
+        DenseTieBreak::Always => true,
+    };
+    let Some(ru) = multi.confidence.runner_up.as_ref().filter(|_| run) else {
+        return Ok((em, refined, dense, None));
+    };
+    let (ci, ri) = (multi.confidence.chosen, ru.index);
+    let ru_em = multi.hypotheses[ri].em.clone();
+    let ru_refined = refine_em(t, &ru_em, opts, par);
+    let ru_dense = dense_from(t, &ru_em, ru_refined.as_ref(), par)?;
+    let ((ns, _), (nt, _)) = par.join(
+        || crate::geometry::oriented_vertex_normals(&t.source.mesh),
+        || crate::geometry::oriented_vertex_normals(&t.target.mesh),
+    );
+    let solver = t.target.solver(opts.geodesic);
+    let score = |hypothesis: usize, d: &crate::dense::DenseMap| DenseScores {
+        hypothesis,
+        handedness: dense_handedness(&t.source.mesh, &ns, &t.target.mesh, &nt, &d.target_of),
+        distortion_r: sampled_distortion(
+            &t.source_sample.bases,
+            t.source_geodesics,
+            &solver,
+            t.target_geodesics.diameter,
+            &d.target_of,
+            t.source_sample.radius,
+            par,
+        ),
+    };
+    let (sc, sr) = (score(ci, &dense), score(ri, &ru_dense));
+    // ties keep the sparse choice
+    let overturned = sr.distortion_r < sc.distortion_r;
+    let decision = DenseDecision {
+        criterion: TIE_CRITERION,
+        sparse_choice: sc,
+        runner_up: sr,
+        winner: if overturned { ri } else { ci },
+        overturned,
+    };
+    multi
+        .confidence
+        .record_dense_decision(&multi.hypotheses, decision);
+    Ok(if overturned {
+        let start = multi.hypotheses[ri].start;
+        (ru_em, ru_refined, ru_dense, Some(start))
+    } else {
+        (em, refined, dense, None)
     })
 }
 

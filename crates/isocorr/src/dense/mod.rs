@@ -15,6 +15,7 @@
 pub mod coarse;
 pub mod eigen;
 pub mod laplacian;
+pub mod select;
 pub mod zoomout;
 
 use crate::geometry::Adjacency;
