@@ -176,11 +176,7 @@ impl MethodArgs {
             memory_limit: Some(self.memory_limit_mib << 20),
             refine: (!self.no_refine).then(Default::default),
             dense: None,
-            dense_tie_break: match std::env::var("ISOCORR_TIE_TMP").as_deref() {
-                Ok("always") => isocorr::pipeline::DenseTieBreak::Always,
-                Ok("off") => isocorr::pipeline::DenseTieBreak::Off,
-                _ => Default::default(),
-            },
+            dense_tie_break: Default::default(),
         })
     }
 }

@@ -860,7 +860,7 @@ fn dense_from(
 }
 
 /// The rule that decides between two dense maps, as recorded.
-const TIE_CRITERION: &str = "lower sampled dense distortion (mean |g_S - g_T| over base pairs and their dense images)";
+const TIE_CRITERION: &str = "the runner-up's dense map must both distort less (sampled dense distortion) and keep orientation on more faces (dense handedness)";
 
 /// Issue 11: when the sparse choice is ambiguous (or always, under
 /// [`DenseTieBreak::Always`]) and has a runner-up, make the runner-up's
@@ -920,7 +920,11 @@ fn dense_tie_break(
     };
     let (sc, sr) = (score(ci, &dense), score(ri, &ru_dense));
     // ties keep the sparse choice
-    let overturned = sr.distortion_r < sc.distortion_r;
+    // Both scores must prefer the runner-up: one metric, one orientation
+    // test, so one fooled score alone does not overturn (docs/dense.md has
+    // the measurements); ties and unscored maps keep the sparse choice.
+    let overturned = sr.distortion_r < sc.distortion_r
+        && matches!((sr.handedness, sc.handedness), (Some(r), Some(c)) if r > c);
     let decision = DenseDecision {
         criterion: TIE_CRITERION,
         sparse_choice: sc,
@@ -1217,5 +1221,150 @@ impl Match {
                 landmarks: landmarks.map(|l| (&source.adjacency, l)),
             });
         vertex_map_evaluation(&input, vt.as_ref(), Parallelism::Rayon)
+    }
+}
+
+#[cfg(test)]
+mod tie_break_tests {
+    use super::*;
+    use crate::hypotheses::{RunnerUp, Verdict};
+    use crate::synth::{creature, Pose};
+
+    fn small_dense() -> crate::dense::DenseOptions {
+        crate::dense::DenseOptions {
+            k_final: 40,
+            samples: 600,
+            ..Default::default()
+        }
+    }
+
+    /// Mean target distance (mesh units) of the dense map from the
+    /// identity, the creature's ground truth, over every 11th vertex.
+    fn dense_error(d: &crate::dense::DenseMap, t: &PreparedMesh) -> f64 {
+        let vs: Vec<usize> = (0..d.target_of.len()).step_by(11).collect();
+        vs.iter()
+            .map(|&v| {
+                let (a, b) = (t.mesh.positions[v], t.mesh.positions[d.target_of[v].idx()]);
+                let e = crate::geometry::sub(a, b);
+                crate::geometry::dot(e, e).sqrt()
+            })
+            .sum::<f64>()
+            / vs.len() as f64
+    }
+
+    /// The overturn path: creature pose 1 → pose 4, with the record made to
+    /// say that a wrong hypothesis (one whose map lies far from the true
+    /// one) was the ambiguous choice and the true map its runner-up. The
+    /// tie-break must hand back the true hypothesis's maps, record that it
+    /// overturned the choice, and make `chosen` index the true hypothesis.
+    /// Fails if the rule keeps the sparse choice or compares the wrong way.
+    #[test]
+    fn an_ambiguous_wrong_choice_is_overturned_by_the_true_runner_up() {
+        let ps = PreparedMesh::new(creature(&Pose::numbered(1)), Parallelism::Rayon);
+        let pt = PreparedMesh::new(creature(&Pose::numbered(4)), Parallelism::Rayon);
+        let opts = MatchOptions {
+            dense: Some(small_dense()),
+            dense_tie_break: DenseTieBreak::Off,
+            ..Default::default()
+        };
+        let m = match_meshes(&ps, &pt, &opts, Parallelism::Rayon, &mut |_| {}).unwrap();
+        let truth = m.confidence.chosen;
+        let right_error = dense_error(m.dense.as_ref().unwrap(), &pt);
+        let r = m.radius();
+        // the farthest hypothesis from the true one plays the wrong choice
+        let (wrong, far) = (0..m.hypotheses.len())
+            .map(|i| {
+                let d = crate::hypotheses::map_distance(
+                    &m.target_geodesics,
+                    &m.hypotheses[i].em.many_to_one,
+                    &m.hypotheses[truth].em.many_to_one,
+                );
+                (i, d / r)
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap();
+        assert!(far > 2.0, "no hypothesis far from the true one ({far} r)");
+        let mut confidence = m.confidence.clone();
+        let h = &m.hypotheses;
+        confidence.chosen = wrong;
+        confidence.chosen_start = h[wrong].start;
+        confidence.D_iso_r = h[wrong].D_iso / r;
+        confidence.handedness = h[wrong].handedness;
+        confidence.verdict = Verdict::Ambiguous;
+        confidence.runner_up = Some(RunnerUp {
+            index: truth,
+            start: h[truth].start,
+            D_iso_r: h[truth].D_iso / r,
+            handedness: h[truth].handedness,
+            distance_r: far,
+        });
+        let mut multi = MultiStart {
+            hypotheses: m.hypotheses.clone(),
+            confidence,
+            orientation: m.orientation.clone(),
+        };
+        let tie = TieInput {
+            source: &ps,
+            target: &pt,
+            source_sample: &m.source_sample,
+            target_sample: &m.target_sample,
+            source_geodesics: &m.source_geodesics,
+            target_geodesics: &m.target_geodesics,
+            dense: opts.dense.as_ref().unwrap(),
+        };
+        let wrong_em = h[wrong].em.clone();
+        let wrong_refined = refine_em(&tie, &wrong_em, &opts, Parallelism::Rayon);
+        let wrong_dense =
+            dense_from(&tie, &wrong_em, wrong_refined.as_ref(), Parallelism::Rayon).unwrap();
+        assert!(
+            dense_error(&wrong_dense, &pt) > 2.0 * right_error,
+            "the wrong hypothesis's dense map is not clearly wrong"
+        );
+        let tie_opts = MatchOptions {
+            dense_tie_break: DenseTieBreak::Ambiguous,
+            ..opts.clone()
+        };
+        let (em, refined, dense, flipped) = dense_tie_break(
+            &tie,
+            &mut multi,
+            wrong_em,
+            wrong_refined,
+            wrong_dense,
+            &tie_opts,
+            Parallelism::Rayon,
+        )
+        .unwrap();
+        let d = multi
+            .confidence
+            .dense_decision
+            .as_ref()
+            .expect("a decision");
+        assert!(d.overturned, "kept the wrong choice: {d:?}");
+        assert_eq!(d.winner, truth);
+        assert_eq!(multi.confidence.chosen, truth);
+        assert_eq!(multi.confidence.runner_up.as_ref().unwrap().index, wrong);
+        assert_eq!(flipped, Some(h[truth].start));
+        assert_eq!(em, h[truth].em);
+        let true_refined = refine_em(&tie, &h[truth].em, &opts, Parallelism::Rayon);
+        assert_eq!(
+            refined.map(|r| r.target_vertices),
+            true_refined.map(|r| r.target_vertices),
+            "the refined map is not the true hypothesis's"
+        );
+        assert!(dense_error(&dense, &pt) <= right_error * 1.0001);
+    }
+
+    /// A confident choice runs no second dense map under the default.
+    #[test]
+    fn a_confident_choice_is_left_alone() {
+        let ps = PreparedMesh::new(creature(&Pose::numbered(1)), Parallelism::Rayon);
+        let pt = PreparedMesh::new(creature(&Pose::numbered(4)), Parallelism::Rayon);
+        let opts = MatchOptions {
+            dense: Some(small_dense()),
+            ..Default::default()
+        };
+        let m = match_meshes(&ps, &pt, &opts, Parallelism::Rayon, &mut |_| {}).unwrap();
+        assert_eq!(m.confidence.verdict, Verdict::Confident);
+        assert_eq!(m.confidence.dense_decision, None);
     }
 }

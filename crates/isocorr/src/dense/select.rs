@@ -122,7 +122,7 @@ pub fn sampled_distortion(
 mod tests {
     use super::*;
     use crate::geometry::{oriented_vertex_normals, Adjacency};
-    use crate::synth::{self, creature::Pose};
+    use crate::synth::{self, Pose};
 
     fn identity(n: usize) -> Vec<VertexId> {
         (0..n as u32).map(VertexId).collect()
@@ -133,8 +133,8 @@ mod tests {
     /// keeps orientation, the second is a reflection.
     #[test]
     fn dense_handedness_tells_the_true_map_from_a_mirror_image() {
-        let src = synth::creature::creature(&Pose::numbered(1));
-        let tgt = synth::creature::creature(&Pose::numbered(4));
+        let src = synth::creature(&Pose::numbered(1));
+        let tgt = synth::creature(&Pose::numbered(4));
         let mirror = synth::mirrored(&tgt, 0);
         let id = identity(src.positions.len());
         let (ns, _) = oriented_vertex_normals(&src);
@@ -149,7 +149,7 @@ mod tests {
     /// Collapsed images are not counted; a map onto one vertex counts none.
     #[test]
     fn dense_handedness_of_a_collapsed_map_is_none() {
-        let m = synth::creature::creature(&Pose::numbered(1));
+        let m = synth::creature(&Pose::numbered(1));
         let (n, _) = oriented_vertex_normals(&m);
         let all_to_0 = vec![VertexId(0); m.positions.len()];
         assert_eq!(dense_handedness(&m, &n, &m, &n, &all_to_0), None);
@@ -160,7 +160,7 @@ mod tests {
     /// vertices) distorts a lot.
     #[test]
     fn sampled_distortion_is_zero_for_the_identity_and_large_for_a_scramble() {
-        let m = synth::creature::creature(&Pose::numbered(1));
+        let m = synth::creature(&Pose::numbered(1));
         let adj = Adjacency::from_mesh(&m);
         let nv = m.positions.len();
         let bases: Vec<VertexId> = (0..nv as u32).step_by(97).map(VertexId).collect();
@@ -178,7 +178,9 @@ mod tests {
             r,
             Parallelism::Sequential,
         );
-        let shifted: Vec<VertexId> = (0..nv).map(|v| VertexId(((v + nv / 2) % nv) as u32)).collect();
+        let shifted: Vec<VertexId> = (0..nv)
+            .map(|v| VertexId(((v + nv / 2) % nv) as u32))
+            .collect();
         let bad = sampled_distortion(
             &bases,
             &gs,
