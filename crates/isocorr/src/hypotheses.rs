@@ -511,6 +511,7 @@ pub struct Confidence {
     /// Per source base, in r: how much higher d_iso is at the base's best
     /// alternative target (the cheapest target more than r from its own,
     /// under the chosen map) than at its own. Small or negative: shaky.
+    /// (Recomputed for the new choice when the dense maps overturn it.)
     pub base_margins_r: Vec<f64>,
     /// When a dense map was made from both the sparse choice and its
     /// runner-up (an `ambiguous` verdict, issue 11): how the two dense maps
@@ -552,7 +553,8 @@ impl Confidence {
     /// Record `decision`; when it overturned the sparse choice, the chosen
     /// and runner-up records trade places (so that `chosen` indexes the
     /// hypothesis every map of the result comes from) and the reason says
-    /// so. The verdict stays as the sparse evidence left it.
+    /// so. The verdict stays as the sparse evidence left it; the caller
+    /// recomputes `base_margins_r` for the new choice.
     pub fn record_dense_decision(&mut self, hyps: &[Hypothesis], decision: DenseDecision) {
         if decision.overturned {
             if let Some(ru) = self.runner_up.as_mut() {
@@ -708,18 +710,30 @@ pub fn choose(
 /// Per source base: (d_iso at its best target more than r from its own −
 /// d_iso at its own) / r, under `map` (many-to-one). One E-step's work.
 pub fn base_margins(p: &Problem, map: &BaseMap, par: Parallelism) -> Vec<f64> {
+    margins_of(p.gs, p.gt, p.radius, map, par)
+}
+
+/// [`base_margins`] from the source and target base geodesics `gs`, `gt`
+/// and the sampling radius (fraction of the diameter).
+pub fn margins_of(
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    radius: f64,
+    map: &BaseMap,
+    par: Parallelism,
+) -> Vec<f64> {
     let pairs: Vec<(usize, usize)> = map.pairs.iter().map(|q| (q.0.idx(), q.1.idx())).collect();
-    let cost = distortion_cost(p.gs, p.gt, &pairs, par);
+    let cost = distortion_cost(gs, gt, &pairs, par);
     pairs
         .iter()
         .map(|&(s, t)| {
             let own = cost.get(s, t);
             let alt = (0..cost.cols)
-                .filter(|&j| p.gt.get(t, j) > p.radius)
+                .filter(|&j| gt.get(t, j) > radius)
                 .map(|j| cost.get(s, j))
                 .fold(f64::INFINITY, f64::min);
             if alt.is_finite() {
-                (alt - own) / p.radius
+                (alt - own) / radius
             } else {
                 f64::INFINITY
             }

@@ -921,8 +921,8 @@ fn dense_tie_break(
     let (sc, sr) = (score(ci, &dense), score(ri, &ru_dense));
     // ties keep the sparse choice
     // Both scores must prefer the runner-up: one metric, one orientation
-    // test, so one fooled score alone does not overturn (docs/dense.md has
-    // the measurements); ties and unscored maps keep the sparse choice.
+    // test, so one fooled score alone does not overturn (docs/dense-tie-break.md
+    // has the measurements); ties and unscored maps keep the sparse choice.
     let overturned = sr.distortion_r < sc.distortion_r
         && matches!((sr.handedness, sc.handedness), (Some(r), Some(c)) if r > c);
     let decision = DenseDecision {
@@ -936,6 +936,13 @@ fn dense_tie_break(
         .confidence
         .record_dense_decision(&multi.hypotheses, decision);
     Ok(if overturned {
+        multi.confidence.base_margins_r = crate::hypotheses::margins_of(
+            t.source_geodesics,
+            t.target_geodesics,
+            t.source_sample.radius,
+            &ru_em.many_to_one,
+            par,
+        );
         let start = multi.hypotheses[ri].start;
         (ru_em, ru_refined, ru_dense, Some(start))
     } else {
@@ -1291,6 +1298,13 @@ mod tie_break_tests {
         confidence.D_iso_r = h[wrong].D_iso / r;
         confidence.handedness = h[wrong].handedness;
         confidence.verdict = Verdict::Ambiguous;
+        confidence.base_margins_r = crate::hypotheses::margins_of(
+            &m.source_geodesics,
+            &m.target_geodesics,
+            r,
+            &h[wrong].em.many_to_one,
+            Parallelism::Rayon,
+        );
         confidence.runner_up = Some(RunnerUp {
             index: truth,
             start: h[truth].start,
@@ -1345,6 +1359,10 @@ mod tie_break_tests {
         assert_eq!(multi.confidence.runner_up.as_ref().unwrap().index, wrong);
         assert_eq!(flipped, Some(h[truth].start));
         assert_eq!(em, h[truth].em);
+        assert_eq!(
+            multi.confidence.base_margins_r, m.confidence.base_margins_r,
+            "the per-base margins are not the new choice's"
+        );
         let true_refined = refine_em(&tie, &h[truth].em, &opts, Parallelism::Rayon);
         assert_eq!(
             refined.map(|r| r.target_vertices),
