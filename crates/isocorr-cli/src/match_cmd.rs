@@ -176,6 +176,7 @@ impl MethodArgs {
             memory_limit: Some(self.memory_limit_mib << 20),
             refine: (!self.no_refine).then(Default::default),
             dense: None,
+            dense_tie_break: Default::default(),
         })
     }
 }
