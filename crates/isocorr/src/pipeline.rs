@@ -699,15 +699,24 @@ pub fn match_meshes(
                         .pairs
                 }
             };
-            Some(
-                crate::dense::dense_map(&source.mesh, &target.mesh, &seeds, dopts, par)
-                    .map_err(MatchError::Dense)?,
+            // kept for a runner-up's dense map (the tie-break below)
+            let spectra = crate::dense::spectra(&source.mesh, &target.mesh, dopts, par)
+                .map_err(MatchError::Dense)?;
+            let d = crate::dense::dense_map_from(
+                &spectra,
+                &source.mesh,
+                &target.mesh,
+                &seeds,
+                dopts,
+                par,
             )
+            .map_err(MatchError::Dense)?;
+            Some((spectra, d))
         }
     };
     // ---- issue 11 (TIE): an ambiguous sparse choice decided by dense maps ----
     let (em, refined, dense, signs) = match (&opts.dense, dense) {
-        (Some(dopts), Some(d)) => {
+        (Some(dopts), Some((spectra, d))) => {
             let tie = TieInput {
                 source,
                 target,
@@ -716,6 +725,7 @@ pub fn match_meshes(
                 source_geodesics: &source_geodesics,
                 target_geodesics: &target_geodesics,
                 dense: dopts,
+                spectra: &spectra,
             };
             let (em, refined, d, flipped) =
                 dense_tie_break(&tie, &mut multi, em, refined, d, opts, par)?;
@@ -725,7 +735,7 @@ pub fn match_meshes(
             };
             (em, refined, Some(d), signs)
         }
-        (_, d) => (em, refined, d, signs),
+        (_, d) => (em, refined, d.map(|(_, d)| d), signs),
     };
     // ---- end of TIE's block ----
     let t_dense = ms(t);
@@ -801,6 +811,9 @@ struct TieInput<'a> {
     /// computes the ones it needs).
     target_geodesics: &'a BaseGeodesics,
     dense: &'a crate::dense::DenseOptions,
+    /// The sparse choice's dense map was made from these: the runner-up's
+    /// reuses them.
+    spectra: &'a crate::dense::Spectra,
 }
 
 /// The refined map of `em`'s many-to-one map (`None` without refinement).
@@ -855,8 +868,15 @@ fn dense_from(
                 .pairs
         }
     };
-    crate::dense::dense_map(&t.source.mesh, &t.target.mesh, &seeds, t.dense, par)
-        .map_err(MatchError::Dense)
+    crate::dense::dense_map_from(
+        t.spectra,
+        &t.source.mesh,
+        &t.target.mesh,
+        &seeds,
+        t.dense,
+        par,
+    )
+    .map_err(MatchError::Dense)
 }
 
 /// The rule that decides between two dense maps, as recorded.
@@ -1317,6 +1337,13 @@ mod tie_break_tests {
             confidence,
             orientation: m.orientation.clone(),
         };
+        let spectra = crate::dense::spectra(
+            &ps.mesh,
+            &pt.mesh,
+            opts.dense.as_ref().unwrap(),
+            Parallelism::Rayon,
+        )
+        .unwrap();
         let tie = TieInput {
             source: &ps,
             target: &pt,
@@ -1325,6 +1352,7 @@ mod tie_break_tests {
             source_geodesics: &m.source_geodesics,
             target_geodesics: &m.target_geodesics,
             dense: opts.dense.as_ref().unwrap(),
+            spectra: &spectra,
         };
         let wrong_em = h[wrong].em.clone();
         let wrong_refined = refine_em(&tie, &wrong_em, &opts, Parallelism::Rayon);

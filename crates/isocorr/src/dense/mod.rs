@@ -212,20 +212,80 @@ fn spectrum(
     })
 }
 
+/// One mesh's Laplacian and eigenpairs ([`mesh_spectrum`]); two of them
+/// make [`Spectra`].
+pub struct MeshSpectrum {
+    spectrum: Spectrum,
+    n_vertices: usize,
+    k: usize,
+    /// Wall time of the Laplacian, ms.
+    pub laplacian_ms: f64,
+    /// Wall time of the eigen-solve, ms.
+    pub eigen_ms: f64,
+}
+
+/// The Laplacian and the `opts.k_final` smallest eigenpairs of one mesh
+/// (stages 1–2 of the module docs), on the calling thread; `which`
+/// ("source" or "target") names the mesh in errors.
+pub fn mesh_spectrum(
+    mesh: &TriMesh,
+    opts: &DenseOptions,
+    which: &'static str,
+) -> Result<MeshSpectrum, DenseError> {
+    check_options(opts)?;
+    let t0 = Instant::now();
+    let lap = cotan_laplacian(mesh);
+    if lap.n_active() == 0 {
+        return Err(DenseError::EmptyMesh { mesh: which });
+    }
+    let laplacian_ms = ms(t0);
+    let t0 = Instant::now();
+    let spectrum =
+        spectrum(mesh, lap, opts.k_final, &opts.eigen).map_err(|source| DenseError::Eigen {
+            mesh: which,
+            source,
+        })?;
+    Ok(MeshSpectrum {
+        spectrum,
+        n_vertices: mesh.n_vertices(),
+        k: opts.k_final,
+        laplacian_ms,
+        eigen_ms: ms(t0),
+    })
+}
+
 /// Both meshes' Laplacians and eigenpairs: the part of the dense map that
 /// does not depend on the seeds, so that the pipeline can compute it while
 /// the sparse stages run, and a second dense map from other seeds (a
-/// runner-up hypothesis) reuses it. Make it with [`spectra`].
+/// runner-up hypothesis) reuses it. Made by [`spectra`] or
+/// [`Spectra::new`].
 pub struct Spectra {
     source: Spectrum,
     target: Spectrum,
-    /// Wall time of the two Laplacians, ms.
+    /// Wall time of the Laplacians, ms (the longer one: they run side by
+    /// side).
     pub laplacian_ms: f64,
-    /// Wall time of the two eigen-solves, ms.
+    /// Wall time of the eigen-solves, ms (likewise).
     pub eigen_ms: f64,
     /// The meshes' vertex counts, to refuse use with other meshes.
     n_vertices: (usize, usize),
     k: usize,
+}
+
+impl Spectra {
+    /// The pair of two meshes' spectra (source first). Panics when they
+    /// were made with another `k_final` each.
+    pub fn new(source: MeshSpectrum, target: MeshSpectrum) -> Self {
+        assert_eq!(source.k, target.k, "spectra of another k_final");
+        Spectra {
+            laplacian_ms: source.laplacian_ms.max(target.laplacian_ms),
+            eigen_ms: source.eigen_ms.max(target.eigen_ms),
+            n_vertices: (source.n_vertices, target.n_vertices),
+            k: source.k,
+            source: source.spectrum,
+            target: target.spectrum,
+        }
+    }
 }
 
 impl std::fmt::Debug for Spectra {
@@ -249,45 +309,18 @@ fn check_options(opts: &DenseOptions) -> Result<(), DenseError> {
     Ok(())
 }
 
-/// The Laplacians and the `opts.k_final` smallest eigenpairs of both
-/// meshes (stages 1–2 of the module docs).
+/// Both meshes' [`mesh_spectrum`], side by side under `par`.
 pub fn spectra(
     source: &TriMesh,
     target: &TriMesh,
     opts: &DenseOptions,
     par: Parallelism,
 ) -> Result<Spectra, DenseError> {
-    check_options(opts)?;
-    let t0 = Instant::now();
-    let (lap_s, lap_t) = par.join(|| cotan_laplacian(source), || cotan_laplacian(target));
-    for (mesh, lap) in [("source", &lap_s), ("target", &lap_t)] {
-        if lap.n_active() == 0 {
-            return Err(DenseError::EmptyMesh { mesh });
-        }
-    }
-    let laplacian_ms = ms(t0);
-    let t0 = Instant::now();
-    let k = opts.k_final;
-    let (sp_s, sp_t) = par.join(
-        || spectrum(source, lap_s, k, &opts.eigen),
-        || spectrum(target, lap_t, k, &opts.eigen),
+    let (s, t) = par.join(
+        || mesh_spectrum(source, opts, "source"),
+        || mesh_spectrum(target, opts, "target"),
     );
-    let sp_s = sp_s.map_err(|source| DenseError::Eigen {
-        mesh: "source",
-        source,
-    })?;
-    let sp_t = sp_t.map_err(|source| DenseError::Eigen {
-        mesh: "target",
-        source,
-    })?;
-    Ok(Spectra {
-        source: sp_s,
-        target: sp_t,
-        laplacian_ms,
-        eigen_ms: ms(t0),
-        n_vertices: (source.n_vertices(), target.n_vertices()),
-        k,
-    })
+    Ok(Spectra::new(s?, t?))
 }
 
 /// The dense map from `source` to `target` seeded by `seeds` (source
