@@ -8,7 +8,8 @@
 //! `dense` seeds the dense map with the EM's many-to-one map and prints its
 //! Princeton error on ≈ NEVAL (300) source vertices (fast marching), beside
 //! the sparse map spread by nearest base. Options by environment: K0, K,
-//! STEP, SAMPLES, MU, SWEEPS, B.
+//! STEP, SAMPLES, MU, SWEEPS, B, LAP (cotan | idt: the
+//! Laplacian; also read by `eigen`).
 //!
 //! ```text
 //! cargo run --release -p isocorr --example dense_probe -- sweep SUBSET.csv [PEER_DIR]
@@ -25,7 +26,7 @@
 
 use isocorr::dense::coarse::{coarse_eigenpairs, CoarseOptions};
 use isocorr::dense::eigen::{relative_residuals, smallest_eigenpairs, EigenMethod, EigenOptions};
-use isocorr::dense::laplacian::cotan_laplacian;
+use isocorr::dense::laplacian::{laplacian_of, LaplacianKind};
 use isocorr::dense::{dense_map, DenseOptions, Nearest};
 use isocorr::eval::GroundTruth;
 use isocorr::geometry::Adjacency;
@@ -47,6 +48,15 @@ fn load(path: &str) -> TriMesh {
     }
 }
 
+/// LAP=cotan or LAP=idt (intrinsic Delaunay); unset: the default.
+fn lap_kind() -> LaplacianKind {
+    match std::env::var("LAP").as_deref() {
+        Ok("cotan") => LaplacianKind::Cotan,
+        Ok("idt") => LaplacianKind::IntrinsicDelaunay,
+        _ => DenseOptions::default().laplacian,
+    }
+}
+
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
@@ -54,7 +64,7 @@ fn ms(t: Instant) -> f64 {
 fn eigen(args: &[String]) {
     let mesh = load(&args[0]);
     let t = Instant::now();
-    let lap = cotan_laplacian(&mesh);
+    let lap = laplacian_of(&mesh, lap_kind());
     let t_lap = ms(t);
     let b: usize = env("B", EigenOptions::default().block_size);
     for k in args[1..].iter().map(|s| s.parse::<usize>().unwrap()) {
@@ -197,6 +207,7 @@ fn dense(args: &[String]) {
         samples: env("SAMPLES", d.samples),
         commutativity: env("MU", d.commutativity),
         sweeps: env("SWEEPS", d.sweeps),
+        laplacian: lap_kind(),
         nearest: if env("EXACT", 0) == 1 {
             Nearest::Exact
         } else {
@@ -284,7 +295,7 @@ fn faer_eigen(args: &[String]) {
         partial_self_adjoint_eigen, partial_self_adjoint_eigen_scratch, PartialEigenParams,
     };
     let mesh = load(&args[0]);
-    let lap = cotan_laplacian(&mesh);
+    let lap = laplacian_of(&mesh, lap_kind());
     let n = lap.n_active();
     for k in args[1..].iter().map(|s| s.parse::<usize>().unwrap()) {
         let t = Instant::now();
@@ -397,6 +408,7 @@ fn dense_options() -> DenseOptions {
         bijective: env("BIJ", 0) == 1,
         commutativity: env("MU", d.commutativity),
         sweeps: env("SWEEPS", d.sweeps),
+        laplacian: lap_kind(),
         nearest: if env("EXACT", 0) == 1 {
             Nearest::Exact
         } else {
@@ -581,6 +593,37 @@ fn cpu_seconds() -> f64 {
     (ticks(11) + ticks(12)) / 100.0
 }
 
+/// `idt MESH…`: edges with a negative cotan weight before and after the
+/// intrinsic Delaunay flips, the flip count and both Laplacians' times.
+fn idt(args: &[String]) {
+    use isocorr::dense::intrinsic::IntrinsicMesh;
+    for path in args {
+        let mesh = load(path);
+        let t = Instant::now();
+        let _ = laplacian_of(&mesh, LaplacianKind::Cotan);
+        let t_cot = ms(t);
+        let t = Instant::now();
+        let (_, stats) = isocorr::dense::intrinsic::intrinsic_delaunay_laplacian(&mesh);
+        let t_idt = ms(t);
+        let neg = |m: &IntrinsicMesh| m.edge_weights().iter().filter(|&&w| w < 0.0).count();
+        let (before, after) = match IntrinsicMesh::from_mesh(&mesh) {
+            Ok(mut m) => {
+                let b = neg(&m);
+                m.flip_to_delaunay();
+                (b, neg(&m))
+            }
+            Err(_) => (0, 0),
+        };
+        println!(
+            "{path} V={} E={} negative weights {before} -> {after}, flips {}, fallback {:?}; laplacian cotan {t_cot:.1} ms, intrinsic {t_idt:.1} ms",
+            mesh.n_vertices(),
+            stats.edges,
+            stats.flips,
+            stats.fallback
+        );
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
@@ -588,6 +631,7 @@ fn main() {
         Some("dense") => dense(&args[1..]),
         Some("faer") => faer_eigen(&args[1..]),
         Some("sweep") => sweep(&args[1..]),
+        Some("idt") => idt(&args[1..]),
         _ => {
             eprintln!("usage: dense_probe eigen MESH K [K…]");
             std::process::exit(2);

@@ -69,6 +69,28 @@ impl Laplacian {
     }
 }
 
+/// Which triangulation the Laplacian is built on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LaplacianKind {
+    /// The mesh's own triangles ([`cotan_laplacian`]).
+    #[default]
+    Cotan,
+    /// The intrinsic Delaunay triangulation of the same surface
+    /// ([`super::intrinsic::intrinsic_delaunay_laplacian`]): all weights
+    /// ≥ 0; falls back to [`LaplacianKind::Cotan`] on a mesh that is not
+    /// edge-manifold and consistently oriented.
+    IntrinsicDelaunay,
+}
+
+/// The Laplacian of `mesh` of the given kind.
+pub fn laplacian_of(mesh: &TriMesh, kind: LaplacianKind) -> Laplacian {
+    match kind {
+        LaplacianKind::Cotan => cotan_laplacian(mesh),
+        LaplacianKind::IntrinsicDelaunay => super::intrinsic::intrinsic_delaunay_laplacian(mesh).0,
+    }
+}
+
 /// The cotangent Laplacian and mixed Voronoi mass of `mesh` (see the module
 /// docs for the conventions). An empty or fully degenerate mesh gives a
 /// 0 × 0 Laplacian.

@@ -14,6 +14,7 @@
 
 pub mod coarse;
 pub mod eigen;
+pub mod intrinsic;
 pub mod laplacian;
 pub mod zoomout;
 
@@ -21,7 +22,7 @@ use crate::geometry::Adjacency;
 use crate::mesh::{TriMesh, VertexId};
 use crate::Parallelism;
 use eigen::{smallest_eigenpairs, EigenError, EigenMethod, EigenOptions, Eigenpairs};
-use laplacian::{cotan_laplacian, Laplacian};
+use laplacian::{laplacian_of, Laplacian, LaplacianKind};
 use std::time::Instant;
 
 /// Options of the dense map. `Default` is what `match --dense` uses.
@@ -58,6 +59,9 @@ pub struct DenseOptions {
     /// How the final point map finds each source vertex's nearest target
     /// vertex in the embedding. Default [`Nearest::Descent`].
     pub nearest: Nearest,
+    /// Which triangulation the Laplacian and mass are built on. Default
+    /// [`LaplacianKind::Cotan`].
+    pub laplacian: LaplacianKind,
     /// The eigen-solver's tuning.
     pub eigen: EigenOptions,
 }
@@ -87,6 +91,7 @@ impl Default for DenseOptions {
             commutativity: 0.1,
             sweeps: 2,
             nearest: Nearest::Descent,
+            laplacian: LaplacianKind::Cotan,
             eigen: EigenOptions::default(),
         }
     }
@@ -243,7 +248,10 @@ pub fn dense_map(
         }
     }
     let t0 = Instant::now();
-    let (lap_s, lap_t) = par.join(|| cotan_laplacian(source), || cotan_laplacian(target));
+    let (lap_s, lap_t) = par.join(
+        || laplacian_of(source, opts.laplacian),
+        || laplacian_of(target, opts.laplacian),
+    );
     for (mesh, lap) in [("source", &lap_s), ("target", &lap_t)] {
         if lap.n_active() == 0 {
             return Err(DenseError::EmptyMesh { mesh });
