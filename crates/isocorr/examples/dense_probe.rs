@@ -609,7 +609,7 @@ fn idt(args: &[String]) {
         let (before, after) = match IntrinsicMesh::from_mesh(&mesh) {
             Ok(mut m) => {
                 let b = neg(&m);
-                m.flip_to_delaunay();
+                let _ = m.flip_to_delaunay();
                 (b, neg(&m))
             }
             Err(_) => (0, 0),

@@ -34,6 +34,10 @@ const NONE: u32 = u32::MAX;
 /// flipped back and forth.
 const DELAUNAY_EPS: f64 = 1e-12;
 
+/// The flip loop gives up after this many flips per edge (measured on the
+/// data meshes: at most 0.1 per edge, FAUST's 1937 flips on 20664 edges).
+pub const MAX_FLIPS_PER_EDGE: usize = 20;
+
 /// A triangulation by edge lengths and halfedges. Edge e owns halfedges
 /// 2e and 2e + 1 (twins); a halfedge without a face (the outside of a
 /// boundary edge) has `next == NONE`.
@@ -158,7 +162,10 @@ impl IntrinsicMesh {
     /// Flips every interior non-Delaunay edge until none is left; returns
     /// the number of flips. Edges are visited from a queue seeded in edge
     /// order, each flip re-queueing its quad's four sides: deterministic.
-    pub fn flip_to_delaunay(&mut self) -> usize {
+    /// Err after more than [`MAX_FLIPS_PER_EDGE`] × #E flips: in exact
+    /// arithmetic the algorithm terminates, so this only guards against
+    /// rounding making it cycle (the triangulation is then unusable).
+    pub fn flip_to_delaunay(&mut self) -> Result<usize, String> {
         let ne = self.n_edges();
         let mut queued = vec![true; ne];
         let mut queue: std::collections::VecDeque<u32> = (0..ne as u32).collect();
@@ -174,6 +181,11 @@ impl IntrinsicMesh {
             }
             if let Some(sides) = self.flip(e) {
                 flips += 1;
+                if flips > MAX_FLIPS_PER_EDGE * ne.max(1) {
+                    return Err(format!(
+                        "edge flips did not terminate ({flips} on {ne} edges)"
+                    ));
+                }
                 for s in sides {
                     let se = (s / 2) as usize;
                     if !queued[se] {
@@ -183,7 +195,7 @@ impl IntrinsicMesh {
                 }
             }
         }
-        flips
+        Ok(flips)
     }
 
     /// Flips edge e inside its quad; None (nothing changed) when it cannot
@@ -376,7 +388,7 @@ pub fn triangle_area(a: f64, b: f64, c: f64) -> f64 {
 /// the mesh cannot carry it (`stats.fallback` says why).
 pub fn intrinsic_delaunay_laplacian(mesh: &TriMesh) -> (Laplacian, IntrinsicStats) {
     let result = IntrinsicMesh::from_mesh(mesh).and_then(|mut im| {
-        let flips = im.flip_to_delaunay();
+        let flips = im.flip_to_delaunay()?;
         let lap = im.laplacian()?;
         Ok((lap, flips, im.n_edges()))
     });
@@ -396,5 +408,279 @@ pub fn intrinsic_delaunay_laplacian(mesh: &TriMesh) -> (Laplacian, IntrinsicStat
                 ..Default::default()
             },
         ),
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::needless_range_loop)] // index loops read as the matrix formulas
+mod tests {
+    use super::*;
+    use crate::dense::eigen::{smallest_eigenpairs, EigenOptions};
+    use crate::synth::{creature, uv_sphere, Pose};
+    use std::f64::consts::PI;
+
+    fn dense_of(lap: &Laplacian) -> Vec<Vec<f64>> {
+        let n = lap.n_active();
+        let mut d = vec![vec![0.0; n]; n];
+        let w = lap.stiffness.as_ref();
+        for j in 0..n {
+            for (i, v) in w.row_idx_of_col(j).zip(w.val_of_col(j)) {
+                d[i][j] += *v;
+            }
+        }
+        d
+    }
+
+    /// A planar nx × ny grid, cells split along the diagonal, vertex (i, j)
+    /// at `at(i, j)`.
+    fn grid(nx: usize, ny: usize, at: impl Fn(usize, usize) -> [f64; 3]) -> TriMesh {
+        let id = |i: usize, j: usize| (j * (nx + 1) + i) as u32;
+        let mut positions = Vec::new();
+        for j in 0..=ny {
+            for i in 0..=nx {
+                positions.push(at(i, j));
+            }
+        }
+        let mut faces = Vec::new();
+        for j in 0..ny {
+            for i in 0..nx {
+                let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i, j + 1), id(i + 1, j + 1));
+                faces.push([a, b, c]);
+                faces.push([b, d, c]);
+            }
+        }
+        TriMesh { positions, faces }
+    }
+
+    /// A sphere whose rings are staggered by half a cell: with many rings
+    /// and few segments every triangle is a sliver with an apex angle near
+    /// 180° (a badly triangulated, but exact-vertex, sphere).
+    fn staggered_sphere(r: f64, n_lat: usize, n_lon: usize) -> TriMesh {
+        let mut positions = vec![[0.0, 0.0, r]];
+        for k in 1..n_lat {
+            let th = PI * k as f64 / n_lat as f64;
+            for i in 0..n_lon {
+                let ph = 2.0 * PI * (i as f64 + 0.5 * (k % 2) as f64) / n_lon as f64;
+                positions.push([
+                    r * th.sin() * ph.cos(),
+                    r * th.sin() * ph.sin(),
+                    r * th.cos(),
+                ]);
+            }
+        }
+        let south = positions.len() as u32;
+        positions.push([0.0, 0.0, -r]);
+        let ring = |k: usize, i: usize| (1 + (k - 1) * n_lon + i % n_lon) as u32;
+        let mut faces = Vec::new();
+        for i in 0..n_lon {
+            faces.push([0, ring(1, i), ring(1, i + 1)]);
+            faces.push([south, ring(n_lat - 1, i + 1), ring(n_lat - 1, i)]);
+        }
+        for k in 1..n_lat - 1 {
+            for i in 0..n_lon {
+                let (a, b, c, d) = (
+                    ring(k, i),
+                    ring(k, i + 1),
+                    ring(k + 1, i),
+                    ring(k + 1, i + 1),
+                );
+                if k % 2 == 0 {
+                    // ring k + 1 is shifted forward: c lies between a and b
+                    faces.push([a, c, b]);
+                    faces.push([b, c, d]);
+                } else {
+                    // ring k is shifted forward: b lies between c and d
+                    faces.push([a, c, d]);
+                    faces.push([a, d, b]);
+                }
+            }
+        }
+        TriMesh { positions, faces }
+    }
+
+    /// Zero row sums, exact symmetry, non-negative off-diagonal (all weights
+    /// ≥ 0), positive masses summing to `area`.
+    fn check_laplacian(lap: &Laplacian, area: f64) {
+        let d = dense_of(lap);
+        let n = lap.n_active();
+        let scale = (0..n).map(|i| d[i][i]).fold(0.0, f64::max);
+        for i in 0..n {
+            let s: f64 = d[i].iter().sum();
+            assert!(s.abs() <= 1e-12 * scale, "row {i} sums to {s}");
+            for j in 0..n {
+                assert_eq!(d[i][j], d[j][i], "W[{i},{j}] ≠ W[{j},{i}]");
+                if i != j {
+                    assert!(
+                        d[i][j] <= 0.0,
+                        "negative weight on edge {i}–{j}: {}",
+                        -d[i][j]
+                    );
+                }
+            }
+        }
+        assert!(lap.mass.iter().all(|&m| m > 0.0));
+        assert!(
+            (lap.area() - area).abs() <= 1e-10 * area,
+            "{} vs {area}",
+            lap.area()
+        );
+    }
+
+    #[test]
+    fn a_delaunay_mesh_is_left_alone_and_gives_the_cotan_laplacian() {
+        // equilateral triangles (strictly Delaunay) and right isosceles ones
+        // (cocircular quads, cot α + cot β = 0: must not flip either)
+        let h = 3f64.sqrt() / 2.0;
+        let meshes = [
+            grid(9, 7, |i, j| [i as f64 + 0.5 * j as f64, h * j as f64, 0.0]),
+            grid(8, 8, |i, j| [0.3 * i as f64, 0.3 * j as f64, 0.0]),
+        ];
+        for mesh in meshes {
+            let (lap, stats) = intrinsic_delaunay_laplacian(&mesh);
+            assert_eq!(stats.fallback, None);
+            assert_eq!(stats.flips, 0);
+            let cot = cotan_laplacian(&mesh);
+            assert_eq!(lap.vertices, cot.vertices);
+            let (a, b) = (dense_of(&lap), dense_of(&cot));
+            for i in 0..a.len() {
+                for j in 0..a.len() {
+                    assert!(
+                        (a[i][j] - b[i][j]).abs() <= 1e-12,
+                        "W[{i},{j}] {} vs {}",
+                        a[i][j],
+                        b[i][j]
+                    );
+                }
+                assert!((lap.mass[i] - cot.mass[i]).abs() <= 1e-12 * cot.mass[i]);
+            }
+        }
+    }
+
+    #[test]
+    fn flipped_planar_mesh_is_the_delaunay_triangulation_with_true_lengths() {
+        // a planar grid sheared so that every cell's diagonal is the long
+        // one (obtuse corners opposite it): each must flip, and since the
+        // surface is flat the new edge's intrinsic length is the Euclidean
+        // distance between its endpoints
+        let mesh = grid(6, 5, |i, j| {
+            let jit = 0.05 * (((i * 7 + j * 13) % 5) as f64 - 2.0);
+            [i as f64 - 0.6 * j as f64 + jit, 0.7 * j as f64, 0.0]
+        });
+        let before = crate::geometry::surface_area(&mesh);
+        let mut im = IntrinsicMesh::from_mesh(&mesh).unwrap();
+        assert!(im.edge_weights().iter().any(|&w| w < 0.0));
+        let flips = im.flip_to_delaunay().unwrap();
+        assert!(flips >= 20, "{flips} flips");
+        for e in 0..im.n_edges() {
+            let (a, b) = (im.tail[2 * e] as usize, im.tail[2 * e + 1] as usize);
+            let (p, q) = (mesh.positions[a], mesh.positions[b]);
+            let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+            assert!(
+                (im.length[e] - d).abs() <= 1e-12 * d,
+                "edge {a}–{b}: {} vs {d}",
+                im.length[e]
+            );
+            // Delaunay: every interior edge has cot α + cot β ≥ 0
+            if im.next[2 * e] != NONE && im.next[2 * e + 1] != NONE {
+                let s = im.cot_opposite(2 * e as u32) + im.cot_opposite(2 * e as u32 + 1);
+                assert!(s >= -DELAUNAY_EPS, "edge {a}–{b}: cot sum {s}");
+            }
+        }
+        assert!((im.area() - before).abs() <= 1e-12 * before);
+        check_laplacian(&im.laplacian().unwrap(), before);
+    }
+
+    #[test]
+    fn flipped_closed_meshes_have_nonnegative_weights_and_keep_their_area() {
+        for mesh in [staggered_sphere(1.0, 30, 10), creature(&Pose::numbered(4))] {
+            let mut im = IntrinsicMesh::from_mesh(&mesh).unwrap();
+            let neg_before = im.edge_weights().iter().filter(|&&w| w < 0.0).count();
+            let flips = im.flip_to_delaunay().unwrap();
+            assert!(
+                neg_before > 0 && flips > 0,
+                "{neg_before} negative, {flips} flips"
+            );
+            assert!(im.edge_weights().iter().all(|&w| w >= -1e-12));
+            let area = crate::geometry::surface_area(&mesh);
+            assert!((im.area() - area).abs() <= 1e-10 * area);
+            // a second pass finds nothing to flip: the result is Delaunay
+            assert_eq!(im.flip_to_delaunay(), Ok(0));
+            check_laplacian(&im.laplacian().unwrap(), area);
+        }
+    }
+
+    #[test]
+    fn sphere_spectrum_survives_a_bad_triangulation() {
+        // Δ on a sphere: λ·A/4π = l(l+1), multiplicity 2l+1. Normalised by
+        // the mesh's own area A because the staggered polyhedron's area is
+        // 0.8 % above the sphere's (its zig-zag): that is the surface's
+        // error, not the Laplacian's. Same 1 % tolerance as eigen.rs's test
+        // on a good uv sphere. Measured (worst over l = 1..3): intrinsic
+        // 0.8 %, plain cotan 20 % (its obtuse slivers' negative weights).
+        let r = 1.5;
+        let mesh = staggered_sphere(r, 200, 40);
+        let err = |lap: &Laplacian| {
+            let e = smallest_eigenpairs(lap, 16, &EigenOptions::default()).unwrap();
+            let mut worst: f64 = 0.0;
+            let mut k = 1;
+            for l in 1..4usize {
+                let exact = (l * (l + 1)) as f64;
+                for _ in 0..2 * l + 1 {
+                    let got = e.values[k] * lap.area() / (4.0 * PI);
+                    worst = worst.max((got - exact).abs() / exact);
+                    k += 1;
+                }
+            }
+            worst
+        };
+        let (lap, stats) = intrinsic_delaunay_laplacian(&mesh);
+        assert!(stats.flips > 0);
+        let (e_idt, e_cot) = (err(&lap), err(&cotan_laplacian(&mesh)));
+        assert!(
+            e_idt <= 0.01,
+            "intrinsic Delaunay: worst relative error {e_idt}"
+        );
+        assert!(e_cot > 5.0 * e_idt, "cotan {e_cot} vs intrinsic {e_idt}");
+        // and on a good mesh it stays within the tolerance too
+        let e_good = err(&intrinsic_delaunay_laplacian(&uv_sphere(r, 40, 80)).0);
+        assert!(e_good <= 0.01, "{e_good}");
+    }
+
+    #[test]
+    fn meshes_without_a_halfedge_structure_fall_back_to_cotan() {
+        // three faces on one edge
+        let fin = TriMesh {
+            positions: vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.5, 1.0, 0.0],
+                [0.5, -1.0, 0.0],
+                [0.5, 0.0, 1.0],
+            ],
+            faces: vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]],
+        };
+        // two faces whose shared edge runs the same way
+        let mut flipped = uv_sphere(1.0, 6, 8);
+        flipped.faces[3].swap(1, 2);
+        for (mesh, why) in [(fin, "not edge-manifold"), (flipped, "same way")] {
+            let (lap, stats) = intrinsic_delaunay_laplacian(&mesh);
+            let reason = stats.fallback.expect("a fallback");
+            assert!(reason.contains(why), "{reason}");
+            let cot = cotan_laplacian(&mesh);
+            assert_eq!(dense_of(&lap), dense_of(&cot));
+        }
+    }
+
+    #[test]
+    fn degenerate_faces_are_left_out_as_in_cotan() {
+        let mut mesh = uv_sphere(1.0, 8, 12);
+        let n = mesh.n_vertices() as u32;
+        mesh.positions.push([5.0, 5.0, 5.0]);
+        mesh.positions.push([0.0, 0.0, 2.0]);
+        mesh.positions.push([0.0, 0.0, 3.0]);
+        mesh.faces.push([0, n + 1, n + 2]);
+        let (lap, stats) = intrinsic_delaunay_laplacian(&mesh);
+        assert_eq!(stats.fallback, None);
+        assert_eq!(lap.vertices, cotan_laplacian(&mesh).vertices);
     }
 }
