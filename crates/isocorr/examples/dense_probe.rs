@@ -605,7 +605,20 @@ fn idt(args: &[String]) {
         let t = Instant::now();
         let (_, stats) = isocorr::dense::intrinsic::intrinsic_delaunay_laplacian(&mesh);
         let t_idt = ms(t);
-        let neg = |m: &IntrinsicMesh| m.edge_weights().iter().filter(|&&w| w < 0.0).count();
+        // negative weights on interior edges (a boundary edge has one
+        // cotangent and is never flipped, so it may stay negative)
+        let neg = |m: &IntrinsicMesh| {
+            let mut sides = vec![0u8; m.n_edges()];
+            for h in 0..m.tail.len() {
+                if m.next[h] != u32::MAX {
+                    sides[h / 2] += 1;
+                }
+            }
+            let w = m.edge_weights();
+            (0..m.n_edges())
+                .filter(|&e| w[e] < 0.0 && sides[e] == 2)
+                .count()
+        };
         let (before, after) = match IntrinsicMesh::from_mesh(&mesh) {
             Ok(mut m) => {
                 let b = neg(&m);
@@ -615,7 +628,7 @@ fn idt(args: &[String]) {
             Err(_) => (0, 0),
         };
         println!(
-            "{path} V={} E={} negative weights {before} -> {after}, flips {}, fallback {:?}; laplacian cotan {t_cot:.1} ms, intrinsic {t_idt:.1} ms",
+            "{path} V={} E={} negative weights (interior edges) {before} -> {after}, flips {}, fallback {:?}; laplacian cotan {t_cot:.1} ms, intrinsic {t_idt:.1} ms",
             mesh.n_vertices(),
             stats.edges,
             stats.flips,

@@ -35,7 +35,7 @@ const NONE: u32 = u32::MAX;
 const DELAUNAY_EPS: f64 = 1e-12;
 
 /// The flip loop gives up after this many flips per edge (measured on the
-/// data meshes: at most 0.1 per edge, FAUST's 1937 flips on 20664 edges).
+/// data meshes: at most 0.25 per edge, horse-gallop's 6185 on 25274 edges).
 pub const MAX_FLIPS_PER_EDGE: usize = 20;
 
 /// A triangulation by edge lengths and halfedges. Edge e owns halfedges
