@@ -14,6 +14,7 @@
 
 pub mod coarse;
 pub mod eigen;
+pub mod intrinsic;
 pub mod laplacian;
 pub mod select;
 pub mod zoomout;
@@ -22,7 +23,7 @@ use crate::geometry::Adjacency;
 use crate::mesh::{TriMesh, VertexId};
 use crate::Parallelism;
 use eigen::{smallest_eigenpairs, EigenError, EigenMethod, EigenOptions, Eigenpairs};
-use laplacian::{cotan_laplacian, Laplacian};
+use laplacian::{laplacian_of, Laplacian, LaplacianKind};
 use std::time::Instant;
 
 /// Options of the dense map. `Default` is what `match --dense` uses.
@@ -59,6 +60,9 @@ pub struct DenseOptions {
     /// How the final point map finds each source vertex's nearest target
     /// vertex in the embedding. Default [`Nearest::Descent`].
     pub nearest: Nearest,
+    /// Which triangulation the Laplacian and mass are built on. Default
+    /// [`LaplacianKind::Cotan`].
+    pub laplacian: LaplacianKind,
     /// The eigen-solver's tuning.
     pub eigen: EigenOptions,
 }
@@ -88,6 +92,7 @@ impl Default for DenseOptions {
             commutativity: 0.1,
             sweeps: 2,
             nearest: Nearest::Descent,
+            laplacian: LaplacianKind::Cotan,
             eigen: EigenOptions::default(),
         }
     }
@@ -234,7 +239,7 @@ pub fn mesh_spectrum(
 ) -> Result<MeshSpectrum, DenseError> {
     check_options(opts)?;
     let t0 = Instant::now();
-    let lap = cotan_laplacian(mesh);
+    let lap = laplacian_of(mesh, opts.laplacian);
     if lap.n_active() == 0 {
         return Err(DenseError::EmptyMesh { mesh: which });
     }
