@@ -701,12 +701,12 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
     if let Some(r) = &m.refined {
         // adopted: the points are the dense map's at the source bases
         let how = if r.adopted {
-            "taken from the dense map".to_string()
+            ", taken from the dense map".to_string()
         } else {
-            format!("in {} round(s)", r.rounds)
+            format!(" in {} round(s)", r.rounds)
         };
         s += &format!(
-            "  refinement           {} of {} point(s) moved ({} now off the target's bases) {}; D_iso {:.3} → {:.3} r\n",
+            "  refinement           {} of {} point(s) moved ({} now off the target's bases){}; D_iso {:.3} → {:.3} r\n",
             r.moved,
             r.target_vertices.len(),
             off_bases(m, r),
