@@ -655,27 +655,14 @@ pub fn match_meshes(
 
     progress(Stage::Refine);
     let t = Instant::now();
-    let refined = opts.refine.as_ref().map(|ro| {
-        let solver = target.solver(opts.geodesic);
-        let start: Vec<crate::mesh::VertexId> = em
-            .many_to_one
-            .pairs
-            .iter()
-            .map(|&(_, t)| target_sample.bases[t.idx()])
-            .collect();
-        crate::refine::refine(
-            crate::refine::RefineInput {
-                solver: &solver,
-                target_bases: &target_sample.bases,
-                target_geodesics: &target_geodesics,
-                source_geodesics: &source_geodesics,
-                start: &start,
-                radius: source_sample.radius,
-            },
-            ro,
-            par,
-        )
-    });
+    let refined = refine_map(
+        target,
+        (&source_sample, &target_sample),
+        (&source_geodesics, &target_geodesics),
+        &em,
+        opts,
+        par,
+    );
     // the method's fields served refinement only
     target_geodesics.fields = None;
     let t_refine = ms(t);
@@ -823,22 +810,42 @@ fn refine_em(
     opts: &MatchOptions,
     par: Parallelism,
 ) -> Option<crate::refine::RefinedMap> {
+    refine_map(
+        t.target,
+        (t.source_sample, t.target_sample),
+        (t.source_geodesics, t.target_geodesics),
+        em,
+        opts,
+        par,
+    )
+}
+
+/// The refined map of `em`'s many-to-one map from the samples and base
+/// geodesics of (source, target); `None` without refinement.
+fn refine_map(
+    target: &PreparedMesh,
+    (source_sample, target_sample): (&Sample, &Sample),
+    (source_geodesics, target_geodesics): (&BaseGeodesics, &BaseGeodesics),
+    em: &EmResult,
+    opts: &MatchOptions,
+    par: Parallelism,
+) -> Option<crate::refine::RefinedMap> {
     opts.refine.as_ref().map(|ro| {
-        let solver = t.target.solver(opts.geodesic);
+        let solver = target.solver(opts.geodesic);
         let start: Vec<crate::mesh::VertexId> = em
             .many_to_one
             .pairs
             .iter()
-            .map(|&(_, tb)| t.target_sample.bases[tb.idx()])
+            .map(|&(_, tb)| target_sample.bases[tb.idx()])
             .collect();
         crate::refine::refine(
             crate::refine::RefineInput {
                 solver: &solver,
-                target_bases: &t.target_sample.bases,
-                target_geodesics: t.target_geodesics,
-                source_geodesics: t.source_geodesics,
+                target_bases: &target_sample.bases,
+                target_geodesics,
+                source_geodesics,
                 start: &start,
-                radius: t.source_sample.radius,
+                radius: source_sample.radius,
             },
             ro,
             par,

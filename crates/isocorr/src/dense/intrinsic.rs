@@ -25,7 +25,6 @@
 
 use super::laplacian::{cotan_laplacian, Laplacian};
 use crate::mesh::{TriMesh, VertexId};
-use faer::sparse::{SparseColMat, Triplet};
 
 const NONE: u32 = u32::MAX;
 
@@ -331,28 +330,8 @@ impl IntrinsicMesh {
             }
         }
         // parallel edges (also intrinsic-only) are summed in a fixed order
-        half.sort_by_key(|x| (x.0, x.1));
         let n = vertices.len();
-        let mut diag = vec![0.0; n];
-        let mut t: Vec<Triplet<u32, u32, f64>> = Vec::with_capacity(2 * half.len() + n);
-        let mut i = 0;
-        while i < half.len() {
-            let (a, b) = (half[i].0, half[i].1);
-            let mut s = 0.0;
-            while i < half.len() && half[i].0 == a && half[i].1 == b {
-                s += half[i].2;
-                i += 1;
-            }
-            t.push(Triplet::new(a, b, -s));
-            t.push(Triplet::new(b, a, -s));
-            diag[a as usize] += s;
-            diag[b as usize] += s;
-        }
-        for (a, &d) in diag.iter().enumerate() {
-            t.push(Triplet::new(a as u32, a as u32, d));
-        }
-        let stiffness =
-            SparseColMat::try_new_from_triplets(n, n, &t).expect("edge triplets are in range");
+        let stiffness = super::laplacian::stiffness_from_edge_weights(n, half);
         Ok(Laplacian {
             stiffness,
             mass,

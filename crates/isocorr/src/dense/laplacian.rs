@@ -137,10 +137,28 @@ pub fn cotan_laplacian(mesh: &TriMesh) -> Laplacian {
             }
         }
     }
-    half.sort_by_key(|x| (x.0, x.1));
     let n = vertices.len();
+    let stiffness = stiffness_from_edge_weights(n, half);
+    Laplacian {
+        stiffness,
+        mass,
+        vertices,
+        row_of,
+    }
+}
+
+/// The stiffness of `n` rows from edge weights `(a, b, w)` with a < b, one
+/// entry per face an edge is in (or per parallel intrinsic edge): entries of
+/// one edge are summed in a fixed order (sorted, then in the given order),
+/// so the matrix is exactly symmetric and the same for any thread count;
+/// off-diagonal −w, diagonal the row's sum of w, so rows sum to zero.
+pub(crate) fn stiffness_from_edge_weights(
+    n: usize,
+    mut half: Vec<(u32, u32, f64)>,
+) -> SparseColMat<u32, f64> {
+    half.sort_by_key(|x| (x.0, x.1));
     let mut diag = vec![0.0; n];
-    let mut t: Vec<Triplet<u32, u32, f64>> = Vec::with_capacity(half.len() + n);
+    let mut t: Vec<Triplet<u32, u32, f64>> = Vec::with_capacity(2 * half.len() + n);
     let mut i = 0;
     while i < half.len() {
         let (a, b) = (half[i].0, half[i].1);
@@ -157,14 +175,7 @@ pub fn cotan_laplacian(mesh: &TriMesh) -> Laplacian {
     for (a, &d) in diag.iter().enumerate() {
         t.push(Triplet::new(a as u32, a as u32, d));
     }
-    let stiffness =
-        SparseColMat::try_new_from_triplets(n, n, &t).expect("edge triplets are in range");
-    Laplacian {
-        stiffness,
-        mass,
-        vertices,
-        row_of,
-    }
+    SparseColMat::try_new_from_triplets(n, n, &t).expect("edge triplets are in range")
 }
 
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
