@@ -486,6 +486,8 @@ pub fn run_match(
             // null: skipped (`--no-refine`; no `--dense`)
             "refine": opts.refine,
             "dense": opts.dense,
+            // the dense tie-break on ambiguous verdicts (library default)
+            "dense_tie_break": opts.dense_tie_break,
             "geodesic": opts.geodesic,
             // the solver of D_grd, the Princeton error and the flip check
             "truth_geodesic": opts.truth_geodesic,
@@ -537,6 +539,10 @@ pub fn run_match(
             })),
         },
         "refinement": m.refined.as_ref().map(|r| json!({
+            // true: the points are the dense map's at the source bases (the
+            // rounds and objective_history[0] are of the distortion search
+            // they replaced; D_iso_r_history is [start, adopted])
+            "adopted": r.adopted,
             "rounds": r.rounds,
             "rounds_run": r.rounds_run,
             "moved": r.moved,

@@ -186,6 +186,28 @@ fn match_dense_writes_one_target_per_source_vertex_in_source_order() {
         k += 1;
     }
     assert_eq!(k, nv, "one line per source vertex");
+    // what made the maps is on record: the tie-break's setting, and whether
+    // the refined points were the dense map's (then they are, at the bases)
+    assert_eq!(v["options"]["dense_tie_break"], "ambiguous");
+    // (on these two creature poses the dense points are adopted)
+    let adopted = v["refinement"]["adopted"]
+        .as_bool()
+        .expect("refinement.adopted");
+    assert!(
+        adopted,
+        "the refined points were not taken from the dense map"
+    );
+    let bases = v["source"]["bases"].as_array().expect("source.bases");
+    let refined = v["maps"]["refined"].as_array().unwrap();
+    for (pair, b) in refined.iter().zip(bases) {
+        let b = b.as_u64().unwrap() as usize;
+        assert_eq!(pair[0].as_u64().unwrap() as usize, b);
+        assert_eq!(
+            pair[1].as_u64().unwrap(),
+            in_json[b],
+            "refined ≠ dense at base {b}"
+        );
+    }
     // the answer is the refined map, and --csv writes it
     assert_eq!(v["result_map"], "refined");
     let refined = v["maps"]["refined"].as_array().unwrap();

@@ -575,9 +575,11 @@ impl Confidence {
                     .init_won
                     .map(|_| hyps[self.chosen].start.from == StartFrom::Init);
             }
+            // the sparse reason compared the old choice with its runner-up;
+            // after the swap say which way it went, in the new roles
             self.reason = format!(
-                "{}; the dense maps decided for the runner-up ({})",
-                self.reason, decision.criterion
+                "the sparse choice #{} (now the runner-up) was overturned for #{} by the dense maps ({}); before: {}",
+                decision.sparse_choice.hypothesis, decision.runner_up.hypothesis, decision.criterion, self.reason
             );
         }
         self.dense_decision = Some(decision);

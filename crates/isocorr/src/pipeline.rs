@@ -1392,6 +1392,14 @@ mod tie_break_tests {
         assert_eq!(d.winner, truth);
         assert_eq!(multi.confidence.chosen, truth);
         assert_eq!(multi.confidence.runner_up.as_ref().unwrap().index, wrong);
+        // the reason names the roles after the swap (a review found it
+        // saying "decided for the runner-up" when the runner-up was the loser)
+        let said = format!("#{wrong} (now the runner-up) was overturned for #{truth}");
+        assert!(
+            multi.confidence.reason.contains(&said),
+            "reason: {}",
+            multi.confidence.reason
+        );
         assert_eq!(flipped, Some(h[truth].start));
         assert_eq!(em, h[truth].em);
         assert_eq!(
