@@ -733,12 +733,7 @@ pub fn match_meshes(
     let refined = match (refined, &dense, &opts.refine) {
         (Some(r), Some(d), Some(ro)) if ro.adopt_dense => {
             let solver = target.solver(opts.geodesic);
-            let start: Vec<crate::mesh::VertexId> = em
-                .many_to_one
-                .pairs
-                .iter()
-                .map(|&(_, t)| target_sample.bases[t.idx()])
-                .collect();
+            let start = em_start(&em, &target_sample);
             let at: Vec<crate::mesh::VertexId> = source_sample
                 .bases
                 .iter()
@@ -820,6 +815,16 @@ fn refine_em(
     )
 }
 
+/// Where refinement starts: the target vertex of each source base under
+/// `em`'s many-to-one map (also what an adopted map's D_iso is held to).
+fn em_start(em: &EmResult, target_sample: &Sample) -> Vec<crate::mesh::VertexId> {
+    em.many_to_one
+        .pairs
+        .iter()
+        .map(|&(_, tb)| target_sample.bases[tb.idx()])
+        .collect()
+}
+
 /// The refined map of `em`'s many-to-one map from the samples and base
 /// geodesics of (source, target); `None` without refinement.
 fn refine_map(
@@ -832,12 +837,7 @@ fn refine_map(
 ) -> Option<crate::refine::RefinedMap> {
     opts.refine.as_ref().map(|ro| {
         let solver = target.solver(opts.geodesic);
-        let start: Vec<crate::mesh::VertexId> = em
-            .many_to_one
-            .pairs
-            .iter()
-            .map(|&(_, tb)| target_sample.bases[tb.idx()])
-            .collect();
+        let start = em_start(em, target_sample);
         crate::refine::refine(
             crate::refine::RefineInput {
                 solver: &solver,

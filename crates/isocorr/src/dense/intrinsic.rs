@@ -395,20 +395,9 @@ pub fn intrinsic_delaunay_laplacian(mesh: &TriMesh) -> (Laplacian, IntrinsicStat
 mod tests {
     use super::*;
     use crate::dense::eigen::{smallest_eigenpairs, EigenOptions};
+    use crate::dense::laplacian::tests::dense_of;
     use crate::synth::{creature, uv_sphere, Pose};
     use std::f64::consts::PI;
-
-    fn dense_of(lap: &Laplacian) -> Vec<Vec<f64>> {
-        let n = lap.n_active();
-        let mut d = vec![vec![0.0; n]; n];
-        let w = lap.stiffness.as_ref();
-        for j in 0..n {
-            for (i, v) in w.row_idx_of_col(j).zip(w.val_of_col(j)) {
-                d[i][j] += *v;
-            }
-        }
-        d
-    }
 
     /// A planar nx × ny grid, cells split along the diagonal, vertex (i, j)
     /// at `at(i, j)`.

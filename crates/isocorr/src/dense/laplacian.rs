@@ -200,11 +200,13 @@ fn norm(a: [f64; 3]) -> f64 {
 
 #[cfg(test)]
 #[allow(clippy::needless_range_loop)] // index loops read as the matrix formulas
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::synth::{creature, uv_sphere, Pose};
 
-    fn dense_of(lap: &Laplacian) -> Vec<Vec<f64>> {
+    /// The stiffness as a dense n × n matrix (also the intrinsic
+    /// Laplacian's tests).
+    pub(crate) fn dense_of(lap: &Laplacian) -> Vec<Vec<f64>> {
         let n = lap.n_active();
         let mut d = vec![vec![0.0; n]; n];
         let w = lap.stiffness.as_ref();
