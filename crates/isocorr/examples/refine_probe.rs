@@ -502,11 +502,14 @@ fn main() {
                 );
                 // what refine::adopt costs on top of the dense map
                 let t = Instant::now();
-                let adopted = isocorr::refine::adopt(input, refined.clone(), &at, &opts, par);
+                let adopted = isocorr::refine::adopt(input, &at, &opts, par);
                 line += &format!(
                     " adopt {:.0} ms ({})",
                     t.elapsed().as_secs_f64() * 1e3,
-                    if adopted.adopted { "adopted" } else { "kept" }
+                    match &adopted {
+                        Some(a) => format!("adopted after {} polish moves", a.rounds),
+                        None => "kept".to_string(),
+                    }
                 );
                 // a distortion polish of the spectral map at the bases
                 for width in [1.0, 1.5] {

@@ -653,39 +653,11 @@ pub fn match_meshes(
     // ---- end of issue 10's call site ----
     let t_em = ms(t);
 
-    progress(Stage::Refine);
-    let t = Instant::now();
-    let refined = refine_map(
-        target,
-        (&source_sample, &target_sample),
-        (&source_geodesics, &target_geodesics),
-        &em,
-        opts,
-        par,
-    );
-    // the method's fields served refinement only
-    target_geodesics.fields = None;
-    let t_refine = ms(t);
-
     let t = Instant::now();
     let dense = match &opts.dense {
         None => None,
         Some(dopts) => {
             progress(Stage::Dense);
-            // seeds: the refined points, else the many-to-one map's bases
-            let seeds: Vec<(crate::mesh::VertexId, crate::mesh::VertexId)> = match &refined {
-                Some(r) => source_sample
-                    .bases
-                    .iter()
-                    .copied()
-                    .zip(r.target_vertices.iter().copied())
-                    .collect(),
-                None => {
-                    em.many_to_one
-                        .to_vertices(&source_sample.bases, &target_sample.bases)
-                        .pairs
-                }
-            };
             // kept for a runner-up's dense map (the tie-break below)
             let spectra = crate::dense::spectra(&source.mesh, &target.mesh, dopts, par)
                 .map_err(MatchError::Dense)?;
@@ -693,7 +665,7 @@ pub fn match_meshes(
                 &spectra,
                 &source.mesh,
                 &target.mesh,
-                &seeds,
+                &em_seeds(&em, &source_sample, &target_sample),
                 dopts,
                 par,
             )
@@ -702,7 +674,7 @@ pub fn match_meshes(
         }
     };
     // ---- issue 11 (TIE): an ambiguous sparse choice decided by dense maps ----
-    let (em, refined, dense, signs) = match (&opts.dense, dense) {
+    let (em, dense, signs) = match (&opts.dense, dense) {
         (Some(dopts), Some((spectra, d))) => {
             let tie = TieInput {
                 source,
@@ -714,44 +686,32 @@ pub fn match_meshes(
                 dense: dopts,
                 spectra: &spectra,
             };
-            let (em, refined, d, flipped) =
-                dense_tie_break(&tie, &mut multi, em, refined, d, opts, par)?;
+            let (em, d, flipped) = dense_tie_break(&tie, &mut multi, em, d, opts, par)?;
             let signs = match flipped {
                 Some(st) => crate::spectral::pattern_signs(st.pattern, signs.len()),
                 None => signs,
             };
-            (em, refined, Some(d), signs)
+            (em, Some(d), signs)
         }
-        (_, d) => (em, refined, d.map(|(_, d)| d), signs),
+        (_, d) => (em, d.map(|(_, d)| d), signs),
     };
     // ---- end of TIE's block ----
     let t_dense = ms(t);
-    // issue 11: the dense map read at the source bases replaces the
-    // refined map when it does not raise D_iso above the start's
-    // (refine::adopt; docs/refine.md says why)
+
+    progress(Stage::Refine);
     let t = Instant::now();
-    let refined = match (refined, &dense, &opts.refine) {
-        (Some(r), Some(d), Some(ro)) if ro.adopt_dense => {
-            let solver = target.solver(opts.geodesic);
-            let start = em_start(&em, &target_sample);
-            let at: Vec<crate::mesh::VertexId> = source_sample
-                .bases
-                .iter()
-                .map(|&v| d.target_of[v.idx()])
-                .collect();
-            let input = crate::refine::RefineInput {
-                solver: &solver,
-                target_bases: &target_sample.bases,
-                target_geodesics: &target_geodesics,
-                source_geodesics: &source_geodesics,
-                start: &start,
-                radius: source_sample.radius,
-            };
-            Some(crate::refine::adopt(input, r, &at, ro, par))
-        }
-        (r, _, _) => r,
-    };
-    let t_refine = t_refine + ms(t);
+    let refined = refine_map(
+        target,
+        (&source_sample, &target_sample),
+        (&source_geodesics, &target_geodesics),
+        &em,
+        dense.as_ref(),
+        opts,
+        par,
+    );
+    // the method's fields served refinement only
+    target_geodesics.fields = None;
+    let t_refine = ms(t);
     Ok(Match {
         source_sample,
         target_sample,
@@ -789,30 +749,12 @@ struct TieInput<'a> {
     source_sample: &'a Sample,
     target_sample: &'a Sample,
     source_geodesics: &'a BaseGeodesics,
-    /// The method's target geodesics (fields may be gone: refinement then
-    /// computes the ones it needs).
+    /// The method's target geodesics.
     target_geodesics: &'a BaseGeodesics,
     dense: &'a crate::dense::DenseOptions,
     /// The sparse choice's dense map was made from these: the runner-up's
     /// reuses them.
     spectra: &'a crate::dense::Spectra,
-}
-
-/// The refined map of `em`'s many-to-one map (`None` without refinement).
-fn refine_em(
-    t: &TieInput,
-    em: &EmResult,
-    opts: &MatchOptions,
-    par: Parallelism,
-) -> Option<crate::refine::RefinedMap> {
-    refine_map(
-        t.target,
-        (t.source_sample, t.target_sample),
-        (t.source_geodesics, t.target_geodesics),
-        em,
-        opts,
-        par,
-    )
 }
 
 /// Where refinement starts: the target vertex of each source base under
@@ -826,60 +768,68 @@ fn em_start(em: &EmResult, target_sample: &Sample) -> Vec<crate::mesh::VertexId>
 }
 
 /// The refined map of `em`'s many-to-one map from the samples and base
-/// geodesics of (source, target); `None` without refinement.
+/// geodesics of (source, target); `None` without refinement. With a dense
+/// map (and `adopt_dense`), its points at the source bases, polished up to
+/// the start's D_iso ([`crate::refine::adopt`]); the distortion search
+/// ([`crate::refine::refine`]) otherwise, or when that fails.
 fn refine_map(
     target: &PreparedMesh,
     (source_sample, target_sample): (&Sample, &Sample),
     (source_geodesics, target_geodesics): (&BaseGeodesics, &BaseGeodesics),
     em: &EmResult,
+    dense: Option<&crate::dense::DenseMap>,
     opts: &MatchOptions,
     par: Parallelism,
 ) -> Option<crate::refine::RefinedMap> {
     opts.refine.as_ref().map(|ro| {
         let solver = target.solver(opts.geodesic);
         let start = em_start(em, target_sample);
-        crate::refine::refine(
-            crate::refine::RefineInput {
-                solver: &solver,
-                target_bases: &target_sample.bases,
-                target_geodesics,
-                source_geodesics,
-                start: &start,
-                radius: source_sample.radius,
-            },
-            ro,
-            par,
-        )
+        let input = crate::refine::RefineInput {
+            solver: &solver,
+            target_bases: &target_sample.bases,
+            target_geodesics,
+            source_geodesics,
+            start: &start,
+            radius: source_sample.radius,
+        };
+        let adopted = dense.filter(|_| ro.adopt_dense).and_then(|d| {
+            let at: Vec<crate::mesh::VertexId> = source_sample
+                .bases
+                .iter()
+                .map(|&v| d.target_of[v.idx()])
+                .collect();
+            crate::refine::adopt(input, &at, ro, par)
+        });
+        adopted.unwrap_or_else(|| crate::refine::refine(input, ro, par))
     })
 }
 
-/// The dense map seeded by the refined points, else by `em`'s many-to-one
-/// map at the bases.
+/// The dense map's seeds: `em`'s many-to-one map at the bases. Measured
+/// against the refined points as seeds (docs/dense.md): as good or better
+/// (evenly spread points; the distortion search's are not), and the
+/// refinement can then start from the dense map.
+fn em_seeds(
+    em: &EmResult,
+    source_sample: &Sample,
+    target_sample: &Sample,
+) -> Vec<(crate::mesh::VertexId, crate::mesh::VertexId)> {
+    em.many_to_one
+        .to_vertices(&source_sample.bases, &target_sample.bases)
+        .pairs
+}
+
+/// The dense map of `em` (seeded by its many-to-one map) from the
+/// sparse choice's eigenpairs.
 fn dense_from(
     t: &TieInput,
     em: &EmResult,
-    refined: Option<&crate::refine::RefinedMap>,
     par: Parallelism,
 ) -> Result<crate::dense::DenseMap, MatchError> {
-    let seeds: Vec<(crate::mesh::VertexId, crate::mesh::VertexId)> = match refined {
-        Some(r) => t
-            .source_sample
-            .bases
-            .iter()
-            .copied()
-            .zip(r.target_vertices.iter().copied())
-            .collect(),
-        None => {
-            em.many_to_one
-                .to_vertices(&t.source_sample.bases, &t.target_sample.bases)
-                .pairs
-        }
-    };
     crate::dense::dense_map_from(
         t.spectra,
         &t.source.mesh,
         &t.target.mesh,
-        &seeds,
+        &em_seeds(em, t.source_sample, t.target_sample),
         t.dense,
         par,
     )
@@ -891,23 +841,21 @@ const TIE_CRITERION: &str = "the runner-up's dense map must both distort less (s
 
 /// Issue 11: when the sparse choice is ambiguous (or always, under
 /// [`DenseTieBreak::Always`]) and has a runner-up, make the runner-up's
-/// refined and dense maps too, score both dense maps
-/// ([`crate::dense::select`]) and keep the better; the decision goes into
-/// `multi.confidence`. Returns the EM result, refined map and dense map to
-/// use (the runner-up's when it won) and, when it won, its start.
+/// dense map too, score both dense maps ([`crate::dense::select`]) and
+/// keep the better; the decision goes into `multi.confidence`. Returns the
+/// EM result and dense map to use (the runner-up's when it won) and, when
+/// it won, its start. Refinement runs after, on the winner.
 #[allow(clippy::type_complexity)]
 fn dense_tie_break(
     t: &TieInput,
     multi: &mut MultiStart,
     em: EmResult,
-    refined: Option<crate::refine::RefinedMap>,
     dense: crate::dense::DenseMap,
     opts: &MatchOptions,
     par: Parallelism,
 ) -> Result<
     (
         EmResult,
-        Option<crate::refine::RefinedMap>,
         crate::dense::DenseMap,
         Option<crate::hypotheses::Start>,
     ),
@@ -921,12 +869,11 @@ fn dense_tie_break(
         DenseTieBreak::Always => true,
     };
     let Some(ru) = multi.confidence.runner_up.as_ref().filter(|_| run) else {
-        return Ok((em, refined, dense, None));
+        return Ok((em, dense, None));
     };
     let (ci, ri) = (multi.confidence.chosen, ru.index);
     let ru_em = multi.hypotheses[ri].em.clone();
-    let ru_refined = refine_em(t, &ru_em, opts, par);
-    let ru_dense = dense_from(t, &ru_em, ru_refined.as_ref(), par)?;
+    let ru_dense = dense_from(t, &ru_em, par)?;
     let ((ns, _), (nt, _)) = par.join(
         || crate::geometry::oriented_vertex_normals(&t.source.mesh),
         || crate::geometry::oriented_vertex_normals(&t.target.mesh),
@@ -971,9 +918,9 @@ fn dense_tie_break(
             par,
         );
         let start = multi.hypotheses[ri].start;
-        (ru_em, ru_refined, ru_dense, Some(start))
+        (ru_em, ru_dense, Some(start))
     } else {
-        (em, refined, dense, None)
+        (em, dense, None)
     })
 }
 
@@ -1362,9 +1309,7 @@ mod tie_break_tests {
             spectra: &spectra,
         };
         let wrong_em = h[wrong].em.clone();
-        let wrong_refined = refine_em(&tie, &wrong_em, &opts, Parallelism::Rayon);
-        let wrong_dense =
-            dense_from(&tie, &wrong_em, wrong_refined.as_ref(), Parallelism::Rayon).unwrap();
+        let wrong_dense = dense_from(&tie, &wrong_em, Parallelism::Rayon).unwrap();
         assert!(
             dense_error(&wrong_dense, &pt) > 2.0 * right_error,
             "the wrong hypothesis's dense map is not clearly wrong"
@@ -1373,11 +1318,10 @@ mod tie_break_tests {
             dense_tie_break: DenseTieBreak::Ambiguous,
             ..opts.clone()
         };
-        let (em, refined, dense, flipped) = dense_tie_break(
+        let (em, dense, flipped) = dense_tie_break(
             &tie,
             &mut multi,
             wrong_em,
-            wrong_refined,
             wrong_dense,
             &tie_opts,
             Parallelism::Rayon,
@@ -1405,12 +1349,6 @@ mod tie_break_tests {
         assert_eq!(
             multi.confidence.base_margins_r, m.confidence.base_margins_r,
             "the per-base margins are not the new choice's"
-        );
-        let true_refined = refine_em(&tie, &h[truth].em, &opts, Parallelism::Rayon);
-        assert_eq!(
-            refined.map(|r| r.target_vertices),
-            true_refined.map(|r| r.target_vertices),
-            "the refined map is not the true hypothesis's"
         );
         assert!(dense_error(&dense, &pt) <= right_error * 1.0001);
     }

@@ -49,6 +49,11 @@ pub enum Schedule {
     /// is scored: one field at a time).
     #[serde(rename = "gauss_seidel")]
     GaussSeidel,
+    /// One point moves per round: the base whose best vertex lowers its
+    /// own distortion the most (the smallest change that helps; used to
+    /// bring a placement just under a D_iso bound, [`adopt`]).
+    #[serde(rename = "greedy")]
+    Greedy,
 }
 
 /// How the other matches weigh in a point's distortion.
@@ -91,12 +96,17 @@ pub struct RefineOptions {
     /// every joint between, so near matches place a point better.
     pub weighting: Weighting,
     /// When the match also makes a dense map, the refined map becomes the
-    /// dense map read at the source bases if that map's D_iso is at most
-    /// the start's ([`adopt`]). Default true: measured (docs/refine.md),
-    /// the spectral placement is nearer the truth than any distortion
-    /// minimum (D_grd median 0.153 r against 0.334 r on 14 pairs), and a
-    /// distortion polish of it moves it away again.
+    /// dense map read at the source bases, polished by as few greedy moves
+    /// as bring its D_iso to at most the start's ([`adopt`]); the
+    /// distortion search runs only when that fails. Default true:
+    /// measured (docs/refine.md), the spectral placement is nearer the
+    /// truth than any distortion minimum (D_grd median 0.153 r against
+    /// 0.334 r on 14 pairs), and a full distortion polish of it moves it
+    /// away again.
     pub adopt_dense: bool,
+    /// How far [`adopt`]'s polish may move a point, in multiples of r
+    /// (edge-graph distance). Default 0.25.
+    pub polish_radius: f64,
 }
 
 impl Default for RefineOptions {
@@ -111,6 +121,7 @@ impl Default for RefineOptions {
             // against 0.398 r with uniform weights (D_iso itself)
             weighting: Weighting::Local { width: 1.5 },
             adopt_dense: true,
+            polish_radius: 0.25,
         }
     }
 }
@@ -406,6 +417,12 @@ impl<'a> State<'a> {
     /// The best vertex for base i within `ball` (strictly better than its
     /// current point, else the current point), and its score.
     fn best_in(&self, i: usize, ball: &[(u32, f64)]) -> VertexId {
+        self.best_move_in(i, ball).0
+    }
+
+    /// [`Self::best_in`] and how much lower its score is than the current
+    /// point's (0 when it stays).
+    fn best_move_in(&self, i: usize, ball: &[(u32, f64)]) -> (VertexId, f64) {
         let n = self.n;
         let gs = self.input.source_geodesics.row(i);
         let score = |v: u32| -> f64 {
@@ -438,7 +455,7 @@ impl<'a> State<'a> {
                 best = (c, v);
             }
         }
-        VertexId(best.1)
+        (VertexId(best.1), score(cur.0) - best.0)
     }
 
     /// Drop exact fields no current point uses.
@@ -458,6 +475,17 @@ impl<'a> State<'a> {
 ///
 /// Panics when `input.start` is not one vertex per source base.
 pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> RefinedMap {
+    refine_until(input, opts, par, None)
+}
+
+/// [`refine`], stopping after the first kept round whose D_iso is at most
+/// `stop_at` (when given).
+fn refine_until(
+    input: RefineInput,
+    opts: &RefineOptions,
+    par: Parallelism,
+    stop_at: Option<f64>,
+) -> RefinedMap {
     let t0 = Instant::now();
     let n = input.source_geodesics.n;
     assert_eq!(
@@ -526,7 +554,8 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
     let mut d_iso_history = vec![d_iso_of(&distances)];
     let rho = opts.search_radius * input.radius * input.target_geodesics.diameter;
     let (mut rounds, mut rounds_run) = (0, 0);
-    while rounds_run < opts.max_rounds {
+    let within = |d: f64| stop_at.is_some_and(|t| d <= t);
+    while rounds_run < opts.max_rounds && !within(d_iso_history[0]) {
         rounds_run += 1;
         let before = st.points.clone();
         let balls = |points: &[VertexId], idx: &[usize]| -> Vec<Vec<(u32, f64)>> {
@@ -566,6 +595,34 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
                         if st.points[j] != *old {
                             st.fill_column(j, &mut ws);
                         }
+                    }
+                }
+                Schedule::Greedy => {
+                    let all: Vec<usize> = (0..n).collect();
+                    let b = balls(&st.points, &all);
+                    let moves: Vec<(VertexId, f64)> = match par {
+                        Parallelism::Sequential => {
+                            (0..n).map(|i| st.best_move_in(i, &b[i])).collect()
+                        }
+                        Parallelism::Rayon => (0..n)
+                            .into_par_iter()
+                            .map(|i| st.best_move_in(i, &b[i]))
+                            .collect(),
+                    };
+                    // the largest gain; ties to the lowest base index
+                    let best = (0..n).filter(|&i| moves[i].0 != st.points[i]).fold(
+                        None,
+                        |acc: Option<usize>, i| match acc {
+                            Some(a) if moves[a].1 >= moves[i].1 => Some(a),
+                            _ => Some(i),
+                        },
+                    );
+                    if let Some(i) = best {
+                        let v = moves[i].0;
+                        st.points[i] = v;
+                        st.compute_fields(&[v], Parallelism::Sequential);
+                        let mut gws = input.solver.workspace();
+                        st.fill_column(i, &mut gws);
                     }
                 }
                 Schedule::GaussSeidel => {
@@ -615,6 +672,9 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
         if d > last * (1.0 - opts.min_relative_gain) {
             break;
         }
+        if within(d_iso) {
+            break;
+        }
     }
     let moved = st
         .points
@@ -636,69 +696,90 @@ pub fn refine(input: RefineInput, opts: &RefineOptions, par: Parallelism) -> Ref
     }
 }
 
-/// The refined map replaced by `candidate` (one target vertex per source
-/// base, e.g. the dense map read at the source bases) when the
-/// candidate's D_iso is at most the start's (`refined.d_iso_history[0]`),
-/// so that refinement still never raises D_iso above its start; else
-/// `refined` unchanged. `input` is what `refined` was made from (its
-/// `start` counts the moved points). Costs one field per distinct candidate point that is
-/// not a target base (for its distances).
+/// Most greedy polish moves [`adopt`] makes, as a share of the bases: a
+/// placement that needs more is not near the D_iso bound (measured: the
+/// pairs of manifests/paper.csv that were adopted needed 0–11 moves of ≈ 90).
+const POLISH_MOVES_SHARE: f64 = 0.25;
+
+/// The dense map's points as the refined map: `candidate` (one target
+/// vertex per source base, e.g. the dense map read at the source bases),
+/// polished by single greedy moves within `opts.polish_radius` · r of it
+/// ([`Schedule::Greedy`], uniform weights, so each move lowers D_iso)
+/// only until its D_iso is at most the start's (`input.start`, the EM
+/// map), so that refinement still never raises D_iso. `None` when that
+/// bound is not reached within ⌈N/4⌉ moves: the caller then runs the
+/// distortion search ([`refine`]) instead. The histories are
+/// `[start, result]`; `rounds` counts the polish moves; `moved` counts
+/// points off the start. Costs one field per distinct candidate point
+/// that is not a target base, and one per polish move.
 ///
-/// Why the start's D_iso and not the refined one's: the distortion
-/// minimum is not at the truth (docs/refine.md), so a map nearer the
-/// truth has, as a rule, a higher D_iso than the refined one and a lower
-/// one than the EM start.
+/// Why polish only up to the start's D_iso, not to a distortion minimum:
+/// the minimum is not at the truth (docs/refine.md), so the spectral
+/// placement is nearer the truth than any distortion search from it, and
+/// a placement just above the bound (TOSCA dog0→dog3: 0.03150 against
+/// 0.03148) needs one move to satisfy it.
 ///
-/// Panics when `candidate` is not one vertex per source base.
+/// Panics when `candidate` or `input.start` is not one vertex per source
+/// base.
 pub fn adopt(
     input: RefineInput,
-    refined: RefinedMap,
     candidate: &[VertexId],
     opts: &RefineOptions,
     par: Parallelism,
-) -> RefinedMap {
+) -> Option<RefinedMap> {
     let t0 = Instant::now();
     let n = input.source_geodesics.n;
     assert_eq!(candidate.len(), n, "one candidate vertex per source base");
-    let distances = map_distances(
+    assert_eq!(input.start.len(), n, "one start vertex per source base");
+    // the start's distances come from the base geodesics: no field
+    let start_distances = map_distances(
         input.solver,
         input.target_bases,
         input.target_geodesics,
-        candidate,
+        input.start,
         par,
     );
-    let d_iso = map_d_iso(input.source_geodesics, &distances);
-    let start_d_iso = refined.d_iso_history[0];
-    let fields = candidate
-        .iter()
-        .filter(|v| !input.target_bases.contains(v))
-        .collect::<std::collections::BTreeSet<_>>()
-        .len();
-    let time_ms = refined.time_ms + t0.elapsed().as_secs_f64() * 1e3;
-    if d_iso > start_d_iso {
-        return RefinedMap {
-            time_ms,
-            fields_computed: refined.fields_computed + fields,
-            ..refined
-        };
-    }
-    let objective = match weights(input.source_geodesics, input.radius, opts.weighting) {
-        None => d_iso,
-        Some(w) => weighted_distortion(input.source_geodesics, &w, &distances),
+    let start_d_iso = map_d_iso(input.source_geodesics, &start_distances);
+    let polish_opts = RefineOptions {
+        search_radius: opts.polish_radius,
+        max_rounds: (n as f64 * POLISH_MOVES_SHARE).ceil() as usize,
+        min_relative_gain: 0.0,
+        schedule: Schedule::Greedy,
+        weighting: Weighting::Uniform,
+        ..opts.clone()
     };
-    RefinedMap {
-        moved: candidate
+    let polished = refine_until(
+        RefineInput {
+            start: candidate,
+            ..input
+        },
+        &polish_opts,
+        par,
+        Some(start_d_iso),
+    );
+    let d_iso = polished.d_iso();
+    if d_iso > start_d_iso {
+        return None;
+    }
+    let objective = |d: &[f64]| match weights(input.source_geodesics, input.radius, opts.weighting)
+    {
+        None => map_d_iso(input.source_geodesics, d),
+        Some(w) => weighted_distortion(input.source_geodesics, &w, d),
+    };
+    Some(RefinedMap {
+        moved: polished
+            .target_vertices
             .iter()
             .zip(input.start)
             .filter(|(a, b)| a != b)
             .count(),
-        target_vertices: candidate.to_vec(),
         d_iso_history: vec![start_d_iso, d_iso],
-        objective_history: vec![refined.objective_history[0], objective],
-        target_distances: distances,
-        fields_computed: refined.fields_computed + fields,
-        time_ms,
+        objective_history: vec![
+            objective(&start_distances),
+            objective(&polished.target_distances),
+        ],
+        time_ms: t0.elapsed().as_secs_f64() * 1e3,
         adopted: true,
-        ..refined
-    }
+        ..polished
+    })
 }

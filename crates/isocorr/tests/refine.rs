@@ -547,7 +547,14 @@ fn with_a_dense_map_the_refined_map_is_read_from_it_without_raising_d_iso() {
             r1.adopted,
             "{what}: the dense map's points were not adopted"
         );
-        assert_eq!(r1.target_vertices, at, "{what}");
+        // the dense map's points, but for one point per polish move
+        let differ = r1
+            .target_vertices
+            .iter()
+            .zip(&at)
+            .filter(|(a, b)| a != b)
+            .count();
+        assert!(differ <= r1.rounds, "{what}: {differ} > {}", r1.rounds);
         assert!(r1.d_iso() <= r1.d_iso_history[0], "{what}: {r1:?}");
         // its distances are the map's own, from scratch
         let solver = pt.solver(Method::EdgeDijkstra);
@@ -590,25 +597,103 @@ fn a_candidate_that_would_raise_d_iso_is_not_adopted() {
         radius: m.radius(),
     };
     let opts = RefineOptions::default();
-    let refined = refine(input, &opts, Parallelism::Rayon);
-    // scrambled: source base i on target base (i · 7) mod N_T
+    // scrambled: source base i on target base (i · 7) mod N_T, far above
+    // the start's D_iso: no short polish reaches it
     let bases = &m.target_sample.bases;
     let scrambled: Vec<VertexId> = (0..start.len())
         .map(|i| bases[(i * 7) % bases.len()])
         .collect();
-    let kept = isocorr::refine::adopt(
-        input,
-        refined.clone(),
-        &scrambled,
-        &opts,
-        Parallelism::Rayon,
-    );
-    assert!(!kept.adopted);
-    assert_eq!(kept.target_vertices, refined.target_vertices);
-    assert_eq!(kept.d_iso_history, refined.d_iso_history);
-    // the start itself is at most its own D_iso: adopted, with nothing moved
-    let same = isocorr::refine::adopt(input, refined, &start, &opts, Parallelism::Rayon);
+    assert!(isocorr::refine::adopt(input, &scrambled, &opts, Parallelism::Rayon).is_none());
+    // the start itself is at most its own D_iso: adopted, nothing moved
+    let same = isocorr::refine::adopt(input, &start, &opts, Parallelism::Rayon).unwrap();
     assert!(same.adopted);
-    assert_eq!(same.moved, 0);
+    assert_eq!((same.moved, same.rounds), (0, 0));
+    assert_eq!(same.target_vertices, start);
     assert_eq!(same.d_iso(), same.d_iso_history[0]);
+}
+
+#[test]
+fn a_candidate_just_above_the_start_is_polished_under_it_by_few_moves() {
+    let (_, pt, m) = creature_match(1, 4);
+    let solver = pt.solver(Method::EdgeDijkstra);
+    let start = em_start(&m);
+    let input = RefineInput {
+        solver: &solver,
+        target_bases: &m.target_sample.bases,
+        target_geodesics: &m.target_geodesics,
+        source_geodesics: &m.source_geodesics,
+        start: &start,
+        radius: m.radius(),
+    };
+    let start_d_iso = map_d_iso(
+        &m.source_geodesics,
+        &map_distances(
+            &solver,
+            &m.target_sample.bases,
+            &m.target_geodesics,
+            &start,
+            Parallelism::Rayon,
+        ),
+    );
+    // the start with one point pushed a few edges away: D_iso rises a
+    // little above the start's
+    let adj = &pt.adjacency;
+    let mut candidate = start.clone();
+    let mut v = candidate[0];
+    for _ in 0..3 {
+        let (a, b) = (
+            adj.offsets[v.idx()] as usize,
+            adj.offsets[v.idx() + 1] as usize,
+        );
+        v = VertexId(*adj.neighbours[a..b].iter().max().unwrap());
+    }
+    candidate[0] = v;
+    let pushed_d_iso = map_d_iso(
+        &m.source_geodesics,
+        &map_distances(
+            &solver,
+            &m.target_sample.bases,
+            &m.target_geodesics,
+            &candidate,
+            Parallelism::Rayon,
+        ),
+    );
+    assert!(
+        pushed_d_iso > start_d_iso,
+        "{pushed_d_iso} vs {start_d_iso}"
+    );
+    let r = isocorr::refine::adopt(
+        input,
+        &candidate,
+        &RefineOptions::default(),
+        Parallelism::Rayon,
+    )
+    .expect("polished under the start's D_iso");
+    assert!(r.adopted);
+    assert!(r.d_iso() <= start_d_iso, "{} > {start_d_iso}", r.d_iso());
+    assert_eq!(r.d_iso_history, vec![start_d_iso, r.d_iso()]);
+    assert!(r.rounds >= 1);
+    // one point per move, no more
+    let differ = r
+        .target_vertices
+        .iter()
+        .zip(&candidate)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert!(
+        differ <= r.rounds,
+        "{differ} points changed in {} moves",
+        r.rounds
+    );
+    // its distances are the map's own
+    assert_eq!(
+        r.target_distances,
+        map_distances(
+            &solver,
+            &m.target_sample.bases,
+            &m.target_geodesics,
+            &r.target_vertices,
+            Parallelism::Rayon,
+        )
+    );
 }
