@@ -17,6 +17,7 @@
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
+use pulp::{Arch, Simd, WithSimd};
 use rayon::prelude::*;
 
 /// Row-major copy of the first `k` columns of `phi`: row r at
@@ -156,21 +157,24 @@ pub fn nearest_rows(y: &[f64], cand: &[f64], k: usize, par: crate::Parallelism) 
     let work = |(ci, out): (usize, &mut [u32])| {
         let r0 = ci * CHUNK;
         let rows = out.len();
-        let ym = Mat::<f32>::from_fn(rows, k, |i, j| y[(r0 + i) * k + j] as f32);
-        let mut s = Mat::<f32>::zeros(rows, m);
+        let ym = Mat::<f32>::from_fn(k, rows, |j, i| y[(r0 + i) * k + j] as f32);
+        // m × rows, so that each row's m products are one contiguous
+        // column (the argmin below streams it; row-major access strode by
+        // `rows` and was most of this function's time)
+        let mut s = Mat::<f32>::zeros(m, rows);
         matmul(
             s.as_mut(),
             Accum::Replace,
+            cm.transpose(),
             ym.as_ref(),
-            cm.as_ref(),
             -2.0f32,
             Par::Seq,
         );
         for (i, o) in out.iter_mut().enumerate() {
             let mut best = f32::INFINITY;
             let mut arg = 0u32;
-            for t in 0..m {
-                let d = s[(i, t)] + norms[t];
+            for (t, (&p, &q)) in s.col_as_slice(i).iter().zip(&norms).enumerate() {
+                let d = p + q;
                 if d < best {
                     best = d;
                     arg = t as u32;
@@ -574,27 +578,15 @@ pub fn spread_by_descent(
     sweeps: usize,
     par: crate::Parallelism,
 ) -> Vec<u32> {
-    let dist = |s: usize, t: u32| -> f64 {
-        let y = &y_rows[s * k..(s + 1) * k];
-        let p = &phi_t_rows[t as usize * kk..t as usize * kk + k];
-        y.iter().zip(p).map(|(a, b)| (a - b) * (a - b)).sum()
-    };
-    let descend = |s: usize, mut t: u32| -> (u32, f64) {
-        let mut d = dist(s, t);
-        loop {
-            let (o, nb) = target_nbrs;
-            let mut best = (t, d);
-            for &u in &nb[o[t as usize] as usize..o[t as usize + 1] as usize] {
-                let du = dist(s, u);
-                if du < best.1 || (du == best.1 && u < best.0) {
-                    best = (u, du);
-                }
-            }
-            if best.0 == t {
-                return (t, d);
-            }
-            (t, d) = best;
-        }
+    let arch = Arch::new();
+    let descend = |s: usize, t: u32| -> (u32, f64) {
+        arch.dispatch(Descend {
+            y: &y_rows[s * k..(s + 1) * k],
+            phi_t_rows,
+            kk,
+            target_nbrs,
+            start: t,
+        })
     };
     let n = start.len();
     let run = |f: &(dyn Fn(usize) -> (u32, f64) + Sync)| -> Vec<(u32, f64)> {
@@ -643,6 +635,91 @@ pub fn spread_by_descent(
     cur.into_iter().map(|(t, _)| t).collect()
 }
 
+/// One descent of [`spread_by_descent`]: from `start`, move to the
+/// neighbour nearest `y` in the embedding while one is strictly nearer
+/// (lowest index on a tie); returns the vertex and its squared distance.
+/// Written as a `pulp` kernel because the squared distances of k ≈ 100
+/// doubles are the descent's whole cost and a plain sum (one dependent add
+/// per element) does not vectorise: four SIMD accumulators do (runtime
+/// dispatch, as in the eigen-solve's kernels; the summation order depends
+/// only on k and the machine's SIMD width, never on the thread count).
+struct Descend<'a> {
+    y: &'a [f64],
+    phi_t_rows: &'a [f64],
+    kk: usize,
+    target_nbrs: (&'a [u32], &'a [u32]),
+    start: u32,
+}
+
+impl WithSimd for Descend<'_> {
+    type Output = (u32, f64);
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) -> (u32, f64) {
+        let Descend {
+            y,
+            phi_t_rows,
+            kk,
+            target_nbrs: (o, nb),
+            start,
+        } = self;
+        let k = y.len();
+        let (yh, yt) = S::as_simd_f64s(y);
+        // a macro, not a closure: closures do not inherit the target
+        // features, and the intrinsics then run as calls (measured: several
+        // times slower than the scalar loop)
+        macro_rules! dist {
+            ($t:expr) => {
+                sq_dist(
+                    simd,
+                    (yh, yt),
+                    &phi_t_rows[$t as usize * kk..$t as usize * kk + k],
+                )
+            };
+        }
+        let (mut t, mut d) = (start, dist!(start));
+        loop {
+            let mut best = (t, d);
+            for &u in &nb[o[t as usize] as usize..o[t as usize + 1] as usize] {
+                let du = dist!(u);
+                if du < best.1 || (du == best.1 && u < best.0) {
+                    best = (u, du);
+                }
+            }
+            if best.0 == t {
+                return (t, d);
+            }
+            (t, d) = best;
+        }
+    }
+}
+
+/// ‖y − p‖² with four SIMD accumulators (`y` already split by
+/// `S::as_simd_f64s`).
+#[inline(always)]
+fn sq_dist<S: Simd>(simd: S, (yh, yt): (&[S::f64s], &[f64]), p: &[f64]) -> f64 {
+    let (ph, pt) = S::as_simd_f64s(p);
+    let mut acc = [simd.splat_f64s(0.0); 4];
+    let mut it = yh.chunks_exact(4).zip(ph.chunks_exact(4));
+    for (a, b) in &mut it {
+        for l in 0..4 {
+            let d = simd.sub_f64s(a[l], b[l]);
+            acc[l] = simd.mul_add_f64s(d, d, acc[l]);
+        }
+    }
+    let rest = yh.len() / 4 * 4;
+    for (l, (&a, &b)) in yh[rest..].iter().zip(&ph[rest..]).enumerate() {
+        let d = simd.sub_f64s(a, b);
+        acc[l] = simd.mul_add_f64s(d, d, acc[l]);
+    }
+    let v = simd.add_f64s(simd.add_f64s(acc[0], acc[1]), simd.add_f64s(acc[2], acc[3]));
+    simd.reduce_sum_f64s(v)
+        + yt.iter()
+            .zip(pt)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -662,26 +739,15 @@ mod tests {
         tgt: &Adjacency,
         sweeps: usize,
     ) -> Vec<u32> {
-        let dist = |s: usize, t: u32| -> f64 {
-            (0..k)
-                .map(|j| (y[s * k + j] - z[t as usize * k + j]).powi(2))
-                .sum()
-        };
-        let descend = |s: usize, mut t: u32| -> (u32, f64) {
-            let mut d = dist(s, t);
-            loop {
-                let mut best = (t, d);
-                for &u in tgt.row(t as usize).0 {
-                    let du = dist(s, u);
-                    if du < best.1 || (du == best.1 && u < best.0) {
-                        best = (u, du);
-                    }
-                }
-                if best.0 == t {
-                    return (t, d);
-                }
-                (t, d) = best;
-            }
+        // the same descent kernel: what is checked is the skipping
+        let descend = |s: usize, t: u32| -> (u32, f64) {
+            Arch::new().dispatch(Descend {
+                y: &y[s * k..(s + 1) * k],
+                phi_t_rows: z,
+                kk: k,
+                target_nbrs: (&tgt.offsets[..], &tgt.neighbours[..]),
+                start: t,
+            })
         };
         let mut cur: Vec<(u32, f64)> = (0..start.len()).map(|s| descend(s, start[s])).collect();
         for _ in 0..sweeps {
@@ -869,5 +935,51 @@ mod tests {
             differs_from_no_sweep,
             "the propagation changed nothing: a weak test"
         );
+    }
+    /// The SIMD descent against scalar distances: at widths that leave
+    /// tails (k = 1, 3, 37, 100, 101) it stops at a vertex no neighbour of
+    /// which is nearer, and reports that vertex's squared distance. Fails
+    /// if a lane or the tail is dropped from the sum.
+    #[test]
+    fn the_simd_descent_stops_at_a_scalar_local_minimum_with_its_distance() {
+        let tgt = creature(&Pose::numbered(4));
+        let adj = Adjacency::from_mesh(&tgt);
+        let n = tgt.n_vertices();
+        for k in [1usize, 3, 37, 100, 101] {
+            // smooth functions of position, so the descent travels far
+            let z: Vec<f64> = (0..n)
+                .flat_map(|v| {
+                    let p = tgt.positions[v];
+                    (0..k).map(move |j| ((j + 1) as f64 * 0.7 * p[j % 3] + j as f64).sin())
+                })
+                .collect();
+            let scalar = |y: &[f64], t: u32| -> f64 {
+                (0..k).map(|j| (y[j] - z[t as usize * k + j]).powi(2)).sum()
+            };
+            for probe in [0usize, n / 3, n - 1] {
+                let y: Vec<f64> = z[probe * k..(probe + 1) * k]
+                    .iter()
+                    .map(|x| x + 0.01)
+                    .collect();
+                let (t, d) = Arch::new().dispatch(Descend {
+                    y: &y,
+                    phi_t_rows: &z,
+                    kk: k,
+                    target_nbrs: (&adj.offsets, &adj.neighbours),
+                    start: ((probe + n / 2) % n) as u32,
+                });
+                let want = scalar(&y, t);
+                assert!(
+                    (d - want).abs() <= 1e-12 * want.max(1.0),
+                    "k {k}: {d} vs {want}"
+                );
+                for &u in adj.row(t as usize).0 {
+                    assert!(
+                        scalar(&y, u) >= want - 1e-12 * want.max(1.0),
+                        "k {k}: neighbour {u} is nearer than the stop {t}"
+                    );
+                }
+            }
+        }
     }
 }
