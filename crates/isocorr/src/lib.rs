@@ -23,6 +23,7 @@
 //! | dense map: cotan Laplacian, eigenpairs, functional map + ZoomOut | [`dense`] |
 //! | measures of a map: D_iso, D_grd, Princeton error | [`eval`] |
 //! | procedural shapes with known ground truth | [`synth`] |
+//! | manifests of pairs run and summarised, in shards too | [`harness`] |
 //!
 //! [`pipeline`] strings the stages together for the common case.
 #![warn(missing_docs)]
@@ -37,6 +38,7 @@ pub mod eval;
 pub mod fuzzing;
 pub mod geodesic;
 pub mod geometry;
+pub mod harness;
 pub mod hypotheses;
 pub mod mesh;
 pub mod pipeline;

@@ -1,0 +1,438 @@
+//! The manifest runner: every row (or a shard's slice of them) matched,
+//! each result written atomically to `pairs/NAME.json`, rows already
+//! finished kept under `resume`, failures kept going past, then the dense
+//! maps of peers scored and `summary.csv` written.
+
+use super::input::{named_mesh, BUILTIN_CREATURE};
+use super::peers::{score_peers, LoadedPair, PairSpec, Peer};
+use super::result::{match_pair, PairInput, PairRequest, Timing};
+use super::shard::{write_record, RowOutcome, ShardRecord};
+use super::summary::{Outcome, PairResult, Summary};
+use super::{HarnessError, Manifest, MethodSettings, Row, Shard};
+use crate::eval::{GroundTruth, Landmarks};
+use crate::geodesic::Method;
+use crate::mesh::io::write_atomic;
+use crate::mesh::{LoadOptions, MeshWarning, TriMesh};
+use crate::pipeline::{Match, MatchMeasures, PreparedMesh};
+use crate::Parallelism;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+/// How to run a manifest.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Pairs run at once (each pair also uses the thread pool); at least 1.
+    pub jobs: usize,
+    /// The folder `$ISOCORR_DATA/` paths point into ([`default_data_dir`]).
+    pub data_dir: PathBuf,
+    /// Keep pairs whose `pairs/NAME.json` is whole and made from the same
+    /// row and options; run the others.
+    pub resume: bool,
+    /// Geodesics of the method (default edge-graph Dijkstra).
+    pub geodesics: Method,
+    /// Geodesics of the ground-truth measures (default fast marching).
+    pub truth_geodesics: Method,
+    /// A dense map for every pair with ground truth (default true).
+    pub dense: bool,
+    /// Run only this slice of the rows (and write `shard.json`).
+    pub shard: Option<Shard>,
+    /// Other methods' dense maps to score beside ours.
+    pub peers: Vec<Peer>,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            jobs: 1,
+            data_dir: default_data_dir(),
+            resume: false,
+            geodesics: Method::EdgeDijkstra,
+            truth_geodesics: Method::FastMarching,
+            dense: true,
+            shard: None,
+            peers: Vec::new(),
+        }
+    }
+}
+
+/// `$ISOCORR_DATA` when set, else `../shared/data`.
+pub fn default_data_dir() -> PathBuf {
+    std::env::var_os("ISOCORR_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("../shared/data"))
+}
+
+/// The options that shape a run's results, as `shard.json` records them.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// [`RunOptions::geodesics`].
+    pub geodesics: Method,
+    /// [`RunOptions::truth_geodesics`].
+    pub truth_geodesics: Method,
+    /// [`RunOptions::dense`].
+    pub dense: bool,
+    /// [`RunOptions::peers`].
+    pub peers: Vec<Peer>,
+}
+
+impl RunRecord {
+    /// A row's `eval_row` under these options.
+    pub fn key(&self, row: &Row) -> serde_json::Value {
+        row.key(self.geodesics, self.truth_geodesics, self.dense)
+    }
+}
+
+impl RunOptions {
+    /// The options recorded with the results.
+    pub fn record(&self) -> RunRecord {
+        RunRecord {
+            geodesics: self.geodesics,
+            truth_geodesics: self.truth_geodesics,
+            dense: self.dense,
+            peers: self.peers.clone(),
+        }
+    }
+}
+
+/// What [`run_manifest`] tells its caller as it goes (from worker threads).
+#[derive(Debug, Clone, Copy)]
+pub enum Progress<'a> {
+    /// A row finished (ran, was kept by `resume`, or failed).
+    PairDone {
+        /// The row's name.
+        name: &'a str,
+        /// Rows finished so far.
+        done: usize,
+        /// Rows this run has.
+        total: usize,
+    },
+    /// Something the user should see now (also in the pair's result).
+    Warning {
+        /// The row's name.
+        pair: &'a str,
+        /// The warning, naming its file.
+        text: &'a str,
+    },
+}
+
+/// Where manifest paths point.
+struct Resolver {
+    manifest_dir: PathBuf,
+    data: PathBuf,
+}
+
+impl Resolver {
+    fn path(&self, p: &str) -> PathBuf {
+        match p.strip_prefix("$ISOCORR_DATA/") {
+            Some(rest) => self.data.join(rest),
+            None => self.manifest_dir.join(p),
+        }
+    }
+    /// The mesh a manifest cell names, its warnings, and the name to
+    /// record for it.
+    fn mesh(
+        &self,
+        p: &str,
+        opts: &LoadOptions,
+    ) -> Result<(TriMesh, Vec<MeshWarning>, String), String> {
+        let file = self.path(p);
+        let shown = if p.starts_with(BUILTIN_CREATURE) {
+            p.to_string()
+        } else {
+            file.display().to_string()
+        };
+        named_mesh(p, &file, opts)
+            .map(|(m, w)| (m, w, shown))
+            .map_err(|e| e.to_string())
+    }
+}
+
+/// Run a manifest's rows (the slice of `opts.shard`, else all) into
+/// `out_dir`: `pairs/NAME.json` per finished row, `summary.csv`, and for a
+/// shard `shard.json`. A row's failure is its outcome, not the run's: the
+/// run fails only when it cannot start or write its outputs.
+///
+/// ```no_run
+/// use isocorr::harness::{run_manifest, Manifest, RunOptions};
+/// let manifest = Manifest::read("manifests/creature.csv".as_ref()).unwrap();
+/// let summary = run_manifest(&manifest, &RunOptions::default(), "out".as_ref(), &|_| {}).unwrap();
+/// print!("{}", summary.csv());
+/// ```
+pub fn run_manifest(
+    manifest: &Manifest,
+    opts: &RunOptions,
+    out_dir: &Path,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Summary, HarnessError> {
+    if opts.jobs == 0 {
+        return Err(HarnessError::Options("--jobs must be at least 1".into()));
+    }
+    let rows: Vec<&Row> = manifest
+        .rows
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| opts.shard.is_none_or(|s| s.holds(*i)))
+        .map(|(_, r)| r)
+        .collect();
+    let res = Resolver {
+        manifest_dir: manifest.dir(),
+        data: opts.data_dir.clone(),
+    };
+    let record = opts.record();
+    let pairs_dir = out_dir.join("pairs");
+    std::fs::create_dir_all(&pairs_dir).map_err(|error| HarnessError::CreateDir {
+        dir: pairs_dir.clone(),
+        error,
+    })?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.jobs)
+        .build()
+        .map_err(|e| HarnessError::Options(format!("cannot start {} job(s): {e}", opts.jobs)))?;
+    let done = AtomicUsize::new(0);
+    let outcomes: Vec<Outcome> = pool.install(|| {
+        use rayon::prelude::*;
+        rows.par_iter()
+            .map(|row| {
+                // A panic in one pair is that pair's failure, not the run's.
+                let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    run_row(row, &res, &record, out_dir, opts.resume, progress)
+                }))
+                .unwrap_or_else(|_| Err("internal error (panic) while matching this pair".into()));
+                progress(Progress::PairDone {
+                    name: &row.name,
+                    done: done.fetch_add(1, Ordering::Relaxed) + 1,
+                    total: rows.len(),
+                });
+                Outcome {
+                    row: (*row).clone(),
+                    result,
+                }
+            })
+            .collect()
+    });
+    let peers = if opts.peers.is_empty() {
+        Vec::new()
+    } else {
+        score_peers(
+            &opts.peers,
+            &dense_specs(&rows, &res, out_dir),
+            opts.geodesics,
+            opts.truth_geodesics,
+        )
+    };
+    if let Some(shard) = opts.shard {
+        write_record(
+            out_dir,
+            &ShardRecord {
+                isocorr_version: env!("CARGO_PKG_VERSION").into(),
+                shard,
+                manifest: manifest.path.clone(),
+                rows: manifest.rows.clone(),
+                options: record.clone(),
+                outcomes: outcomes
+                    .iter()
+                    .map(|o| RowOutcome {
+                        name: o.row.name.clone(),
+                        error: o.result.as_ref().err().cloned(),
+                    })
+                    .collect(),
+                peers: peers.clone(),
+            },
+        )?;
+    }
+    let summary = Summary::new(manifest.path.clone(), record, opts.shard, outcomes, peers);
+    summary.write_csv(out_dir)?;
+    Ok(summary)
+}
+
+/// Measures of the maps from the first start, the paper's single start:
+/// [`crate::hypotheses::starts`] puts the best-ranked sign pattern
+/// (no exchange) first, the one start that `--starts 1` runs, and EM from
+/// it is deterministic, so its maps are those of a `--starts 1` run
+/// (a test compares the two) without a second match. The spectral
+/// baseline does not depend on the start. When the first start was
+/// chosen its maps are the result's, so its measures are too; otherwise
+/// they are measured here, on the meshes prepared again (`match_pair`
+/// does not hand its prepared meshes back). Measured on
+/// manifests/paper.csv: 40 of 65 pairs prepared again, 2.9 s of the
+/// eval's 72.6 s.
+fn single_start(
+    m: &Match,
+    measures: &MatchMeasures,
+    meshes: (TriMesh, TriMesh),
+    truth: Option<&GroundTruth>,
+    landmarks: Option<&Landmarks>,
+) -> MatchMeasures {
+    if m.confidence.chosen == 0 {
+        return measures.clone();
+    }
+    let (ps, pt) = rayon::join(
+        || PreparedMesh::new(meshes.0, Parallelism::Rayon),
+        || PreparedMesh::new(meshes.1, Parallelism::Rayon),
+    );
+    let em = &m.hypotheses[0].em;
+    let f = |map| m.measure(map, &ps, &pt, truth, landmarks);
+    MatchMeasures {
+        initial_one_to_one: f(&em.initial_one_to_one),
+        one_to_one: f(&em.one_to_one),
+        many_to_one: f(&em.many_to_one),
+        spectral_baseline: measures.spectral_baseline.clone(),
+        // the single start is not refined: its row of `refined` stays empty
+        refined: None,
+        dense: None,
+    }
+}
+
+/// The row's ground truth on the loaded meshes.
+fn ground_truth(
+    row: &Row,
+    res: &Resolver,
+    sm: &TriMesh,
+    tm: &TriMesh,
+) -> Result<Option<GroundTruth>, String> {
+    Ok(match row.ground_truth.as_str() {
+        "none" => None,
+        "identity" => Some(GroundTruth::check_identity(sm, tm).map_err(|e| e.to_string())?),
+        file => Some(GroundTruth::from_file(&res.path(file), sm, tm).map_err(|e| e.to_string())?),
+    })
+}
+
+/// The pairs with ground truth, for scoring dense maps.
+fn dense_specs<'a>(rows: &[&'a Row], res: &'a Resolver, out_dir: &Path) -> Vec<PairSpec<'a>> {
+    rows.iter()
+        .filter(|r| r.ground_truth != "none")
+        .map(|&row| PairSpec {
+            name: &row.name,
+            group: &row.group,
+            load: Box::new(move || {
+                let opts = LoadOptions {
+                    largest_component: row.largest_component,
+                };
+                let (sm, tm) = rayon::join(
+                    || res.mesh(&row.source, &opts),
+                    || res.mesh(&row.target, &opts),
+                );
+                let ((source, ..), (target, ..)) = (sm?, tm?);
+                let truth = ground_truth(row, res, &source, &target)?
+                    .ok_or_else(|| "no ground truth".to_string())?;
+                Ok(LoadedPair {
+                    source,
+                    target,
+                    truth,
+                })
+            }),
+            result_file: out_dir.join("pairs").join(format!("{}.json", row.name)),
+            radius: row.radius,
+        })
+        .collect()
+}
+
+fn run_row(
+    row: &Row,
+    res: &Resolver,
+    record: &RunRecord,
+    out_dir: &Path,
+    resume: bool,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<PairResult, String> {
+    let file = out_dir.join("pairs").join(format!("{}.json", row.name));
+    let key = record.key(row);
+    if resume {
+        let done = std::fs::read(&file)
+            .ok()
+            .and_then(|b| PairResult::read(&b, &file, &key));
+        if let Some(done) = done {
+            return Ok(done);
+        }
+    }
+    let start = Instant::now();
+    let load_opts = LoadOptions {
+        largest_component: row.largest_component,
+    };
+    let (sm, tm) = rayon::join(
+        || res.mesh(&row.source, &load_opts),
+        || res.mesh(&row.target, &load_opts),
+    );
+    let ((sm, sw, sp), (tm, tw, tp)) = (sm?, tm?);
+    let truth = ground_truth(row, res, &sm, &tm)?;
+    let landmarks = match (&row.landmarks, &row.symmetry) {
+        (Some(l), Some(y)) => Some(
+            Landmarks::from_files(&res.path(l), &res.path(y), sm.n_vertices())
+                .map_err(|e| e.to_string())?,
+        ),
+        (None, None) => None,
+        _ => return Err("'landmarks' and 'symmetry' go together".into()),
+    };
+    let load = start.elapsed().as_secs_f64() * 1e3;
+    let settings = MethodSettings {
+        radius: row.radius,
+        bases: row.bases,
+        dims: row.dims.unwrap_or(6),
+        max_iters: row.max_iters.unwrap_or(20),
+        allow_reflection: row.allow_reflection,
+        starts: row.starts.unwrap_or(64),
+        geodesics: record.geodesics,
+        truth_geodesics: record.truth_geodesics,
+        ..MethodSettings::default()
+    };
+    let opts = crate::pipeline::MatchOptions {
+        dense: (record.dense && truth.is_some()).then(Default::default),
+        ..settings
+            .match_options(truth.is_some())
+            .map_err(|e| e.to_string())?
+    };
+    let (sp, tp) = (PathBuf::from(sp), PathBuf::from(tp));
+    let meshes = (sm.clone(), tm.clone());
+    let truth_kept = truth.clone();
+    let run = match_pair(
+        PairRequest {
+            source: PairInput {
+                path: &sp,
+                mesh: sm,
+                warnings: sw,
+            },
+            target: PairInput {
+                path: &tp,
+                mesh: tm,
+                warnings: tw,
+            },
+            load: load_opts,
+            truth,
+            truth_label: &row.ground_truth,
+            landmarks: landmarks.as_ref(),
+            options: &opts,
+            timing: Timing { load, total: start },
+        },
+        &mut |_| {},
+    )
+    .map_err(|e| e.to_string())?;
+    if let Some(w) = &run.coverage_warning {
+        progress(Progress::Warning {
+            pair: &row.name,
+            text: &format!("{}: {w}", row.ground_truth),
+        });
+    }
+    let (mut value, m) = (run.value, run.matched);
+    let single = single_start(
+        &m,
+        &run.measures,
+        meshes,
+        truth_kept.as_ref(),
+        landmarks.as_ref(),
+    );
+    value["single_start"] = serde_json::json!({
+        "hypothesis": 0,
+        "start": m.hypotheses[0].start,
+        "measures": single,
+    });
+    value["eval_row"] = key.clone();
+    let mut bytes = serde_json::to_vec_pretty(&value).map_err(|e| e.to_string())?;
+    bytes.push(b'\n');
+    write_atomic(&file, &bytes).map_err(|e| format!("cannot write {}: {e}", file.display()))?;
+    // read back from the very bytes written, as a resume or a merge reads
+    // them, so that all three give the same summary
+    PairResult::read(&bytes, &file, &key)
+        .ok_or_else(|| format!("internal error: {} does not read back", file.display()))
+}
