@@ -2,7 +2,7 @@
 
 use crate::{CliError, CliResult, Failure};
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use isocorr::mesh::io::{read_mesh, write_atomic, write_mesh, LoadedMesh};
+use isocorr::mesh::io::{write_atomic, write_mesh, LoadedMesh};
 use isocorr::mesh::{LoadOptions, MeshWarning, TriMesh};
 use isocorr::pipeline::PreparedMesh;
 use isocorr::sampling::Spacing;
@@ -47,8 +47,10 @@ enum Command {
     /// Match two poses of the built-in creature (no data needed) and print the summary.
     Demo(crate::match_cmd::DemoArgs),
     /// Run every pair of a manifest; write per-pair results, summary.csv and summary.md.
-    #[command(after_long_help = crate::eval_cmd::MANIFEST_FORMAT)]
+    #[command(after_long_help = isocorr::harness::manifest::FORMAT)]
     Eval(crate::eval_cmd::EvalArgs),
+    /// Join the outputs of `eval --shard K/N` (every K) into the output of one unsharded run.
+    EvalMerge(crate::eval_cmd::MergeArgs),
     /// Draw a result: both meshes side by side, matched bases in shared colours, worst matches as lines.
     Render(crate::render_cmd::RenderArgs),
     /// Write a built-in shape with known ground truth.
@@ -107,79 +109,27 @@ pub struct SpacingArgs {
 
 impl SpacingArgs {
     pub fn validated(&self) -> CliResult<Spacing> {
-        match (self.radius, self.bases) {
-            (Some(r), _) if !(r.is_finite() && r > 0.0 && r <= 1.0) => Err(CliError::new(
-                Failure::BadOptions,
-                anyhow::anyhow!(
-                    "--radius must be in (0, 1] (a fraction of the geodesic diameter), got {r}"
-                ),
-            )),
-            (Some(r), _) => Ok(Spacing::Radius(r)),
-            (None, Some(n)) if n < 2 => Err(CliError::new(
-                Failure::BadOptions,
-                anyhow::anyhow!("--bases must be at least 2, got {n}"),
-            )),
-            (None, Some(n)) => Ok(Spacing::Bases(n)),
-            (None, None) => Ok(Spacing::default()),
-        }
+        isocorr::harness::options::spacing(self.radius, self.bases)
+            .map_err(|e| CliError::new(Failure::BadOptions, e))
     }
 }
 
-/// Prefix of a built-in mesh name: `builtin:creature:N` is pose N of the
-/// built-in creature (usable wherever a manifest or result names a mesh).
-pub const BUILTIN_CREATURE: &str = "builtin:creature:";
-
-/// The mesh a name stands for: a built-in name, else a mesh file (read and
-/// validated with `opts`), with its warnings (not printed).
+/// The mesh a name stands for ([`isocorr::harness::named_mesh`]): a
+/// built-in name, else a mesh file, with its warnings (not printed).
 pub fn named_mesh(
     name: &str,
     file: &Path,
     opts: &LoadOptions,
 ) -> CliResult<(TriMesh, Vec<MeshWarning>)> {
-    if let Some(n) = name.strip_prefix(BUILTIN_CREATURE) {
-        let pose: u32 = n.parse().map_err(|_| {
-            CliError::new(
-                Failure::BadInput,
-                anyhow::anyhow!("{name:?}: the pose of a built-in creature must be a number"),
-            )
-        })?;
-        return Ok((synth::creature(&synth::Pose::numbered(pose)), Vec::new()));
-    }
-    read_mesh(file, opts)
-        .map(|mut l| {
-            orient(&mut l.mesh, &mut l.warnings);
-            (l.mesh, l.warnings)
-        })
-        .map_err(|e| CliError::new(Failure::BadInput, e))
+    isocorr::harness::named_mesh(name, file, opts).map_err(|e| CliError::new(Failure::BadInput, e))
 }
 
-/// Orient the faces of a loaded mesh consistently (outward where closed)
-/// and say so: the match's left/right criterion reads normals of oriented
-/// faces, and the pictures shade by them. Replaces the loader's
-/// inconsistent-orientation warning, which the repair makes stale, unless
-/// a component could not be oriented.
-pub fn orient(mesh: &mut TriMesh, warnings: &mut Vec<MeshWarning>) {
-    let r = isocorr::geometry::orient_faces(mesh);
-    if r.flipped.is_empty() && r.non_orientable == 0 {
-        return;
-    }
-    if r.non_orientable == 0 {
-        warnings.retain(|w| !matches!(w, MeshWarning::InconsistentOrientation { .. }));
-    }
-    warnings.push(MeshWarning::FacesReoriented {
-        count: r.flipped.len(),
-        first: r.flipped.iter().take(10).copied().collect(),
-        non_orientable: r.non_orientable,
-    });
-}
-
-/// Read and validate a mesh; warnings are not printed (see [`warn`]), so
-/// that two meshes can load in parallel and still report in order.
+/// Read, validate and orient a mesh ([`isocorr::harness::read_oriented`]);
+/// warnings are not printed (see [`warn`]), so that two meshes can load in
+/// parallel and still report in order.
 pub fn read(path: &Path, args: &LoadArgs) -> CliResult<LoadedMesh> {
-    let mut l =
-        read_mesh(path, &args.options()).map_err(|e| CliError::new(Failure::BadInput, e))?;
-    orient(&mut l.mesh, &mut l.warnings);
-    Ok(l)
+    isocorr::harness::read_oriented(path, &args.options())
+        .map_err(|e| CliError::new(Failure::BadInput, e))
 }
 
 /// Refuse an output path that cannot be written, before any work: its
@@ -327,6 +277,7 @@ pub fn run(cli: Cli) -> CliResult<()> {
         Command::Match(a) => crate::match_cmd::match_command(*a),
         Command::Demo(a) => crate::match_cmd::demo_command(a),
         Command::Eval(a) => crate::eval_cmd::eval_command(a),
+        Command::EvalMerge(a) => crate::eval_cmd::merge_command(a),
         Command::Render(a) => crate::render_cmd::render_command(a),
         Command::Synth { shape, pose, out } => {
             check_output(&out)?;

@@ -7,8 +7,6 @@ mod match_cmd;
 mod peer;
 mod render_cmd;
 mod report;
-mod result_file;
-mod truth;
 
 use clap::Parser;
 use std::process::ExitCode;
@@ -45,6 +43,28 @@ impl CliError {
 }
 
 pub type CliResult<T> = Result<T, CliError>;
+
+/// A result file that cannot be used is bad input (exit 3).
+impl From<isocorr::harness::ResultFileError> for CliError {
+    fn from(e: isocorr::harness::ResultFileError) -> Self {
+        CliError::new(Failure::BadInput, e)
+    }
+}
+
+/// The exit code of a harness failure: a bad manifest or shard folders
+/// are bad input, options out of range bad options, an unwritable output
+/// an I/O failure. Messages are the library's, one line, no cause chain.
+impl From<isocorr::harness::HarnessError> for CliError {
+    fn from(e: isocorr::harness::HarnessError) -> Self {
+        use isocorr::harness::HarnessError as H;
+        let failure = match &e {
+            H::Manifest(_) | H::Merge(_) => Failure::BadInput,
+            H::Options(_) => Failure::BadOptions,
+            H::CreateDir { .. } | H::Write { .. } => Failure::Io,
+        };
+        CliError::new(failure, anyhow::anyhow!("{e}"))
+    }
+}
 
 fn main() -> ExitCode {
     let cli = commands::Cli::parse();

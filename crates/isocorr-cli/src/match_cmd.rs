@@ -2,21 +2,20 @@
 //! (and the CSV map), print a one-screen summary.
 
 use crate::commands::{check_outputs, print_stdout, read, warn, write_json, LoadArgs, SpacingArgs};
-use crate::result_file::ResultFile;
 use crate::{CliError, CliResult, Failure};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use isocorr::em::EmOptions;
 use isocorr::eval::{read_vertex_pairs, GroundTruth, Landmarks, MapMeasures};
 use isocorr::geodesic::Method;
-use isocorr::mesh::io::{write_atomic, write_mesh};
-use isocorr::mesh::{BaseMap, LoadOptions, MeshWarning, TriMesh, VertexMap};
-use isocorr::pipeline::{
-    match_meshes, Match, MatchError, MatchMeasures, MatchOptions, PreparedMesh, Stage,
+use isocorr::harness::result::off_bases;
+use isocorr::harness::{
+    dense_vertex_map, match_pair, result_map, result_vertex_map, MethodSettings, PairInput,
+    PairRequest, PairRun, ResultFile, Timing,
 };
-use isocorr::spectral::{SpectralError, SpectralOptions, MAX_DIMS};
-use isocorr::Parallelism;
-use serde_json::json;
+use isocorr::mesh::io::{write_atomic, write_mesh};
+use isocorr::mesh::{LoadOptions, TriMesh, VertexMap};
+use isocorr::pipeline::{Match, MatchError, MatchMeasures, MatchOptions, Stage};
+use isocorr::spectral::SpectralError;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -137,47 +136,26 @@ fn parse_method(s: &str) -> Result<Method, String> {
 }
 
 impl MethodArgs {
+    /// The method's settings as the library takes them.
+    pub(crate) fn settings(&self) -> MethodSettings {
+        MethodSettings {
+            radius: self.spacing.radius,
+            bases: self.spacing.bases,
+            dims: self.dims,
+            max_iters: self.max_iters,
+            allow_reflection: self.allow_reflection,
+            starts: self.starts,
+            geodesics: self.geodesics,
+            truth_geodesics: self.truth_geodesics,
+            refine: !self.no_refine,
+            memory_limit_mib: self.memory_limit_mib,
+        }
+    }
+
     pub(crate) fn options(&self, keep_target_fields: bool) -> CliResult<MatchOptions> {
-        if self.dims == 0 || self.dims > MAX_DIMS {
-            return Err(CliError::new(
-                Failure::BadOptions,
-                anyhow::anyhow!(
-                    "--dims must be between 1 and {MAX_DIMS} (2^dims sign patterns are tried), got {}",
-                    self.dims
-                ),
-            ));
-        }
-        if self.starts == 0 {
-            return Err(CliError::new(
-                Failure::BadOptions,
-                anyhow::anyhow!("--starts must be at least 1 (1 is the paper's single start)"),
-            ));
-        }
-        Ok(MatchOptions {
-            spacing: self.spacing.validated()?,
-            hypotheses: isocorr::hypotheses::HypothesisOptions {
-                sign_patterns: self.starts,
-                // the paper's single start means no exchange starts either
-                exchange_patterns: if self.starts == 1 { 0 } else { 8 },
-                allow_reflection: self.allow_reflection,
-                ..Default::default()
-            },
-            spectral: SpectralOptions {
-                dims: self.dims,
-                ..Default::default()
-            },
-            em: EmOptions {
-                max_iters: self.max_iters,
-                ..Default::default()
-            },
-            geodesic: self.geodesics,
-            truth_geodesic: self.truth_geodesics,
-            keep_target_fields,
-            memory_limit: Some(self.memory_limit_mib << 20),
-            refine: (!self.no_refine).then(Default::default),
-            dense: None,
-            dense_tie_break: Default::default(),
-        })
+        self.settings()
+            .match_options(keep_target_fields)
+            .map_err(|e| CliError::new(Failure::BadOptions, e))
     }
 }
 
@@ -215,199 +193,9 @@ pub(crate) fn failure_of(e: &MatchError) -> Failure {
     }
 }
 
-/// One mesh to match: its file (or built-in name), the mesh, the warnings
-/// its loading gave.
-pub struct Input<'a> {
-    pub path: &'a Path,
-    pub mesh: TriMesh,
-    pub warnings: Vec<MeshWarning>,
-}
-
-/// A mesh as the run saw it.
-struct Side<'a> {
-    /// Its file.
-    path: &'a Path,
-    /// The mesh, prepared.
-    prepared: PreparedMesh,
-    /// Its loading warnings, as text.
-    warnings: Vec<String>,
-}
-
-fn pairs_json(map: &VertexMap) -> serde_json::Value {
-    json!(map
-        .pairs
-        .iter()
-        .map(|(s, t)| [s.0, t.0])
-        .collect::<Vec<_>>())
-}
-
-/// Per pair of a map, in the map's order: `d_iso` (normalised) and, with
-/// ground truth, `d_grd` (normalised by the target diameter; null where
-/// unknown). The pictures draw the worst of them.
-fn pair_errors_json(m: &Match, map: &BaseMap, truth: Option<&GroundTruth>) -> serde_json::Value {
-    let pairs = isocorr::eval::index_pairs(map);
-    let d_iso = isocorr::eval::pair_distortions(&m.source_geodesics, &m.target_geodesics, &pairs);
-    let d_grd: Option<Vec<Option<f64>>> = truth.zip(m.truth_geodesics.as_ref()).map(|(t, g)| {
-        isocorr::eval::pair_errors(map, &m.source_sample, g, t)
-            .into_iter()
-            .map(|e| e.map(|e| e / g.diameter))
-            .collect()
-    });
-    json!({ "d_iso": d_iso, "d_grd": d_grd })
-}
-
-/// The map a match gives as its answer (a key of `maps`): the chosen
-/// hypothesis's many-to-one map refined to mesh vertices, or that
-/// many-to-one map itself when refinement was skipped (`--no-refine`).
-pub fn result_map(m: &Match) -> &'static str {
-    if m.refined.is_some() {
-        "refined"
-    } else {
-        "many_to_one"
-    }
-}
-
-/// The result map as mesh vertex pairs (see [`result_map`]).
-pub fn result_vertex_map(m: &Match) -> VertexMap {
-    match &m.refined {
-        Some(r) => m.refined_vertex_map(r),
-        None => m.vertex_map(&m.em.many_to_one),
-    }
-}
-
-/// Refined points that are not target bases.
-fn off_bases(m: &Match, r: &isocorr::refine::RefinedMap) -> usize {
-    let bases: std::collections::BTreeSet<_> = m.target_sample.bases.iter().collect();
-    r.target_vertices
-        .iter()
-        .filter(|v| !bases.contains(v))
-        .count()
-}
-
-/// The dense map as vertex pairs, one per source vertex in source order.
-fn dense_vertex_map(d: &isocorr::dense::DenseMap) -> VertexMap {
-    VertexMap {
-        pairs: d
-            .target_of
-            .iter()
-            .enumerate()
-            .map(|(s, &t)| (isocorr::mesh::VertexId(s as u32), t))
-            .collect(),
-    }
-}
-
-/// `pair_errors` of the refined map: d_iso per source base and, with
-/// ground truth, the error normalised by the target diameter (null where
-/// unknown), as its measures computed it.
-fn refined_pair_errors_json(
-    m: &Match,
-    r: &isocorr::refine::RefinedMap,
-    errors: Option<&[Option<f64>]>,
-) -> serde_json::Value {
-    let d_iso = isocorr::refine::map_pair_distortions(&m.source_geodesics, &r.target_distances);
-    let d_grd: Option<Vec<Option<f64>>> = errors
-        .zip(m.truth_geodesics.as_ref())
-        .map(|(e, g)| e.iter().map(|e| e.map(|e| e / g.diameter)).collect());
-    json!({ "d_iso": d_iso, "d_grd": d_grd })
-}
-
-/// One line per EM hypothesis, in start order.
-fn hypotheses_json(m: &Match) -> serde_json::Value {
-    let r = m.radius();
-    json!(m
-        .hypotheses
-        .iter()
-        .map(|h| json!({
-            "start": h.start,
-            "sign_cost": h.sign_cost,
-            "D_iso_r": h.D_iso / r,
-            "handedness": h.handedness,
-            "anchor_conflicts": h.anchor_conflicts,
-            "iterations": h.em.iterations.len(),
-        }))
-        .collect::<Vec<_>>())
-}
-
-fn side_json(
-    side: &Side,
-    sample: &isocorr::sampling::Sample,
-    diameter: f64,
-    diameter_estimate: f64,
-    sampling_rounds: usize,
-) -> serde_json::Value {
-    json!({
-        "path": side.path.display().to_string(),
-        "vertices": side.prepared.mesh.n_vertices(),
-        "faces": side.prepared.mesh.n_faces(),
-        "surface_area": side.prepared.area,
-        "diameter": diameter,
-        // one diameter for r and for every normalised distance; when the
-        // bases' fields saw farther than the two-sweep estimate, the mesh
-        // was sampled again at the refined diameter (sampling_rounds > 1)
-        "diameter_two_sweep": diameter_estimate,
-        "sampling_rounds": sampling_rounds,
-        "warnings": side.warnings,
-        "bases": sample.bases,
-        // W(s) minus s itself, as mesh vertex ids, per base
-        "neighbours": sample
-            .neighbourhoods
-            .iter()
-            .enumerate()
-            .map(|(b, w)| w.iter().filter(|x| x.idx() != b).map(|&x| sample.vertex(x).0).collect::<Vec<u32>>())
-            .collect::<Vec<_>>(),
-    })
-}
-
-pub struct Timing {
-    /// Reading and validating both meshes (in parallel), in ms.
-    pub load: f64,
-    /// When the pair started.
-    pub total: Instant,
-}
-
-/// Run one pair and build its RESULT.json value.
-#[allow(clippy::too_many_arguments)]
-pub fn run_match(
-    source: Input,
-    target: Input,
-    load: &LoadOptions,
-    truth: Option<GroundTruth>,
-    truth_label: &str,
-    landmarks: Option<&Landmarks>,
-    opts: &MatchOptions,
-    quiet: bool,
-    timing: Timing,
-) -> CliResult<(serde_json::Value, Match, MatchMeasures)> {
-    // adjacency, curvature and diameter estimate of both meshes, in parallel
-    let t_prep = Instant::now();
-    let texts = |w: &[MeshWarning]| w.iter().map(|w| w.to_string()).collect::<Vec<_>>();
-    let (sw, tw) = (texts(&source.warnings), texts(&target.warnings));
-    // faces the loader reversed (`commands::orient`), before the pipeline
-    // saw the mesh: the pipeline's own orientation record starts after it
-    let reoriented = |w: &[MeshWarning]| {
-        w.iter()
-            .map(|w| match w {
-                MeshWarning::FacesReoriented { count, .. } => *count,
-                _ => 0,
-            })
-            .sum::<usize>()
-    };
-    let reoriented_on_load = [reoriented(&source.warnings), reoriented(&target.warnings)];
-    let (ps, pt) = rayon::join(
-        || PreparedMesh::new(source.mesh, isocorr::Parallelism::Rayon),
-        || PreparedMesh::new(target.mesh, isocorr::Parallelism::Rayon),
-    );
-    let prepare_ms = t_prep.elapsed().as_secs_f64() * 1e3;
-    let source = Side {
-        path: source.path,
-        prepared: ps,
-        warnings: sw,
-    };
-    let target = Side {
-        path: target.path,
-        prepared: pt,
-        warnings: tw,
-    };
+/// Run one pair ([`match_pair`]) with a spinner naming the stage, print
+/// the ground truth's coverage warning, and give the exit code of a failure.
+fn run_pair(request: PairRequest, quiet: bool) -> CliResult<PairRun> {
     let bar = if quiet || !std::io::stderr().is_terminal() {
         ProgressBar::hidden()
     } else {
@@ -419,157 +207,14 @@ pub fn run_match(
         b.enable_steady_tick(std::time::Duration::from_millis(100));
         b
     };
-    let result = match_meshes(
-        &source.prepared,
-        &target.prepared,
-        opts,
-        Parallelism::Rayon,
-        &mut |stage: Stage| bar.set_message(stage.name()),
-    );
+    let label = request.truth_label.to_string();
+    let run = match_pair(request, &mut |stage: Stage| bar.set_message(stage.name()));
     bar.finish_and_clear();
-    let m = result.map_err(|e| {
-        CliError::new(
-            failure_of(&e),
-            anyhow::anyhow!(
-                "{e} (source {}, target {})",
-                source.path.display(),
-                target.path.display()
-            ),
-        )
-    })?;
-    // the meshes' own warnings first, each naming its file
-    let mut warnings: Vec<String> = [&source, &target]
-        .iter()
-        .flat_map(|side| {
-            side.warnings
-                .iter()
-                .map(move |w| format!("{}: {w}", side.path.display()))
-        })
-        .collect();
-    let (ns, nt) = (m.source_sample.len(), m.target_sample.len());
-    let gap = ns.abs_diff(nt) as f64 / ns.max(nt) as f64;
-    if gap > 0.25 {
-        warnings.push(format!(
-            "source and target bases differ by {:.0} % ({ns} vs {nt} at the same r): the shapes may be far from isometric, or differently scaled in a way the diameter does not absorb",
-            100.0 * gap
-        ));
+    let run = run.map_err(|e| CliError::new(failure_of(&e.error), anyhow::anyhow!("{e}")))?;
+    if let Some(w) = &run.coverage_warning {
+        eprintln!("isocorr: warning: {label}: {w}");
     }
-    let t_measures = Instant::now();
-    let isocorr::pipeline::Evaluation {
-        measures,
-        refined_errors,
-        dense_errors,
-    } = m.evaluate(
-        &source.prepared,
-        &target.prepared,
-        truth.as_ref(),
-        landmarks,
-    );
-    let measures_ms = t_measures.elapsed().as_secs_f64() * 1e3;
-    if let Some(w) = truth
-        .as_ref()
-        .and_then(|t| crate::truth::coverage_warning(t, &source.prepared.mesh, &measures))
-    {
-        eprintln!("isocorr: warning: {truth_label}: {w}");
-        warnings.push(w);
-    }
-    let vmap = |b: &BaseMap| m.vertex_map(b);
-    let t = &m.timings;
-    let value = json!({
-        "isocorr_version": env!("CARGO_PKG_VERSION"),
-        "source": side_json(&source, &m.source_sample, m.source_geodesics.diameter, m.diameter_estimates[0], m.sampling_rounds[0]),
-        "target": side_json(&target, &m.target_sample, m.target_geodesics.diameter, m.diameter_estimates[1], m.sampling_rounds[1]),
-        "radius": m.radius(),
-        "ground_truth": truth_label,
-        "options": {
-            "spacing": opts.spacing,
-            // null: skipped (`--no-refine`; no `--dense`)
-            "refine": opts.refine,
-            "dense": opts.dense,
-            // the dense tie-break on ambiguous verdicts (library default)
-            "dense_tie_break": opts.dense_tie_break,
-            "geodesic": opts.geodesic,
-            // the solver of D_grd, the Princeton error and the flip check
-            "truth_geodesic": opts.truth_geodesic,
-            "spectral": opts.spectral,
-            "em": opts.em,
-            "hypotheses": opts.hypotheses,
-            "largest_component": load.largest_component,
-            "threads": rayon::current_num_threads(),
-            "memory_limit_bytes": opts.memory_limit,
-        },
-        "signs": m.signs,
-        // the map to use; the others are kept for study
-        "result_map": result_map(&m),
-        "confidence": m.confidence,
-        "hypotheses": hypotheses_json(&m),
-        // `faces_reversed_on_load`: what the loader repaired; the rest is the
-        // pipeline's check of the mesh it was given (already repaired)
-        "orientation": {
-            "source": m.orientation[0],
-            "target": m.orientation[1],
-            "faces_reversed_on_load": { "source": reoriented_on_load[0], "target": reoriented_on_load[1] },
-        },
-        "maps": {
-            "initial_one_to_one": pairs_json(&vmap(&m.em.initial_one_to_one)),
-            "one_to_one": pairs_json(&vmap(&m.em.one_to_one)),
-            "many_to_one": pairs_json(&vmap(&m.em.many_to_one)),
-            "spectral_baseline": pairs_json(&vmap(&m.spectral_baseline)),
-            "refined": m.refined.as_ref().map(|r| pairs_json(&m.refined_vertex_map(r))),
-            // indexed by source vertex: maps.dense[v] = target vertex of v
-            "dense": m.dense.as_ref().map(|d| d.target_of.iter().map(|t| t.0).collect::<Vec<u32>>()),
-        },
-        "dense": m.dense.as_ref().map(|d| json!({
-            "timings_ms": d.timings_ms,
-            "seeds_used": d.seeds_used,
-            "k_schedule": d.k_schedule,
-            "eigen_basis": d.eigen_basis,
-        })),
-        "measures": measures,
-        "pair_errors": {
-            "initial_one_to_one": pair_errors_json(&m, &m.em.initial_one_to_one, truth.as_ref()),
-            "one_to_one": pair_errors_json(&m, &m.em.one_to_one, truth.as_ref()),
-            "many_to_one": pair_errors_json(&m, &m.em.many_to_one, truth.as_ref()),
-            "spectral_baseline": pair_errors_json(&m, &m.spectral_baseline, truth.as_ref()),
-            "refined": m.refined.as_ref().map(|r| refined_pair_errors_json(&m, r, refined_errors.as_deref())),
-            // per source vertex, normalised by the target diameter; null
-            // where unknown (or a far vertex beyond the measured sample)
-            "dense": dense_errors.map(|e| json!({
-                "d_grd": e.iter().map(|x| x.map(|x| x / m.target_geodesics.diameter)).collect::<Vec<_>>(),
-            })),
-        },
-        "refinement": m.refined.as_ref().map(|r| json!({
-            // true: the points are the dense map's at the source bases (the
-            // rounds and objective_history[0] are of the distortion search
-            // they replaced; D_iso_r_history is [start, adopted])
-            "adopted": r.adopted,
-            "rounds": r.rounds,
-            "rounds_run": r.rounds_run,
-            "moved": r.moved,
-            "off_bases": off_bases(&m, r),
-            "D_iso_r_history": r.d_iso_history.iter().map(|d| d / m.radius()).collect::<Vec<_>>(),
-            "objective_history": r.objective_history,
-            "fields_computed": r.fields_computed,
-        })),
-        "warnings": warnings,
-        "iterations": m.em.iterations,
-        "timings_ms": {
-            "load": timing.load,
-            "prepare": prepare_ms,
-            "sampling": t.sampling,
-            "geodesics": t.geodesics,
-            "spectral": t.spectral,
-            "em": t.em,
-            "refine": t.refine,
-            "dense": t.dense,
-            "truth_fields": t.truth_fields,
-            // computing the measures (ground-truth fields of the refined
-            // points, the dense map's errors): measurement, not method
-            "measures": measures_ms,
-            "total": timing.total.elapsed().as_secs_f64() * 1e3,
-        },
-    });
-    Ok((value, m, measures))
+    Ok(run)
 }
 
 pub fn fmt_measures(name: &str, m: &MapMeasures) -> String {
@@ -829,27 +474,34 @@ pub fn match_command(a: MatchArgs) -> CliResult<()> {
         ),
         _ => None,
     };
-    let (value, m, measures) = run_match(
-        Input {
-            path: &a.source,
-            mesh: source,
-            warnings: source_warnings,
+    let PairRun {
+        value,
+        matched: m,
+        measures,
+        ..
+    } = run_pair(
+        PairRequest {
+            source: PairInput {
+                path: &a.source,
+                mesh: source,
+                warnings: source_warnings,
+            },
+            target: PairInput {
+                path: &a.target,
+                mesh: target,
+                warnings: target_warnings,
+            },
+            load: a.load.options(),
+            truth,
+            truth_label: &label,
+            landmarks: landmarks.as_ref(),
+            options: &opts,
+            timing: Timing {
+                load: load_ms,
+                total: start,
+            },
         },
-        Input {
-            path: &a.target,
-            mesh: target,
-            warnings: target_warnings,
-        },
-        &a.load.options(),
-        truth,
-        &label,
-        landmarks.as_ref(),
-        &opts,
         a.method.quiet,
-        Timing {
-            load: load_ms,
-            total: start,
-        },
     )?;
     write_json(&a.out, &value)?;
     if let Some(csv) = &a.csv {
@@ -906,24 +558,31 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
     write_mesh(&sp, &source).map_err(|e| CliError::new(Failure::Io, e))?;
     write_mesh(&tp, &target).map_err(|e| CliError::new(Failure::Io, e))?;
     let load_ms = start.elapsed().as_secs_f64() * 1e3;
-    let input = |path, mesh| Input {
+    let input = |path, mesh| PairInput {
         path,
         mesh,
         warnings: Vec::new(),
     };
-    let (value, m, measures) = run_match(
-        input(&sp, source),
-        input(&tp, target),
-        &LoadOptions::default(),
-        Some(GroundTruth::Identity),
-        "identity",
-        None,
-        &opts,
-        a.method.quiet,
-        Timing {
-            load: load_ms,
-            total: start,
+    let PairRun {
+        value,
+        matched: m,
+        measures,
+        ..
+    } = run_pair(
+        PairRequest {
+            source: input(&sp, source),
+            target: input(&tp, target),
+            load: LoadOptions::default(),
+            truth: Some(GroundTruth::Identity),
+            truth_label: "identity",
+            landmarks: None,
+            options: &opts,
+            timing: Timing {
+                load: load_ms,
+                total: start,
+            },
         },
+        a.method.quiet,
     )?;
     let out = a.out.join("result.json");
     write_json(&out, &value)?;
@@ -968,6 +627,7 @@ mod tests {
     use super::*;
     use isocorr::assign::AssignError;
     use isocorr::sampling::SamplingError;
+    use isocorr::spectral::MAX_DIMS;
 
     #[test]
     fn each_match_failure_has_its_exit_code() {

@@ -5,9 +5,9 @@
 //! coloured by position and the target coloured through the map.
 
 use crate::commands::{check_outputs, named_mesh};
-use crate::result_file::{ResultFile, ResultMap};
 use crate::{CliError, CliResult, Failure};
 use clap::{Args, ValueEnum};
+use isocorr::harness::{ResultFile, ResultMap};
 use isocorr::mesh::io::write_atomic;
 use isocorr::mesh::TriMesh;
 use isocorr_render::{

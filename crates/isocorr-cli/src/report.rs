@@ -6,6 +6,7 @@
 //! says how many of how many it kept, with the all-pairs median beside it.
 
 use isocorr::eval::MapMeasures;
+pub use isocorr::harness::Table3;
 use isocorr::hypotheses::Verdict;
 use isocorr::pipeline::MatchMeasures;
 use std::fmt::Write as _;
@@ -28,14 +29,6 @@ pub struct PairOutcome<'a> {
     pub verdict: Option<Verdict>,
     /// (EM starts tried, EM time for all of them in ms), when the pair ran.
     pub em: Option<(usize, f64)>,
-}
-
-/// The verdict as result.json spells it.
-pub fn verdict_name(v: Verdict) -> &'static str {
-    match v {
-        Verdict::Confident => "confident",
-        Verdict::Ambiguous => "ambiguous",
-    }
 }
 
 /// The verdict cell of a pair: `**ambiguous**` stands out.
@@ -115,58 +108,16 @@ fn paper_table2(group: &str) -> Option<PaperRow> {
     }
 }
 
-/// A category of the paper's Table 3 (many-to-one maps on the Nonrigid
-/// World, i.e. TOSCA, data set; no ground truth needed), named in the
-/// manifest's optional `table3` column.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Table3 {
-    /// Two poses of one human (david, michael, victoria).
-    WithinHumans,
-    /// Two poses of one animal (cat, dog, wolf, horse).
-    WithinAnimals,
-    /// Two different humans.
-    AcrossHumans,
-}
-
-impl Table3 {
-    /// Every category, in the paper's row order.
-    pub const ALL: [Table3; 3] = [
-        Table3::AcrossHumans,
-        Table3::WithinHumans,
-        Table3::WithinAnimals,
-    ];
-
-    /// The manifest spelling.
-    pub fn name(self) -> &'static str {
-        match self {
-            Table3::WithinHumans => "within_humans",
-            Table3::WithinAnimals => "within_animals",
-            Table3::AcrossHumans => "across_humans",
-        }
-    }
-
-    /// A manifest `table3` cell.
-    pub fn parse(cell: &str) -> Result<Self, String> {
-        Table3::ALL
-            .into_iter()
-            .find(|c| c.name() == cell)
-            .ok_or_else(|| {
-                format!(
-                    "'table3' must be one of within_humans, within_animals, across_humans (or empty), got {cell:?}"
-                )
-            })
-    }
-
-    /// The paper's Table 3 row: label, (D_iso, d_iso†) of GMDS and of the
-    /// paper's own many-to-one map, in multiples of r; and the inherent
-    /// distortion the paper gives for the category (§9.4.2, "0.500r, 0.400r,
-    /// and 0.428r", r = 0.07).
-    fn paper(self) -> (&'static str, (f64, f64), (f64, f64), f64) {
-        match self {
-            Table3::AcrossHumans => ("Across humans", (0.625, 1.701), (0.407, 1.158), 0.500),
-            Table3::WithinHumans => ("Within humans", (0.314, 1.139), (0.379, 0.885), 0.400),
-            Table3::WithinAnimals => ("Within animals", (0.358, 1.036), (0.405, 1.231), 0.428),
-        }
+/// The paper's Table 3 row of a category (many-to-one maps on the
+/// Nonrigid World, i.e. TOSCA, data set; no ground truth needed): label,
+/// (D_iso, d_iso†) of GMDS and of the paper's own many-to-one map, in
+/// multiples of r; and the inherent distortion the paper gives for the
+/// category (§9.4.2, "0.500r, 0.400r, and 0.428r", r = 0.07).
+fn paper_table3(t: Table3) -> (&'static str, (f64, f64), (f64, f64), f64) {
+    match t {
+        Table3::AcrossHumans => ("Across humans", (0.625, 1.701), (0.407, 1.158), 0.500),
+        Table3::WithinHumans => ("Within humans", (0.314, 1.139), (0.379, 0.885), 0.400),
+        Table3::WithinAnimals => ("Within animals", (0.358, 1.036), (0.405, 1.231), 0.428),
     }
 }
 
@@ -300,7 +251,10 @@ pub fn princeton_plot(
     Ok(true)
 }
 
-/// The whole `summary.md`; `plot` names the Princeton plot beside it;
+/// The whole `summary.md`; `seconds` is the pairs' own times added up (from
+/// their result files, so that a merge of shards writes what one run does;
+/// only the date, machine and command lines describe the writing process);
+/// `plot` names the Princeton plot beside it;
 /// `geodesics` says which solvers made the distances (a sentence).
 pub fn summary_markdown(
     manifest: &Path,
@@ -323,7 +277,7 @@ pub fn summary_markdown(
     let _ = writeln!(s, "- command: `isocorr {}`", args.join(" "));
     let _ = writeln!(
         s,
-        "- {} pair(s), {failed} failed, {seconds:.1} s in all",
+        "- {} pair(s), {failed} failed, {seconds:.1} s in all (the pairs' own times added up)",
         outcomes.len()
     );
     let _ = writeln!(s, "- geodesics: {geodesics}");
@@ -815,7 +769,7 @@ fn table3(s: &mut String, outcomes: &[PairOutcome]) {
             .map(|m| iso(&m.many_to_one))
             .collect();
         let all: Vec<f64> = run.iter().map(|m| m.many_to_one.D_iso_r).collect();
-        let (label, gmds, theirs, inherent) = cat.paper();
+        let (label, gmds, theirs, inherent) = paper_table3(cat);
         let ours = if used.is_empty() {
             "–".to_string()
         } else {

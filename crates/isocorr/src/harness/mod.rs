@@ -40,7 +40,7 @@ pub use result::{
     coverage_warning, dense_vertex_map, match_pair, result_map, result_vertex_map, PairError,
     PairInput, PairRequest, PairRun, Timing,
 };
-pub use result_file::{ResultFile, ResultFileError};
+pub use result_file::{ResultFile, ResultFileError, ResultMap};
 pub use runner::{default_data_dir, run_manifest, Progress, RunOptions, RunRecord};
 pub use shard::{merge_shards, MergeError, Shard, ShardRecord};
 pub use summary::{Outcome, PairResult, Summary, CSV_HEADER};
