@@ -16,6 +16,8 @@ mod pictures;
 mod report;
 #[path = "cli/right_map.rs"]
 mod right_map;
+#[path = "cli/shard.rs"]
+mod shard;
 #[path = "cli/steering.rs"]
 mod steering;
 

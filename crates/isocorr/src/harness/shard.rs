@@ -52,7 +52,7 @@ impl std::str::FromStr for Shard {
         let num = |x: &str, what: &str| {
             x.trim()
                 .parse::<usize>()
-                .map_err(|_| format!("{what} of K/N is not a whole number in {s:?}"))
+                .map_err(|_| format!("{what} of K/N (1 ≤ K ≤ N) is not a whole number in {s:?}"))
         };
         let (index, count) = (num(k, "K")?, num(n, "N")?);
         if count == 0 || index == 0 || index > count {
