@@ -131,6 +131,21 @@ fn three_shards_from_the_slurm_script_merge_into_the_unsharded_run() {
             .collect::<Vec<_>>()
     };
     assert_eq!(no_seconds(&csv(&whole)), no_seconds(&csv(&merged)));
+    // a fresh run's seconds are its pair files' own, as a merge reads them
+    for l in csv(&whole)
+        .lines()
+        .skip(1)
+        .filter(|l| l.ends_with(",isocorr"))
+    {
+        let c: Vec<&str> = l.split(',').collect();
+        if c[2] == "failed" || c[2] == "dense" {
+            continue;
+        }
+        let total = json(&whole.join(format!("pairs/{}.json", c[0])))["timings_ms"]["total"]
+            .as_f64()
+            .unwrap();
+        assert_eq!(c[17], format!("{:.3}", total / 1e3), "{l}");
+    }
     assert!(csv(&merged).contains("broken,creature,failed,"));
     // byte for byte: an unsharded run over these very pair files (all kept
     // by --resume) writes the merge's summary.csv and summary.md
