@@ -71,8 +71,9 @@ pub struct PairRun {
 #[derive(Debug, thiserror::Error)]
 #[error("{error} (source {}, target {})", source_path.display(), target_path.display())]
 pub struct PairError {
-    /// What failed (no `#[source]`: the message already holds it).
-    pub error: MatchError,
+    /// What failed (no `#[source]`: the message already holds it; boxed:
+    /// a match error is large beside the result).
+    pub error: Box<MatchError>,
     /// The source mesh's file or name.
     pub source_path: PathBuf,
     /// The target mesh's file or name.
@@ -268,7 +269,7 @@ pub fn match_pair(
         on_stage,
     )
     .map_err(|error| PairError {
-        error,
+        error: Box::new(error),
         source_path: source.path.to_path_buf(),
         target_path: target.path.to_path_buf(),
     })?;
