@@ -4,11 +4,47 @@
 //! corrupted or hand-edited file is refused with a message naming it
 //! (exit 3) instead of panicking deep inside a picture.
 
-use crate::{CliError, CliResult, Failure};
-use isocorr::mesh::{LoadOptions, TriMesh};
+use crate::mesh::{LoadOptions, TriMesh};
 use serde_json::Value;
 use std::collections::HashSet;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// A result file that cannot be used; each names the file.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ResultFileError {
+    /// The JSON is not a whole, consistent result.
+    #[error("{}: not a valid result file: {what}", file.display())]
+    Invalid {
+        /// The file.
+        file: PathBuf,
+        /// What is wrong, naming the field.
+        what: String,
+    },
+    /// The result has no map under the key asked for.
+    #[error("{}: has no map '{key}'{why}", file.display())]
+    NoMap {
+        /// The file.
+        file: PathBuf,
+        /// The key asked for.
+        key: String,
+        /// Why it is missing, when known (`: the match ran with --no-refine`).
+        why: &'static str,
+    },
+    /// The meshes given are not those the result was made on.
+    #[error("{}: made on a {side} mesh of {recorded} vertices, but the {side} mesh given has {given}: is this the right result for these meshes?", file.display())]
+    OtherMesh {
+        /// The file.
+        file: PathBuf,
+        /// `source` or `target`.
+        side: &'static str,
+        /// The vertex count the result records.
+        recorded: usize,
+        /// The vertex count of the mesh given.
+        given: usize,
+    },
+}
+
+type Res<T> = Result<T, ResultFileError>;
 
 /// The maps a result holds, in the order pages show them, with their labels.
 pub const MAPS: [(&str, &str); 5] = [
@@ -128,18 +164,18 @@ pub struct ResultFile {
     pub result_map: Option<String>,
 }
 
-fn bad(path: &Path, msg: impl std::fmt::Display) -> CliError {
-    CliError::new(
-        Failure::BadInput,
-        anyhow::anyhow!("{}: not a valid result file: {msg}", path.display()),
-    )
+fn bad(path: &Path, msg: impl std::fmt::Display) -> ResultFileError {
+    ResultFileError::Invalid {
+        file: path.to_path_buf(),
+        what: msg.to_string(),
+    }
 }
 
 fn id(v: &Value) -> Option<u32> {
     v.as_u64().and_then(|x| u32::try_from(x).ok())
 }
 
-fn side(value: &Value, name: &str, path: &Path) -> CliResult<Side> {
+fn side(value: &Value, name: &str, path: &Path) -> Res<Side> {
     let v = &value[name];
     let file = v["path"]
         .as_str()
@@ -154,7 +190,7 @@ fn side(value: &Value, name: &str, path: &Path) -> CliResult<Side> {
                 format!("{name}.vertices is not a positive vertex count"),
             )
         })? as usize;
-    let ids = |list: &Value, what: &str| -> CliResult<Vec<u32>> {
+    let ids = |list: &Value, what: &str| -> Res<Vec<u32>> {
         let a = list
             .as_array()
             .ok_or_else(|| bad(path, format!("{what} is not a list of vertex ids")))?;
@@ -181,7 +217,7 @@ fn side(value: &Value, name: &str, path: &Path) -> CliResult<Side> {
             .iter()
             .enumerate()
             .map(|(b, w)| ids(w, &format!("{name}.neighbours[{b}]")))
-            .collect::<CliResult<_>>()?,
+            .collect::<Res<_>>()?,
         Value::Array(n) => {
             return Err(bad(
                 path,
@@ -218,7 +254,7 @@ fn error_value(x: &Value) -> Option<f64> {
 }
 
 /// A per-vertex or per-pair error list: numbers ≥ 0 or null (unknown).
-fn errors_list(a: &[Value], key: &str, path: &Path) -> CliResult<Vec<Option<f64>>> {
+fn errors_list(a: &[Value], key: &str, path: &Path) -> Res<Vec<Option<f64>>> {
     a.iter()
         .enumerate()
         .map(|(k, x)| match x {
@@ -235,12 +271,7 @@ fn errors_list(a: &[Value], key: &str, path: &Path) -> CliResult<Vec<Option<f64>
 
 /// `maps.dense` (an array indexed by source vertex, each a target vertex)
 /// and its per-vertex errors, checked.
-fn dense_map(
-    value: &Value,
-    source: &Side,
-    target: &Side,
-    path: &Path,
-) -> CliResult<Option<DenseResult>> {
+fn dense_map(value: &Value, source: &Side, target: &Side, path: &Path) -> Res<Option<DenseResult>> {
     let list = match &value["maps"]["dense"] {
         Value::Null => return Ok(None),
         Value::Array(a) => a,
@@ -269,7 +300,7 @@ fn dense_map(
                 ),
             )),
         })
-        .collect::<CliResult<Vec<u32>>>()?;
+        .collect::<Res<Vec<u32>>>()?;
     let d_grd = match &value["pair_errors"]["dense"]["d_grd"] {
         Value::Null => None,
         Value::Array(a) if a.len() == source.vertices => Some(errors_list(a, "dense", path)?),
@@ -296,8 +327,8 @@ impl ResultFile {
     /// Check a result's JSON (`path` names it in messages): every map pair
     /// joins a source base to a target base, every base is a vertex of its
     /// mesh, every per-pair error list has one entry per pair, r is
-    /// positive. Exit code 3 otherwise.
-    pub fn check(value: &Value, path: &Path) -> CliResult<ResultFile> {
+    /// positive.
+    pub fn check(value: &Value, path: &Path) -> Res<ResultFile> {
         if !value.is_object() {
             return Err(bad(path, "not a JSON object"));
         }
@@ -402,7 +433,7 @@ impl ResultFile {
                         )
                     })
                 })
-                .collect::<CliResult<Vec<f64>>>()?;
+                .collect::<Res<Vec<f64>>>()?;
             let d_grd = match &errors["d_grd"] {
                 Value::Null => None,
                 Value::Array(a) => {
@@ -436,37 +467,35 @@ impl ResultFile {
     }
 
     /// The map stored under `key`.
-    pub fn map(&self, key: &str, path: &Path) -> CliResult<&ResultMap> {
-        self.maps.iter().find(|m| m.key == key).ok_or_else(|| {
-            // a whole result without this map: say why it is missing
-            let why = match key {
-                "refined" => ": the match ran with --no-refine",
-                _ => "",
-            };
-            CliError::new(
-                Failure::BadInput,
-                anyhow::anyhow!("{}: has no map '{key}'{why}", path.display()),
-            )
-        })
+    pub fn map(&self, key: &str, path: &Path) -> Res<&ResultMap> {
+        self.maps
+            .iter()
+            .find(|m| m.key == key)
+            .ok_or_else(|| ResultFileError::NoMap {
+                file: path.to_path_buf(),
+                key: key.to_string(),
+                // a whole result without this map: say why it is missing
+                why: match key {
+                    "refined" => ": the match ran with --no-refine",
+                    _ => "",
+                },
+            })
     }
 
     /// Check that meshes are the ones the result was made on (by vertex
     /// count: the ids index them).
-    pub fn check_meshes(&self, path: &Path, source: &TriMesh, target: &TriMesh) -> CliResult<()> {
+    pub fn check_meshes(&self, path: &Path, source: &TriMesh, target: &TriMesh) -> Res<()> {
         for (name, side, mesh) in [
             ("source", &self.source, source),
             ("target", &self.target, target),
         ] {
             if mesh.n_vertices() != side.vertices {
-                return Err(CliError::new(
-                    Failure::BadInput,
-                    anyhow::anyhow!(
-                        "{}: made on a {name} mesh of {} vertices, but the {name} mesh given has {}: is this the right result for these meshes?",
-                        path.display(),
-                        side.vertices,
-                        mesh.n_vertices()
-                    ),
-                ));
+                return Err(ResultFileError::OtherMesh {
+                    file: path.to_path_buf(),
+                    side: name,
+                    recorded: side.vertices,
+                    given: mesh.n_vertices(),
+                });
             }
         }
         Ok(())
