@@ -350,9 +350,15 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
         };
     }
     if let Some(r) = &m.refined {
-        // adopted: the points are the dense map's at the source bases
-        let how = if r.adopted {
+        // adopted: the points are the dense map's at the source bases,
+        // but for the polish moves that keep D_iso at most the start's
+        let how = if r.adopted && r.rounds == 0 {
             ", taken from the dense map".to_string()
+        } else if r.adopted {
+            format!(
+                ", taken from the dense map with {} polish move(s) to keep D_iso at most the start's",
+                r.rounds
+            )
         } else {
             format!(" in {} round(s)", r.rounds)
         };

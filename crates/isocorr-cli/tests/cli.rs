@@ -201,15 +201,18 @@ fn match_dense_writes_one_target_per_source_vertex_in_source_order() {
     );
     let bases = v["source"]["bases"].as_array().expect("source.bases");
     let refined = v["maps"]["refined"].as_array().unwrap();
+    // the dense map's points, but for one point per polish move
+    let polish_moves = v["refinement"]["rounds"].as_u64().unwrap() as usize;
+    let mut differ = 0;
     for (pair, b) in refined.iter().zip(bases) {
         let b = b.as_u64().unwrap() as usize;
         assert_eq!(pair[0].as_u64().unwrap() as usize, b);
-        assert_eq!(
-            pair[1].as_u64().unwrap(),
-            in_json[b],
-            "refined ≠ dense at base {b}"
-        );
+        differ += usize::from(pair[1].as_u64().unwrap() != in_json[b]);
     }
+    assert!(
+        differ <= polish_moves,
+        "refined ≠ dense at {differ} bases after {polish_moves} polish moves"
+    );
     // the answer is the refined map, and --csv writes it
     assert_eq!(v["result_map"], "refined");
     let refined = v["maps"]["refined"].as_array().unwrap();

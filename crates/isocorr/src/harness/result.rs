@@ -374,9 +374,9 @@ pub fn match_pair(
             })),
         },
         "refinement": m.refined.as_ref().map(|r| json!({
-            // true: the points are the dense map's at the source bases (the
-            // rounds and objective_history[0] are of the distortion search
-            // they replaced; D_iso_r_history is [start, adopted])
+            // true: the points are the dense map's at the source bases but
+            // for `rounds` greedy polish moves, which bring D_iso to at most
+            // the start's (refine::adopt); D_iso_r_history is [start, result]
             "adopted": r.adopted,
             "rounds": r.rounds,
             "rounds_run": r.rounds_run,
