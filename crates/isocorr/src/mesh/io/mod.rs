@@ -429,6 +429,35 @@ pub fn read_mesh(path: &Path, opts: &LoadOptions) -> Result<LoadedMesh, MeshErro
     })
 }
 
+/// Check and validate a mesh given as arrays (e.g. from Python): the same
+/// checks and error texts as [`read_mesh`] after parsing (finite and not
+/// too large coordinates, face indices in range and distinct, at least one
+/// triangle, then [`validate`]), without a file. `positions` is #V × 3;
+/// `triangles` is #F × 3 vertex indices, 0-based (signed, so that a
+/// negative index is refused rather than wrapped).
+pub fn mesh_from_arrays(
+    positions: Vec<[f64; 3]>,
+    triangles: &[[i64; 3]],
+    opts: &LoadOptions,
+) -> Result<LoadedMesh, MeshErrorKind> {
+    for (v, &p) in positions.iter().enumerate() {
+        check_finite(p, v, Location { line: None })?;
+    }
+    let raw = RawMesh {
+        positions,
+        corners: triangles.iter().flatten().copied().collect(),
+        face_start: (0..=triangles.len()).map(|f| 3 * f).collect(),
+        face_line: None,
+        warnings: Vec::new(),
+    };
+    let (mesh, warnings, topology) = validate(raw.into_trimesh()?, opts)?;
+    Ok(LoadedMesh {
+        mesh,
+        warnings,
+        topology,
+    })
+}
+
 /// Write bytes to `path` atomically: to a temporary file beside it, then
 /// rename, so that a crash never leaves half a file under the final name.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {

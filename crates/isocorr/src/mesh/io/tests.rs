@@ -524,3 +524,51 @@ fn ply_cut_before_a_list_count_with_more_properties_after_it() {
     let msg = truncated_message("cut_count.ply", &bytes);
     assert!(msg.contains("inside face 1"), "{msg}");
 }
+
+/// Arrays go through the file reader's checks: what a file gives, the
+/// arrays give; what a file refuses, the arrays refuse with the same text.
+#[test]
+fn arrays_are_checked_like_files() {
+    let m = synth::creature(&synth::Pose::numbered(2));
+    let tri = |m: &TriMesh| -> Vec<[i64; 3]> {
+        m.faces
+            .iter()
+            .map(|f| f.map(i64::from))
+            .collect::<Vec<_>>()
+    };
+    let from_file = load("c.off", &to_off(&m)).unwrap();
+    let from_arrays = mesh_from_arrays(m.positions.clone(), &tri(&m), &LoadOptions::default())
+        .unwrap();
+    assert_eq!(from_arrays.mesh, from_file.mesh);
+    assert_eq!(from_arrays.warnings, from_file.warnings);
+    assert_eq!(from_arrays.topology, from_file.topology);
+
+    let tet = parse_bytes(TET.as_bytes(), Format::Off).unwrap();
+    let refuse = |pos: Vec<[f64; 3]>, faces: Vec<[i64; 3]>| {
+        mesh_from_arrays(pos, &faces, &LoadOptions::default())
+            .unwrap_err()
+            .to_string()
+    };
+    let mut nan = tet.positions.clone();
+    nan[2][1] = f64::NAN;
+    assert_eq!(
+        refuse(nan, tri(&tet)),
+        "vertex 2 has a non-finite coordinate (NaN)"
+    );
+    let mut far = tri(&tet);
+    far[3][2] = 4;
+    assert!(refuse(tet.positions.clone(), far).starts_with("face 3 refers to vertex 4"));
+    let mut neg = tri(&tet);
+    neg[0][0] = -1;
+    assert!(refuse(tet.positions.clone(), neg).starts_with("face 0 refers to vertex -1"));
+    let mut rep = tri(&tet);
+    rep[1][1] = rep[1][0];
+    assert!(refuse(tet.positions.clone(), rep).contains("uses vertex 0 more than once"));
+    assert!(refuse(Vec::new(), Vec::new()).contains("at least one triangle"));
+    // two tetrahedra: two components, refused as from a file
+    let mut two = tet.positions.clone();
+    two.extend(tet.positions.iter().map(|p| [p[0] + 5.0, p[1], p[2]]));
+    let mut f2 = tri(&tet);
+    f2.extend(tri(&tet).iter().map(|f| f.map(|i| i + 4)));
+    assert!(refuse(two, f2).contains("2 connected components"));
+}
