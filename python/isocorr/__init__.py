@@ -1,0 +1,266 @@
+"""isocorr: isometric shape correspondence (Sahillioglu & Yemez, TPAMI 2012,
+and beyond), numpy in and out.
+
+Conventions: a mesh is ``V`` (#V, 3) float64 positions and ``F`` (#F, 3)
+integer vertex indices, 0-based, or any object with ``.vertices`` and
+``.faces`` (a trimesh mesh). Every map runs source -> target (mesh 1 ->
+mesh 2). Sparse maps are (k, 2) int64 arrays of ``[source_vertex,
+target_vertex]`` rows; the dense map is a (#V1,) int64 array indexed by
+source vertex: ``dense[i]`` is the target vertex of source vertex ``i``
+(pyFM's ``p2p_21`` is indexed the other way round: by a vertex of its mesh
+2, valued on its mesh 1; so our ``dense`` is pyFM's ``p2p_21`` with pyFM's
+mesh 2 = our source and mesh 1 = our target).
+
+The computation runs with the GIL released, on ``threads`` rayon threads
+(default: all cores); results are the same for any thread count, and equal
+the ``isocorr match`` CLI's on the same input.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings as _warnings
+from typing import Any, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _isocorr
+from ._errors import BadInputError, IsocorrError, ResourceLimitError
+from ._isocorr import Result
+
+__version__ = _isocorr.__version__
+__all__ = [
+    "BadInputError",
+    "IsocorrError",
+    "ResourceLimitError",
+    "Result",
+    "creature",
+    "geodesics",
+    "load_mesh",
+    "match",
+    "sample",
+]
+
+# Face dtypes the native module reads in place; other integer dtypes are
+# converted to int64 once.
+_NATIVE_INDEX = (np.int64, np.int32, np.uint32, np.uint64)
+
+
+def _vertices(v: Any, what: str) -> np.ndarray:
+    """(n, 3) float64, without a copy when ``v`` already is float64 (any strides)."""
+    a = np.asarray(v)
+    if a.dtype.kind not in "fiu":
+        raise BadInputError(
+            f"{what}: vertex positions must be a float (or integer) array, got dtype {a.dtype}"
+        )
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise BadInputError(
+            f"{what}: vertex positions must have shape (n, 3), got {a.shape}"
+        )
+    return a if a.dtype == np.float64 else a.astype(np.float64)
+
+
+def _faces(f: Any, what: str) -> np.ndarray:
+    """(m, 3) integer indices, without a copy for int64/int32/uint32/uint64."""
+    a = np.asarray(f)
+    if a.dtype.kind not in "iu":
+        raise BadInputError(
+            f"{what}: faces must be an integer array of vertex indices, got dtype {a.dtype}"
+        )
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise BadInputError(
+            f"{what}: faces must have shape (m, 3) (triangles), got {a.shape}"
+        )
+    return a if a.dtype.type in _NATIVE_INDEX else a.astype(np.int64)
+
+
+def _mesh(v: Any, f: Any, what: str) -> Tuple[np.ndarray, np.ndarray]:
+    """(V, F) from arrays, or from one object with ``.vertices``/``.faces``."""
+    if f is None and hasattr(v, "vertices") and hasattr(v, "faces"):
+        v, f = v.vertices, v.faces
+    if f is None:
+        raise BadInputError(
+            f"{what}: give V and F, or one object with .vertices and .faces"
+        )
+    return _vertices(v, what), _faces(f, what)
+
+
+def _indices(x: Any, what: str, ndim: Sequence[int]) -> np.ndarray:
+    a = np.asarray(x)
+    if a.dtype.kind not in "iu" or a.ndim not in ndim:
+        raise BadInputError(
+            f"{what}: expected an integer array with {' or '.join(map(str, ndim))} dimension(s), "
+            f"got dtype {a.dtype} and shape {a.shape}"
+        )
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
+MeshLike = Any  # (V, F) arrays, or an object with .vertices and .faces
+
+
+def load_mesh(
+    path: Union[str, "os.PathLike[str]"], *, largest_component: bool = False
+) -> Tuple[np.ndarray, np.ndarray]:
+    """Read and validate a mesh file (.off, .obj, .ply) as the CLI does.
+
+    Returns ``(V, F)``: V (#V, 3) float64 positions, F (#F, 3) int64 vertex
+    indices (0-based), in the file's vertex order (polygons fanned into
+    triangles). Non-fatal problems (pinched vertices, zero-area faces...)
+    are issued as ``UserWarning``s naming the file. ``largest_component``
+    keeps the largest connected component instead of refusing a mesh with
+    several. Raises ``BadInputError`` with the CLI's message (file, line,
+    what is wrong).
+    """
+    v, f, found = _isocorr.load_mesh(path, largest_component)
+    for w in found:
+        _warnings.warn(f"{path}: {w}", stacklevel=2)
+    return v, f
+
+
+def creature(pose: int = 0) -> Tuple[np.ndarray, np.ndarray]:
+    """Pose ``pose`` of the built-in four-legged creature (about 4.9K
+    vertices; 0 is the rest pose): ``(V (#V, 3) float64, F (#F, 3) int64)``.
+    All poses share the vertex order, so the ground truth between two
+    poses is ``"identity"``. ``isocorr demo`` matches poses 1 and 4."""
+    if isinstance(pose, bool) or not isinstance(pose, (int, np.integer)) or not 0 <= pose < 2**32:
+        raise BadInputError(f"pose must be a non-negative integer, got {pose!r}")
+    return _isocorr.creature(int(pose))
+
+
+def match(
+    v1: MeshLike,
+    f1: Optional[Any] = None,
+    v2: Optional[MeshLike] = None,
+    f2: Optional[Any] = None,
+    *,
+    radius: Optional[float] = None,
+    bases: Optional[int] = None,
+    ground_truth: Union[None, str, Any] = None,
+    dense: bool = False,
+    starts: int = 64,
+    dims: int = 6,
+    max_iters: int = 20,
+    allow_reflection: bool = False,
+    refine: bool = True,
+    geodesics: str = "dijkstra",
+    truth_geodesics: str = "fmm",
+    memory_limit_mib: int = 16384,
+    largest_component: bool = False,
+    threads: Optional[int] = None,
+) -> Result:
+    """Match the source mesh (V1, F1) to the target mesh (V2, F2): the
+    paper's method with the ``isocorr match`` CLI's defaults; the maps equal
+    the CLI's on the same meshes.
+
+    Meshes: ``match(V1, F1, V2, F2)`` with arrays, or ``match(mesh1,
+    mesh2)`` with objects that have ``.vertices`` and ``.faces``.
+
+    Options (the CLI flag of the same name says more):
+      radius: sampling radius r as a fraction of the geodesic diameter, in
+        (0, 1]; None means 0.07 (the paper's) unless ``bases`` is given.
+      bases: a target number of bases N instead (searches over r).
+      ground_truth: None; "identity" (same vertex order); an int array
+        (#V1,) of true target vertices (negative: unknown); or (k, 2) rows
+        ``[source_vertex, target_vertex]``. Adds D_grd and Princeton
+        errors to the measures.
+      dense: also make the dense map (every source vertex; ``maps["dense"]``).
+      starts: EM starts from spectral sign patterns (1: the paper's single start).
+      dims: spectral embedding dimension M, 1..20.
+      max_iters: most EM iterations after the spectral start.
+      allow_reflection: accept mirror-image maps (choose by D_iso alone).
+      refine: refine the result to mesh vertices (``maps["refined"]``).
+      geodesics: "dijkstra" (the paper's edge graph) or "fmm" (fast marching).
+      truth_geodesics: solver of the ground-truth measures, "fmm" or "dijkstra".
+      memory_limit_mib: refuse runs needing more memory (ResourceLimitError).
+      largest_component: keep each mesh's largest component instead of refusing.
+      threads: worker threads (None: all cores); results do not depend on it.
+
+    Returns a :class:`Result`. Raises ``BadInputError`` (bad arrays or
+    options), ``ResourceLimitError`` (too many bases, memory) or
+    ``IsocorrError`` (a bug).
+    """
+    if v2 is None and f1 is not None and hasattr(f1, "vertices"):
+        # match(mesh1, mesh2)
+        v2, f1 = f1, None
+    if v2 is None:
+        raise BadInputError("match needs two meshes: match(V1, F1, V2, F2) or match(mesh1, mesh2)")
+    V1, F1 = _mesh(v1, f1, "source mesh (V1, F1)")
+    V2, F2 = _mesh(v2, f2, "target mesh (V2, F2)")
+    truth = ground_truth
+    if truth is not None and not isinstance(truth, str):
+        truth = _indices(truth, "ground_truth", (1, 2))
+        if truth.ndim == 2 and truth.shape[1] != 2:
+            raise BadInputError(
+                f"ground_truth: pairs must have shape (k, 2), got {truth.shape}"
+            )
+    return _isocorr.match_arrays(
+        V1, F1, V2, F2,
+        _opt_float(radius, "radius"), _opt_count(bases, "bases"), truth, bool(dense),
+        _count(starts, "starts"), _count(dims, "dims"), _count(max_iters, "max_iters"),
+        bool(allow_reflection), bool(refine), str(geodesics), str(truth_geodesics),
+        _count(memory_limit_mib, "memory_limit_mib"), bool(largest_component),
+        _opt_count(threads, "threads"),
+    )
+
+
+def sample(
+    v: MeshLike,
+    f: Optional[Any] = None,
+    *,
+    radius: Optional[float] = None,
+    bases: Optional[int] = None,
+    largest_component: bool = False,
+    threads: Optional[int] = None,
+) -> np.ndarray:
+    """COES base vertices of a mesh, as ``match`` and ``isocorr sample``
+    pick them (highest curvature first, at least r apart along the
+    surface): an int64 array (N,) of vertex indices. ``radius``/``bases``
+    as for :func:`match`."""
+    V, F = _mesh(v, f, "mesh (V, F)")
+    return _isocorr.sample(
+        V, F, _opt_float(radius, "radius"), _opt_count(bases, "bases"),
+        bool(largest_component), _opt_count(threads, "threads"),
+    )
+
+
+def geodesics(
+    v: MeshLike,
+    f: Optional[Any] = None,
+    sources: Any = None,
+    *,
+    method: str = "dijkstra",
+    largest_component: bool = False,
+    threads: Optional[int] = None,
+) -> np.ndarray:
+    """Geodesic distances from each of ``sources`` (int array (s,) of
+    vertex indices) to every vertex: float64 (s, #V), in the mesh's length
+    unit (not normalised), ``inf`` where unreachable. ``method``:
+    "dijkstra" (the edge graph, the method's own) or "fmm" (fast marching).
+    ``geodesics(mesh, sources=...)`` takes a trimesh mesh."""
+    if sources is None and f is not None and hasattr(v, "vertices"):
+        sources, f = f, None
+    if sources is None:
+        raise BadInputError("geodesics needs sources: an int array of vertex indices")
+    V, F = _mesh(v, f, "mesh (V, F)")
+    src = _indices(sources, "sources", (0, 1)).reshape(-1)
+    return _isocorr.geodesics(
+        V, F, src, str(method), bool(largest_component), _opt_count(threads, "threads")
+    )
+
+
+def _count(x: Any, what: str) -> int:
+    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < 0:
+        raise BadInputError(f"{what} must be a non-negative integer, got {x!r}")
+    return int(x)
+
+
+def _opt_count(x: Any, what: str) -> Optional[int]:
+    return None if x is None else _count(x, what)
+
+
+def _opt_float(x: Any, what: str) -> Optional[float]:
+    if x is None:
+        return None
+    if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
+        raise BadInputError(f"{what} must be a number, got {x!r}")
+    return float(x)

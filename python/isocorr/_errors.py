@@ -1,0 +1,20 @@
+"""The exceptions isocorr raises (the native module raises these classes)."""
+
+
+class IsocorrError(Exception):
+    """Any failure of isocorr. Raised as itself only for a bug in isocorr
+    (the CLI's exit code 1): please report it."""
+
+
+class BadInputError(IsocorrError, ValueError):
+    """Bad input: arrays of the wrong shape or dtype, non-finite
+    coordinates, a face index out of range, an empty or non-manifold mesh,
+    an unreadable mesh file, bad ground truth, or options these meshes
+    cannot meet (the CLI's exit codes 2 and 3). The message is the
+    library's, naming the mesh and the vertex, face or entry."""
+
+
+class ResourceLimitError(IsocorrError):
+    """The run would need more than allowed: more bases than the mesh has
+    vertices, or more memory for distance fields and base matrices than
+    ``memory_limit_mib`` (the CLI's exit code 5)."""
