@@ -20,7 +20,9 @@ use isocorr::sampling::Spacing;
 use isocorr::spectral::{SpectralOptions, MAX_DIMS};
 use isocorr::Parallelism;
 use numpy::ndarray::{Array1, Array2, ArrayView2};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use std::path::PathBuf;
@@ -123,11 +125,14 @@ fn faces_from(f: &Bound<'_, PyAny>) -> PyResult<Vec<[i64; 3]>> {
     Ok(rows(a.as_array()))
 }
 
-/// #V × 3 positions, read in place (one copy: the mesh's own).
+/// #V × 3 positions, read in place whatever the strides (one copy: the
+/// mesh's own).
 fn positions_from(v: &PyReadonlyArray2<'_, f64>) -> Vec<[f64; 3]> {
-    match v.as_slice() {
-        Ok(s) => s.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect(),
-        Err(_) => v
+    // as_slice also takes a Fortran-ordered array, whose memory runs by
+    // column: only C order is rows of three
+    match v.as_slice().ok().filter(|_| v.is_c_contiguous()) {
+        Some(s) => s.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect(),
+        None => v
             .as_array()
             .rows()
             .into_iter()
@@ -488,8 +493,8 @@ impl MatchResult {
             self.result_map,
             names.join(", "),
             self.radius,
-            self.source_bases.bind(py).len().unwrap_or(0),
-            self.target_bases.bind(py).len().unwrap_or(0),
+            self.source_bases.bind(py).len(),
+            self.target_bases.bind(py).len(),
         )
     }
 }
