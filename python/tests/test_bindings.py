@@ -116,6 +116,27 @@ def test_same_maps_as_cli_match_on_files(tmp_path, cli):
     assert plain(r.measures) == want["measures"]
 
 
+def test_faces_are_oriented_as_the_cli_orients_them(tmp_path, cli, poses):
+    """A mesh with some faces reversed: the CLI orients faces on load (the
+    left/right test reads normals); the arrays get the same repair."""
+    (v1, f1), (v2, f2) = poses
+    f1 = f1.copy()
+    f1[::7] = f1[::7, ::-1]
+    a, b = tmp_path / "a.off", tmp_path / "b.off"
+    write_off(a, v1, f1)
+    write_off(b, v2, f2)
+    cli("match", a, b, "--out", tmp_path / "r.json", "--quiet", "--starts", 16)
+    want = read_json(tmp_path / "r.json")
+    r = isocorr.match(v1, f1, v2, f2, starts=16)
+    for name, m in cli_maps(want).items():
+        np.testing.assert_array_equal(r.maps[name], m, err_msg=name)
+    assert plain(r.confidence) == want["confidence"]
+    assert [w for w in r.warnings if "reversed to orient" in w] == [
+        "source mesh: " + w.split(": ", 1)[1] for w in want["warnings"] if "reversed to orient" in w
+    ]
+    assert len(r.warnings) == len(want["warnings"]) == 1
+
+
 def test_same_maps_as_the_cli_on_real_data(tmp_path, cli, data_dir):
     """A real pair with a remeshed target and a ground-truth file."""
     d = data_dir / "remeshed" / "hg"
