@@ -96,9 +96,9 @@ fn kind_of(e: &MatchError) -> Kind {
         MatchError::ResourceLimit { .. } => Kind::ResourceLimit,
         MatchError::Steering { .. } => Kind::BadInput,
         MatchError::Dense(d) => match d {
-            DenseError::EmptyMesh { .. } | DenseError::TooFewSeeds { .. } | DenseError::Options(_) => {
-                Kind::BadInput
-            }
+            DenseError::EmptyMesh { .. }
+            | DenseError::TooFewSeeds { .. }
+            | DenseError::Options(_) => Kind::BadInput,
             DenseError::SeedOutOfRange { .. } | DenseError::Eigen { .. } => Kind::Internal,
         },
     }
@@ -110,7 +110,10 @@ fn kind_of(e: &MatchError) -> Kind {
 fn faces_from(f: &Bound<'_, PyAny>) -> PyResult<Vec<[i64; 3]>> {
     fn rows<T: Copy + TryInto<i64>>(a: ArrayView2<'_, T>) -> Vec<[i64; 3]> {
         let c = |x: T| x.try_into().unwrap_or(i64::MAX);
-        a.rows().into_iter().map(|r| [c(r[0]), c(r[1]), c(r[2])]).collect()
+        a.rows()
+            .into_iter()
+            .map(|r| [c(r[0]), c(r[1]), c(r[2])])
+            .collect()
     }
     if let Ok(a) = f.extract::<PyReadonlyArray2<'_, i64>>() {
         return Ok(rows(a.as_array()));
@@ -221,9 +224,7 @@ fn spacing(radius: Option<f64>, bases: Option<usize>) -> Outcome<Spacing> {
             "radius must be in (0, 1] (a fraction of the geodesic diameter), got {r}"
         ))),
         (Some(r), None) => Ok(Spacing::Radius(r)),
-        (None, Some(n)) if n < 2 => Err(Failure::bad(format!(
-            "bases must be at least 2, got {n}"
-        ))),
+        (None, Some(n)) if n < 2 => Err(Failure::bad(format!("bases must be at least 2, got {n}"))),
         (None, Some(n)) => Ok(Spacing::Bases(n)),
         (None, None) => Ok(Spacing::default()),
     }
@@ -284,10 +285,7 @@ fn ground_truth(t: TruthInput, source: &TriMesh, target: &TriMesh) -> Outcome<Gr
                 )));
             }
         }
-        if table[s as usize]
-            .replace(VertexId(t as u32))
-            .is_some()
-        {
+        if table[s as usize].replace(VertexId(t as u32)).is_some() {
             return Err(Failure::bad(format!(
                 "ground_truth: entry {row}: source vertex {s} already has a true target"
             )));
@@ -314,7 +312,11 @@ fn truth_input(t: Option<&Bound<'_, PyAny>>) -> PyResult<Option<TruthInput>> {
     }
     let a = t.extract::<PyReadonlyArray2<'_, i64>>()?;
     Ok(Some(TruthInput::Pairs(
-        a.as_array().rows().into_iter().map(|r| [r[0], r[1]]).collect(),
+        a.as_array()
+            .rows()
+            .into_iter()
+            .map(|r| [r[0], r[1]])
+            .collect(),
     )))
 }
 
@@ -412,10 +414,11 @@ fn compute(
         || PreparedMesh::new(t.mesh, Parallelism::Rayon),
     );
     let prepare = ms(t_prep);
-    let m = match_meshes(&ps, &pt, &opts, Parallelism::Rayon, &mut |_| {}).map_err(|e| Failure {
-        kind: kind_of(&e),
-        message: e.to_string(),
-    })?;
+    let m =
+        match_meshes(&ps, &pt, &opts, Parallelism::Rayon, &mut |_| {}).map_err(|e| Failure {
+            kind: kind_of(&e),
+            message: e.to_string(),
+        })?;
     let (ns, nt) = (m.source_sample.len(), m.target_sample.len());
     let gap = ns.abs_diff(nt) as f64 / ns.max(nt) as f64;
     // the CLI's warning (match_cmd::run_match), worded the same
@@ -555,10 +558,16 @@ fn match_arrays(
     let m = &c.m;
     let maps = PyDict::new(py);
     let vmap = |b| m.vertex_map(b);
-    maps.set_item("initial_one_to_one", pairs_array(py, &vmap(&m.em.initial_one_to_one)))?;
+    maps.set_item(
+        "initial_one_to_one",
+        pairs_array(py, &vmap(&m.em.initial_one_to_one)),
+    )?;
     maps.set_item("one_to_one", pairs_array(py, &vmap(&m.em.one_to_one)))?;
     maps.set_item("many_to_one", pairs_array(py, &vmap(&m.em.many_to_one)))?;
-    maps.set_item("spectral_baseline", pairs_array(py, &vmap(&m.spectral_baseline)))?;
+    maps.set_item(
+        "spectral_baseline",
+        pairs_array(py, &vmap(&m.spectral_baseline)),
+    )?;
     if let Some(r) = &m.refined {
         maps.set_item("refined", pairs_array(py, &m.refined_vertex_map(r)))?;
     }
@@ -596,12 +605,20 @@ fn load_mesh<'py>(
     py: Python<'py>,
     path: PathBuf,
     largest_component: bool,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<i64>>, Vec<String>)> {
+) -> PyResult<(
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<i64>>,
+    Vec<String>,
+)> {
     let l = py
         .detach(|| read_mesh(&path, &LoadOptions { largest_component }))
         .map_err(|e| Failure::bad(e.to_string()).into_py(py))?;
     let warnings = l.warnings.iter().map(|w| w.to_string()).collect();
-    Ok((vertices_array(py, &l.mesh), faces_array(py, &l.mesh), warnings))
+    Ok((
+        vertices_array(py, &l.mesh),
+        faces_array(py, &l.mesh),
+        warnings,
+    ))
 }
 
 fn vertices_array<'py>(py: Python<'py>, m: &TriMesh) -> Bound<'py, PyArray2<f64>> {

@@ -531,14 +531,11 @@ fn ply_cut_before_a_list_count_with_more_properties_after_it() {
 fn arrays_are_checked_like_files() {
     let m = synth::creature(&synth::Pose::numbered(2));
     let tri = |m: &TriMesh| -> Vec<[i64; 3]> {
-        m.faces
-            .iter()
-            .map(|f| f.map(i64::from))
-            .collect::<Vec<_>>()
+        m.faces.iter().map(|f| f.map(i64::from)).collect::<Vec<_>>()
     };
     let from_file = load("c.off", &to_off(&m)).unwrap();
-    let from_arrays = mesh_from_arrays(m.positions.clone(), &tri(&m), &LoadOptions::default())
-        .unwrap();
+    let from_arrays =
+        mesh_from_arrays(m.positions.clone(), &tri(&m), &LoadOptions::default()).unwrap();
     assert_eq!(from_arrays.mesh, from_file.mesh);
     assert_eq!(from_arrays.warnings, from_file.warnings);
     assert_eq!(from_arrays.topology, from_file.topology);
