@@ -583,11 +583,10 @@ fn with_a_dense_map_the_refined_map_is_read_from_it_without_raising_d_iso() {
     }
 }
 
-#[test]
-fn a_candidate_that_would_raise_d_iso_is_not_adopted() {
-    let (_, pt, m) = creature_match(1, 4);
+/// `refine::adopt` of `candidate` from the EM start of `m`.
+fn adopt_from_em(pt: &PreparedMesh, m: &Match, candidate: &[VertexId]) -> Option<RefinedMap> {
     let solver = pt.solver(Method::EdgeDijkstra);
-    let start = em_start(&m);
+    let start = em_start(m);
     let input = RefineInput {
         solver: &solver,
         target_bases: &m.target_sample.bases,
@@ -596,16 +595,40 @@ fn a_candidate_that_would_raise_d_iso_is_not_adopted() {
         start: &start,
         radius: m.radius(),
     };
-    let opts = RefineOptions::default();
+    isocorr::refine::adopt(
+        input,
+        candidate,
+        &RefineOptions::default(),
+        Parallelism::Rayon,
+    )
+}
+
+/// D_iso of one target point per source base of `m`, and the distances.
+fn d_iso_of(pt: &PreparedMesh, m: &Match, points: &[VertexId]) -> (f64, Vec<f64>) {
+    let solver = pt.solver(Method::EdgeDijkstra);
+    let d = map_distances(
+        &solver,
+        &m.target_sample.bases,
+        &m.target_geodesics,
+        points,
+        Parallelism::Rayon,
+    );
+    (map_d_iso(&m.source_geodesics, &d), d)
+}
+
+#[test]
+fn a_candidate_that_would_raise_d_iso_is_not_adopted() {
+    let (_, pt, m) = creature_match(1, 4);
+    let start = em_start(&m);
     // scrambled: source base i on target base (i · 7) mod N_T, far above
     // the start's D_iso: no short polish reaches it
     let bases = &m.target_sample.bases;
     let scrambled: Vec<VertexId> = (0..start.len())
         .map(|i| bases[(i * 7) % bases.len()])
         .collect();
-    assert!(isocorr::refine::adopt(input, &scrambled, &opts, Parallelism::Rayon).is_none());
+    assert!(adopt_from_em(&pt, &m, &scrambled).is_none());
     // the start itself is at most its own D_iso: adopted, nothing moved
-    let same = isocorr::refine::adopt(input, &start, &opts, Parallelism::Rayon).unwrap();
+    let same = adopt_from_em(&pt, &m, &start).unwrap();
     assert!(same.adopted);
     assert_eq!((same.moved, same.rounds), (0, 0));
     assert_eq!(same.target_vertices, start);
@@ -615,26 +638,8 @@ fn a_candidate_that_would_raise_d_iso_is_not_adopted() {
 #[test]
 fn a_candidate_just_above_the_start_is_polished_under_it_by_few_moves() {
     let (_, pt, m) = creature_match(1, 4);
-    let solver = pt.solver(Method::EdgeDijkstra);
     let start = em_start(&m);
-    let input = RefineInput {
-        solver: &solver,
-        target_bases: &m.target_sample.bases,
-        target_geodesics: &m.target_geodesics,
-        source_geodesics: &m.source_geodesics,
-        start: &start,
-        radius: m.radius(),
-    };
-    let start_d_iso = map_d_iso(
-        &m.source_geodesics,
-        &map_distances(
-            &solver,
-            &m.target_sample.bases,
-            &m.target_geodesics,
-            &start,
-            Parallelism::Rayon,
-        ),
-    );
+    let (start_d_iso, _) = d_iso_of(&pt, &m, &start);
     // the start with one point pushed a few edges away: D_iso rises a
     // little above the start's
     let adj = &pt.adjacency;
@@ -648,27 +653,12 @@ fn a_candidate_just_above_the_start_is_polished_under_it_by_few_moves() {
         v = VertexId(*adj.neighbours[a..b].iter().max().unwrap());
     }
     candidate[0] = v;
-    let pushed_d_iso = map_d_iso(
-        &m.source_geodesics,
-        &map_distances(
-            &solver,
-            &m.target_sample.bases,
-            &m.target_geodesics,
-            &candidate,
-            Parallelism::Rayon,
-        ),
-    );
+    let (pushed_d_iso, _) = d_iso_of(&pt, &m, &candidate);
     assert!(
         pushed_d_iso > start_d_iso,
         "{pushed_d_iso} vs {start_d_iso}"
     );
-    let r = isocorr::refine::adopt(
-        input,
-        &candidate,
-        &RefineOptions::default(),
-        Parallelism::Rayon,
-    )
-    .expect("polished under the start's D_iso");
+    let r = adopt_from_em(&pt, &m, &candidate).expect("polished under the start's D_iso");
     assert!(r.adopted);
     assert!(r.d_iso() <= start_d_iso, "{} > {start_d_iso}", r.d_iso());
     assert_eq!(r.d_iso_history, vec![start_d_iso, r.d_iso()]);
@@ -686,14 +676,5 @@ fn a_candidate_just_above_the_start_is_polished_under_it_by_few_moves() {
         r.rounds
     );
     // its distances are the map's own
-    assert_eq!(
-        r.target_distances,
-        map_distances(
-            &solver,
-            &m.target_sample.bases,
-            &m.target_geodesics,
-            &r.target_vertices,
-            Parallelism::Rayon,
-        )
-    );
+    assert_eq!(r.target_distances, d_iso_of(&pt, &m, &r.target_vertices).1);
 }
