@@ -388,8 +388,11 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
         t["spectral"].as_f64().unwrap_or(0.0),
         t["em"].as_f64().unwrap_or(0.0),
         t["refine"].as_f64().unwrap_or(0.0),
-        match (&m.dense, t["dense"].as_f64()) {
-            (Some(_), Some(f)) => format!(", dense {f:.0}"),
+        match (&m.dense, t["dense"].as_f64(), t["dense_tie_break"].as_f64()) {
+            (Some(_), Some(f), Some(tb)) if tb > 0.0 => {
+                format!(", dense {f:.0} of which the tie-break's runner-up {tb:.0}")
+            }
+            (Some(_), Some(f), _) => format!(", dense {f:.0}"),
             _ => String::new(),
         },
         match (t["truth_fields"].as_f64(), t["measures"].as_f64()) {

@@ -370,8 +370,11 @@ pub struct StageTimings {
     /// Vertex-level refinement (0 when not asked).
     pub refine: f64,
     /// The dense map (0 when not asked); its sub-stages are in
-    /// `Match::dense`'s timings.
+    /// `Match::dense`'s timings. Includes `dense_tie_break`.
     pub dense: f64,
+    /// Of `dense`: the runner-up's dense map and the scoring of both, when
+    /// the tie-break ran (0 otherwise).
+    pub dense_tie_break: f64,
     /// Ground-truth fields from the target bases under the truth solver,
     /// when it differs from the method's (0 otherwise): measurement, not
     /// part of the method.
@@ -674,6 +677,7 @@ pub fn match_meshes(
         }
     };
     // ---- issue 11 (TIE): an ambiguous sparse choice decided by dense maps ----
+    let t_tie = Instant::now();
     let (em, dense, signs) = match (&opts.dense, dense) {
         (Some(dopts), Some((spectra, d))) => {
             let tie = TieInput {
@@ -697,6 +701,10 @@ pub fn match_meshes(
     };
     // ---- end of TIE's block ----
     let t_dense = ms(t);
+    let t_tie_break = match &multi.confidence.dense_decision {
+        Some(_) => ms(t_tie),
+        None => 0.0,
+    };
 
     progress(Stage::Refine);
     let t = Instant::now();
@@ -737,6 +745,7 @@ pub fn match_meshes(
             em: t_em,
             refine: t_refine,
             dense: t_dense,
+            dense_tie_break: t_tie_break,
             truth_fields: t_truth,
         },
     })
@@ -1365,5 +1374,20 @@ mod tie_break_tests {
         let m = match_meshes(&ps, &pt, &opts, Parallelism::Rayon, &mut |_| {}).unwrap();
         assert_eq!(m.confidence.verdict, Verdict::Confident);
         assert_eq!(m.confidence.dense_decision, None);
+        assert_eq!(m.timings.dense_tie_break, 0.0);
+        // forced, the tie-break runs, and its time is part of the dense stage's
+        let forced = MatchOptions {
+            dense_tie_break: DenseTieBreak::Always,
+            ..opts
+        };
+        let m = match_meshes(&ps, &pt, &forced, Parallelism::Rayon, &mut |_| {}).unwrap();
+        assert!(m.confidence.dense_decision.is_some());
+        let t = &m.timings;
+        assert!(
+            t.dense_tie_break > 0.0 && t.dense_tie_break < t.dense,
+            "{} of {}",
+            t.dense_tie_break,
+            t.dense
+        );
     }
 }

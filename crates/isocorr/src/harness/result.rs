@@ -397,6 +397,8 @@ pub fn match_pair(
             "em": t.em,
             "refine": t.refine,
             "dense": t.dense,
+            // of "dense": the runner-up's dense map when the tie-break ran
+            "dense_tie_break": t.dense_tie_break,
             "truth_fields": t.truth_fields,
             // computing the measures (ground-truth fields of the refined
             // points, the dense map's errors): measurement, not method
