@@ -23,9 +23,10 @@
 //! | dense map: cotan Laplacian, eigenpairs, functional map + ZoomOut | [`dense`] |
 //! | measures of a map: D_iso, D_grd, Princeton error | [`eval`] |
 //! | procedural shapes with known ground truth | [`synth`] |
-//! | manifests of pairs run and summarised, in shards too | [`harness`] |
 //!
-//! [`pipeline`] strings the stages together for the common case.
+//! [`pipeline`] strings the stages together for the common case, and
+//! [`harness`] (above it) runs it over manifests of pairs: each pair's result
+//! JSON, resume, summary.csv, shards and their merge.
 #![warn(missing_docs)]
 
 pub mod assign;

@@ -1,8 +1,9 @@
 //! The layer rule of the crate docs: a module uses only the modules above
 //! it in the crate's table (data flows one way). For the top layer the rule
-//! holds in test code too: only `pipeline` itself (and `lib.rs`, which
-//! declares it) may name `pipeline`; every other module, its unit tests and
-//! `fuzzing` included, builds what it needs from the layers below.
+//! holds in test code too: only `pipeline` itself, the `harness` above it
+//! (which runs it per pair) and `lib.rs` (which declares it) may name
+//! `pipeline`; every other module, its unit tests and `fuzzing` included,
+//! builds what it needs from the layers below.
 
 use std::path::{Path, PathBuf};
 
@@ -27,7 +28,7 @@ fn no_module_below_pipeline_imports_it() {
     let mut offenders = Vec::new();
     for f in &files {
         let rel = f.strip_prefix(&src).unwrap().to_string_lossy().into_owned();
-        if rel == "pipeline.rs" || rel == "lib.rs" {
+        if rel == "pipeline.rs" || rel == "lib.rs" || module_of(&rel) == "harness" {
             continue;
         }
         let text = std::fs::read_to_string(f).unwrap();
@@ -46,7 +47,8 @@ fn no_module_below_pipeline_imports_it() {
 }
 
 /// The crate's layers, lowest first (the table in `lib.rs`). `synth` makes
-/// test shapes from meshes and geometry; `fuzzing` and `pipeline` sit on top.
+/// test shapes from meshes and geometry; `pipeline`, the `harness` that runs
+/// it over manifests, and `fuzzing` sit on top.
 const LAYERS: &[&str] = &[
     "mesh",
     "geometry",
@@ -63,6 +65,7 @@ const LAYERS: &[&str] = &[
     "dense",
     "eval",
     "pipeline",
+    "harness",
     "fuzzing",
 ];
 
