@@ -9,13 +9,12 @@ use isocorr::eval::{read_vertex_pairs, GroundTruth, Landmarks, MapMeasures};
 use isocorr::geodesic::Method;
 use isocorr::harness::result::off_bases;
 use isocorr::harness::{
-    dense_vertex_map, match_pair, result_map, result_vertex_map, MethodSettings, PairInput,
-    PairRequest, PairRun, ResultFile, Timing,
+    dense_vertex_map, failure_kind, match_pair, result_map, result_vertex_map, FailureKind,
+    MethodSettings, PairInput, PairRequest, PairRun, ResultFile, Timing,
 };
 use isocorr::mesh::io::{write_atomic, write_mesh};
 use isocorr::mesh::{LoadOptions, TriMesh, VertexMap};
 use isocorr::pipeline::{Match, MatchError, MatchMeasures, MatchOptions, Stage};
-use isocorr::spectral::SpectralError;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -159,37 +158,14 @@ impl MethodArgs {
     }
 }
 
-/// The exit code of a failed match. Written out per kind, with no
-/// catch-all, so that a new kind of failure needs a decision here.
+/// The exit code of a failed match, from the library's kind of it
+/// ([`failure_kind`], which the Python bindings share).
 pub(crate) fn failure_of(e: &MatchError) -> Failure {
-    use isocorr::assign::AssignError;
-    use isocorr::sampling::SamplingError;
-    match e {
-        // the options asked for what these meshes cannot give
-        MatchError::Sampling { source, .. } => match source {
-            SamplingError::BadRadius(_)
-            | SamplingError::TooManyBases { .. }
-            | SamplingError::TooFewBases(_) => Failure::BadOptions,
-        },
-        MatchError::Spectral { source, .. } => match source {
-            SpectralError::TooFewBases { .. } | SpectralError::BadDims(_) => Failure::BadOptions,
-            // valid input should always decompose: a bug
-            SpectralError::NoConvergence => Failure::Internal,
-        },
-        // costs come from finite geodesics: a NaN is a bug
-        MatchError::Assign(AssignError::NonFinite { .. }) => Failure::Internal,
-        MatchError::ResourceLimit { .. } => Failure::ResourceLimit,
-        // the user's init map or anchors do not fit these meshes' bases
-        MatchError::Steering { .. } => Failure::BadInput,
-        MatchError::Dense(d) => match d {
-            isocorr::dense::DenseError::EmptyMesh { .. } => Failure::BadInput,
-            isocorr::dense::DenseError::TooFewSeeds { .. }
-            | isocorr::dense::DenseError::Options(_) => Failure::BadOptions,
-            // seeds come from the pipeline and factorisations of valid
-            // meshes succeed: a bug
-            isocorr::dense::DenseError::SeedOutOfRange { .. }
-            | isocorr::dense::DenseError::Eigen { .. } => Failure::Internal,
-        },
+    match failure_kind(e) {
+        FailureKind::Internal => Failure::Internal,
+        FailureKind::BadOptions => Failure::BadOptions,
+        FailureKind::BadInput => Failure::BadInput,
+        FailureKind::ResourceLimit => Failure::ResourceLimit,
     }
 }
 
@@ -631,30 +607,21 @@ pub fn demo_command(a: DemoArgs) -> CliResult<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use isocorr::assign::AssignError;
     use isocorr::sampling::SamplingError;
+    use isocorr::spectral::SpectralError;
     use isocorr::spectral::MAX_DIMS;
 
+    /// One failure of each kind (the kinds are the library's,
+    /// `harness::failure`) and the exit code it gives.
     #[test]
-    fn each_match_failure_has_its_exit_code() {
-        let spectral = |source| MatchError::Spectral {
-            mesh: "source",
-            source,
-        };
+    fn each_kind_of_failure_has_its_exit_code() {
         let cases = [
             (
-                MatchError::Assign(AssignError::NonFinite {
-                    row: 0,
-                    col: 1,
-                    value: f64::NAN,
-                }),
-                Failure::Internal,
-            ),
-            (spectral(SpectralError::NoConvergence), Failure::Internal),
-            (spectral(SpectralError::BadDims(30)), Failure::BadOptions),
-            (
-                spectral(SpectralError::TooFewBases { dims: 6, bases: 4 }),
-                Failure::BadOptions,
+                MatchError::Spectral {
+                    mesh: "source",
+                    source: SpectralError::NoConvergence,
+                },
+                1,
             ),
             (
                 MatchError::Sampling {
@@ -664,16 +631,7 @@ mod tests {
                         vertices: 3,
                     },
                 },
-                Failure::BadOptions,
-            ),
-            (
-                MatchError::ResourceLimit {
-                    needed_mib: 2,
-                    limit_mib: 1,
-                    source_bases: 9,
-                    target_bases: 9,
-                },
-                Failure::ResourceLimit,
+                2,
             ),
             (
                 MatchError::Steering {
@@ -685,11 +643,20 @@ mod tests {
                         base_vertex: 7,
                     },
                 },
-                Failure::BadInput,
+                3,
+            ),
+            (
+                MatchError::ResourceLimit {
+                    needed_mib: 2,
+                    limit_mib: 1,
+                    source_bases: 9,
+                    target_bases: 9,
+                },
+                5,
             ),
         ];
-        for (e, want) in cases {
-            assert_eq!(failure_of(&e) as u8, want as u8, "{e}");
+        for (e, code) in cases {
+            assert_eq!(failure_of(&e) as u8, code, "{e}");
         }
     }
 

@@ -7,6 +7,7 @@
 //! | part | module |
 //! |---|---|
 //! | the meshes a row names (files, built-in shapes) | [`input`] |
+//! | what kind of failure a failed match is | [`failure`] |
 //! | the manifest and its rows | [`manifest`] |
 //! | the method's settings as numbers, checked | [`options`] |
 //! | one pair's result JSON ([`match_pair`], shared with `isocorr match`) | [`result`] |
@@ -22,6 +23,7 @@
 //! `report.rs`): they need the renderer, which depends on this library,
 //! and are views of [`Summary`] with no numbers of their own.
 
+pub mod failure;
 pub mod input;
 pub mod manifest;
 pub mod options;
@@ -32,6 +34,7 @@ pub mod runner;
 pub mod shard;
 pub mod summary;
 
+pub use failure::{failure_kind, FailureKind};
 pub use input::{named_mesh, orient, read_oriented, InputError, BUILTIN_CREATURE};
 pub use manifest::{Manifest, ManifestError, Row, Table3};
 pub use options::{MethodSettings, SettingsError};
