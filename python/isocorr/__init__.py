@@ -18,26 +18,33 @@ the ``isocorr match`` CLI's on the same input.
 
 from __future__ import annotations
 
+import csv as _csv
+import io as _io
 import os
 import warnings as _warnings
-from typing import Any, Optional, Sequence, Tuple, Union
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from . import _isocorr
-from ._errors import BadInputError, IsocorrError, ResourceLimitError
+from ._errors import BadInputError, IsocorrError, OutputError, ResourceLimitError
 from ._isocorr import Result
 
 __version__ = _isocorr.__version__
 __all__ = [
     "BadInputError",
+    "EvalSummary",
     "IsocorrError",
+    "OutputError",
     "ResourceLimitError",
     "Result",
     "creature",
+    "eval",
     "geodesics",
     "load_mesh",
     "match",
+    "merge",
     "sample",
 ]
 
@@ -264,3 +271,126 @@ def _opt_float(x: Any, what: str) -> Optional[float]:
     if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
         raise BadInputError(f"{what} must be a number, got {x!r}")
     return float(x)
+
+
+# summary.csv columns kept as text; the others are numbers (empty: None)
+_TEXT_COLUMNS = {"name", "group", "stage", "flip", "verdict", "single_start_flip", "error", "method"}
+
+
+def _cell(column: str, text: str) -> Any:
+    if column in _TEXT_COLUMNS:
+        return text
+    if text == "":
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+@dataclass(frozen=True)
+class EvalSummary:
+    """What :func:`eval` or :func:`merge` wrote into ``out_dir``.
+
+    ``rows``: summary.csv's lines as dicts keyed by its header (``name``,
+    ``group``, ``stage``, ``source_bases``, ..., ``seconds``, ``error``,
+    ``method``): one line per map stage of each finished pair (a ``failed``
+    line for a failed one), then the dense rows; numbers as int/float,
+    empty cells as None, ``flip``/``verdict``/``error`` as text.
+    ``pairs``: manifest rows run (or merged); ``failed``: those that
+    failed (their ``error`` says why; the run itself did not fail);
+    ``shard``: "K/N" for a shard's run, else None; ``csv``: summary.csv's
+    text; ``warnings``: warnings the run gave (also in the pairs' files).
+    """
+
+    out_dir: str
+    pairs: int
+    failed: int
+    shard: Optional[str]
+    csv: str = field(repr=False)
+    rows: List[Dict[str, Any]] = field(repr=False)
+    warnings: List[str] = field(default_factory=list, repr=False)
+
+
+def _summary(out_dir: Any, parts: Tuple[str, int, int, Optional[str], List[str]]) -> EvalSummary:
+    text, pairs, failed, shard, found = parts
+    rows = [
+        {k: _cell(k, v) for k, v in row.items()}
+        for row in _csv.DictReader(_io.StringIO(text))
+    ]
+    return EvalSummary(os.fspath(out_dir), pairs, failed, shard, text, rows, list(found))
+
+
+def _shard(shard: Any) -> Optional[str]:
+    if shard is None:
+        return None
+    if isinstance(shard, str):
+        return shard
+    if isinstance(shard, (tuple, list)) and len(shard) == 2:
+        return f"{shard[0]}/{shard[1]}"
+    raise BadInputError(f"shard: expected \"K/N\" or a pair (K, N), got {shard!r}")
+
+
+def eval(  # noqa: A001 (the CLI's command name, on purpose)
+    manifest: Union[str, "os.PathLike[str]"],
+    out_dir: Union[str, "os.PathLike[str]"],
+    *,
+    shard: Union[None, str, Tuple[int, int]] = None,
+    jobs: Optional[int] = None,
+    resume: bool = False,
+    data_dir: Union[None, str, "os.PathLike[str]"] = None,
+    dense: bool = True,
+    geodesics: str = "dijkstra",
+    truth_geodesics: str = "fmm",
+    threads: Optional[int] = None,
+) -> EvalSummary:
+    """Run every row of a manifest (the CSV ``isocorr eval`` reads; ``isocorr
+    help eval`` gives its format) into ``out_dir``, as ``isocorr eval
+    MANIFEST --out OUT_DIR`` does, through the same library code: the same
+    ``pairs/NAME.json`` and ``summary.csv``, byte for byte but for the
+    timings. summary.md and princeton.png are the CLI's alone (they need
+    its renderer); make them from the pair files with ``isocorr eval-merge``
+    if wanted.
+
+    shard: ``"K/N"`` or ``(K, N)``: only the rows i (0-based) with
+      ``i % N == K - 1``; ``out_dir`` then also gets ``shard.json``, and
+      :func:`merge` joins the N folders into the unsharded run's output.
+    jobs: pairs run at once (default 1; each pair also uses the threads).
+    resume: keep pairs whose file is whole and made from the same row.
+    data_dir: where ``$ISOCORR_DATA/`` paths point (default: the
+      ``ISOCORR_DATA`` variable, else ``../shared/data``).
+    dense: a dense map for every pair with ground truth (``--no-dense`` off).
+    geodesics, truth_geodesics: as for :func:`match`.
+    threads: worker threads (None: all cores); results do not depend on it.
+
+    A pair that fails is that row's outcome (``failed`` counts them), not
+    an exception. Raises ``BadInputError`` (unreadable or bad manifest, bad
+    shard or options) or ``OutputError`` (``out_dir`` cannot be written).
+    The GIL is released while it runs.
+    """
+    if jobs is None:
+        jobs = 1
+    parts = _isocorr.eval_manifest(
+        os.fspath(manifest), os.fspath(out_dir), _shard(shard), _count(jobs, "jobs"),
+        bool(resume), None if data_dir is None else os.fspath(data_dir), bool(dense),
+        str(geodesics), str(truth_geodesics), _opt_count(threads, "threads"),
+    )
+    for w in parts[4]:
+        _warnings.warn(w, stacklevel=2)
+    return _summary(out_dir, parts)
+
+
+def merge(
+    shard_dirs: Sequence[Union[str, "os.PathLike[str]"]],
+    out_dir: Union[str, "os.PathLike[str]"],
+) -> EvalSummary:
+    """Join the output folders of ``eval(..., shard="K/N")`` for every K (any
+    order) into ``out_dir``, as ``isocorr eval-merge`` does: ``pairs/`` copied
+    byte for byte and the ``summary.csv`` an unsharded run writes. Raises
+    ``BadInputError`` (a folder is not a shard, shards of other manifests
+    or options, a shard missing or twice, a pair file lost) or
+    ``OutputError``."""
+    if isinstance(shard_dirs, (str, bytes, os.PathLike)):
+        raise BadInputError("shard_dirs: give a list of folders, not one path")
+    dirs = [os.fspath(d) for d in shard_dirs]
+    return _summary(out_dir, _isocorr.merge_shards(dirs, os.fspath(out_dir)))

@@ -78,3 +78,22 @@ def geodesics(
     largest_component: bool,
     threads: Optional[int],
 ) -> npt.NDArray[np.float64]: ...
+def eval_manifest(
+    manifest: str,
+    out_dir: str,
+    shard: Optional[str],
+    jobs: int,
+    resume: bool,
+    data_dir: Optional[str],
+    dense: bool,
+    geodesics: str,
+    truth_geodesics: str,
+    threads: Optional[int],
+) -> Tuple[str, int, int, Optional[str], List[str]]:
+    """(summary.csv text, rows run, rows failed, "K/N" or None, warnings)."""
+    ...
+def merge_shards(
+    shard_dirs: List[str], out_dir: str
+) -> Tuple[str, int, int, Optional[str], List[str]]:
+    """As :func:`eval_manifest`'s."""
+    ...

@@ -10,14 +10,16 @@
 //! arrays of `[source_vertex, target_vertex]` rows; the dense map is a
 //! `(#V1,)` int64 array indexed by source vertex.
 
-use isocorr::em::EmOptions;
 use isocorr::eval::GroundTruth;
 use isocorr::geodesic::{distance_fields_with, Method};
+use isocorr::harness::{
+    failure_kind, match_pair, FailureKind, HarnessError, Manifest, MethodSettings, PairInput,
+    PairRequest, RunOptions, Shard, Summary, Timing,
+};
 use isocorr::mesh::io::{mesh_from_arrays, read_mesh, LoadedMesh};
-use isocorr::mesh::{LoadOptions, MeshWarning, TriMesh, VertexId, VertexMap};
-use isocorr::pipeline::{match_meshes, Match, MatchError, MatchOptions, PreparedMesh};
+use isocorr::mesh::{LoadOptions, TriMesh, VertexId, VertexMap};
+use isocorr::pipeline::{Match, MatchError, MatchMeasures, PreparedMesh};
 use isocorr::sampling::Spacing;
-use isocorr::spectral::{SpectralOptions, MAX_DIMS};
 use isocorr::Parallelism;
 use numpy::ndarray::{Array1, Array2, ArrayView2};
 use numpy::{
@@ -25,7 +27,8 @@ use numpy::{
 };
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 use std::time::Instant;
 
 /// Which exception of `isocorr._errors` a failure raises.
@@ -33,8 +36,10 @@ use std::time::Instant;
 enum Kind {
     /// `BadInputError` (also a `ValueError`): bad arrays, files or options.
     BadInput,
-    /// `ResourceLimitError`: more bases or memory than allowed.
+    /// `ResourceLimitError`: more memory than allowed.
     ResourceLimit,
+    /// `OutputError` (also an `OSError`): an output cannot be written.
+    Output,
     /// `IsocorrError`: a bug in isocorr (the CLI's exit code 1).
     Internal,
 }
@@ -58,6 +63,7 @@ impl Failure {
         let name = match self.kind {
             Kind::BadInput => "BadInputError",
             Kind::ResourceLimit => "ResourceLimitError",
+            Kind::Output => "OutputError",
             Kind::Internal => "IsocorrError",
         };
         // the classes are Python's (BadInputError is also a ValueError,
@@ -75,32 +81,31 @@ impl Failure {
 
 type Outcome<T> = Result<T, Failure>;
 
-/// The kind of a failed match, decided per library error as the CLI's
-/// `match_cmd::failure_of` does (bad options and bad input both raise
-/// `BadInputError`; too many bases and the memory limit raise
-/// `ResourceLimitError`).
-fn kind_of(e: &MatchError) -> Kind {
-    use isocorr::dense::DenseError;
-    use isocorr::sampling::SamplingError;
-    use isocorr::spectral::SpectralError;
-    match e {
-        MatchError::Sampling { source, .. } => match source {
-            SamplingError::TooManyBases { .. } => Kind::ResourceLimit,
-            SamplingError::BadRadius(_) | SamplingError::TooFewBases(_) => Kind::BadInput,
-        },
-        MatchError::Spectral { source, .. } => match source {
-            SpectralError::TooFewBases { .. } | SpectralError::BadDims(_) => Kind::BadInput,
-            SpectralError::NoConvergence => Kind::Internal,
-        },
-        MatchError::Assign(_) => Kind::Internal,
-        MatchError::ResourceLimit { .. } => Kind::ResourceLimit,
-        MatchError::Steering { .. } => Kind::BadInput,
-        MatchError::Dense(d) => match d {
-            DenseError::EmptyMesh { .. }
-            | DenseError::TooFewSeeds { .. }
-            | DenseError::Options(_) => Kind::BadInput,
-            DenseError::SeedOutOfRange { .. } | DenseError::Eigen { .. } => Kind::Internal,
-        },
+/// A failed match as the exception of its kind ([`failure_kind`], the
+/// table the CLI's exit codes come from too): bad options and bad input
+/// both raise `BadInputError`.
+fn match_failure(e: &MatchError, message: String) -> Failure {
+    let kind = match failure_kind(e) {
+        FailureKind::BadOptions | FailureKind::BadInput => Kind::BadInput,
+        FailureKind::ResourceLimit => Kind::ResourceLimit,
+        FailureKind::Internal => Kind::Internal,
+    };
+    Failure { kind, message }
+}
+
+/// A run or merge that could not start or finish, as the exception the
+/// CLI's exit code stands for (3, 2 → `BadInputError`, 4 → `OutputError`),
+/// with the library's message.
+fn harness_failure(e: HarnessError) -> Failure {
+    let kind = match &e {
+        HarnessError::Manifest(_) | HarnessError::Merge(_) | HarnessError::Options(_) => {
+            Kind::BadInput
+        }
+        HarnessError::CreateDir { .. } | HarnessError::Write { .. } => Kind::Output,
+    };
+    Failure {
+        kind,
+        message: e.to_string(),
     }
 }
 
@@ -166,34 +171,16 @@ impl ArrayMesh {
         })
     }
 
-    /// The library's checks ([`mesh_from_arrays`]), then the CLI's
-    /// orientation repair (`commands::orient`: the match's left/right test
-    /// reads normals of consistently oriented faces), with its warnings.
+    /// The library's checks ([`mesh_from_arrays`]), then the orientation
+    /// repair a mesh file gets on load ([`isocorr::harness::orient`]: the
+    /// match's left/right test reads normals of consistently oriented
+    /// faces), with its warnings.
     fn load(self, opts: &LoadOptions) -> Outcome<LoadedMesh> {
         let mut l = mesh_from_arrays(self.positions, &self.triangles, opts)
             .map_err(|e| Failure::bad(format!("{}: {e}", self.name)))?;
-        orient(&mut l.mesh, &mut l.warnings);
+        isocorr::harness::orient(&mut l.mesh, &mut l.warnings);
         Ok(l)
     }
-}
-
-/// `commands::orient` of the CLI, for arrays: orient the faces
-/// consistently (outward where closed) and replace the loader's
-/// inconsistent-orientation warning by what was done.
-// The CLI's copy is in the binary crate, which a library cannot import.
-fn orient(mesh: &mut TriMesh, warnings: &mut Vec<MeshWarning>) {
-    let r = isocorr::geometry::orient_faces(mesh);
-    if r.flipped.is_empty() && r.non_orientable == 0 {
-        return;
-    }
-    if r.non_orientable == 0 {
-        warnings.retain(|w| !matches!(w, MeshWarning::InconsistentOrientation { .. }));
-    }
-    warnings.push(MeshWarning::FacesReoriented {
-        count: r.flipped.len(),
-        first: r.flipped.iter().take(10).copied().collect(),
-        non_orientable: r.non_orientable,
-    });
 }
 
 /// Run `f` on `threads` rayon threads (`None`: rayon's global pool, all
@@ -213,21 +200,16 @@ fn with_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -
     }
 }
 
-/// The spacing the CLI's `SpacingArgs::validated` accepts, with the
-/// Python argument names in messages.
+/// The spacing `radius` or `bases` ask for, checked by the library
+/// ([`isocorr::harness::options::spacing`]); giving both is refused here,
+/// as the CLI's argument parser refuses `--radius` with `--bases`.
 fn spacing(radius: Option<f64>, bases: Option<usize>) -> Outcome<Spacing> {
-    match (radius, bases) {
-        (Some(_), Some(_)) => Err(Failure::bad(
+    if radius.is_some() && bases.is_some() {
+        return Err(Failure::bad(
             "give radius or bases, not both (bases searches over r)",
-        )),
-        (Some(r), None) if !(r.is_finite() && r > 0.0 && r <= 1.0) => Err(Failure::bad(format!(
-            "radius must be in (0, 1] (a fraction of the geodesic diameter), got {r}"
-        ))),
-        (Some(r), None) => Ok(Spacing::Radius(r)),
-        (None, Some(n)) if n < 2 => Err(Failure::bad(format!("bases must be at least 2, got {n}"))),
-        (None, Some(n)) => Ok(Spacing::Bases(n)),
-        (None, None) => Ok(Spacing::default()),
+        ));
     }
+    isocorr::harness::options::spacing(radius, bases).map_err(|e| Failure::bad(e.0))
 }
 
 fn method(name: &str, arg: &str) -> Outcome<Method> {
@@ -320,133 +302,86 @@ fn truth_input(t: Option<&Bound<'_, PyAny>>) -> PyResult<Option<TruthInput>> {
     )))
 }
 
-fn ms(t: Instant) -> f64 {
-    t.elapsed().as_secs_f64() * 1e3
-}
-
 /// Everything of a match the Python result shows, made without the GIL.
 struct Computed {
     m: Match,
-    measures: isocorr::pipeline::MatchMeasures,
+    measures: MatchMeasures,
     warnings: Vec<String>,
-    timings: Vec<(&'static str, f64)>,
+    timings: Vec<(String, f64)>,
 }
 
-/// The options of a match, as the CLI's `MethodArgs::options` builds them
-/// from its flags (same defaults), so that maps equal the CLI's.
-struct MatchArgs {
-    spacing: Spacing,
-    dims: usize,
-    max_iters: usize,
-    starts: usize,
-    allow_reflection: bool,
-    geodesic: Method,
-    truth_geodesic: Method,
-    refine: bool,
-    dense: bool,
-    memory_limit_mib: usize,
-    load: LoadOptions,
-}
-
-impl MatchArgs {
-    fn options(&self, keep_target_fields: bool) -> Outcome<MatchOptions> {
-        if self.dims == 0 || self.dims > MAX_DIMS {
-            return Err(Failure::bad(format!(
-                "dims must be between 1 and {MAX_DIMS} (2^dims sign patterns are tried), got {}",
-                self.dims
-            )));
-        }
-        if self.starts == 0 {
-            return Err(Failure::bad(
-                "starts must be at least 1 (1 is the paper's single start)",
-            ));
-        }
-        Ok(MatchOptions {
-            spacing: self.spacing,
-            hypotheses: isocorr::hypotheses::HypothesisOptions {
-                sign_patterns: self.starts,
-                // the paper's single start means no exchange starts either
-                exchange_patterns: if self.starts == 1 { 0 } else { 8 },
-                allow_reflection: self.allow_reflection,
-                ..Default::default()
-            },
-            spectral: SpectralOptions {
-                dims: self.dims,
-                ..Default::default()
-            },
-            em: EmOptions {
-                max_iters: self.max_iters,
-                ..Default::default()
-            },
-            geodesic: self.geodesic,
-            truth_geodesic: self.truth_geodesic,
-            keep_target_fields,
-            memory_limit: Some(self.memory_limit_mib << 20),
-            refine: self.refine.then(Default::default),
-            dense: self.dense.then(Default::default),
-            dense_tie_break: Default::default(),
-        })
-    }
-}
-
-/// Load both meshes, match, measure: the CLI's `run_match` without the
-/// JSON (same preparation, options and measures).
+/// Load both meshes and run [`match_pair`], the function `isocorr match`
+/// runs: the same options ([`MethodSettings::match_options`]), maps,
+/// measures and warnings (worded with "source mesh"/"target mesh" where
+/// the CLI names the files). Its result JSON is dropped but for the
+/// warnings and timings (building it costs little beside the match).
 fn compute(
     source: ArrayMesh,
     target: ArrayMesh,
     truth: Option<TruthInput>,
-    args: &MatchArgs,
+    settings: &MethodSettings,
+    dense: bool,
+    load: LoadOptions,
 ) -> Outcome<Computed> {
     let start = Instant::now();
-    let (s, t) = rayon::join(|| source.load(&args.load), || target.load(&args.load));
+    let (s, t) = rayon::join(|| source.load(&load), || target.load(&load));
     let (s, t) = (s?, t?);
     let truth = truth
         .map(|x| ground_truth(x, &s.mesh, &t.mesh))
         .transpose()?;
-    let opts = args.options(truth.is_some())?;
-    let mut warnings: Vec<String> = [("source", &s), ("target", &t)]
-        .iter()
-        .flat_map(|(name, l)| l.warnings.iter().map(move |w| format!("{name} mesh: {w}")))
-        .collect();
-    let t_prep = Instant::now();
-    let (ps, pt) = rayon::join(
-        || PreparedMesh::new(s.mesh, Parallelism::Rayon),
-        || PreparedMesh::new(t.mesh, Parallelism::Rayon),
-    );
-    let prepare = ms(t_prep);
-    let m =
-        match_meshes(&ps, &pt, &opts, Parallelism::Rayon, &mut |_| {}).map_err(|e| Failure {
-            kind: kind_of(&e),
-            message: e.to_string(),
-        })?;
-    let (ns, nt) = (m.source_sample.len(), m.target_sample.len());
-    let gap = ns.abs_diff(nt) as f64 / ns.max(nt) as f64;
-    // the CLI's warning (match_cmd::run_match), worded the same
-    if gap > 0.25 {
-        warnings.push(format!(
-            "source and target bases differ by {:.0} % ({ns} vs {nt} at the same r): the shapes may be far from isometric, or differently scaled in a way the diameter does not absorb",
-            100.0 * gap
-        ));
-    }
-    let t_measures = Instant::now();
-    let measures = m.evaluate(&ps, &pt, truth.as_ref(), None).measures;
-    let measures_ms = ms(t_measures);
-    let tm = &m.timings;
-    let timings = vec![
-        ("prepare", prepare),
-        ("sampling", tm.sampling),
-        ("geodesics", tm.geodesics),
-        ("spectral", tm.spectral),
-        ("em", tm.em),
-        ("refine", tm.refine),
-        ("dense", tm.dense),
-        ("truth_fields", tm.truth_fields),
-        ("measures", measures_ms),
-        ("total", ms(start)),
-    ];
+    let opts = isocorr::pipeline::MatchOptions {
+        dense: dense.then(Default::default),
+        ..settings
+            .match_options(truth.is_some())
+            .map_err(|e| Failure::bad(e.0))?
+    };
+    let (source_name, target_name) = (Path::new("source mesh"), Path::new("target mesh"));
+    let run = match_pair(
+        PairRequest {
+            source: PairInput {
+                path: source_name,
+                mesh: s.mesh,
+                warnings: s.warnings,
+            },
+            target: PairInput {
+                path: target_name,
+                mesh: t.mesh,
+                warnings: t.warnings,
+            },
+            load,
+            truth,
+            truth_label: "arrays",
+            landmarks: None,
+            options: &opts,
+            timing: Timing {
+                load: 0.0,
+                total: start,
+            },
+        },
+        &mut |_| {},
+    )
+    .map_err(|e| match_failure(&e.error, e.error.to_string()))?;
+    let warnings = run.value["warnings"]
+        .as_array()
+        .map(|w| {
+            w.iter()
+                .filter_map(|x| x.as_str().map(String::from))
+                .collect()
+        })
+        .unwrap_or_default();
+    // result.json's timings_ms but its `load` (arrays are not loaded)
+    let timings = run.value["timings_ms"]
+        .as_object()
+        .map(|t| {
+            t.iter()
+                .filter(|(k, _)| k.as_str() != "load")
+                .filter_map(|(k, v)| Some((k.clone(), v.as_f64()?)))
+                .collect()
+        })
+        .unwrap_or_default();
     Ok(Computed {
-        m,
-        measures,
+        m: run.matched,
+        measures: run.measures,
         warnings,
         timings,
     })
@@ -533,27 +468,33 @@ fn match_arrays(
     largest_component: bool,
     threads: Option<usize>,
 ) -> PyResult<MatchResult> {
-    let prepared = (|| -> Outcome<MatchArgs> {
-        Ok(MatchArgs {
-            spacing: spacing(radius, bases)?,
+    let prepared = (|| -> Outcome<MethodSettings> {
+        Ok(MethodSettings {
+            radius,
+            bases,
             dims,
             max_iters,
-            starts,
             allow_reflection,
-            geodesic: method(geodesics, "geodesics")?,
-            truth_geodesic: method(truth_geodesics, "truth_geodesics")?,
+            starts,
+            geodesics: method(geodesics, "geodesics")?,
+            truth_geodesics: method(truth_geodesics, "truth_geodesics")?,
             refine,
-            dense,
             memory_limit_mib,
-            load: LoadOptions { largest_component },
         })
+        .and_then(|s| spacing(s.radius, s.bases).map(|_| s))
     })();
-    let args = prepared.map_err(|e| e.into_py(py))?;
+    let settings = prepared.map_err(|e| e.into_py(py))?;
     let truth = truth_input(ground_truth)?;
     let source = ArrayMesh::new("source mesh (V1, F1)", &v1, f1)?;
     let target = ArrayMesh::new("target mesh (V2, F2)", &v2, f2)?;
+    let load = LoadOptions { largest_component };
     let c = py
-        .detach(|| with_threads(threads, || compute(source, target, truth, &args)).and_then(|r| r))
+        .detach(|| {
+            with_threads(threads, || {
+                compute(source, target, truth, &settings, dense, load)
+            })
+            .and_then(|r| r)
+        })
         .map_err(|e| e.into_py(py))?;
     let m = &c.m;
     let maps = PyDict::new(py);
@@ -580,12 +521,7 @@ fn match_arrays(
     }
     Ok(MatchResult {
         maps: maps.unbind(),
-        result_map: if m.refined.is_some() {
-            "refined"
-        } else {
-            "many_to_one"
-        }
-        .to_string(),
+        result_map: isocorr::harness::result_map(m).to_string(),
         measures: to_py(py, &c.measures)?.unbind(),
         timings: timings.unbind(),
         warnings: PyList::new(py, &c.warnings)?.unbind(),
@@ -672,10 +608,7 @@ fn sample<'py>(
             &mut |_| Ok(()),
         )
         .map(|s| s.sample.bases)
-        .map_err(|e| Failure {
-            kind: kind_of(&e),
-            message: e.to_string(),
-        })
+        .map_err(|e| match_failure(&e, e.to_string()))
     };
     let bases = py
         .detach(|| with_threads(threads, run).and_then(|r| r))
@@ -730,6 +663,92 @@ fn geodesics<'py>(
         .into_pyarray(py))
 }
 
+/// A run's or a merge's [`Summary`] as Python gets it: summary.csv's
+/// text (its rows are parsed on the Python side), the rows run, the rows
+/// failed, the shard ("K/N" or None), and the warnings the run gave.
+type SummaryParts = (String, usize, usize, Option<String>, Vec<String>);
+
+fn summary_parts(s: &Summary, warnings: Vec<String>) -> SummaryParts {
+    (
+        s.csv(),
+        s.outcomes.len(),
+        s.failed(),
+        s.shard.map(|k| k.to_string()),
+        warnings,
+    )
+}
+
+/// Native `eval`: [`isocorr::harness::run_manifest`], as `isocorr eval`
+/// runs it (summary.md and princeton.png are the CLI's).
+#[pyfunction]
+#[pyo3(signature = (manifest, out_dir, shard, jobs, resume, data_dir, dense, geodesics,
+                    truth_geodesics, threads))]
+#[allow(clippy::too_many_arguments)]
+fn eval_manifest(
+    py: Python<'_>,
+    manifest: PathBuf,
+    out_dir: PathBuf,
+    shard: Option<String>,
+    jobs: usize,
+    resume: bool,
+    data_dir: Option<PathBuf>,
+    dense: bool,
+    geodesics: &str,
+    truth_geodesics: &str,
+    threads: Option<usize>,
+) -> PyResult<SummaryParts> {
+    let opts = (|| -> Outcome<RunOptions> {
+        Ok(RunOptions {
+            jobs,
+            data_dir: data_dir.unwrap_or_else(isocorr::harness::default_data_dir),
+            resume,
+            geodesics: method(geodesics, "geodesics")?,
+            truth_geodesics: method(truth_geodesics, "truth_geodesics")?,
+            dense,
+            shard: shard
+                .as_deref()
+                .map(|s| {
+                    s.parse::<Shard>()
+                        .map_err(|e| Failure::bad(format!("shard: {e}")))
+                })
+                .transpose()?,
+            peers: Vec::new(),
+        })
+    })()
+    .map_err(|e| e.into_py(py))?;
+    let run = || -> Outcome<SummaryParts> {
+        let manifest =
+            Manifest::read(&manifest).map_err(|e| harness_failure(HarnessError::from(e)))?;
+        let warnings = Mutex::new(Vec::new());
+        let summary = isocorr::harness::run_manifest(&manifest, &opts, &out_dir, &|p| {
+            if let isocorr::harness::Progress::Warning { pair, text } = p {
+                // a poisoned lock only means another row panicked (that
+                // row's failure, caught by the runner): keep its warnings
+                let mut w = warnings.lock().unwrap_or_else(|e| e.into_inner());
+                w.push(format!("{pair}: {text}"));
+            }
+        })
+        .map_err(harness_failure)?;
+        let warnings = warnings.into_inner().unwrap_or_else(|e| e.into_inner());
+        Ok(summary_parts(&summary, warnings))
+    };
+    py.detach(|| with_threads(threads, run).and_then(|r| r))
+        .map_err(|e| e.into_py(py))
+}
+
+/// Native `merge`: [`isocorr::harness::merge_shards`], as `isocorr
+/// eval-merge` runs it.
+#[pyfunction]
+fn merge_shards(
+    py: Python<'_>,
+    shard_dirs: Vec<PathBuf>,
+    out_dir: PathBuf,
+) -> PyResult<SummaryParts> {
+    py.detach(|| isocorr::harness::merge_shards(&shard_dirs, &out_dir))
+        .map(|s| summary_parts(&s, Vec::new()))
+        .map_err(|e| harness_failure(e).into_py(py))
+}
+
 /// The native module; the public API is `isocorr/__init__.py`.
 #[pymodule]
 fn _isocorr(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -738,6 +757,8 @@ fn _isocorr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(creature, m)?)?;
     m.add_function(wrap_pyfunction!(sample, m)?)?;
     m.add_function(wrap_pyfunction!(geodesics, m)?)?;
+    m.add_function(wrap_pyfunction!(eval_manifest, m)?)?;
+    m.add_function(wrap_pyfunction!(merge_shards, m)?)?;
     m.add_class::<MatchResult>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

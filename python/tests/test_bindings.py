@@ -278,7 +278,9 @@ def test_bad_files_options_and_limits(tmp_path, poses):
         isocorr.match(v1, f1, v2, f2, ground_truth=[[0, 0], [0, 1]])
     with pytest.raises(isocorr.ResourceLimitError, match="over the limit of 0 MiB"):
         isocorr.match(v1, f1, v2, f2, memory_limit_mib=0)
-    with pytest.raises(isocorr.ResourceLimitError, match="asked for 10 bases but the mesh has only 4"):
+    # options these meshes cannot meet, as the CLI's exit code 2 says
+    # (harness::failure is the one table for both)
+    with pytest.raises(isocorr.BadInputError, match="asked for 10 bases but the mesh has only 4"):
         isocorr.sample(TET_V, TET_F, bases=10)
     with pytest.raises(isocorr.BadInputError, match="threads must be at least 1"):
         isocorr.match(v1, f1, v2, f2, threads=0)
