@@ -43,6 +43,7 @@ __all__ = [
     "eval",
     "geodesics",
     "load_mesh",
+    "manifest_rows",
     "match",
     "merge",
     "sample",
@@ -378,6 +379,14 @@ def eval(  # noqa: A001 (the CLI's command name, on purpose)
     for w in parts[4]:
         _warnings.warn(w, stacklevel=2)
     return _summary(out_dir, parts)
+
+
+def manifest_rows(manifest: Union[str, "os.PathLike[str]"]) -> List[str]:
+    """The names of a manifest's rows, in manifest order (comment and empty
+    lines are not rows): row i (0-based) is in shard ``i % N + 1``. The
+    manifest is read and checked as :func:`eval` reads it; a bad one
+    raises ``BadInputError`` with the library's message (file, line)."""
+    return _isocorr.manifest_rows(os.fspath(manifest))
 
 
 def merge(

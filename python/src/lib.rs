@@ -736,6 +736,15 @@ fn eval_manifest(
         .map_err(|e| e.into_py(py))
 }
 
+/// Native `manifest_rows`: the names of a manifest's rows, in order
+/// (row i is in shard `i % N + 1`), read and checked by the library.
+#[pyfunction]
+fn manifest_rows(py: Python<'_>, manifest: PathBuf) -> PyResult<Vec<String>> {
+    Manifest::read(&manifest)
+        .map(|m| m.rows.into_iter().map(|r| r.name).collect())
+        .map_err(|e| harness_failure(HarnessError::from(e)).into_py(py))
+}
+
 /// Native `merge`: [`isocorr::harness::merge_shards`], as `isocorr
 /// eval-merge` runs it.
 #[pyfunction]
@@ -759,6 +768,7 @@ fn _isocorr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(geodesics, m)?)?;
     m.add_function(wrap_pyfunction!(eval_manifest, m)?)?;
     m.add_function(wrap_pyfunction!(merge_shards, m)?)?;
+    m.add_function(wrap_pyfunction!(manifest_rows, m)?)?;
     m.add_class::<MatchResult>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
