@@ -284,9 +284,11 @@ fn truth_input(t: Option<&Bound<'_, PyAny>>) -> PyResult<Option<TruthInput>> {
     if let Ok(s) = t.extract::<String>() {
         return match s.as_str() {
             "identity" => Ok(Some(TruthInput::Identity)),
-            _ => Err(pyo3::exceptions::PyValueError::new_err(format!(
+            // BadInputError (a ValueError too), as every other bad input
+            _ => Err(Failure::bad(format!(
                 "ground_truth: expected None, \"identity\" or an integer array, got {s:?}"
-            ))),
+            ))
+            .into_py(t.py())),
         };
     }
     if let Ok(a) = t.extract::<PyReadonlyArray1<'_, i64>>() {
@@ -402,7 +404,7 @@ fn ids_array<'py>(py: Python<'py>, ids: &[VertexId]) -> Bound<'py, PyArray1<i64>
     Array1::from_iter(ids.iter().map(|v| i64::from(v.0))).into_pyarray(py)
 }
 
-/// The result of `isocorr.match` (see `isocorr/__init__.pyi`).
+/// The result of `isocorr.match` (see `isocorr/_isocorr.pyi`).
 #[pyclass(frozen, get_all, module = "isocorr", name = "Result")]
 struct MatchResult {
     maps: Py<PyDict>,

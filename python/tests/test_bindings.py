@@ -276,6 +276,9 @@ def test_bad_files_options_and_limits(tmp_path, poses):
         isocorr.match(v1, f1, v2, f2, ground_truth=[[0, 0], [1, len(v2)]])
     with pytest.raises(isocorr.BadInputError, match="already has a true target"):
         isocorr.match(v1, f1, v2, f2, ground_truth=[[0, 0], [0, 1]])
+    # a misspelt keyword is a bad input like any other (it was a bare ValueError)
+    with pytest.raises(isocorr.BadInputError, match='expected None, "identity"'):
+        isocorr.match(v1, f1, v2, f2, ground_truth="Identity")
     with pytest.raises(isocorr.ResourceLimitError, match="over the limit of 0 MiB"):
         isocorr.match(v1, f1, v2, f2, memory_limit_mib=0)
     # options these meshes cannot meet, as the CLI's exit code 2 says

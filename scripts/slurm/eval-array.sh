@@ -5,7 +5,8 @@
 #   sbatch --dependency=afterany:$jid scripts/slurm/eval-array.sh --merge OUT
 #
 # Task K of N (K from SLURM_ARRAY_TASK_ID, counted from SLURM_ARRAY_TASK_MIN,
-# N = SLURM_ARRAY_TASK_COUNT) runs `isocorr eval MANIFEST --shard K/N --resume`
+# N = SLURM_ARRAY_TASK_COUNT; a contiguous --array range only, no step or
+# list) runs `isocorr eval MANIFEST --shard K/N --resume`
 # into OUT/shard-K (rows i with i % N == K - 1, manifest order), with
 # --threads SLURM_CPUS_PER_TASK when set. `--merge OUT` joins every
 # OUT/shard-* into OUT/merged: the summary.csv, summary.md and pairs/ of one

@@ -60,7 +60,8 @@ pub struct EvalArgs {
     #[arg(long = "peer", value_name = "NAME=DIR", value_parser = isocorr::harness::parse_peer)]
     peers: Vec<Peer>,
     /// No dense maps (by default every pair with ground truth also gets
-    /// isocorr's dense map, scored over all its vertices).
+    /// isocorr's dense map, scored over all its vertices; the refined map
+    /// of such a pair is then read from it, as with `match --dense`).
     #[arg(long)]
     no_dense: bool,
 }

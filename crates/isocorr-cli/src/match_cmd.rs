@@ -79,9 +79,11 @@ pub struct MatchArgs {
     #[arg(long)]
     csv: Option<PathBuf>,
     /// Also compute the dense map (every source vertex → a target vertex:
-    /// Laplace–Beltrami eigenpairs and ZoomOut seeded by the refined map)
-    /// and write it here as `source_vertex,target_vertex` lines, one per
-    /// source vertex in source order (also `maps.dense` in the JSON).
+    /// Laplace–Beltrami eigenpairs and ZoomOut seeded by the EM
+    /// many-to-one map) and write it here as `source_vertex,target_vertex`
+    /// lines, one per source vertex in source order (also `maps.dense` in
+    /// the JSON). The refined map is then read from it at the source bases
+    /// (polished up to the EM map's D_iso) instead of the distortion search.
     #[arg(long)]
     dense: Option<PathBuf>,
     /// Also draw the many-to-one map as a PNG (like `isocorr render`).

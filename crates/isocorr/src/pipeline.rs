@@ -238,8 +238,10 @@ pub struct MatchOptions {
     /// `refined`); `None`: the paper's maps only.
     pub refine: Option<crate::refine::RefineOptions>,
     /// The dense map (every source vertex, issue 11, map `dense`), seeded by
-    /// the refined map (or the many-to-one map without refinement); `None`:
-    /// no dense map.
+    /// the EM many-to-one map; with it, the refined map is the dense map at
+    /// the source bases, polished up to the EM map's D_iso
+    /// ([`crate::refine::adopt`]), else the distortion search. `None`: no
+    /// dense map.
     pub dense: Option<crate::dense::DenseOptions>,
     /// When to make a second dense map from the runner-up hypothesis and
     /// let the dense maps decide between it and the sparse choice (see

@@ -174,6 +174,18 @@ fn three_shards_from_the_slurm_script_merge_into_the_unsharded_run() {
         err.contains("c0-3.json") && err.contains("missing"),
         "{err}"
     );
+    // ... and the refused merge writes nothing (it copied the pairs it had
+    // checked so far before it came to the lost one)
+    let fresh = out.join("refused");
+    let shards: Vec<String> = (1..=3)
+        .map(|k| out.join(format!("shard-{k}")).display().to_string())
+        .collect();
+    let mut args = vec!["eval-merge"];
+    args.extend(shards.iter().map(|x| x.as_str()));
+    args.extend(["--out", s(&fresh)]);
+    let r = isocorr(&args);
+    assert_eq!(r.status.code(), Some(3));
+    assert!(!fresh.exists(), "a refused merge wrote {}", fresh.display());
 }
 
 #[test]
@@ -286,4 +298,41 @@ fn merge_refuses_other_manifests_missing_and_duplicate_shards() {
     let (code, err) = merge(&[&a1, &c2]);
     assert_eq!(code, Some(3), "{err}");
     assert!(err.contains("different options"), "{err}");
+}
+
+/// Each pair's match runs on `--threads` threads, whatever `--jobs` is
+/// (the Slurm script passes `--threads $SLURM_CPUS_PER_TASK`). Before, the
+/// rows ran inside the jobs pool and a match got `--jobs` threads: one, by
+/// default.
+#[test]
+fn each_pair_runs_on_the_threads_asked_for_whatever_the_jobs() {
+    let dir = tmp("eval-threads");
+    let manifest = dir.join("m.csv");
+    std::fs::write(
+        &manifest,
+        "name,source,target,ground_truth,starts\nc1-4,builtin:creature:1,builtin:creature:4,none,1\n",
+    )
+    .unwrap();
+    for (threads, jobs) in [(2, 1), (3, 2), (1, 1)] {
+        let out = dir.join(format!("t{threads}j{jobs}"));
+        let (t, j) = (threads.to_string(), jobs.to_string());
+        let o = isocorr(&[
+            "--threads",
+            &t,
+            "eval",
+            s(&manifest),
+            "--out",
+            s(&out),
+            "--jobs",
+            &j,
+            "--quiet",
+            "--no-dense",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v = json(&out.join("pairs/c1-4.json"));
+        assert_eq!(
+            v["options"]["threads"], threads,
+            "--threads {threads} --jobs {jobs}"
+        );
+    }
 }

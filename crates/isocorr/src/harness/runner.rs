@@ -186,6 +186,14 @@ pub fn run_manifest(
         dir: pairs_dir.clone(),
         error,
     })?;
+    // Each row's match runs on the caller's thread count (`--threads`,
+    // `threads=`); the jobs pool only schedules rows. (Run inside the jobs
+    // pool itself, a match got `jobs` threads: one, by default.)
+    let threads = rayon::current_num_threads();
+    let work = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| HarnessError::Options(format!("cannot start {threads} thread(s): {e}")))?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.jobs)
         .build()
@@ -197,7 +205,7 @@ pub fn run_manifest(
             .map(|row| {
                 // A panic in one pair is that pair's failure, not the run's.
                 let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    run_row(row, &res, &record, out_dir, opts.resume, progress)
+                    work.install(|| run_row(row, &res, &record, out_dir, opts.resume, progress))
                 }))
                 .unwrap_or_else(|_| Err("internal error (panic) while matching this pair".into()));
                 progress(Progress::PairDone {

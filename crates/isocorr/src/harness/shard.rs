@@ -234,13 +234,13 @@ pub fn merge_shards(dirs: &[PathBuf], out_dir: &Path) -> Result<Summary, Harness
         return Err(MergeError::Missing { missing, count: n }.into());
     }
     let by_index: Vec<(&PathBuf, &ShardRecord)> = by_index.into_iter().flatten().collect();
-    let pairs_dir = out_dir.join("pairs");
-    std::fs::create_dir_all(&pairs_dir).map_err(|error| HarnessError::CreateDir {
-        dir: pairs_dir.clone(),
-        error,
-    })?;
     let opts = &first.options;
+    // First every check (each finished row's pair file read and parsed),
+    // then the writes: a refused merge writes nothing. The files are read
+    // again for copying rather than held: a manifest's pair files can add
+    // up to gigabytes.
     let mut outcomes = Vec::with_capacity(first.rows.len());
+    let mut copies: Vec<(PathBuf, &str)> = Vec::new();
     for (i, row) in first.rows.iter().enumerate() {
         let (dir, record) = by_index[i % n];
         let recorded = record.outcomes.iter().find(|o| o.name == row.name);
@@ -256,9 +256,7 @@ pub fn merge_shards(dirs: &[PathBuf], out_dir: &Path) -> Result<Summary, Harness
                 };
                 let bytes = std::fs::read(&file).map_err(|_| lost())?;
                 let r = PairResult::read(&bytes, &file, &opts.key(row)).ok_or_else(lost)?;
-                let to = pairs_dir.join(format!("{}.json", row.name));
-                write_atomic(&to, &bytes)
-                    .map_err(|error| HarnessError::Write { file: to, error })?;
+                copies.push((file, &row.name));
                 Ok(r)
             }
         };
@@ -266,6 +264,19 @@ pub fn merge_shards(dirs: &[PathBuf], out_dir: &Path) -> Result<Summary, Harness
             row: row.clone(),
             result,
         });
+    }
+    let pairs_dir = out_dir.join("pairs");
+    std::fs::create_dir_all(&pairs_dir).map_err(|error| HarnessError::CreateDir {
+        dir: pairs_dir.clone(),
+        error,
+    })?;
+    for (file, name) in copies {
+        let bytes = std::fs::read(&file).map_err(|_| MergeError::PairFile {
+            file: file.clone(),
+            row: name.to_string(),
+        })?;
+        let to = pairs_dir.join(format!("{name}.json"));
+        write_atomic(&to, &bytes).map_err(|error| HarnessError::Write { file: to, error })?;
     }
     // peers: each method's pairs in manifest order, gathered from the shards
     let mut peers: Vec<DenseRows> = first
