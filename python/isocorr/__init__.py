@@ -239,12 +239,15 @@ def geodesics(
     method: str = "dijkstra",
     largest_component: bool = False,
     threads: Optional[int] = None,
+    memory_limit_mib: int = 16384,
 ) -> np.ndarray:
     """Geodesic distances from each of ``sources`` (int array (s,) of
     vertex indices) to every vertex: float64 (s, #V), in the mesh's length
     unit (not normalised), ``inf`` where unreachable. ``method``:
     "dijkstra" (the edge graph, the method's own) or "fmm" (fast marching).
-    ``geodesics(mesh, sources=...)`` takes a trimesh mesh."""
+    ``geodesics(mesh, sources=...)`` takes a trimesh mesh. Raises
+    ``ResourceLimitError`` before allocating when the result would need
+    more than ``memory_limit_mib`` (≈ 16 · s · #V bytes at the peak)."""
     if sources is None and f is not None and hasattr(v, "vertices"):
         sources, f = f, None
     if sources is None:
@@ -252,13 +255,20 @@ def geodesics(
     V, F = _mesh(v, f, "mesh (V, F)")
     src = _indices(sources, "sources", (0, 1)).reshape(-1)
     return _isocorr.geodesics(
-        V, F, src, str(method), bool(largest_component), _opt_count(threads, "threads")
+        V,
+        F,
+        src,
+        str(method),
+        bool(largest_component),
+        _opt_count(threads, "threads"),
+        _count(memory_limit_mib, "memory_limit_mib"),
     )
 
 
 def _count(x: Any, what: str) -> int:
-    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < 0:
-        raise BadInputError(f"{what} must be a non-negative integer, got {x!r}")
+    # below 2**63: larger ones would be an OverflowError on the Rust side
+    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or not 0 <= x < 2**63:
+        raise BadInputError(f"{what} must be a non-negative integer below 2**63, got {x!r}")
     return int(x)
 
 

@@ -77,6 +77,7 @@ def geodesics(
     method: str,
     largest_component: bool,
     threads: Optional[int],
+    memory_limit_mib: int,
 ) -> npt.NDArray[np.float64]: ...
 def eval_manifest(
     manifest: str,

@@ -621,7 +621,8 @@ fn sample<'py>(
 /// Native `geodesics`: `(len(sources), #V)` float64 distances in mesh
 /// units (`inf` where unreachable).
 #[pyfunction]
-#[pyo3(signature = (v, f, sources, method, largest_component, threads))]
+#[pyo3(signature = (v, f, sources, method, largest_component, threads, memory_limit_mib))]
+#[allow(clippy::too_many_arguments)]
 fn geodesics<'py>(
     py: Python<'py>,
     v: PyReadonlyArray2<'_, f64>,
@@ -630,6 +631,7 @@ fn geodesics<'py>(
     method: &str,
     largest_component: bool,
     threads: Option<usize>,
+    memory_limit_mib: usize,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let how = self::method(method, "method").map_err(|e| e.into_py(py))?;
     let mesh = ArrayMesh::new("mesh (V, F)", &v, f)?;
@@ -652,6 +654,18 @@ fn geodesics<'py>(
                     })
             })
             .collect::<Outcome<Vec<_>>>()?;
+        // the fields and their concatenation: twice s × n doubles, refused
+        // before allocating (an allocation failure would abort Python)
+        let needed_mib = (ids.len() as u128 * n as u128 * 16) >> 20;
+        if needed_mib > memory_limit_mib as u128 {
+            return Err(Failure {
+                kind: Kind::ResourceLimit,
+                message: format!(
+                    "geodesics from {} sources on {n} vertices need about {needed_mib} MiB, over the limit of {memory_limit_mib} MiB (memory_limit_mib); ask for fewer sources at a time",
+                    ids.len()
+                ),
+            });
+        }
         let adjacency = isocorr::geometry::Adjacency::from_mesh(&l.mesh);
         let solver = isocorr::geodesic::GeodesicSolver::new(how, &l.mesh, &adjacency);
         let fields = distance_fields_with(&solver, &ids, Parallelism::Rayon);

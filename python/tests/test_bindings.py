@@ -287,6 +287,12 @@ def test_bad_files_options_and_limits(tmp_path, poses):
         isocorr.sample(TET_V, TET_F, bases=10)
     with pytest.raises(isocorr.BadInputError, match="threads must be at least 1"):
         isocorr.match(v1, f1, v2, f2, threads=0)
+    # refused before allocating, not an abort of the interpreter
+    with pytest.raises(isocorr.ResourceLimitError, match="over the limit of 0 MiB"):
+        isocorr.geodesics(v1, f1, np.arange(len(v1)), memory_limit_mib=0)
+    # counts past what Rust takes are bad input, not an OverflowError
+    with pytest.raises(isocorr.BadInputError, match="below 2\\*\\*63"):
+        isocorr.match(v1, f1, v2, f2, bases=2**70)
 
 
 def test_ground_truth_as_a_table_equals_identity(poses):
