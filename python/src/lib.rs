@@ -601,8 +601,9 @@ fn sample<'py>(
         let p = PreparedMesh::new(l.mesh, Parallelism::Rayon);
         // the same sampling as `match` and `isocorr sample`: r a fraction
         // of the diameter refined by the bases' own geodesic fields
+        // errors read "the mesh: …" ("{name} mesh: …")
         p.sample_and_measure(
-            "mesh",
+            "the",
             spacing,
             Method::EdgeDijkstra,
             false,

@@ -374,7 +374,7 @@ fn sample(path: &Path, spacing: &SpacingArgs, out: &Path, la: &LoadArgs) -> CliR
     // the bases' own geodesic fields.
     let s = prepared
         .sample_and_measure(
-            "mesh",
+            "the",
             spacing,
             isocorr::geodesic::Method::EdgeDijkstra,
             false,
