@@ -659,29 +659,14 @@ pub fn match_meshes(
     let t_em = ms(t);
 
     let t = Instant::now();
-    let dense = match &opts.dense {
-        None => None,
+    let mut t_tie_break = 0.0;
+    let (em, dense, signs) = match &opts.dense {
+        None => (em, None, signs),
         Some(dopts) => {
             progress(Stage::Dense);
             // kept for a runner-up's dense map (the tie-break below)
             let spectra = crate::dense::spectra(&source.mesh, &target.mesh, dopts, par)
                 .map_err(MatchError::Dense)?;
-            let d = crate::dense::dense_map_from(
-                &spectra,
-                &source.mesh,
-                &target.mesh,
-                &em_seeds(&em, &source_sample, &target_sample),
-                dopts,
-                par,
-            )
-            .map_err(MatchError::Dense)?;
-            Some((spectra, d))
-        }
-    };
-    // ---- issue 11 (TIE): an ambiguous sparse choice decided by dense maps ----
-    let t_tie = Instant::now();
-    let (em, dense, signs) = match (&opts.dense, dense) {
-        (Some(dopts), Some((spectra, d))) => {
             let tie = TieInput {
                 source,
                 target,
@@ -692,21 +677,22 @@ pub fn match_meshes(
                 dense: dopts,
                 spectra: &spectra,
             };
+            let d = dense_from(&tie, &em, par)?;
+            // ---- issue 11 (TIE): an ambiguous sparse choice decided by dense maps ----
+            let t_tie = Instant::now();
             let (em, d, flipped) = dense_tie_break(&tie, &mut multi, em, d, opts, par)?;
+            if multi.confidence.dense_decision.is_some() {
+                t_tie_break = ms(t_tie);
+            }
             let signs = match flipped {
                 Some(st) => crate::spectral::pattern_signs(st.pattern, signs.len()),
                 None => signs,
             };
+            // ---- end of TIE's block ----
             (em, Some(d), signs)
         }
-        (_, d) => (em, d.map(|(_, d)| d), signs),
     };
-    // ---- end of TIE's block ----
     let t_dense = ms(t);
-    let t_tie_break = match &multi.confidence.dense_decision {
-        Some(_) => ms(t_tie),
-        None => 0.0,
-    };
 
     progress(Stage::Refine);
     let t = Instant::now();
@@ -753,7 +739,7 @@ pub fn match_meshes(
     })
 }
 
-/// What [`dense_tie_break`] reads.
+/// What the dense map ([`dense_from`]) and [`dense_tie_break`] read.
 struct TieInput<'a> {
     source: &'a PreparedMesh,
     target: &'a PreparedMesh,

@@ -330,6 +330,20 @@ fn weights(gs: &BaseGeodesics, radius: f64, w: Weighting) -> Option<Vec<f64>> {
     Some(gs.normalised.iter().map(|&g| f(g)).collect())
 }
 
+/// The objective under `w` ([`weights`]): D_iso itself when uniform
+/// (`None`), else the weighted mean distortion.
+fn objective_of(gs: &BaseGeodesics, w: Option<&[f64]>, d: &[f64]) -> f64 {
+    match w {
+        None => map_d_iso(gs, d),
+        Some(w) => weighted_distortion(gs, w, d),
+    }
+}
+
+/// Source bases whose point in `points` differs from `start`.
+fn moved_from(points: &[VertexId], start: &[VertexId]) -> usize {
+    points.iter().zip(start).filter(|(a, b)| a != b).count()
+}
+
 /// The weighted mean distortion: mean over i of
 /// Σ_{j≠i} w_ij |g_S(i,j) − d_ij| / Σ_{j≠i} w_ij.
 fn weighted_distortion(gs: &BaseGeodesics, w: &[f64], d: &[f64]) -> f64 {
@@ -506,10 +520,7 @@ fn refine_until(
         weights: weights(input.source_geodesics, input.radius, opts.weighting),
     };
     let w = st.weights.clone();
-    let objective = |d: &[f64]| match &w {
-        None => map_d_iso(input.source_geodesics, d),
-        Some(w) => weighted_distortion(input.source_geodesics, w, d),
-    };
+    let objective = |d: &[f64]| objective_of(input.source_geodesics, w.as_deref(), d);
     // start fields: exact ones off the bases; base fields kept or computed
     let start = st.points.clone();
     st.compute_fields(&start, par);
@@ -676,12 +687,7 @@ fn refine_until(
             break;
         }
     }
-    let moved = st
-        .points
-        .iter()
-        .zip(input.start)
-        .filter(|(a, b)| a != b)
-        .count();
+    let moved = moved_from(&st.points, input.start);
     RefinedMap {
         target_vertices: st.points,
         rounds,
@@ -761,18 +767,10 @@ pub fn adopt(
     if d_iso > start_d_iso {
         return None;
     }
-    let objective = |d: &[f64]| match weights(input.source_geodesics, input.radius, opts.weighting)
-    {
-        None => map_d_iso(input.source_geodesics, d),
-        Some(w) => weighted_distortion(input.source_geodesics, &w, d),
-    };
+    let w = weights(input.source_geodesics, input.radius, opts.weighting);
+    let objective = |d: &[f64]| objective_of(input.source_geodesics, w.as_deref(), d);
     Some(RefinedMap {
-        moved: polished
-            .target_vertices
-            .iter()
-            .zip(input.start)
-            .filter(|(a, b)| a != b)
-            .count(),
+        moved: moved_from(&polished.target_vertices, input.start),
         d_iso_history: vec![start_d_iso, d_iso],
         objective_history: vec![
             objective(&start_distances),
