@@ -186,7 +186,11 @@ fn run_pair(request: PairRequest, quiet: bool) -> CliResult<PairRun> {
         b
     };
     let label = request.truth_label.to_string();
-    let run = match_pair(request, &mut |stage: Stage| bar.set_message(stage.name()));
+    let run = match_pair(request, &mut |stage: Stage| match stage {
+        // stated before the big buffers are allocated (issue 12), even when quiet
+        Stage::Memory(estimate) => bar.suspend(|| eprintln!("isocorr: memory: {estimate}")),
+        stage => bar.set_message(stage.name()),
+    });
     bar.finish_and_clear();
     let run = run.map_err(|e| CliError::new(failure_of(&e.error), anyhow::anyhow!("{e}")))?;
     if let Some(w) = &run.coverage_warning {

@@ -973,6 +973,65 @@ fn resource_limit_exits_5_and_far_from_isometric_warns() {
         .contains("nan"));
 }
 
+/// Issue 12 item 4: `match` states its memory estimate on stderr (before it
+/// allocates the fields and matrices), for the bases it then uses; a
+/// refusal names --bases and --radius.
+#[test]
+fn match_states_its_memory_estimate_and_a_refusal_names_the_options() {
+    let d = tmp("memory_line");
+    let a = d.join("a.off");
+    assert!(isocorr(&["synth", "creature", "--out", s(&a)])
+        .status
+        .success());
+    let res = d.join("r.json");
+    let out = isocorr(&["match", s(&a), s(&a), "--out", s(&res), "-q"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    // the last line: a diameter round may resample and say it again
+    let line = stderr
+        .lines()
+        .filter_map(|l| l.strip_prefix("isocorr: memory: about "))
+        .last()
+        .unwrap_or_else(|| panic!("no memory line in {stderr:?}"));
+    // "N MiB for A × B bases on VS + VT vertices (…)"
+    let words: Vec<&str> = line.split_whitespace().collect();
+    let num = |k: usize| words[k].parse::<u64>().unwrap_or_else(|_| panic!("{line}"));
+    assert_eq!(
+        (words[1], words[2], words[4], words[6], words[7], words[9], words[11]),
+        ("MiB", "for", "×", "bases", "on", "+", "vertices"),
+        "{line}"
+    );
+    assert!(num(0) >= 1, "{line}");
+    let v = json(&res);
+    let bases = |side: &str| v[side]["bases"].as_array().unwrap().len() as u64;
+    assert_eq!(
+        (num(3), num(5)),
+        (bases("source"), bases("target")),
+        "{line}"
+    );
+    let verts = |side: &str| v[side]["vertices"].as_u64().unwrap();
+    assert_eq!(
+        (num(8), num(10)),
+        (verts("source"), verts("target")),
+        "{line}"
+    );
+    let out = isocorr(&[
+        "match",
+        s(&a),
+        s(&a),
+        "--out",
+        s(&res),
+        "--memory-limit-mib",
+        "0",
+    ]);
+    assert_eq!(out.status.code(), Some(5));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("needs about") && stderr.contains("--bases") && stderr.contains("--radius"),
+        "{stderr}"
+    );
+}
+
 #[test]
 fn eval_killed_mid_run_leaves_whole_files_and_resumes() {
     let d = tmp("kill");

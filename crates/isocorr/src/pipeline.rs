@@ -316,7 +316,7 @@ pub enum MatchError {
     #[error("dense map: {0}")]
     Dense(crate::dense::DenseError),
     /// The run would need more memory than allowed.
-    #[error("this run needs about {needed_mib} MiB for distance fields and base matrices ({source_bases} and {target_bases} bases), over the limit of {limit_mib} MiB; sample fewer bases (larger --radius) or raise the limit")]
+    #[error("this run needs about {needed_mib} MiB for distance fields and base matrices ({source_bases} and {target_bases} bases), over the limit of {limit_mib} MiB; sample fewer bases (a smaller --bases or a larger --radius) or raise the limit (--memory-limit-mib)")]
     ResourceLimit {
         /// Estimated need.
         needed_mib: usize,
@@ -329,7 +329,8 @@ pub enum MatchError {
     },
 }
 
-/// A stage of [`match_meshes`], reported to the progress callback as it starts.
+/// A stage of [`match_meshes`], reported to the progress callback as it
+/// starts (and, within sampling, the memory estimate once it is known).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Stage {
     /// COES and base-to-base geodesics on both meshes (they alternate while
@@ -343,6 +344,10 @@ pub enum Stage {
     Refine,
     /// The dense map (Laplacians, eigenpairs, ZoomOut).
     Dense,
+    /// Not a stage: within sampling, once the target's bases are known and
+    /// before its fields and the base matrices are allocated, what the run's
+    /// large buffers will need (again if a diameter round changes it).
+    Memory(MemoryEstimate),
 }
 
 impl Stage {
@@ -354,6 +359,7 @@ impl Stage {
             Stage::Em => "EM iterations",
             Stage::Refine => "vertex-level refinement",
             Stage::Dense => "dense map (Laplace–Beltrami eigenpairs, ZoomOut)",
+            Stage::Memory(_) => "sampling bases (COES) and geodesics between them",
         }
     }
 }
@@ -497,43 +503,112 @@ impl MatchMeasures {
     }
 }
 
-/// Refuse a run whose distance fields and base matrices would need more
-/// than `limit` bytes (per-thread Dijkstra buffers aside): base matrices
-/// (f64), the E-step cost and gathers (f64), the kept target fields (f32;
-/// twice when refinement and the ground truth each keep them), the
-/// refinement's scoring table (f32) and exact fields of moved points (f64),
-/// and the dense map's Krylov bases (f64, both meshes at once).
-fn check_memory(
+/// What a match's large buffers will need, by part, in bytes: the
+/// estimate [`match_meshes`] checks against [`MatchOptions::memory_limit`]
+/// and reports as [`Stage::Memory`] before the target's fields and the
+/// base matrices are allocated. The meshes themselves, per-thread Dijkstra
+/// buffers and the program's own footprint are not counted (the bench
+/// prints this estimate beside the measured peak).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct MemoryEstimate {
+    /// |S|.
+    pub source_bases: usize,
+    /// |T|.
+    pub target_bases: usize,
+    /// Source and target vertex counts.
+    pub vertices: (usize, usize),
+    /// Both base matrices (|S|², |T|²) and the E-step's cost matrix and
+    /// gathered columns (3·|S|·|T|), all f64.
+    pub matrices: usize,
+    /// The kept fields of the target bases (|T|·V_T f32; twice when both
+    /// the refinement and the ground-truth measures keep them).
+    pub target_fields: usize,
+    /// The refinement's scoring table (|S|·V_T f32) and the exact fields
+    /// of moved points (|S|·V_T f64).
+    pub refinement: usize,
+    /// The dense map's Krylov bases (f64, both meshes at once).
+    pub dense: usize,
+}
+
+impl MemoryEstimate {
+    /// The sum of the parts, in bytes.
+    pub fn bytes(&self) -> usize {
+        self.matrices + self.target_fields + self.refinement + self.dense
+    }
+
+    /// [`Self::bytes`] in MiB, rounded up.
+    pub fn mib(&self) -> usize {
+        self.bytes().div_ceil(1 << 20)
+    }
+}
+
+impl std::fmt::Display for MemoryEstimate {
+    /// `about 910 MiB for 1001 × 1155 bases on 52565 + 52565 vertices
+    /// (matrices 27, target fields 232, refinement 602, dense 0 MiB)`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mib = |b: usize| b.div_ceil(1 << 20);
+        write!(
+            f,
+            "about {} MiB for {} × {} bases on {} + {} vertices (matrices {}, target fields {}, refinement {}, dense {} MiB)",
+            self.mib(),
+            self.source_bases,
+            self.target_bases,
+            self.vertices.0,
+            self.vertices.1,
+            mib(self.matrices),
+            mib(self.target_fields),
+            mib(self.refinement),
+            mib(self.dense),
+        )
+    }
+}
+
+/// The memory a match with `ns` source and `nt` target bases on meshes of
+/// `vertices` (source, target) vertices will need for its large buffers
+/// under `opts` (see [`MemoryEstimate`] for what is counted). Saturates
+/// instead of overflowing.
+pub fn memory_estimate(
     ns: usize,
     nt: usize,
     vertices: (usize, usize),
     opts: &MatchOptions,
-    limit: usize,
-) -> Result<(), MatchError> {
+) -> MemoryEstimate {
     let (source_vertices, target_vertices) = vertices;
     let refine = opts.refine.is_some();
-    let field = nt * target_vertices * 4;
-    let mut needed = 8 * (ns * ns + nt * nt + 3 * ns * nt);
-    if opts.keep_target_fields || refine {
-        needed += field;
-    }
-    if opts.keep_target_fields && refine {
-        needed += field;
-    }
-    if refine {
-        needed += ns * target_vertices * (4 + 8);
-    }
-    if let Some(d) = &opts.dense {
+    let mul = |xs: &[usize]| xs.iter().fold(1usize, |a, &x| a.saturating_mul(x));
+    let field = mul(&[nt, target_vertices, 4]);
+    let copies = usize::from(opts.keep_target_fields || refine)
+        + usize::from(opts.keep_target_fields && refine);
+    let dense = opts.dense.as_ref().map_or(0, |d| {
         let basis =
             ((d.eigen.max_basis_factor * d.k_final as f64) as usize).max(2 * d.k_final + 100);
-        needed += 8 * basis * (source_vertices + target_vertices);
+        mul(&[8, basis, source_vertices.saturating_add(target_vertices)])
+    });
+    MemoryEstimate {
+        source_bases: ns,
+        target_bases: nt,
+        vertices,
+        matrices: mul(&[ns, ns, 8])
+            .saturating_add(mul(&[nt, nt, 8]))
+            .saturating_add(mul(&[3, ns, nt, 8])),
+        target_fields: field.saturating_mul(copies),
+        refinement: if refine {
+            mul(&[ns, target_vertices, 4 + 8])
+        } else {
+            0
+        },
+        dense,
     }
-    if needed > limit {
+}
+
+/// Refuse a run whose [`memory_estimate`] is over `limit` bytes.
+fn check_memory(estimate: &MemoryEstimate, limit: usize) -> Result<(), MatchError> {
+    if estimate.bytes() > limit {
         return Err(MatchError::ResourceLimit {
-            needed_mib: needed >> 20,
+            needed_mib: estimate.mib(),
             limit_mib: limit >> 20,
-            source_bases: ns,
-            target_bases: nt,
+            source_bases: estimate.source_bases,
+            target_bases: estimate.target_bases,
         });
     }
     Ok(())
@@ -565,11 +640,12 @@ pub fn match_meshes(
         &mut |s| {
             // the source's own matrices, before the target's size is known
             opts.memory_limit.map_or(Ok(()), |limit| {
-                check_memory(s.len(), 0, (0, 0), opts, limit)
+                check_memory(&memory_estimate(s.len(), 0, (0, 0), opts), limit)
             })
         },
     )?;
     let ns = source_side.sample.len();
+    let mut reported = None;
     let target_side = target.sample_and_measure(
         "target",
         Spacing::Radius(source_side.sample.radius),
@@ -578,9 +654,15 @@ pub fn match_meshes(
         (opts.keep_target_fields && opts.truth_geodesic == opts.geodesic) || opts.refine.is_some(),
         par,
         &mut |s| {
-            opts.memory_limit.map_or(Ok(()), |limit| {
-                check_memory(ns, s.len(), (source.mesh.n_vertices(), nv), opts, limit)
-            })
+            let estimate = memory_estimate(ns, s.len(), (source.mesh.n_vertices(), nv), opts);
+            // told before the check, so that a refusal's caller has seen it
+            // too; again only when a new diameter round changed it
+            if reported != Some(estimate) {
+                progress(Stage::Memory(estimate));
+                reported = Some(estimate);
+            }
+            opts.memory_limit
+                .map_or(Ok(()), |limit| check_memory(&estimate, limit))
         },
     )?;
     let t_sampling = source_side.sampling_ms + target_side.sampling_ms;
@@ -1376,6 +1458,101 @@ mod tie_break_tests {
             "{} of {}",
             t.dense_tie_break,
             t.dense
+        );
+    }
+}
+
+#[cfg(test)]
+mod memory_tests {
+    use super::*;
+    use crate::synth::{creature, Pose};
+
+    /// The estimate `match_meshes` reports is the one it refuses by: the
+    /// last reported estimate is for the bases the match used, a limit of
+    /// exactly the largest reported bytes runs and one byte less is refused
+    /// (exit code 5's error, naming the same bases).
+    #[test]
+    fn the_reported_estimate_is_the_refusal_threshold() {
+        let p = PreparedMesh::new(creature(&Pose::numbered(1)), Parallelism::Rayon);
+        let mut seen = Vec::new();
+        let m = match_meshes(
+            &p,
+            &p,
+            &MatchOptions::default(),
+            Parallelism::Rayon,
+            &mut |s| {
+                if let Stage::Memory(e) = s {
+                    seen.push(e);
+                }
+            },
+        )
+        .unwrap();
+        let e = *seen.last().expect("an estimate was reported");
+        let nv = p.mesh.n_vertices();
+        assert_eq!(
+            e,
+            memory_estimate(
+                m.source_sample.len(),
+                m.target_sample.len(),
+                (nv, nv),
+                &MatchOptions::default()
+            )
+        );
+        assert!(e.refinement > 0 && e.target_fields > 0 && e.dense == 0);
+        // a diameter round may resample: the largest estimate is the threshold
+        let e = *seen.iter().max_by_key(|e| e.bytes()).unwrap();
+        let with_limit = |limit| MatchOptions {
+            memory_limit: Some(limit),
+            ..Default::default()
+        };
+        let run = |opts: &MatchOptions| match_meshes(&p, &p, opts, Parallelism::Rayon, &mut |_| {});
+        assert!(run(&with_limit(e.bytes())).is_ok());
+        match run(&with_limit(e.bytes() - 1)) {
+            Err(MatchError::ResourceLimit {
+                needed_mib,
+                source_bases,
+                target_bases,
+                ..
+            }) => {
+                assert_eq!((needed_mib, source_bases), (e.mib(), e.source_bases));
+                assert_eq!(target_bases, e.target_bases);
+            }
+            other => panic!("expected a refusal, got {:?}", other.map(|_| ())),
+        }
+    }
+
+    /// Each option adds its own part: no refinement, no refinement table;
+    /// kept fields twice with refinement and ground truth; dense bases.
+    #[test]
+    fn each_option_adds_its_part() {
+        let base = MatchOptions::default();
+        let e = memory_estimate(100, 120, (5000, 6000), &base);
+        assert_eq!(e.matrices, 8 * (100 * 100 + 120 * 120 + 3 * 100 * 120));
+        assert_eq!(e.target_fields, 120 * 6000 * 4);
+        assert_eq!(e.refinement, 100 * 6000 * 12);
+        let kept = MatchOptions {
+            keep_target_fields: true,
+            ..base.clone()
+        };
+        assert_eq!(
+            memory_estimate(100, 120, (5000, 6000), &kept).target_fields,
+            2 * e.target_fields
+        );
+        let plain = MatchOptions {
+            refine: None,
+            ..base.clone()
+        };
+        let p = memory_estimate(100, 120, (5000, 6000), &plain);
+        assert_eq!((p.refinement, p.target_fields), (0, 0));
+        let dense = MatchOptions {
+            dense: Some(Default::default()),
+            ..base
+        };
+        assert!(memory_estimate(100, 120, (5000, 6000), &dense).dense > 0);
+        // saturates instead of overflowing
+        assert_eq!(
+            memory_estimate(usize::MAX, 2, (1, 1), &plain).bytes(),
+            usize::MAX
         );
     }
 }
