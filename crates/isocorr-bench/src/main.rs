@@ -6,11 +6,14 @@
 //! cargo run --release -p isocorr-bench -- queues      # Dijkstra's priority queues
 //! cargo run --release -p isocorr-bench -- fmm         # fast marching vs Dijkstra per field
 //! cargo run --release -p isocorr-bench -- dense_measures  # cost of scoring a dense map, good and flipped
+//! cargo run --release -p isocorr-bench -- perf        # every stage and the whole match over sizes and N,
+//!                                                     # peers in the same run; writes docs/performance.md
 //! ```
 //! Real meshes come from `ISOCORR_DATA` (default `../shared/data`).
 //! Times are the median of several runs, on the machine's thread pool.
 
 mod dense_measures;
+mod perf;
 
 use isocorr::geodesic::{distance_fields, distance_fields_with, BaseGeodesics};
 use isocorr::mesh::io::read_mesh;
@@ -494,10 +497,13 @@ fn dense_pairs() {
 }
 
 fn main() {
-    let what = std::env::args()
-        .nth(1)
-        .unwrap_or_else(|| "geodesics".into());
+    let args: Vec<String> = std::env::args().collect();
+    let what = args.get(1).cloned().unwrap_or_else(|| "geodesics".into());
+    let rest = args.get(2..).unwrap_or(&[]);
     match what.as_str() {
+        "perf" => perf::run(rest),
+        // one stage alone, run by `perf` as a child process
+        "perf-child" => perf::child(rest),
         "geodesics" => geodesics(),
         "match" => match_pairs(),
         "queues" => queues(),
@@ -506,7 +512,7 @@ fn main() {
         "dense" => dense_pairs(),
         other => {
             eprintln!(
-                "unknown benchmark {other:?}; try: geodesics, match, dense, queues, fmm, dense_measures"
+                "unknown benchmark {other:?}; try: perf, geodesics, match, dense, queues, fmm, dense_measures"
             );
             std::process::exit(2);
         }
