@@ -322,7 +322,7 @@ pub fn child(args: &[String]) {
             for v in 0..nv {
                 let (ns, ls) = adj.row(v);
                 nb.extend_from_slice(ns);
-                len.extend(ls.iter().map(|&l| l as f64));
+                len.extend_from_slice(ls);
             }
             u32s(&dir.join("graph_offsets.u32"), &adj.offsets);
             u32s(&dir.join("graph_neighbours.u32"), &nb);
@@ -575,19 +575,30 @@ fn run_match(cli: &Path, case: &MatchCase, scratch: &Path) -> MatchRun {
             cmd.args(["--bases", &n.to_string()]);
         }
         let m = run_measured(&mut cmd, scratch, Duration::from_secs(case.timeout_s));
-        // the last estimate (a diameter round may restate it)
-        let estimate = m
+        // the last estimate (a diameter round may restate it): "N MiB for
+        // S × T bases on VS + VT vertices (…)"; known even for a killed run
+        let line = m
             .stderr
             .lines()
             .filter_map(|l| l.strip_prefix("isocorr: memory: about "))
-            .last()
-            .and_then(|l| l.split_whitespace().next()?.parse::<f64>().ok())
-            .unwrap_or(f64::NAN);
+            .next_back()
+            .unwrap_or("");
+        let w: Vec<&str> = line.split_whitespace().collect();
+        let num = |k: usize| {
+            w.get(k)
+                .and_then(|x| x.parse::<f64>().ok())
+                .unwrap_or(f64::NAN)
+        };
+        let estimate = num(0);
+        let line_bases = (num(3), num(5));
+        let line_vertices = num(8);
         let mut r = MatchRun {
             wall_s: m.wall_s,
             peak_mib: m.peak_mib,
             estimate_mib: estimate,
             timed_out: m.timed_out,
+            vertices: line_vertices,
+            bases: (line_bases.0 as usize, line_bases.1 as usize),
             ..Default::default()
         };
         if m.ok() {
@@ -664,6 +675,12 @@ fn match_table(
         } else {
             f(r.wall_s * 1e3, 0)
         };
+        // a killed run's peak is a lower bound
+        let ratio = format!(
+            "{}{}",
+            if r.timed_out { "≤ " } else { "" },
+            f(r.estimate_mib / r.peak_mib, 2)
+        );
         let peak = if r.timed_out {
             format!("≥ {}", f(r.peak_mib, 0))
         } else {
@@ -680,7 +697,7 @@ fn match_table(
                 STAGES.map(|s| f(stage_ms(r, s), 0)).join(" | "),
                 f(paper_ms(r), 0),
                 f(r.estimate_mib, 0),
-                f(r.estimate_mib / r.peak_mib, 2),
+                ratio,
             ),
         );
     }
@@ -743,10 +760,6 @@ pub fn run(args: &[String]) {
     let started = Instant::now();
     let root = root();
     let data = crate::data_dir();
-    let scratch =
-        Scratch(std::env::temp_dir().join(format!("isocorr-perf-{}", std::process::id())));
-    std::fs::create_dir_all(&scratch.0).expect("scratch dir");
-    let sc = scratch.0.as_path();
     let Some(cli) = cli_binary(&root) else {
         eprintln!("perf: no release isocorr binary next to this one; run `cargo build --release -p isocorr-cli`");
         std::process::exit(1);
@@ -766,6 +779,10 @@ pub fn run(args: &[String]) {
             std::process::exit(1);
         }
     }
+    let scratch =
+        Scratch(std::env::temp_dir().join(format!("isocorr-perf-{}", std::process::id())));
+    std::fs::create_dir_all(&scratch.0).expect("scratch dir");
+    let sc = scratch.0.as_path();
     let mut doc = String::new();
 
     // --- header: machine, date, commit, command

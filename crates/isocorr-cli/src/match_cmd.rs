@@ -56,7 +56,8 @@ pub struct MethodArgs {
     #[arg(long, short)]
     pub(crate) quiet: bool,
     /// Refuse runs needing more memory than this many MiB for distance
-    /// fields and base matrices (exit code 5).
+    /// fields and base matrices (exit code 5). The estimate is printed on
+    /// stderr (`memory: about N MiB …`) before they are allocated.
     #[arg(long, default_value_t = 16384)]
     pub(crate) memory_limit_mib: usize,
 }

@@ -991,7 +991,7 @@ fn match_states_its_memory_estimate_and_a_refusal_names_the_options() {
     let line = stderr
         .lines()
         .filter_map(|l| l.strip_prefix("isocorr: memory: about "))
-        .last()
+        .next_back()
         .unwrap_or_else(|| panic!("no memory line in {stderr:?}"));
     // "N MiB for A × B bases on VS + VT vertices (…)"
     let words: Vec<&str> = line.split_whitespace().collect();
