@@ -256,6 +256,11 @@ fn u32s(path: &Path, xs: &[u32]) {
     write_raw(path, xs, |x| x.to_le_bytes().to_vec());
 }
 
+/// As f64 whatever the stored precision (edge lengths may become f32).
+fn widen<T: Copy + Into<f64>>(xs: &[T]) -> impl Iterator<Item = f64> + '_ {
+    xs.iter().map(|&x| x.into())
+}
+
 fn load(path: &str) -> TriMesh {
     read_mesh(Path::new(path), &LoadOptions::default())
         .unwrap_or_else(|e| panic!("{e}"))
@@ -322,7 +327,7 @@ pub fn child(args: &[String]) {
             for v in 0..nv {
                 let (ns, ls) = adj.row(v);
                 nb.extend_from_slice(ns);
-                len.extend_from_slice(ls);
+                len.extend(widen(ls));
             }
             u32s(&dir.join("graph_offsets.u32"), &adj.offsets);
             u32s(&dir.join("graph_neighbours.u32"), &nb);
@@ -961,7 +966,7 @@ pub fn run(args: &[String]) {
     out(&mut doc, "");
     out(&mut doc, "The same edge graph (ours, written out as CSR) and the same 100 sources (spread over the vertex order) for scipy's C `dijkstra(indices=…)`; both compute full fields. Bound: a binary-heap Dijkstra is O(E + V log V) per field, so `ns / (V log₂V)` per field should stay flat with size. `ours 1 thread` is the fair ratio (scipy uses one); `ours, all threads` is what the pipeline gets; `base geodesics` is the pipeline's own routine (BaseGeodesics, only the base-to-base rows kept). max |Δ| compares scipy's source-to-source distances with ours.");
     out(&mut doc, "");
-    out(&mut doc, "| mesh | V | directed edges | ours 1 thread ms/field | scipy ms/field | scipy / ours (1 thread) | ours, all threads ms | base geodesics ms | ours ns / (V log₂V) | scipy ns / (V log₂V) | max abs Δ | peak MiB ours / scipy |");
+    out(&mut doc, "| mesh | V | directed edges | ours 1 thread ms/field | scipy ms/field | scipy / ours (1 thread) | ours, all threads, 100 fields ms | base geodesics (100 bases) ms | ours ns / (V log₂V) | scipy ns / (V log₂V) | max abs Δ | peak MiB ours / scipy |");
     out(
         &mut doc,
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
