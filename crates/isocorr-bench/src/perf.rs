@@ -24,7 +24,8 @@ use std::time::{Duration, Instant};
 
 /// The repository root (this crate is `crates/isocorr-bench`).
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+    let r = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    r.canonicalize().unwrap_or(r)
 }
 
 fn median(xs: &mut [f64]) -> f64 {
