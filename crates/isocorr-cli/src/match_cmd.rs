@@ -56,7 +56,8 @@ pub struct MethodArgs {
     #[arg(long, short)]
     pub(crate) quiet: bool,
     /// Refuse runs needing more memory than this many MiB for distance
-    /// fields and base matrices (exit code 5).
+    /// fields and base matrices (exit code 5). The estimate is printed on
+    /// stderr (`memory: about N MiB …`) before they are allocated.
     #[arg(long, default_value_t = 16384)]
     pub(crate) memory_limit_mib: usize,
 }
@@ -186,7 +187,11 @@ fn run_pair(request: PairRequest, quiet: bool) -> CliResult<PairRun> {
         b
     };
     let label = request.truth_label.to_string();
-    let run = match_pair(request, &mut |stage: Stage| bar.set_message(stage.name()));
+    let run = match_pair(request, &mut |stage: Stage| match stage {
+        // stated before the big buffers are allocated (issue 12), even when quiet
+        Stage::Memory(estimate) => bar.suspend(|| eprintln!("isocorr: memory: {estimate}")),
+        stage => bar.set_message(stage.name()),
+    });
     bar.finish_and_clear();
     let run = run.map_err(|e| CliError::new(failure_of(&e.error), anyhow::anyhow!("{e}")))?;
     if let Some(w) = &run.coverage_warning {
