@@ -26,9 +26,7 @@
 //! exactly the base map's D_iso.
 
 use crate::distortion::pair_distortions;
-use crate::geodesic::{
-    distance_fields_with, BaseGeodesics, DijkstraWorkspace, GeodesicSolver, GeodesicWorkspace,
-};
+use crate::geodesic::{distance_fields_with, BaseGeodesics, DijkstraWorkspace, GeodesicSolver};
 use crate::mesh::VertexId;
 use crate::Parallelism;
 use rayon::prelude::*;
@@ -307,14 +305,12 @@ pub fn map_pair_distortions(
     pair_distortions(source_geodesics, &gt, &pairs)
 }
 
-/// Write a raw field (one distance per vertex), divided by the diameter
-/// (`inv` = 1 / D), into column `j` of a vertex-major table with `n`
-/// columns. Distances are rounded to f32 first, as kept base fields are, so
-/// that a kept field and a freshly computed one give the same column.
-fn set_column(table: &mut [f32], n: usize, j: usize, inv: f64, column: impl Iterator<Item = f32>) {
-    for (v, d) in column.enumerate() {
-        table[v * n + j] = (d as f64 * inv) as f32;
-    }
+/// A raw distance as the scoring reads it: rounded to f32 (as kept base
+/// fields are), divided by the diameter (`inv` = 1 / D) and rounded to f32
+/// again, so that a kept field and a freshly computed one score alike.
+#[inline(always)]
+fn scored(d: f32, inv: f64) -> f64 {
+    (d as f64 * inv) as f32 as f64
 }
 
 /// The objective's N × N weights (`None` for uniform).
@@ -364,8 +360,89 @@ fn weighted_distortion(gs: &BaseGeodesics, w: &[f64], d: &[f64]) -> f64 {
     total / n.max(1) as f64
 }
 
-/// The working state: current points, their fields, and a transposed
-/// (vertex-major) f32 copy of them for scoring.
+/// A current point's raw field as the scoring reads it.
+#[derive(Clone, Copy)]
+enum FieldRef<'f> {
+    /// A target base's field, rounded to f32 (kept, or computed here).
+    Rounded(&'f [f32]),
+    /// The exact field of a point off the bases.
+    Exact(&'f [f64]),
+}
+
+/// Add point j's term to the scores of the candidates `cands` of base i:
+/// `scores[k] += w · |g − scored(field(cands[k]))|`, where g = g_S(i, j)
+/// and w = w_ij (`None`: uniform, no product, as D_iso sums it).
+#[inline(always)]
+fn accumulate(
+    scores: &mut [f64],
+    cands: &[u32],
+    field: FieldRef,
+    g: f64,
+    w: Option<f64>,
+    inv: f64,
+) {
+    let pairs = scores.iter_mut().zip(cands);
+    match (field, w) {
+        (FieldRef::Rounded(f), None) => {
+            for (s, &v) in pairs {
+                *s += (g - scored(f[v as usize], inv)).abs();
+            }
+        }
+        (FieldRef::Rounded(f), Some(w)) => {
+            for (s, &v) in pairs {
+                *s += w * (g - scored(f[v as usize], inv)).abs();
+            }
+        }
+        (FieldRef::Exact(f), None) => {
+            for (s, &v) in pairs {
+                *s += (g - scored(f[v as usize] as f32, inv)).abs();
+            }
+        }
+        (FieldRef::Exact(f), Some(w)) => {
+            for (s, &v) in pairs {
+                *s += w * (g - scored(f[v as usize] as f32, inv)).abs();
+            }
+        }
+    }
+}
+
+/// Base i's candidates: its current point first, then its ball in the
+/// order the search reached them (the order ties are broken in).
+fn candidates(cur: VertexId, ball: &[(u32, f64)]) -> Vec<u32> {
+    std::iter::once(cur.0)
+        .chain(ball.iter().map(|&(v, _)| v))
+        .collect()
+}
+
+/// The best candidate (strictly better than the current point, `cands[0]`,
+/// else the current point; among equal better ones the lowest vertex id)
+/// and how much lower its score is than the current point's (0 when it
+/// stays).
+fn pick(cands: &[u32], scores: &[f64]) -> (VertexId, f64) {
+    let cur = cands[0];
+    let mut best = (scores[0], cur);
+    for (&v, &c) in cands.iter().zip(scores).skip(1) {
+        if c < best.0 || (c == best.0 && best.1 != cur && v < best.1) {
+            best = (c, v);
+        }
+    }
+    (VertexId(best.1), scores[0] - best.0)
+}
+
+/// Bytes of candidate scores one pass of [`State::best_moves`] keeps
+/// together: with the field being read, they stay in a core's L2 cache
+/// (2 MiB here), so each field is streamed once per pass, not once per base.
+const SCORE_BLOCK_BYTES: usize = 1 << 20;
+
+/// The working state: current points and their fields.
+///
+/// Scoring reads the fields directly at the candidates: the earlier
+/// vertex-major #V × N f32 table of all fields (one contiguous row per
+/// candidate) cost #V × N writes, strided, per refill and as much memory
+/// again for the snapshot a rejected round restored, while only the balls'
+/// vertices are ever read. The values read are the table's (see
+/// [`scored`]) and each score sums them in the same order, so the moves are
+/// the same (test `scoring_from_the_fields_moves_as_the_table_did`).
 struct State<'a> {
     input: RefineInput<'a>,
     base_of: Vec<Option<u32>>,
@@ -373,12 +450,16 @@ struct State<'a> {
     /// Raw f64 fields of the points that are not target bases, by vertex
     /// (exact distances for [`pair_distance`]).
     exact: BTreeMap<VertexId, Vec<f64>>,
-    /// `scoring[v * n + j]`: normalised distance from point j to vertex v.
-    scoring: Vec<f32>,
+    /// Raw fields (rounded to f32) of current points that are target bases
+    /// when `input.target_geodesics.fields` does not keep them.
+    base_fields: BTreeMap<VertexId, Vec<f32>>,
     points: Vec<VertexId>,
     fields_computed: usize,
     /// N × N weights of the objective (`None`: uniform).
     weights: Option<Vec<f64>>,
+    /// Test only: score from the earlier vertex-major table instead.
+    #[cfg(test)]
+    reference: Option<reference::Table>,
 }
 
 impl<'a> State<'a> {
@@ -395,87 +476,141 @@ impl<'a> State<'a> {
         )
     }
 
-    /// Column j of the scoring table from the field of its current point:
-    /// the exact field off the bases, a kept base field (f32) or a new one.
-    fn fill_column(&mut self, j: usize, ws: &mut GeodesicWorkspace) {
-        let v = self.points[j];
-        let (n, inv) = (self.n, 1.0 / self.input.target_geodesics.diameter);
-        let kept = self.input.target_geodesics.fields.as_ref();
-        if let Some(f) = self.exact.get(&v) {
-            set_column(&mut self.scoring, n, j, inv, f.iter().map(|&d| d as f32));
-        } else if let (Some(b), Some(fields)) = (self.base_of[v.idx()], kept) {
-            let f = &fields[b as usize];
-            set_column(&mut self.scoring, n, j, inv, f.iter().copied());
-        } else {
-            self.fields_computed += 1;
-            let f = self.input.solver.field(ws, v);
-            set_column(&mut self.scoring, n, j, inv, f.iter().map(|&d| d as f32));
+    /// The field of point `v` (one of the current points; its field is
+    /// known, [`Self::ensure_fields`]).
+    fn field_ref(&self, v: VertexId) -> FieldRef<'_> {
+        match (self.base_of[v.idx()], &self.input.target_geodesics.fields) {
+            (Some(b), Some(kept)) => FieldRef::Rounded(&kept[b as usize]),
+            (Some(_), None) => FieldRef::Rounded(&self.base_fields[&v]),
+            (None, _) => FieldRef::Exact(&self.exact[&v]),
         }
     }
 
-    /// Exact fields for the given vertices that are not bases and not yet
-    /// known.
-    fn compute_fields(&mut self, vertices: &[VertexId], par: Parallelism) {
+    /// Compute the fields of the given vertices that are not yet known
+    /// (together, in parallel): exact ones off the bases, rounded ones of
+    /// bases when the base fields are not kept.
+    fn ensure_fields(&mut self, vertices: &[VertexId], par: Parallelism) {
+        let kept = self.input.target_geodesics.fields.is_some();
         let mut need: Vec<VertexId> = vertices
             .iter()
             .copied()
-            .filter(|v| self.base_of[v.idx()].is_none() && !self.exact.contains_key(v))
+            .filter(|v| match self.base_of[v.idx()] {
+                None => !self.exact.contains_key(v),
+                Some(_) => !kept && !self.base_fields.contains_key(v),
+            })
             .collect();
         need.sort_unstable();
         need.dedup();
         self.fields_computed += need.len();
         let fields = distance_fields_with(self.input.solver, &need, par);
-        self.exact.extend(need.into_iter().zip(fields));
-    }
-
-    /// The best vertex for base i within `ball` (strictly better than its
-    /// current point, else the current point), and its score.
-    fn best_in(&self, i: usize, ball: &[(u32, f64)]) -> VertexId {
-        self.best_move_in(i, ball).0
-    }
-
-    /// [`Self::best_in`] and how much lower its score is than the current
-    /// point's (0 when it stays).
-    fn best_move_in(&self, i: usize, ball: &[(u32, f64)]) -> (VertexId, f64) {
-        let n = self.n;
-        let gs = self.input.source_geodesics.row(i);
-        let score = |v: u32| -> f64 {
-            let row = &self.scoring[v as usize * n..(v as usize + 1) * n];
-            let mut s = 0.0;
-            match &self.weights {
-                None => {
-                    for j in 0..n {
-                        if j != i {
-                            s += (gs[j] - row[j] as f64).abs();
-                        }
-                    }
-                }
-                Some(w) => {
-                    let w = &w[i * n..(i + 1) * n];
-                    for j in 0..n {
-                        if j != i {
-                            s += w[j] * (gs[j] - row[j] as f64).abs();
-                        }
-                    }
-                }
-            }
-            s
-        };
-        let cur = self.points[i];
-        let mut best = (score(cur.0), cur.0);
-        for &(v, _) in ball {
-            let c = score(v);
-            if c < best.0 || (c == best.0 && best.1 != cur.0 && v < best.1) {
-                best = (c, v);
+        for (v, f) in need.into_iter().zip(fields) {
+            if self.base_of[v.idx()].is_some() {
+                self.base_fields
+                    .insert(v, f.iter().map(|&d| d as f32).collect());
+            } else {
+                self.exact.insert(v, f);
             }
         }
-        (VertexId(best.1), score(cur.0) - best.0)
+        self.sync_reference();
     }
 
-    /// Drop exact fields no current point uses.
+    /// Test only: bring the reference table's columns up to the points.
+    fn sync_reference(&mut self) {
+        #[cfg(test)]
+        if let Some(mut t) = self.reference.take() {
+            t.sync(self);
+            self.reference = Some(t);
+        }
+    }
+
+    /// The scores of base i's candidates (`cands`, [`candidates`]) against
+    /// the other current points: c_i(v) · (N − 1) under the weights.
+    fn scores(&self, i: usize, cands: &[u32]) -> Vec<f64> {
+        let mut s = vec![0.0; cands.len()];
+        self.add_scores(&mut [(i, cands, &mut s[..])]);
+        s
+    }
+
+    /// [`Self::scores`] for several bases at once, into `out` (zeroed):
+    /// point j outer, so each field is read once for all of them; each
+    /// score still sums over j in order.
+    fn add_scores(&self, out: &mut [(usize, &[u32], &mut [f64])]) {
+        let n = self.n;
+        let inv = 1.0 / self.input.target_geodesics.diameter;
+        let gs = &self.input.source_geodesics.normalised;
+        for j in 0..n {
+            let f = self.field_ref(self.points[j]);
+            for (i, cands, s) in out.iter_mut() {
+                let i = *i;
+                if i != j {
+                    let w = self.weights.as_ref().map(|w| w[i * n + j]);
+                    accumulate(s, cands, f, gs[i * n + j], w, inv);
+                }
+            }
+        }
+    }
+
+    /// The best move of base i within `ball` ([`pick`]).
+    fn best_move_in(&self, i: usize, ball: &[(u32, f64)]) -> (VertexId, f64) {
+        #[cfg(test)]
+        if let Some(t) = &self.reference {
+            return t.best_move_in(self, i, ball);
+        }
+        let cands = candidates(self.points[i], ball);
+        pick(&cands, &self.scores(i, &cands))
+    }
+
+    /// [`Self::best_move_in`] for every base (`balls[i]` is base i's ball):
+    /// blocks of bases whose scores fit [`SCORE_BLOCK_BYTES`] (at least one
+    /// block per thread), in parallel. The blocks do not change the result.
+    fn best_moves(&self, balls: &[Vec<(u32, f64)>], par: Parallelism) -> Vec<(VertexId, f64)> {
+        #[cfg(test)]
+        if self.reference.is_some() {
+            return (0..self.n)
+                .map(|i| self.best_move_in(i, &balls[i]))
+                .collect();
+        }
+        let cands: Vec<Vec<u32>> = (0..self.n)
+            .map(|i| candidates(self.points[i], &balls[i]))
+            .collect();
+        let total: usize = cands.iter().map(Vec::len).sum();
+        let threads = match par {
+            Parallelism::Sequential => 1,
+            Parallelism::Rayon => rayon::current_num_threads(),
+        };
+        let blocks = (total * 8)
+            .div_ceil(SCORE_BLOCK_BYTES)
+            .max(threads)
+            .clamp(1, self.n.max(1));
+        let per = self.n.div_ceil(blocks).max(1);
+        let block = |b: usize| -> Vec<(VertexId, f64)> {
+            let range = b * per..((b + 1) * per).min(self.n);
+            let mut scores: Vec<Vec<f64>> =
+                range.clone().map(|i| vec![0.0; cands[i].len()]).collect();
+            let mut out: Vec<(usize, &[u32], &mut [f64])> = range
+                .clone()
+                .zip(scores.iter_mut())
+                .map(|(i, s)| (i, &cands[i][..], &mut s[..]))
+                .collect();
+            self.add_scores(&mut out);
+            range
+                .zip(&scores)
+                .map(|(i, s)| pick(&cands[i], s))
+                .collect()
+        };
+        let n_blocks = self.n.div_ceil(per);
+        let moves: Vec<Vec<(VertexId, f64)>> = match par {
+            Parallelism::Sequential => (0..n_blocks).map(block).collect(),
+            Parallelism::Rayon => (0..n_blocks).into_par_iter().map(block).collect(),
+        };
+        moves.into_iter().flatten().collect()
+    }
+
+    /// Drop fields no current point uses.
     fn prune(&mut self) {
         let used: std::collections::BTreeSet<VertexId> = self.points.iter().copied().collect();
         self.exact.retain(|v, _| used.contains(v));
+        self.base_fields.retain(|v, _| used.contains(v));
     }
 }
 
@@ -514,47 +649,18 @@ fn refine_until(
         base_of: base_index_of(input.target_bases, nv),
         n,
         exact: BTreeMap::new(),
-        scoring: vec![0.0; nv * n],
+        base_fields: BTreeMap::new(),
         points: input.start.to_vec(),
         fields_computed: 0,
         weights: weights(input.source_geodesics, input.radius, opts.weighting),
+        #[cfg(test)]
+        reference: reference::Table::new_if_enabled(nv, n),
     };
     let w = st.weights.clone();
     let objective = |d: &[f64]| objective_of(input.source_geodesics, w.as_deref(), d);
     // start fields: exact ones off the bases; base fields kept or computed
     let start = st.points.clone();
-    st.compute_fields(&start, par);
-    if st.input.target_geodesics.fields.is_none() {
-        // no kept base fields: compute the start bases' fields together (in
-        // parallel) and write their columns from them
-        let mut bases: Vec<VertexId> = start
-            .iter()
-            .copied()
-            .filter(|v| st.base_of[v.idx()].is_some())
-            .collect();
-        bases.sort_unstable();
-        bases.dedup();
-        let fields = distance_fields_with(input.solver, &bases, par);
-        st.fields_computed += bases.len();
-        let inv = 1.0 / input.target_geodesics.diameter;
-        for j in 0..n {
-            if let Ok(k) = bases.binary_search(&st.points[j]) {
-                set_column(
-                    &mut st.scoring,
-                    n,
-                    j,
-                    inv,
-                    fields[k].iter().map(|&d| d as f32),
-                );
-            }
-        }
-    }
-    let mut ws = input.solver.workspace();
-    for j in 0..n {
-        if st.input.target_geodesics.fields.is_some() || st.base_of[st.points[j].idx()].is_none() {
-            st.fill_column(j, &mut ws);
-        }
-    }
+    st.ensure_fields(&start, par);
 
     let mut distances = st.distances();
     // The objective (D_iso under uniform weights) must fall for a round to
@@ -585,41 +691,22 @@ fn refine_until(
         // A Jacobi round moves every point against the others' old
         // positions, and moves that each help can together hurt: such a
         // round is redone Gauss–Seidel (each move sees the ones before it).
-        let snapshot = (opts.schedule == Schedule::Jacobi).then(|| st.scoring.clone());
         let mut schedule = opts.schedule;
         let accepted = loop {
+            st.sync_reference();
             match schedule {
                 Schedule::Jacobi => {
                     let all: Vec<usize> = (0..n).collect();
                     let b = balls(&st.points, &all);
-                    let next: Vec<VertexId> = match par {
-                        Parallelism::Sequential => (0..n).map(|i| st.best_in(i, &b[i])).collect(),
-                        Parallelism::Rayon => (0..n)
-                            .into_par_iter()
-                            .map(|i| st.best_in(i, &b[i]))
-                            .collect(),
-                    };
-                    st.compute_fields(&next, par);
+                    let next: Vec<VertexId> =
+                        st.best_moves(&b, par).into_iter().map(|m| m.0).collect();
+                    st.ensure_fields(&next, par);
                     st.points = next;
-                    let mut ws = input.solver.workspace();
-                    for (j, old) in before.iter().enumerate() {
-                        if st.points[j] != *old {
-                            st.fill_column(j, &mut ws);
-                        }
-                    }
                 }
                 Schedule::Greedy => {
                     let all: Vec<usize> = (0..n).collect();
                     let b = balls(&st.points, &all);
-                    let moves: Vec<(VertexId, f64)> = match par {
-                        Parallelism::Sequential => {
-                            (0..n).map(|i| st.best_move_in(i, &b[i])).collect()
-                        }
-                        Parallelism::Rayon => (0..n)
-                            .into_par_iter()
-                            .map(|i| st.best_move_in(i, &b[i]))
-                            .collect(),
-                    };
+                    let moves = st.best_moves(&b, par);
                     // the largest gain; ties to the lowest base index
                     let best = (0..n).filter(|&i| moves[i].0 != st.points[i]).fold(
                         None,
@@ -630,22 +717,19 @@ fn refine_until(
                     );
                     if let Some(i) = best {
                         let v = moves[i].0;
+                        st.ensure_fields(&[v], Parallelism::Sequential);
                         st.points[i] = v;
-                        st.compute_fields(&[v], Parallelism::Sequential);
-                        let mut gws = input.solver.workspace();
-                        st.fill_column(i, &mut gws);
                     }
                 }
                 Schedule::GaussSeidel => {
                     let mut ws = DijkstraWorkspace::new(nv);
-                    let mut gws = input.solver.workspace();
                     for i in 0..n {
+                        st.sync_reference();
                         let ball = ws.ball(adj, st.points[i].0, rho);
-                        let v = st.best_in(i, &ball);
+                        let v = st.best_move_in(i, &ball).0;
                         if v != st.points[i] {
+                            st.ensure_fields(&[v], Parallelism::Sequential);
                             st.points[i] = v;
-                            st.compute_fields(&[v], Parallelism::Sequential);
-                            st.fill_column(i, &mut gws);
                         }
                     }
                 }
@@ -661,14 +745,13 @@ fn refine_until(
             {
                 break Some((d, d_iso, next_distances));
             }
-            // discard the round: back to the points before it
+            // discard the round: back to the points before it (their fields
+            // are still known)
             st.points = before.clone();
-            match (&snapshot, schedule) {
-                (Some(table), Schedule::Jacobi) => {
-                    st.scoring.copy_from_slice(table);
-                    schedule = Schedule::GaussSeidel;
-                }
-                _ => break None,
+            if schedule == Schedule::Jacobi {
+                schedule = Schedule::GaussSeidel;
+            } else {
+                break None;
             }
         };
         let Some((d, d_iso, next_distances)) = accepted else {
@@ -780,4 +863,216 @@ pub fn adopt(
         adopted: true,
         ..polished
     })
+}
+
+/// The earlier scoring, kept as the reference the fast one is tested
+/// against: a vertex-major #V × N f32 table of the current points' fields,
+/// a column refilled whenever its point changes, scored row by row.
+#[cfg(test)]
+mod reference {
+    use super::{FieldRef, State};
+    use crate::mesh::VertexId;
+    use std::cell::Cell;
+
+    thread_local! {
+        /// Refinements started on this thread score from the table.
+        pub static ENABLED: Cell<bool> = const { Cell::new(false) };
+    }
+
+    pub struct Table {
+        n: usize,
+        /// `rows[v * n + j]`: normalised distance from point j to vertex v.
+        rows: Vec<f32>,
+        /// The point whose field column j holds.
+        of: Vec<Option<VertexId>>,
+    }
+
+    /// Write a raw field, divided by the diameter (`inv` = 1 / D), into
+    /// column `j` (rounded to f32 first, as kept base fields are).
+    fn set_column(
+        table: &mut [f32],
+        n: usize,
+        j: usize,
+        inv: f64,
+        column: impl Iterator<Item = f32>,
+    ) {
+        for (v, d) in column.enumerate() {
+            table[v * n + j] = (d as f64 * inv) as f32;
+        }
+    }
+
+    impl Table {
+        pub fn new_if_enabled(nv: usize, n: usize) -> Option<Table> {
+            ENABLED.get().then(|| Table {
+                n,
+                rows: vec![0.0; nv * n],
+                of: vec![None; n],
+            })
+        }
+
+        pub fn sync(&mut self, st: &State) {
+            let (n, inv) = (self.n, 1.0 / st.input.target_geodesics.diameter);
+            for j in 0..n {
+                let p = st.points[j];
+                if self.of[j] == Some(p) {
+                    continue;
+                }
+                match st.field_ref(p) {
+                    FieldRef::Rounded(f) => {
+                        set_column(&mut self.rows, n, j, inv, f.iter().copied())
+                    }
+                    FieldRef::Exact(f) => {
+                        set_column(&mut self.rows, n, j, inv, f.iter().map(|&d| d as f32))
+                    }
+                }
+                self.of[j] = Some(p);
+            }
+        }
+
+        pub fn best_move_in(&self, st: &State, i: usize, ball: &[(u32, f64)]) -> (VertexId, f64) {
+            let n = self.n;
+            assert!(
+                (0..n).all(|j| self.of[j] == Some(st.points[j])),
+                "the reference table is behind the points"
+            );
+            let gs = st.input.source_geodesics.row(i);
+            let score = |v: u32| -> f64 {
+                let row = &self.rows[v as usize * n..(v as usize + 1) * n];
+                let mut s = 0.0;
+                match &st.weights {
+                    None => {
+                        for j in 0..n {
+                            if j != i {
+                                s += (gs[j] - row[j] as f64).abs();
+                            }
+                        }
+                    }
+                    Some(w) => {
+                        let w = &w[i * n..(i + 1) * n];
+                        for j in 0..n {
+                            if j != i {
+                                s += w[j] * (gs[j] - row[j] as f64).abs();
+                            }
+                        }
+                    }
+                }
+                s
+            };
+            let cur = st.points[i];
+            let mut best = (score(cur.0), cur.0);
+            for &(v, _) in ball {
+                let c = score(v);
+                if c < best.0 || (c == best.0 && best.1 != cur.0 && v < best.1) {
+                    best = (c, v);
+                }
+            }
+            (VertexId(best.1), score(cur.0) - best.0)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geodesic::Method;
+    use crate::pipeline::{match_meshes, MatchOptions, PreparedMesh};
+    use crate::synth::{creature, Pose};
+
+    /// Run `f` with refinements scoring from the reference table (`on`) or
+    /// from the fields.
+    fn scoring<T>(on: bool, f: impl FnOnce() -> T) -> T {
+        reference::ENABLED.set(on);
+        let r = f();
+        reference::ENABLED.set(false);
+        r
+    }
+
+    /// Equal in everything but the wall time.
+    fn assert_same(fast: &RefinedMap, table: &RefinedMap, what: &str) {
+        let table = RefinedMap {
+            time_ms: fast.time_ms,
+            ..table.clone()
+        };
+        assert_eq!(fast, &table, "{what}");
+    }
+
+    #[test]
+    fn scoring_from_the_fields_moves_as_the_table_did() {
+        let ps = PreparedMesh::new(creature(&Pose::numbered(2)), Parallelism::Rayon);
+        let pt = PreparedMesh::new(creature(&Pose::numbered(5)), Parallelism::Rayon);
+        let opts = MatchOptions {
+            refine: None,
+            ..Default::default()
+        };
+        let m = match_meshes(&ps, &pt, &opts, Parallelism::Rayon, &mut |_| {}).unwrap();
+        let solver = pt.solver(Method::EdgeDijkstra);
+        let start: Vec<VertexId> =
+            m.em.many_to_one
+                .pairs
+                .iter()
+                .map(|&(_, t)| m.target_sample.vertex(t))
+                .collect();
+        let computed = BaseGeodesics {
+            fields: None,
+            ..m.target_geodesics.clone()
+        };
+        let kept = BaseGeodesics {
+            fields: BaseGeodesics::compute_with(
+                &solver,
+                &m.target_sample.bases,
+                0.0,
+                true,
+                Parallelism::Rayon,
+            )
+            .fields,
+            ..computed.clone()
+        };
+        // a candidate a little off the start: every 8th point pushed two
+        // edges away, for the greedy polish of `adopt`
+        let mut candidate = start.clone();
+        for v in candidate.iter_mut().step_by(8) {
+            for _ in 0..2 {
+                *v = VertexId(*pt.adjacency.row(v.idx()).0.iter().max().unwrap());
+            }
+        }
+        let mut polished = 0;
+        for gt in [&computed, &kept] {
+            let input = RefineInput {
+                solver: &solver,
+                target_bases: &m.target_sample.bases,
+                target_geodesics: gt,
+                source_geodesics: &m.source_geodesics,
+                start: &start,
+                radius: m.radius(),
+            };
+            for par in [Parallelism::Sequential, Parallelism::Rayon] {
+                for schedule in [Schedule::Jacobi, Schedule::GaussSeidel] {
+                    for weighting in [Weighting::Uniform, Weighting::Local { width: 1.5 }] {
+                        let o = RefineOptions {
+                            schedule,
+                            weighting,
+                            ..Default::default()
+                        };
+                        let what = format!(
+                            "{schedule:?}, {weighting:?}, {par:?}, kept {}",
+                            gt.fields.is_some()
+                        );
+                        let fast = scoring(false, || refine(input, &o, par));
+                        let table = scoring(true, || refine(input, &o, par));
+                        assert_same(&fast, &table, &what);
+                        assert!(fast.moved > 0 && fast.rounds > 0, "{what}: nothing moved");
+                    }
+                }
+                let o = RefineOptions::default();
+                let fast = scoring(false, || adopt(input, &candidate, &o, par));
+                let table = scoring(true, || adopt(input, &candidate, &o, par));
+                assert_eq!(fast.is_some(), table.is_some());
+                if let (Some(f), Some(t)) = (&fast, &table) {
+                    assert_same(f, t, "adopt");
+                    polished += f.rounds;
+                }
+            }
+        }
+        assert!(polished > 0, "the greedy polish never moved");
+    }
 }
