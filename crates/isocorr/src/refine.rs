@@ -457,7 +457,8 @@ struct State<'a> {
     fields_computed: usize,
     /// N × N weights of the objective (`None`: uniform).
     weights: Option<Vec<f64>>,
-    /// Test only: score from the earlier vertex-major table instead.
+    /// Test only: every move is checked against the earlier vertex-major
+    /// table's scoring.
     #[cfg(test)]
     reference: Option<reference::Table>,
 }
@@ -552,24 +553,29 @@ impl<'a> State<'a> {
 
     /// The best move of base i within `ball` ([`pick`]).
     fn best_move_in(&self, i: usize, ball: &[(u32, f64)]) -> (VertexId, f64) {
+        let cands = candidates(self.points[i], ball);
+        let best = pick(&cands, &self.scores(i, &cands));
+        self.check_reference(i, ball, best);
+        best
+    }
+
+    /// Test only: the move (and its gain, to the bit) is the table's.
+    fn check_reference(&self, _i: usize, _ball: &[(u32, f64)], _best: (VertexId, f64)) {
         #[cfg(test)]
         if let Some(t) = &self.reference {
-            return t.best_move_in(self, i, ball);
+            let r = t.best_move_in(self, _i, _ball);
+            assert_eq!(
+                (_best.0, _best.1.to_bits()),
+                (r.0, r.1.to_bits()),
+                "base {_i}: scored from the fields {_best:?}, from the table {r:?}"
+            );
         }
-        let cands = candidates(self.points[i], ball);
-        pick(&cands, &self.scores(i, &cands))
     }
 
     /// [`Self::best_move_in`] for every base (`balls[i]` is base i's ball):
     /// blocks of bases whose scores fit [`SCORE_BLOCK_BYTES`] (at least one
     /// block per thread), in parallel. The blocks do not change the result.
     fn best_moves(&self, balls: &[Vec<(u32, f64)>], par: Parallelism) -> Vec<(VertexId, f64)> {
-        #[cfg(test)]
-        if self.reference.is_some() {
-            return (0..self.n)
-                .map(|i| self.best_move_in(i, &balls[i]))
-                .collect();
-        }
         let cands: Vec<Vec<u32>> = (0..self.n)
             .map(|i| candidates(self.points[i], &balls[i]))
             .collect();
@@ -603,7 +609,11 @@ impl<'a> State<'a> {
             Parallelism::Sequential => (0..n_blocks).map(block).collect(),
             Parallelism::Rayon => (0..n_blocks).into_par_iter().map(block).collect(),
         };
-        moves.into_iter().flatten().collect()
+        let moves: Vec<(VertexId, f64)> = moves.into_iter().flatten().collect();
+        for (i, &m) in moves.iter().enumerate() {
+            self.check_reference(i, &balls[i], m);
+        }
+        moves
     }
 
     /// Drop fields no current point uses.
@@ -978,8 +988,8 @@ mod tests {
     use crate::pipeline::{match_meshes, MatchOptions, PreparedMesh};
     use crate::synth::{creature, Pose};
 
-    /// Run `f` with refinements scoring from the reference table (`on`) or
-    /// from the fields.
+    /// Run `f` with every move checked against the reference table's
+    /// (`on`; else unchecked).
     fn scoring<T>(on: bool, f: impl FnOnce() -> T) -> T {
         reference::ENABLED.set(on);
         let r = f();
@@ -988,12 +998,12 @@ mod tests {
     }
 
     /// Equal in everything but the wall time.
-    fn assert_same(fast: &RefinedMap, table: &RefinedMap, what: &str) {
-        let table = RefinedMap {
-            time_ms: fast.time_ms,
-            ..table.clone()
+    fn assert_same(a: &RefinedMap, b: &RefinedMap, what: &str) {
+        let b = RefinedMap {
+            time_ms: a.time_ms,
+            ..b.clone()
         };
-        assert_eq!(fast, &table, "{what}");
+        assert_eq!(a, &b, "{what}");
     }
 
     #[test]
@@ -1058,16 +1068,16 @@ mod tests {
                             gt.fields.is_some()
                         );
                         let fast = scoring(false, || refine(input, &o, par));
-                        let table = scoring(true, || refine(input, &o, par));
-                        assert_same(&fast, &table, &what);
+                        let checked = scoring(true, || refine(input, &o, par));
+                        assert_same(&fast, &checked, &what);
                         assert!(fast.moved > 0 && fast.rounds > 0, "{what}: nothing moved");
                     }
                 }
                 let o = RefineOptions::default();
                 let fast = scoring(false, || adopt(input, &candidate, &o, par));
-                let table = scoring(true, || adopt(input, &candidate, &o, par));
-                assert_eq!(fast.is_some(), table.is_some());
-                if let (Some(f), Some(t)) = (&fast, &table) {
+                let checked = scoring(true, || adopt(input, &candidate, &o, par));
+                assert_eq!(fast.is_some(), checked.is_some());
+                if let (Some(f), Some(t)) = (&fast, &checked) {
                     assert_same(f, t, "adopt");
                     polished += f.rounds;
                 }
