@@ -732,11 +732,13 @@ fn refine_until(
                     }
                 }
                 Schedule::GaussSeidel => {
-                    let mut ws = DijkstraWorkspace::new(nv);
-                    for i in 0..n {
+                    // base i's ball is around its point before the round
+                    // (only the bases before it have moved): all at once
+                    let all: Vec<usize> = (0..n).collect();
+                    let b = balls(&st.points, &all);
+                    for (i, ball) in b.iter().enumerate() {
                         st.sync_reference();
-                        let ball = ws.ball(adj, st.points[i].0, rho);
-                        let v = st.best_move_in(i, &ball).0;
+                        let v = st.best_move_in(i, ball).0;
                         if v != st.points[i] {
                             st.ensure_fields(&[v], Parallelism::Sequential);
                             st.points[i] = v;
