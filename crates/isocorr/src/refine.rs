@@ -491,20 +491,51 @@ impl<'a> State<'a> {
     /// (together, in parallel): exact ones off the bases, rounded ones of
     /// bases when the base fields are not kept.
     fn ensure_fields(&mut self, vertices: &[VertexId], par: Parallelism) {
-        let kept = self.input.target_geodesics.fields.is_some();
+        self.ensure_fields_with(vertices, par, &mut BTreeMap::new());
+    }
+
+    /// Whether [`Self::ensure_fields`] would compute `v`'s field.
+    fn needs_field(&self, v: VertexId) -> bool {
+        match self.base_of[v.idx()] {
+            None => !self.exact.contains_key(&v),
+            Some(_) => {
+                self.input.target_geodesics.fields.is_none() && !self.base_fields.contains_key(&v)
+            }
+        }
+    }
+
+    /// [`Self::ensure_fields`], taking the raw fields found in `ready`
+    /// (computed ahead, [`Self::gauss_seidel`]) instead of computing them;
+    /// they count as computed here, when they are needed.
+    fn ensure_fields_with(
+        &mut self,
+        vertices: &[VertexId],
+        par: Parallelism,
+        ready: &mut BTreeMap<VertexId, Vec<f64>>,
+    ) {
         let mut need: Vec<VertexId> = vertices
             .iter()
             .copied()
-            .filter(|v| match self.base_of[v.idx()] {
-                None => !self.exact.contains_key(v),
-                Some(_) => !kept && !self.base_fields.contains_key(v),
-            })
+            .filter(|&v| self.needs_field(v))
             .collect();
         need.sort_unstable();
         need.dedup();
         self.fields_computed += need.len();
-        let fields = distance_fields_with(self.input.solver, &need, par);
-        for (v, f) in need.into_iter().zip(fields) {
+        let compute: Vec<VertexId> = need
+            .iter()
+            .copied()
+            .filter(|v| !ready.contains_key(v))
+            .collect();
+        let mut computed = compute
+            .iter()
+            .copied()
+            .zip(distance_fields_with(self.input.solver, &compute, par))
+            .collect::<BTreeMap<_, _>>();
+        for v in need {
+            let f = ready
+                .remove(&v)
+                .or_else(|| computed.remove(&v))
+                .expect("computed or ready");
             if self.base_of[v.idx()].is_some() {
                 self.base_fields
                     .insert(v, f.iter().map(|&d| d as f32).collect());
@@ -513,6 +544,51 @@ impl<'a> State<'a> {
             }
         }
         self.sync_reference();
+    }
+
+    /// One Gauss–Seidel pass (`balls[i]` is base i's ball): bases move one
+    /// after the other, each seeing the moves before it. The field of each
+    /// new point is needed before the next base is scored, so the pass is
+    /// one field at a time; with threads, the next base's move is guessed
+    /// meanwhile (scored with this base's old point) and the field of the
+    /// guess computed beside this one. A right guess (the usual case: the
+    /// two bases are seldom near, so this base's move barely weighs in the
+    /// next one's scores) halves the wait; a wrong one is dropped, not
+    /// counted. The moves are those of the plain pass.
+    fn gauss_seidel(&mut self, balls: &[Vec<(u32, f64)>], par: Parallelism) {
+        let n = self.n;
+        let mut ready: BTreeMap<VertexId, Vec<f64>> = BTreeMap::new();
+        let solver = self.input.solver;
+        let field = move |v: VertexId| {
+            distance_fields_with(solver, &[v], Parallelism::Sequential).remove(0)
+        };
+        for i in 0..n {
+            self.sync_reference();
+            let v = self.best_move_in(i, &balls[i]).0;
+            if v == self.points[i] {
+                continue;
+            }
+            let ahead = par == Parallelism::Rayon && i + 1 < n;
+            if ahead && self.needs_field(v) && !ready.contains_key(&v) {
+                // guesses older than this base's are wrong by now
+                ready.clear();
+                let st = &*self;
+                let (fv, guess) = rayon::join(
+                    || field(v),
+                    || {
+                        let u = st.best_move_in(i + 1, &balls[i + 1]).0;
+                        (u != st.points[i + 1] && u != v && st.needs_field(u))
+                            .then(|| (u, field(u)))
+                    },
+                );
+                ready.insert(v, fv);
+                if let Some((u, fu)) = guess {
+                    ready.insert(u, fu);
+                }
+            }
+            self.ensure_fields_with(&[v], Parallelism::Sequential, &mut ready);
+            self.points[i] = v;
+        }
     }
 
     /// Test only: bring the reference table's columns up to the points.
@@ -736,14 +812,7 @@ fn refine_until(
                     // (only the bases before it have moved): all at once
                     let all: Vec<usize> = (0..n).collect();
                     let b = balls(&st.points, &all);
-                    for (i, ball) in b.iter().enumerate() {
-                        st.sync_reference();
-                        let v = st.best_move_in(i, ball).0;
-                        if v != st.points[i] {
-                            st.ensure_fields(&[v], Parallelism::Sequential);
-                            st.points[i] = v;
-                        }
-                    }
+                    st.gauss_seidel(&b, par);
                 }
             }
             if st.points == before {
@@ -1057,24 +1126,33 @@ mod tests {
                 start: &start,
                 radius: m.radius(),
             };
-            for par in [Parallelism::Sequential, Parallelism::Rayon] {
-                for schedule in [Schedule::Jacobi, Schedule::GaussSeidel] {
-                    for weighting in [Weighting::Uniform, Weighting::Local { width: 1.5 }] {
-                        let o = RefineOptions {
-                            schedule,
-                            weighting,
-                            ..Default::default()
-                        };
-                        let what = format!(
-                            "{schedule:?}, {weighting:?}, {par:?}, kept {}",
-                            gt.fields.is_some()
-                        );
-                        let fast = scoring(false, || refine(input, &o, par));
-                        let checked = scoring(true, || refine(input, &o, par));
-                        assert_same(&fast, &checked, &what);
-                        assert!(fast.moved > 0 && fast.rounds > 0, "{what}: nothing moved");
-                    }
+            for schedule in [Schedule::Jacobi, Schedule::GaussSeidel] {
+                for weighting in [Weighting::Uniform, Weighting::Local { width: 1.5 }] {
+                    let o = RefineOptions {
+                        schedule,
+                        weighting,
+                        ..Default::default()
+                    };
+                    let what = format!("{schedule:?}, {weighting:?}, kept {}", gt.fields.is_some());
+                    let runs: Vec<RefinedMap> = [Parallelism::Sequential, Parallelism::Rayon]
+                        .into_iter()
+                        .map(|par| {
+                            let fast = scoring(false, || refine(input, &o, par));
+                            let checked = scoring(true, || refine(input, &o, par));
+                            assert_same(&fast, &checked, &format!("{what}, {par:?}"));
+                            fast
+                        })
+                        .collect();
+                    // the guessed fields of a Gauss-Seidel pass with threads
+                    // change neither the map nor the count
+                    assert_same(&runs[0], &runs[1], &format!("{what}: threads"));
+                    assert!(
+                        runs[0].moved > 0 && runs[0].rounds > 0,
+                        "{what}: nothing moved"
+                    );
                 }
+            }
+            for par in [Parallelism::Sequential, Parallelism::Rayon] {
                 let o = RefineOptions::default();
                 let fast = scoring(false, || adopt(input, &candidate, &o, par));
                 let checked = scoring(true, || adopt(input, &candidate, &o, par));
