@@ -170,7 +170,9 @@ pub struct RefinedMap {
     pub target_distances: Vec<f64>,
     /// Source bases whose point differs from the start.
     pub moved: usize,
-    /// Distance fields computed (start fields not kept, then moved points).
+    /// Distance fields computed (start fields not kept, then moved points;
+    /// a field computed ahead on a wrong guess is not counted, so the count
+    /// does not depend on the threads).
     pub fields_computed: usize,
     /// Wall time of the refinement, ms (with [`adopt`]'s when it ran).
     pub time_ms: f64,
