@@ -1057,9 +1057,8 @@ mod reference {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geodesic::Method;
-    use crate::pipeline::{match_meshes, MatchOptions, PreparedMesh};
-    use crate::synth::{creature, Pose};
+    use crate::sampling::testing::Prepared;
+    use crate::sampling::Spacing;
 
     /// Run `f` with every move checked against the reference table's
     /// (`on`; else unchecked).
@@ -1081,35 +1080,32 @@ mod tests {
 
     #[test]
     fn scoring_from_the_fields_moves_as_the_table_did() {
-        let ps = PreparedMesh::new(creature(&Pose::numbered(2)), Parallelism::Rayon);
-        let pt = PreparedMesh::new(creature(&Pose::numbered(5)), Parallelism::Rayon);
-        let opts = MatchOptions {
-            refine: None,
-            ..Default::default()
-        };
-        let m = match_meshes(&ps, &pt, &opts, Parallelism::Rayon, &mut |_| {}).unwrap();
-        let solver = pt.solver(Method::EdgeDijkstra);
-        let start: Vec<VertexId> =
-            m.em.many_to_one
-                .pairs
-                .iter()
-                .map(|&(_, t)| m.target_sample.vertex(t))
-                .collect();
+        // the creature in two poses (one vertex order), sampled as a match
+        // samples them; the start maps each source base to the target base
+        // nearest its own vertex on the target, a little off the truth
+        let (ps, pt) = (Prepared::creature(2), Prepared::creature(5));
+        let source_sample = ps.sample(Spacing::Radius(0.07));
+        let source_geodesics = ps.base_geodesics(&source_sample);
+        let target_sample = pt.sample(Spacing::Radius(source_sample.radius));
+        let solver = GeodesicSolver::dijkstra(&pt.adjacency);
+        let kept = BaseGeodesics::compute_with(
+            &solver,
+            &target_sample.bases,
+            pt.diameter,
+            true,
+            Parallelism::Rayon,
+        );
         let computed = BaseGeodesics {
             fields: None,
-            ..m.target_geodesics.clone()
+            ..kept.clone()
         };
-        let kept = BaseGeodesics {
-            fields: BaseGeodesics::compute_with(
-                &solver,
-                &m.target_sample.bases,
-                0.0,
-                true,
-                Parallelism::Rayon,
-            )
-            .fields,
-            ..computed.clone()
-        };
+        let sources: Vec<u32> = target_sample.bases.iter().map(|v| v.0).collect();
+        let (_, label) = crate::geodesic::dijkstra::multi_source(&pt.adjacency, &sources);
+        let start: Vec<VertexId> = source_sample
+            .bases
+            .iter()
+            .map(|v| target_sample.bases[label[v.idx()] as usize])
+            .collect();
         // a candidate a little off the start: every 8th point pushed two
         // edges away, for the greedy polish of `adopt`
         let mut candidate = start.clone();
@@ -1122,11 +1118,11 @@ mod tests {
         for gt in [&computed, &kept] {
             let input = RefineInput {
                 solver: &solver,
-                target_bases: &m.target_sample.bases,
+                target_bases: &target_sample.bases,
                 target_geodesics: gt,
-                source_geodesics: &m.source_geodesics,
+                source_geodesics: &source_geodesics,
                 start: &start,
-                radius: m.radius(),
+                radius: source_sample.radius,
             };
             for schedule in [Schedule::Jacobi, Schedule::GaussSeidel] {
                 for weighting in [Weighting::Uniform, Weighting::Local { width: 1.5 }] {
