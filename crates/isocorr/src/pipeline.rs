@@ -9,7 +9,7 @@ use crate::eval::{
 };
 use crate::geodesic::{
     first_connected_vertex, two_sweep_diameter, two_sweep_diameter_with, BaseGeodesics,
-    GeodesicSolver, Method,
+    GeodesicSolver, Measured, Method,
 };
 use crate::geometry::{Adjacency, SurfaceMeasures};
 use crate::mesh::BaseMap;
@@ -155,17 +155,38 @@ impl PreparedMesh {
             sampling_ms += ms(t);
             before_measuring(&sample)?;
             let t = Instant::now();
-            let geodesics = BaseGeodesics::compute_with(
-                &solver,
-                &sample.bases,
-                sample.diameter,
-                keep_fields,
-                par,
-            );
-            geodesics_ms += ms(t);
             // A cap on rounds guards against a pathological sequence of
             // ever-longer fields: the last sample then keeps its absolute
             // spacing, expressed as a fraction of the diameter now known.
+            let geodesics = if rounds == MAX_DIAMETER_ROUNDS {
+                BaseGeodesics::compute_with(
+                    &solver,
+                    &sample.bases,
+                    sample.diameter,
+                    keep_fields,
+                    par,
+                )
+            } else {
+                // a round whose fields see farther is only asked for the
+                // diameter they see (see `compute_unless_beyond`)
+                match BaseGeodesics::compute_unless_beyond(
+                    &solver,
+                    &sample.bases,
+                    sample.diameter,
+                    keep_fields,
+                    par,
+                ) {
+                    Measured::Within(g) => g,
+                    Measured::Beyond {
+                        diameter: longer, ..
+                    } => {
+                        geodesics_ms += ms(t);
+                        diameter = longer;
+                        continue;
+                    }
+                }
+            };
+            geodesics_ms += ms(t);
             if geodesics.diameter <= diameter || rounds == MAX_DIAMETER_ROUNDS {
                 let mut sample = sample;
                 if geodesics.diameter > diameter {

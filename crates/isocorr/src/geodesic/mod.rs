@@ -286,6 +286,36 @@ pub fn first_connected_vertex(adj: &Adjacency) -> Option<VertexId> {
         .map(|v| VertexId(v as u32))
 }
 
+/// An upper bound on the eccentricity (longest finite distance in its
+/// edge-graph Dijkstra field) of a vertex `d` away from a vertex of
+/// eccentricity `ecc`, on a graph of `n_vertices` vertices.
+///
+/// Eccentricities bound each other: ecc(j) ≤ d(i, j) + ecc(i). In floating
+/// point each distance is the rounded sum along a path of at most #V − 1
+/// edges, within a factor 1 ± 2·#V·ε of the exact sum; the path from j
+/// through i to the farthest vertex has at most 2·#V edges, and the bound
+/// itself is rounded twice: so the bound is scaled up by 1 + 8·(#V + 1)·ε,
+/// which covers all of it.
+fn eccentricity_bound(d: f64, ecc: f64, n_vertices: usize) -> f64 {
+    (d + ecc) * (1.0 + 8.0 * (n_vertices as f64 + 1.0) * f64::EPSILON)
+}
+
+/// What [`BaseGeodesics::compute_unless_beyond`] found.
+#[derive(Debug, Clone)]
+pub enum Measured {
+    /// No field saw farther than the estimate: the geodesics, as
+    /// [`BaseGeodesics::compute_with`] gives them.
+    Within(BaseGeodesics),
+    /// Some field saw farther: the largest distance any base's field sees
+    /// (bit for bit [`BaseGeodesics::compute_with`]'s `diameter`).
+    Beyond {
+        /// That distance, in the mesh's length unit.
+        diameter: f64,
+        /// How many fields were run to find it (of one per base).
+        fields_run: usize,
+    },
+}
+
 /// Geodesic distances between the base vertices of one mesh (SPEC §5) and,
 /// optionally, the full field from each base.
 #[derive(Debug, Clone)]
@@ -332,7 +362,6 @@ impl BaseGeodesics {
         keep_fields: bool,
         par: Parallelism,
     ) -> Self {
-        let n = bases.len();
         let run = |ws: &mut GeodesicWorkspace, s: VertexId| {
             let f = solver.field(ws, s);
             let row: Vec<f64> = bases.iter().map(|b| f[b.idx()]).collect();
@@ -354,6 +383,17 @@ impl BaseGeodesics {
                 .map_init(|| solver.workspace(), |ws, &s| run(ws, s))
                 .collect(),
         };
+        Self::assemble(per_base, diameter_estimate, keep_fields)
+    }
+
+    /// The matrix, diameter and fields from each base's (row, longest
+    /// distance, kept field), in base order.
+    fn assemble(
+        per_base: Vec<(Vec<f64>, f64, Option<Vec<f32>>)>,
+        diameter_estimate: f64,
+        keep_fields: bool,
+    ) -> Self {
+        let n = per_base.len();
         let diameter = per_base
             .iter()
             .map(|p| p.1)
@@ -383,6 +423,107 @@ impl BaseGeodesics {
         }
     }
 
+    /// [`compute_with`](Self::compute_with) when no base's field sees
+    /// farther than `diameter_estimate`; otherwise only the diameter
+    /// `compute_with` would have given (the largest distance any base's
+    /// field sees), found without running every field.
+    ///
+    /// A round of [`crate::pipeline::PreparedMesh::sample_and_measure`]
+    /// whose fields see farther than its diameter is discarded and the mesh
+    /// sampled again; all it needs from that round is the new diameter
+    /// (TOSCA dog0's source sample takes such a round at the default
+    /// radius). Fields are run in batches, the bases that may be farthest
+    /// out first (as in Takes & Kosters' bounding diameters): once one
+    /// field has seen beyond the estimate, a base whose eccentricity is
+    /// bounded by that of a base already run (triangle inequality, below)
+    /// cannot raise the maximum and is not run. On dog0 ≈ 1 field in 3 is
+    /// then run. Only edge-graph Dijkstra obeys the triangle inequality;
+    /// other solvers run every field.
+    pub fn compute_unless_beyond(
+        solver: &GeodesicSolver,
+        bases: &[VertexId],
+        diameter_estimate: f64,
+        keep_fields: bool,
+        par: Parallelism,
+    ) -> Measured {
+        if solver.method() != Method::EdgeDijkstra {
+            let g = Self::compute_with(solver, bases, diameter_estimate, keep_fields, par);
+            return if g.diameter > diameter_estimate {
+                Measured::Beyond {
+                    diameter: g.diameter,
+                    fields_run: bases.len(),
+                }
+            } else {
+                Measured::Within(g)
+            };
+        }
+        let n = bases.len();
+        let nv = solver.n_vertices();
+        let batch = match par {
+            Parallelism::Sequential => 1,
+            Parallelism::Rayon => rayon::current_num_threads().max(1),
+        };
+        let mut workspaces: Vec<GeodesicWorkspace> = (0..batch.min(n.max(1)))
+            .map(|_| solver.workspace())
+            .collect();
+        type PerBase = (Vec<f64>, f64, Option<Vec<f32>>);
+        let mut per_base: Vec<Option<PerBase>> = vec![None; n];
+        // upper bound on each base's eccentricity
+        let mut bound = vec![f64::INFINITY; n];
+        let mut longest = diameter_estimate;
+        let mut beyond = false;
+        loop {
+            // not run yet and, once the round is known to be beyond, able
+            // to raise the maximum: the largest bounds first (ties by index)
+            let mut next: Vec<usize> = (0..n)
+                .filter(|&j| per_base[j].is_none() && !(beyond && bound[j] <= longest))
+                .collect();
+            if next.is_empty() {
+                break;
+            }
+            next.sort_by(|&a, &b| bound[b].total_cmp(&bound[a]).then(a.cmp(&b)));
+            next.truncate(workspaces.len());
+            let run = |ws: &mut GeodesicWorkspace, i: usize| -> PerBase {
+                let f = solver.field(ws, bases[i]);
+                let row: Vec<f64> = bases.iter().map(|b| f[b.idx()]).collect();
+                let max = f
+                    .iter()
+                    .copied()
+                    .filter(|d| d.is_finite())
+                    .fold(0.0, f64::max);
+                let kept = keep_fields.then(|| f.iter().map(|&d| d as f32).collect::<Vec<f32>>());
+                (row, max, kept)
+            };
+            let done: Vec<PerBase> = match par {
+                Parallelism::Sequential => vec![run(&mut workspaces[0], next[0])],
+                Parallelism::Rayon => workspaces[..next.len()]
+                    .par_iter_mut()
+                    .zip(&next)
+                    .map(|(ws, &i)| run(ws, i))
+                    .collect(),
+            };
+            for (&i, r) in next.iter().zip(done) {
+                longest = longest.max(r.1);
+                beyond |= r.1 > diameter_estimate;
+                for (b, &d) in bound.iter_mut().zip(&r.0) {
+                    *b = b.min(eccentricity_bound(d, r.1, nv));
+                }
+                per_base[i] = Some(r);
+            }
+        }
+        if beyond {
+            return Measured::Beyond {
+                diameter: longest,
+                fields_run: per_base.iter().filter(|p| p.is_some()).count(),
+            };
+        }
+        let per_base: Vec<PerBase> = per_base
+            .into_iter()
+            .map(|p| p.expect("every base is run when none sees beyond"))
+            .collect();
+        Measured::Within(Self::assemble(per_base, diameter_estimate, keep_fields))
+    }
+
     /// Normalised distance between bases `i` and `j`.
     #[inline]
     pub fn get(&self, i: usize, j: usize) -> f64 {
@@ -400,6 +541,7 @@ impl BaseGeodesics {
 mod tests {
     use super::dijkstra::{multi_source, single_source};
     use super::*;
+    use crate::mesh::TriMesh;
     use crate::synth;
 
     /// Edge-graph distance on a grid whose cells (cx × cy) are split along
@@ -516,6 +658,140 @@ mod tests {
                 assert_eq!(g1.diameter.to_bits(), g2.diameter.to_bits());
             }
         }
+    }
+
+    /// Edge-graph solver cases for `compute_unless_beyond`: the creature
+    /// (two-sweep estimate, half of it, and past the diameter), and TOSCA
+    /// dog0 at its two-sweep estimate, whose fields see 5 % farther.
+    fn unless_beyond_cases() -> Vec<(String, TriMesh, Vec<VertexId>, Vec<f64>)> {
+        let m = synth::creature(&synth::Pose::numbered(2));
+        let adj = Adjacency::from_mesh(&m);
+        let bases: Vec<VertexId> = (0..60).map(|k| VertexId(k * 71)).collect();
+        let (_, _, est) = two_sweep_diameter(&adj, VertexId(0));
+        let full = BaseGeodesics::compute(&adj, &bases, 0.0, false, Parallelism::Rayon).diameter;
+        let mut cases = vec![(
+            "creature".to_string(),
+            m,
+            bases,
+            vec![est, 0.5 * est, full, 2.0 * full],
+        )];
+        let dir = std::env::var_os("ISOCORR_DATA")
+            .map(std::path::PathBuf::from)
+            .unwrap_or_else(|| {
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data")
+            });
+        let path = dir.join("tosca/dog0.off");
+        if !path.is_file() {
+            eprintln!(
+                "SKIPPED: real data {} not found (set ISOCORR_DATA)",
+                path.display()
+            );
+            return cases;
+        }
+        let p = crate::pipeline::PreparedMesh::new(
+            crate::mesh::io::read_mesh(&path, &Default::default())
+                .unwrap()
+                .mesh,
+            Parallelism::Rayon,
+        );
+        let s = p.sample(crate::sampling::Spacing::Radius(0.07)).unwrap();
+        cases.push(("dog0".to_string(), p.mesh, s.bases, vec![s.diameter]));
+        cases
+    }
+
+    #[test]
+    fn eccentricity_bound_holds_for_every_pair_of_bases() {
+        for (name, m, bases, _) in unless_beyond_cases() {
+            let adj = Adjacency::from_mesh(&m);
+            let fields = distance_fields(&adj, &bases, Parallelism::Rayon);
+            let ecc: Vec<f64> = fields
+                .iter()
+                .map(|f| {
+                    f.iter()
+                        .copied()
+                        .filter(|d| d.is_finite())
+                        .fold(0.0, f64::max)
+                })
+                .collect();
+            let mut slack = f64::INFINITY;
+            for i in 0..bases.len() {
+                for j in 0..bases.len() {
+                    let b = eccentricity_bound(fields[i][bases[j].idx()], ecc[i], adj.n_vertices());
+                    assert!(ecc[j] <= b, "{name}: bases {i}, {j}");
+                    if i != j {
+                        slack = slack.min(b - ecc[j]);
+                    }
+                }
+            }
+            // and it is of use: some pair of distinct bases nearly meets it
+            assert!(slack < 0.05 * ecc[0], "{name}: slack {slack}");
+        }
+    }
+
+    #[test]
+    fn unless_beyond_equals_every_field_run_bit_for_bit() {
+        let mut pruned = 0;
+        for (name, m, bases, estimates) in unless_beyond_cases() {
+            let adj = Adjacency::from_mesh(&m);
+            for method in Method::ALL {
+                let solver = GeodesicSolver::new(method, &m, &adj);
+                for &est in &estimates {
+                    let want = BaseGeodesics::compute_with(
+                        &solver,
+                        &bases,
+                        est,
+                        true,
+                        Parallelism::Sequential,
+                    );
+                    for threads in [1, 2, 3] {
+                        let pool = rayon::ThreadPoolBuilder::new()
+                            .num_threads(threads)
+                            .build()
+                            .unwrap();
+                        for par in [Parallelism::Sequential, Parallelism::Rayon] {
+                            let got = pool.install(|| {
+                                BaseGeodesics::compute_unless_beyond(
+                                    &solver, &bases, est, true, par,
+                                )
+                            });
+                            let case =
+                                format!("{name} {method} estimate {est} {threads} threads {par:?}");
+                            match got {
+                                Measured::Within(g) => {
+                                    assert!(want.diameter <= est, "{case}: sees beyond");
+                                    assert_eq!(
+                                        g.diameter.to_bits(),
+                                        want.diameter.to_bits(),
+                                        "{case}"
+                                    );
+                                    assert_eq!(g.normalised, want.normalised, "{case}");
+                                    assert_eq!(g.fields, want.fields, "{case}");
+                                }
+                                Measured::Beyond {
+                                    diameter,
+                                    fields_run,
+                                } => {
+                                    assert!(want.diameter > est, "{case}: is within");
+                                    assert_eq!(
+                                        diameter.to_bits(),
+                                        want.diameter.to_bits(),
+                                        "{case}"
+                                    );
+                                    assert!(fields_run <= bases.len());
+                                    if method == Method::EdgeDijkstra
+                                        && par == Parallelism::Sequential
+                                    {
+                                        pruned += bases.len() - fields_run;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        // the bound does leave fields out
+        assert!(pruned > 0, "no field was left out");
     }
 
     #[test]
