@@ -261,6 +261,12 @@ impl RawMesh {
 
     pub fn push_face(&mut self, corners: impl IntoIterator<Item = i64>, line: usize) {
         self.corners.extend(corners);
+        self.end_face(line);
+    }
+
+    /// End the face whose corners were pushed onto `corners` since the
+    /// last face ended.
+    pub fn end_face(&mut self, line: usize) {
         self.face_start.push(self.corners.len());
         if let Some(l) = &mut self.face_line {
             l.push(line);

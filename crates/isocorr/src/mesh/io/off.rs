@@ -10,13 +10,58 @@
 use super::{check_finite, parse_f64, parse_i64, strip_bom, Location, MeshErrorKind, RawMesh};
 use crate::mesh::MeshWarning;
 
-/// Lines with content: (1-based line number, tokens before any `#`).
-fn content_lines(text: &str) -> impl Iterator<Item = (usize, Vec<&str>)> {
-    text.lines().enumerate().filter_map(|(i, l)| {
-        let l = l.split('#').next().unwrap_or("");
-        let toks: Vec<&str> = l.split_whitespace().collect();
-        (!toks.is_empty()).then_some((i + 1, toks))
-    })
+/// The lines with content, one at a time into a buffer the caller keeps
+/// (a `Vec` per line was a third of the parse time on TOSCA dog0).
+struct ContentLines<'a> {
+    lines: std::iter::Enumerate<std::str::Lines<'a>>,
+}
+
+impl<'a> ContentLines<'a> {
+    fn new(text: &'a str) -> Self {
+        ContentLines {
+            lines: text.lines().enumerate(),
+        }
+    }
+
+    /// The next line with content: its 1-based number, and its tokens
+    /// before any `#` in `toks`.
+    fn next_into(&mut self, toks: &mut Vec<&'a str>) -> Option<usize> {
+        for (i, l) in self.lines.by_ref() {
+            let l = l.split('#').next().unwrap_or("");
+            toks.clear();
+            if l.is_ascii() {
+                // the same tokens as `split_whitespace`, whose Unicode
+                // tables cost more than all else in a line of numbers
+                toks.extend(l.split(is_ascii_white).filter(|t| !t.is_empty()));
+            } else {
+                toks.extend(l.split_whitespace());
+            }
+            if !toks.is_empty() {
+                return Some(i + 1);
+            }
+        }
+        None
+    }
+
+    /// How many lines with content are left.
+    fn count(self) -> usize {
+        self.lines
+            .filter(|(_, l)| {
+                l.split('#')
+                    .next()
+                    .unwrap_or("")
+                    .split_whitespace()
+                    .next()
+                    .is_some()
+            })
+            .count()
+    }
+}
+
+/// `char::is_whitespace` on ASCII (which, unlike
+/// `u8::is_ascii_whitespace`, counts the vertical tab).
+fn is_ascii_white(c: char) -> bool {
+    matches!(c, ' ' | '\t' | '\n' | '\x0B' | '\x0C' | '\r')
 }
 
 fn parse_count(tok: &str, line: usize, what: &str) -> Result<u64, MeshErrorKind> {
@@ -28,8 +73,9 @@ fn parse_count(tok: &str, line: usize, what: &str) -> Result<u64, MeshErrorKind>
 
 pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
     let text = String::from_utf8_lossy(strip_bom(bytes));
-    let mut lines = content_lines(&text);
-    let (hline, head) = lines.next().ok_or(MeshErrorKind::Empty)?;
+    let mut lines = ContentLines::new(&text);
+    let mut head = Vec::new();
+    let hline = lines.next_into(&mut head).ok_or(MeshErrorKind::Empty)?;
     if !head[0].ends_with("OFF") {
         return Err(MeshErrorKind::BadHeader {
             loc: Location { line: Some(hline) },
@@ -39,13 +85,17 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
             ),
         });
     }
-    let (cline, counts): (usize, Vec<&str>) = if head.len() > 1 {
-        (hline, head[1..].to_vec())
+    let mut counts = Vec::new();
+    let cline = if head.len() > 1 {
+        counts.extend_from_slice(&head[1..]);
+        hline
     } else {
-        lines.next().ok_or_else(|| MeshErrorKind::Truncated {
-            message: "the file ends after the OFF keyword, before the vertex and face counts"
-                .into(),
-        })?
+        lines
+            .next_into(&mut counts)
+            .ok_or_else(|| MeshErrorKind::Truncated {
+                message: "the file ends after the OFF keyword, before the vertex and face counts"
+                    .into(),
+            })?
     };
     if counts.len() < 2 {
         return Err(MeshErrorKind::BadHeader {
@@ -75,10 +125,13 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
     let (nv, nf) = (nv as usize, nf as usize);
     let mut raw = RawMesh::new(true);
     raw.positions.reserve(nv);
+    let mut toks = Vec::new();
     for v in 0..nv {
-        let (line, toks) = lines.next().ok_or_else(|| MeshErrorKind::Truncated {
-            message: format!("the header announces {nv} vertices but the file ends after {v}"),
-        })?;
+        let line = lines
+            .next_into(&mut toks)
+            .ok_or_else(|| MeshErrorKind::Truncated {
+                message: format!("the header announces {nv} vertices but the file ends after {v}"),
+            })?;
         if toks.len() < 3 {
             return Err(MeshErrorKind::Syntax {
                 loc: Location { line: Some(line) },
@@ -93,9 +146,11 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
         raw.positions.push(p);
     }
     for f in 0..nf {
-        let (line, toks) = lines.next().ok_or_else(|| MeshErrorKind::Truncated {
-            message: format!("the header announces {nf} faces but the file ends after {f}"),
-        })?;
+        let line = lines
+            .next_into(&mut toks)
+            .ok_or_else(|| MeshErrorKind::Truncated {
+                message: format!("the header announces {nf} faces but the file ends after {f}"),
+            })?;
         let n = parse_i64(toks[0], line, || format!("the corner count of face {f}"))?;
         if n < 0 || toks.len() < 1 + n as usize {
             return Err(MeshErrorKind::Syntax {
@@ -106,17 +161,15 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
                 ),
             });
         }
-        let mut corners = Vec::with_capacity(n as usize);
         for k in 0..n as usize {
-            corners.push(parse_i64(toks[1 + k], line, || {
-                format!("corner {k} of face {f}")
-            })?);
+            let c = parse_i64(toks[1 + k], line, || format!("corner {k} of face {f}"))?;
+            raw.corners.push(c);
         }
-        raw.push_face(corners, line);
+        raw.end_face(line);
     }
     // Content after the last announced face is not ours to read, but it
     // usually means the header's counts are wrong: say so.
-    if let Some((first, _)) = lines.next() {
+    if let Some(first) = lines.next_into(&mut toks) {
         raw.warnings.push(MeshWarning::TrailingData {
             amount: 1 + lines.count(),
             unit: "line(s)",

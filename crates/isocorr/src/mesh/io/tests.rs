@@ -71,6 +71,20 @@ fn unusual_dress_loads_like_the_plain_twin() {
 }
 
 #[test]
+fn off_separators_are_every_whitespace_ascii_or_not() {
+    // the ASCII tokenizer must split where `split_whitespace` does: the
+    // vertical tab and form feed too, and non-ASCII lines still split on
+    // Unicode spaces (no-break space, ideographic space)
+    let plain = load("plain.off", TET.as_bytes()).unwrap().mesh;
+    let spaced = "OFF\x0b4\x0c4\t0\n0\x0b0 0\n1\u{a0}0 0\n0\u{3000}1 0\n0 0\x0c1\n3 0 2 1\n3\x0b0 1 3\n3 0 3 2\n3 1 2 3\n";
+    assert_eq!(load("spaced.off", spaced.as_bytes()).unwrap().mesh, plain);
+    // and a token glued by a non-space stays one (bad) token
+    let glued = "OFF\n4 4 0\n0 0 0\n1_0 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n";
+    let e = load("glued.off", glued.as_bytes()).unwrap_err().to_string();
+    assert!(e.contains("line 4") && e.contains("\"1_0\""), "{e}");
+}
+
+#[test]
 fn missing_file_is_an_io_error() {
     let p = std::env::temp_dir().join("isocorr-does-not-exist.off");
     let e = read_mesh(&p, &LoadOptions::default()).unwrap_err();
