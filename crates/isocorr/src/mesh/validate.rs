@@ -270,20 +270,29 @@ pub fn validate(
     let mut ds = comps(&mesh.faces);
     // Vertices no face used in the input (dropped components' vertices are
     // counted in their own warning, not again as unreferenced).
-    let unreferenced_in_input = mesh.referenced().iter().filter(|&&u| !u).count();
-    let mut face_count = std::collections::BTreeMap::<u32, (usize, usize)>::new();
     let referenced = mesh.referenced();
+    let unreferenced_in_input = referenced.iter().filter(|&&u| !u).count();
+    // (vertices, faces) per component, indexed by its root (a vector, not
+    // a map: one entry per vertex was the costliest part of validation)
+    let mut face_count = vec![(0usize, 0usize); nv];
     for (v, &used) in referenced.iter().enumerate() {
         if used {
-            face_count.entry(ds.find(v as u32)).or_default().0 += 1;
+            face_count[ds.find(v as u32) as usize].0 += 1;
         }
     }
     for f in &mesh.faces {
-        face_count.entry(ds.find(f[0])).or_default().1 += 1;
+        face_count[ds.find(f[0]) as usize].1 += 1;
     }
+    // components in order of their roots, as a sorted map would give them
+    let face_count: Vec<(u32, (usize, usize))> = face_count
+        .into_iter()
+        .enumerate()
+        .filter(|(_, c)| c.1 > 0)
+        .map(|(r, c)| (r as u32, c))
+        .collect();
     if face_count.len() > 1 {
         let mut sizes: Vec<(usize, usize, u32)> =
-            face_count.iter().map(|(&r, &(v, f))| (f, v, r)).collect();
+            face_count.iter().map(|&(r, (v, f))| (f, v, r)).collect();
         // Largest by faces; ties by the component's smallest vertex (its root).
         sizes.sort_by(|a, b| b.0.cmp(&a.0).then(a.2.cmp(&b.2)));
         if !opts.largest_component {

@@ -34,7 +34,6 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
             Some("f") => {
                 let f = raw.face_start.len() - 1;
                 let nv = raw.positions.len() as i64;
-                let mut corners = Vec::new();
                 for t in toks {
                     let idx = t.split('/').next().unwrap_or("");
                     let k = parse_i64(idx, line, || format!("a vertex index of face {f}"))?;
@@ -50,9 +49,9 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
                         k if k > 0 => k - 1,
                         k => nv + k,
                     };
-                    corners.push(resolved);
+                    raw.corners.push(resolved);
                 }
-                raw.push_face(corners, line);
+                raw.end_face(line);
             }
             _ => {}
         }
