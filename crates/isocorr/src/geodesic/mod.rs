@@ -688,13 +688,12 @@ mod tests {
             );
             return cases;
         }
-        let p = crate::pipeline::PreparedMesh::new(
+        let p = crate::sampling::testing::Prepared::new(
             crate::mesh::io::read_mesh(&path, &Default::default())
                 .unwrap()
                 .mesh,
-            Parallelism::Rayon,
         );
-        let s = p.sample(crate::sampling::Spacing::Radius(0.07)).unwrap();
+        let s = p.sample(crate::sampling::Spacing::Radius(0.07));
         cases.push(("dog0".to_string(), p.mesh, s.bases, vec![s.diameter]));
         cases
     }
