@@ -436,7 +436,7 @@ impl BaseGeodesics {
     /// out first (as in Takes & Kosters' bounding diameters): once one
     /// field has seen beyond the estimate, a base whose eccentricity is
     /// bounded by that of a base already run (triangle inequality, below)
-    /// cannot raise the maximum and is not run. On dog0 ≈ 1 field in 3 is
+    /// cannot raise the maximum and is not run. On dog0 14–18 fields of 96 are
     /// then run. Only edge-graph Dijkstra obeys the triangle inequality;
     /// other solvers run every field.
     pub fn compute_unless_beyond(

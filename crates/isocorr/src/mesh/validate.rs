@@ -177,8 +177,8 @@ impl DisjointSets {
 ///
 /// Sorted by counting on the min vertex, then each vertex's few
 /// half-edges by the rest of the key: the same order as sorting the whole
-/// list (the key is lexicographic), measured ≈ 3× faster than
-/// `sort_unstable` on 150K half-edges (TOSCA dog0).
+/// list (the key is lexicographic); with it TOSCA dog0 validates in 11 ms
+/// instead of 16 (150K half-edges; busy 2-core machine, same run).
 pub(crate) fn sorted_half_edges(faces: &[[u32; 3]]) -> Vec<(u32, u32, u32, bool)> {
     let nv = faces
         .iter()
