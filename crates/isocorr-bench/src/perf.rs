@@ -1286,7 +1286,7 @@ pub fn run(args: &[String]) {
         "## The whole `isocorr match` over mesh sizes (default options)",
     );
     out(&mut doc, "");
-    out(&mut doc, "The release CLI as a user runs it (`isocorr match A B --out r.json -q`), median wall of the repeats (5 for dog, 3 for the others, 1 for the subdivided pair), its `timings_ms` stages (the paper's stages = sampling + geodesics + spectral + EM), the peak resident memory of the process, and the estimate `match` printed before allocating (`memory: about N MiB …`: fields and matrices only, not the meshes or the program itself). The subdivided pair is michael0/michael2 with every triangle split 1 → 4 at edge midpoints (made by the bench in a temp dir, removed after).");
+    out(&mut doc, "The release CLI as a user runs it (`isocorr match A B --out r.json -q`), median wall of the repeats (5 for dog, 3 for the others, 1 for the subdivided pair), its `timings_ms` stages (the paper's stages = sampling + geodesics + spectral + EM), the peak resident memory of the process, and the estimate `match` printed before allocating (`memory: about N MiB …`: meshes, fields and matrices; not the program itself, ≈ 5 MiB). The subdivided pair is michael0/michael2 with every triangle split 1 → 4 at edge midpoints (made by the bench in a temp dir, removed after).");
     out(&mut doc, "");
     match_table(&mut doc, &size_runs, "V", |_, r| r.vertices);
     out(&mut doc, "");

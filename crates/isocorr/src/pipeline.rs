@@ -527,9 +527,8 @@ impl MatchMeasures {
 /// What a match's large buffers will need, by part, in bytes: the
 /// estimate [`match_meshes`] checks against [`MatchOptions::memory_limit`]
 /// and reports as [`Stage::Memory`] before the target's fields and the
-/// base matrices are allocated. The meshes themselves, per-thread Dijkstra
-/// buffers and the program's own footprint are not counted (the bench
-/// prints this estimate beside the measured peak).
+/// base matrices are allocated. The program's own footprint (≈ 5 MiB) is
+/// not counted; the bench prints this estimate beside the measured peak.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub struct MemoryEstimate {
     /// |S|.
@@ -544,9 +543,14 @@ pub struct MemoryEstimate {
     /// The kept fields of the target bases (|T|·V_T f32; twice when both
     /// the refinement and the ground-truth measures keep them).
     pub target_fields: usize,
-    /// The refinement's scoring table (|S|·V_T f32) and the exact fields
-    /// of moved points (|S|·V_T f64).
+    /// The refinement's exact f64 fields of the points off the target's
+    /// bases: 2·|S| of them (a round's moves beside the current points;
+    /// at most 3·|S| + 2 are held at once, ≈ 1.2–2·|S| measured).
     pub refinement: usize,
+    /// Both meshes as loaded, validated and prepared (positions, faces,
+    /// edge graph, curvature, normals) with the loader's text and the
+    /// per-thread Dijkstra buffers: [`MESH_BYTES_PER_VERTEX`] per vertex.
+    pub meshes: usize,
     /// The dense map's Krylov bases (f64, both meshes at once).
     pub dense: usize,
 }
@@ -554,7 +558,9 @@ pub struct MemoryEstimate {
 impl MemoryEstimate {
     /// The sum of the parts, in bytes.
     pub fn bytes(&self) -> usize {
-        self.matrices + self.target_fields + self.refinement + self.dense
+        [self.target_fields, self.refinement, self.dense, self.meshes]
+            .iter()
+            .fold(self.matrices, |a, &b| a.saturating_add(b))
     }
 
     /// [`Self::bytes`] in MiB, rounded up.
@@ -565,17 +571,18 @@ impl MemoryEstimate {
 
 impl std::fmt::Display for MemoryEstimate {
     /// `about 910 MiB for 1001 × 1155 bases on 52565 + 52565 vertices
-    /// (matrices 27, target fields 232, refinement 602, dense 0 MiB)`.
+    /// (meshes 33, matrices 27, target fields 232, refinement 803, dense 0 MiB)`.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let mib = |b: usize| b.div_ceil(1 << 20);
         write!(
             f,
-            "about {} MiB for {} × {} bases on {} + {} vertices (matrices {}, target fields {}, refinement {}, dense {} MiB)",
+            "about {} MiB for {} × {} bases on {} + {} vertices (meshes {}, matrices {}, target fields {}, refinement {}, dense {} MiB)",
             self.mib(),
             self.source_bases,
             self.target_bases,
             self.vertices.0,
             self.vertices.1,
+            mib(self.meshes),
             mib(self.matrices),
             mib(self.target_fields),
             mib(self.refinement),
@@ -583,6 +590,14 @@ impl std::fmt::Display for MemoryEstimate {
         )
     }
 }
+
+/// What a loaded and prepared mesh holds per vertex, in bytes, measured
+/// (the peak of `isocorr match` less the other parts of its estimate, on
+/// TOSCA dog 25K and michael 52K at the default N: 300 and 320 B): the
+/// counted structures (positions 24, faces ≈ 24, edge graph ≈ 76,
+/// curvature, normals, orientation ≈ 40, two threads' Dijkstra buffers
+/// ≈ 60) and the loader's text and transient vectors.
+pub const MESH_BYTES_PER_VERTEX: usize = 320;
 
 /// The memory a match with `ns` source and `nt` target bases on meshes of
 /// `vertices` (source, target) vertices will need for its large buffers
@@ -614,11 +629,15 @@ pub fn memory_estimate(
             .saturating_add(mul(&[3, ns, nt, 8])),
         target_fields: field.saturating_mul(copies),
         refinement: if refine {
-            mul(&[ns, target_vertices, 4 + 8])
+            mul(&[2, ns, target_vertices, 8])
         } else {
             0
         },
         dense,
+        meshes: mul(&[
+            source_vertices.saturating_add(target_vertices),
+            MESH_BYTES_PER_VERTEX,
+        ]),
     }
 }
 
@@ -1550,7 +1569,8 @@ mod memory_tests {
         let e = memory_estimate(100, 120, (5000, 6000), &base);
         assert_eq!(e.matrices, 8 * (100 * 100 + 120 * 120 + 3 * 100 * 120));
         assert_eq!(e.target_fields, 120 * 6000 * 4);
-        assert_eq!(e.refinement, 100 * 6000 * 12);
+        assert_eq!(e.refinement, 2 * 100 * 6000 * 8);
+        assert_eq!(e.meshes, 11000 * MESH_BYTES_PER_VERTEX);
         let kept = MatchOptions {
             keep_target_fields: true,
             ..base.clone()
@@ -1564,7 +1584,7 @@ mod memory_tests {
             ..base.clone()
         };
         let p = memory_estimate(100, 120, (5000, 6000), &plain);
-        assert_eq!((p.refinement, p.target_fields), (0, 0));
+        assert_eq!((p.refinement, p.target_fields, p.meshes), (0, 0, e.meshes));
         let dense = MatchOptions {
             dense: Some(Default::default()),
             ..base
