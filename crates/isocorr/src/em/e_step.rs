@@ -4,6 +4,7 @@
 use crate::cost::CostMatrix;
 use crate::geodesic::BaseGeodesics;
 use crate::Parallelism;
+use pulp::{Arch, Simd, WithSimd};
 use rayon::prelude::*;
 
 /// Σ_k |a_k − b_k| with eight independent accumulators, so that the
@@ -33,14 +34,68 @@ fn l1(a: &[f64], b: &[f64]) -> f64 {
 /// `a[i][p] = g_S(i, l_p)`) and `b` (|T| × |φ|, `b[j][p] = g_T(j, m_p)`),
 /// so each entry is one contiguous L1 distance between a row of `a` and a
 /// row of `b`, minus the term of the pair whose source is i itself
-/// (`g_S(i, i) = 0`, so that term is `b[j][p_i]`). Rows are computed in
-/// parallel; each entry's arithmetic is the same for any thread count.
+/// (`g_S(i, i) = 0`, so that term is `b[j][p_i]`). The L1 distances are
+/// computed by [`L1Block`] (SIMD, cache-blocked), bit for bit the sums of
+/// [`l1`]; rows are computed in parallel in blocks of [`ROW_BLOCK`]; each
+/// entry's arithmetic is the same for any thread count.
 pub fn distortion_cost(
     gs: &BaseGeodesics,
     gt: &BaseGeodesics,
     pairs: &[(usize, usize)],
     par: Parallelism,
 ) -> CostMatrix {
+    let (ns, nt, k) = (gs.n, gt.n, pairs.len());
+    let (a, b, own) = gather(gs, gt, pairs);
+    let mut data = vec![0.0; ns * nt];
+    let arch = Arch::new();
+    let fill_block = |i0: usize, out: &mut [f64]| {
+        let rows = out.len() / nt.max(1);
+        arch.dispatch(L1Block {
+            a: &a[i0 * k..(i0 + rows) * k],
+            b: &b,
+            k,
+            out,
+        });
+        for (r, row) in out.chunks_mut(nt.max(1)).enumerate() {
+            finish_row(row, &b, k, own[i0 + r]);
+        }
+    };
+    let chunk = (ROW_BLOCK * nt).max(1);
+    match par {
+        Parallelism::Sequential => data
+            .chunks_mut(chunk)
+            .enumerate()
+            .for_each(|(c, r)| fill_block(c * ROW_BLOCK, r)),
+        Parallelism::Rayon => data
+            .par_chunks_mut(chunk)
+            .enumerate()
+            .for_each(|(c, r)| fill_block(c * ROW_BLOCK, r)),
+    }
+    CostMatrix {
+        rows: ns,
+        cols: nt,
+        data,
+    }
+}
+
+/// Source rows per parallel task of [`distortion_cost`]: their gathered
+/// rows (`ROW_BLOCK` × |φ| doubles, 256 KiB at |φ| = 1000) stay in L2
+/// while a block of target rows streams past them.
+const ROW_BLOCK: usize = 32;
+
+/// Target rows whose gathered rows are kept in cache together in
+/// [`L1Block`] (`COL_BLOCK` × |φ| doubles, 1 MiB at |φ| = 1000; L2 is
+/// 2 MiB per core here).
+const COL_BLOCK: usize = 128;
+
+/// The gathered tables of [`distortion_cost`]: `a` (|S| × |φ|), `b`
+/// (|T| × |φ|) and, per source base, the index of its own pair
+/// (`usize::MAX` when it has none).
+fn gather(
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    pairs: &[(usize, usize)],
+) -> (Vec<f64>, Vec<f64>, Vec<usize>) {
     let (ns, nt, k) = (gs.n, gt.n, pairs.len());
     let mut a = vec![0.0; ns * k];
     for i in 0..ns {
@@ -56,37 +111,158 @@ pub fn distortion_cost(
             b[j * k + p] = row[m];
         }
     }
-    // the pair index whose source is i, if any
     let mut own = vec![usize::MAX; ns];
     for (p, &(l, _)) in pairs.iter().enumerate() {
         own[l] = p;
     }
-    let fill_row = |i: usize, out: &mut [f64]| {
-        let ai = &a[i * k..(i + 1) * k];
-        let others = if own[i] == usize::MAX { k } else { k - 1 };
-        for (j, c) in out.iter_mut().enumerate() {
-            let bj = &b[j * k..(j + 1) * k];
-            let mut s = l1(ai, bj);
-            if own[i] != usize::MAX {
-                s -= bj[own[i]];
-            }
-            *c = if others == 0 {
-                0.0
-            } else {
-                s.max(0.0) / others as f64
-            };
+    (a, b, own)
+}
+
+/// Turn a row of L1 sums into d_iso: drop the own pair's term, divide by
+/// the number of other pairs.
+#[inline]
+fn finish_row(row: &mut [f64], b: &[f64], k: usize, own: usize) {
+    let others = if own == usize::MAX { k } else { k - 1 };
+    for (j, c) in row.iter_mut().enumerate() {
+        let mut s = *c;
+        if own != usize::MAX {
+            s -= b[j * k + own];
         }
-    };
+        *c = if others == 0 {
+            0.0
+        } else {
+            s.max(0.0) / others as f64
+        };
+    }
+}
+
+/// `out[r][j] = l1(a[r], b[j])` for every row r of `a` and j of `b`
+/// (rows of length `k`), bit for bit: eight accumulators per entry, lane q
+/// summing the elements q, q + 8, q + 16, … in order, then added up
+/// lane 0 first, then the tail of k mod 8 elements in order. The SIMD
+/// registers hold those eight lanes (two vectors on AVX2), so no sum is
+/// reordered; what changes is that 2 × 2 entries share every load and the
+/// target rows are visited in blocks of [`COL_BLOCK`] that stay in cache.
+/// A `pulp` kernel, not a closure: closures do not inherit the target
+/// features (see `dense::zoomout::Descend`).
+struct L1Block<'a> {
+    a: &'a [f64],
+    b: &'a [f64],
+    k: usize,
+    out: &'a mut [f64],
+}
+
+impl WithSimd for L1Block<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) {
+        let L1Block { a, b, k, out } = self;
+        let lanes = S::F64_LANES;
+        if k == 0 || lanes > 8 || 8 % lanes != 0 {
+            // no exact layout for this register width: the plain sums
+            return plain_block(a, b, k, out);
+        }
+        let per = 8 / lanes; // vectors per chunk of eight
+        let chunks = k / 8;
+        let (ra, rb) = (a.len() / k, b.len() / k);
+        // Σ|x − y| of four (row of a, row of b) entries over the chunks,
+        // then the exact lane order; a macro so that it inlines into the
+        // target-feature context.
+        macro_rules! lanes_of {
+            ($acc:expr) => {{
+                let mut l = [0.0f64; 8];
+                let (lh, _) = S::as_mut_simd_f64s(&mut l);
+                lh.copy_from_slice(&$acc[..per]);
+                l
+            }};
+        }
+        let finish = |l: [f64; 8], x: &[f64], y: &[f64]| -> f64 {
+            let mut tail = 0.0;
+            for (p, q) in x[chunks * 8..].iter().zip(&y[chunks * 8..]) {
+                tail += (p - q).abs();
+            }
+            l.iter().sum::<f64>() + tail
+        };
+        let zero = simd.splat_f64s(0.0);
+        for j0 in (0..rb).step_by(COL_BLOCK) {
+            let j1 = (j0 + COL_BLOCK).min(rb);
+            let mut i = 0;
+            while i < ra {
+                let i2 = i + 1 < ra;
+                let (x0, x1) = (&a[i * k..(i + 1) * k], &a[(i + i2 as usize) * k..][..k]);
+                let (x0h, _) = S::as_simd_f64s(&x0[..chunks * 8]);
+                let (x1h, _) = S::as_simd_f64s(&x1[..chunks * 8]);
+                let mut j = j0;
+                while j < j1 {
+                    let j2 = j + 1 < j1;
+                    let (y0, y1) = (&b[j * k..(j + 1) * k], &b[(j + j2 as usize) * k..][..k]);
+                    let (y0h, _) = S::as_simd_f64s(&y0[..chunks * 8]);
+                    let (y1h, _) = S::as_simd_f64s(&y1[..chunks * 8]);
+                    let mut acc = [[zero; 8]; 4];
+                    for c in 0..chunks {
+                        for h in 0..per {
+                            let v = c * per + h;
+                            let (p0, p1, q0, q1) = (x0h[v], x1h[v], y0h[v], y1h[v]);
+                            acc[0][h] =
+                                simd.add_f64s(acc[0][h], simd.abs_f64s(simd.sub_f64s(p0, q0)));
+                            acc[1][h] =
+                                simd.add_f64s(acc[1][h], simd.abs_f64s(simd.sub_f64s(p0, q1)));
+                            acc[2][h] =
+                                simd.add_f64s(acc[2][h], simd.abs_f64s(simd.sub_f64s(p1, q0)));
+                            acc[3][h] =
+                                simd.add_f64s(acc[3][h], simd.abs_f64s(simd.sub_f64s(p1, q1)));
+                        }
+                    }
+                    out[i * rb + j] = finish(lanes_of!(acc[0]), x0, y0);
+                    if j2 {
+                        out[i * rb + j + 1] = finish(lanes_of!(acc[1]), x0, y1);
+                    }
+                    if i2 {
+                        out[(i + 1) * rb + j] = finish(lanes_of!(acc[2]), x1, y0);
+                        if j2 {
+                            out[(i + 1) * rb + j + 1] = finish(lanes_of!(acc[3]), x1, y1);
+                        }
+                    }
+                    j += 2;
+                }
+                i += 2;
+            }
+        }
+    }
+}
+
+/// [`L1Block`]'s result from [`l1`] itself (also the reference its tests
+/// compare with).
+fn plain_block(a: &[f64], b: &[f64], k: usize, out: &mut [f64]) {
+    if k == 0 {
+        out.iter_mut().for_each(|c| *c = 0.0);
+        return;
+    }
+    let rb = b.len() / k;
+    for (r, x) in a.chunks_exact(k).enumerate() {
+        for (j, y) in b.chunks_exact(k).enumerate() {
+            out[r * rb + j] = l1(x, y);
+        }
+    }
+}
+
+/// [`distortion_cost`] written plainly: one [`l1`] per entry. The
+/// reference the blocked SIMD version must reproduce bit for bit.
+#[cfg(test)]
+pub(crate) fn distortion_cost_plain(
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    pairs: &[(usize, usize)],
+) -> CostMatrix {
+    let (ns, nt, k) = (gs.n, gt.n, pairs.len());
+    let (a, b, own) = gather(gs, gt, pairs);
     let mut data = vec![0.0; ns * nt];
-    match par {
-        Parallelism::Sequential => data
-            .chunks_mut(nt.max(1))
-            .enumerate()
-            .for_each(|(i, r)| fill_row(i, r)),
-        Parallelism::Rayon => data
-            .par_chunks_mut(nt.max(1))
-            .enumerate()
-            .for_each(|(i, r)| fill_row(i, r)),
+    for (i, row) in data.chunks_mut(nt.max(1)).enumerate().take(ns) {
+        for (j, c) in row.iter_mut().enumerate() {
+            *c = l1(&a[i * k..(i + 1) * k], &b[j * k..(j + 1) * k]);
+        }
+        finish_row(row, &b, k, own[i]);
     }
     CostMatrix {
         rows: ns,
@@ -99,6 +275,8 @@ pub fn distortion_cost(
 mod tests {
     use super::*;
     use crate::distortion::d_iso;
+    use crate::sampling::testing::Prepared;
+    use crate::sampling::Spacing;
 
     fn random_geodesics(n: usize, seed: u64) -> BaseGeodesics {
         let mut s = seed;
@@ -149,6 +327,47 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn blocked_simd_sums_equal_the_plain_ones_bit_for_bit() {
+        // sizes around the register pairs (odd counts), the chunk of eight
+        // (|φ| mod 8 from 0 to 7, |φ| < 8) and the row/column blocks
+        for (ns, nt) in [(1, 1), (3, 2), (9, 7), (37, 41), (70, 140), (140, 131)] {
+            let (gs, gt) = (random_geodesics(ns, 5), random_geodesics(nt, 6));
+            for k in [1usize, 2, 5, 8, 13, 16, 23, 31] {
+                let k = k.min(ns);
+                let pairs: Vec<(usize, usize)> =
+                    (0..k).map(|p| ((p * 3) % ns, (p * 11 + 1) % nt)).collect();
+                let mut seen = vec![false; ns];
+                let pairs: Vec<(usize, usize)> = pairs
+                    .into_iter()
+                    .filter(|&(s, _)| !std::mem::replace(&mut seen[s], true))
+                    .collect();
+                let plain = distortion_cost_plain(&gs, &gt, &pairs);
+                for par in [Parallelism::Sequential, Parallelism::Rayon] {
+                    let fast = distortion_cost(&gs, &gt, &pairs, par);
+                    let same = fast
+                        .data
+                        .iter()
+                        .zip(&plain.data)
+                        .all(|(x, y)| x.to_bits() == y.to_bits());
+                    assert!(same, "{ns}×{nt}, |φ| = {}: not bit-identical", pairs.len());
+                }
+            }
+        }
+        // a complete many-to-one map on a built-in pair
+        let (ps, pt) = (Prepared::creature(1), Prepared::creature(3));
+        let (ss, st) = (
+            ps.sample(Spacing::Radius(0.1)),
+            pt.sample(Spacing::Radius(0.1)),
+        );
+        let (gs, gt) = (ps.base_geodesics(&ss), pt.base_geodesics(&st));
+        let pairs: Vec<(usize, usize)> = (0..gs.n).map(|i| (i, (i * 7) % gt.n)).collect();
+        assert_eq!(
+            distortion_cost(&gs, &gt, &pairs, Parallelism::Rayon),
+            distortion_cost_plain(&gs, &gt, &pairs)
+        );
     }
 
     #[test]

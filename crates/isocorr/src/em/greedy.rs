@@ -1,5 +1,6 @@
 //! Greedy many-to-one refinement (SPEC §7, M-step part 2).
 
+#[cfg(test)]
 use crate::distortion::d_iso;
 use crate::geodesic::BaseGeodesics;
 use crate::mesh::BaseId;
@@ -29,7 +30,151 @@ pub fn refine(
 /// it is neither refined itself nor handed a freed target by the swap-back
 /// rule, though it still shapes everyone else's d_iso. `fixed` may be
 /// shorter than the map (missing entries: free).
+///
+/// Every d_iso is computed as [`crate::distortion::d_iso`] computes it (the same terms added
+/// in the same order, so bit for bit the same), but from [`Gathered`], a
+/// table of the current map's target geodesics kept up to date move by
+/// move, and for up to [`LANES`] candidates at once: contiguous reads and
+/// independent sums instead of one gathered, serial sum per candidate
+/// (`refine_fixed_plain`, in the tests, is the reference it must equal).
 pub fn refine_fixed(
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    source_nbhd: &[Vec<BaseId>],
+    target_nbhd: &[Vec<BaseId>],
+    target_of: &mut [usize],
+    fixed: &[bool],
+    max_sweeps: usize,
+) -> usize {
+    let is_fixed = |s: usize| fixed.get(s).copied().unwrap_or(false);
+    let ns = target_of.len();
+    let mut table = Gathered::new(gt, target_of);
+    let mut candidates: Vec<usize> = Vec::new();
+    let mut ds: Vec<f64> = Vec::new();
+    let mut sweeps = 0;
+    // A move must win by more than rounding noise, so sweeps terminate.
+    const EPS: f64 = 1e-13;
+    while sweeps < max_sweeps {
+        sweeps += 1;
+        let mut changed = false;
+        for i in 0..ns {
+            if is_fixed(i) {
+                continue;
+            }
+            let tj = target_of[i];
+            candidates.clear();
+            for sp in &source_nbhd[i] {
+                let tr = target_of[sp.idx()];
+                candidates.extend(target_nbhd[tr].iter().map(|t| t.idx()));
+            }
+            candidates.sort_unstable();
+            candidates.dedup();
+            // the current target first, then the candidates in order
+            candidates.insert(0, tj);
+            table.d_iso_many(gs.row(i), i, &candidates, &mut ds);
+            let current = ds[0];
+            let mut best = (tj, current);
+            for (&t, &d) in candidates[1..].iter().zip(&ds[1..]) {
+                if d < best.1 {
+                    best = (t, d);
+                }
+            }
+            let (tn, dn) = best;
+            if tn == tj || dn >= current - EPS {
+                continue;
+            }
+            target_of[i] = tn;
+            table.set(gt, i, tn);
+            changed = true;
+            for sp in 0..ns {
+                if sp != i && !is_fixed(sp) && target_of[sp] == tn {
+                    table.d_iso_many(gs.row(sp), sp, &[tj, tn], &mut ds);
+                    if ds[0] < ds[1] - EPS {
+                        target_of[sp] = tj;
+                        table.set(gt, sp, tj);
+                    }
+                }
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    sweeps
+}
+
+/// Candidates whose d_iso [`Gathered::d_iso_many`] sums side by side:
+/// independent chains of adds hide the add latency that a single serial
+/// sum waits on.
+const LANES: usize = 8;
+
+/// `g_T(t, m_l)` for every target base t and every pair (l, m_l) of a
+/// complete map, row-major by t (|T| × |S|): row t is what d_iso(·, t)
+/// reads, contiguous. Kept equal to the current map by [`Gathered::set`].
+struct Gathered {
+    ns: usize,
+    data: Vec<f64>,
+}
+
+impl Gathered {
+    fn new(gt: &BaseGeodesics, target_of: &[usize]) -> Self {
+        let ns = target_of.len();
+        let mut data = vec![0.0; gt.n * ns];
+        for (t, row) in data.chunks_exact_mut(ns.max(1)).enumerate().take(gt.n) {
+            let g = gt.row(t);
+            for (x, &m) in row.iter_mut().zip(target_of) {
+                *x = g[m];
+            }
+        }
+        Gathered { ns, data }
+    }
+
+    /// Source `l` now maps to `m`: column l becomes `g_T(·, m)` (row m of
+    /// the symmetric matrix).
+    fn set(&mut self, gt: &BaseGeodesics, l: usize, m: usize) {
+        for (t, &g) in gt.row(m).iter().enumerate() {
+            self.data[t * self.ns + l] = g;
+        }
+    }
+
+    /// `out[q] = d_iso(s, targets[q])` under the map, `rs` = row s of the
+    /// source geodesics: Σ over l ≠ s in order of |g_S(s, l) − g_T(t, m_l)|
+    /// over |S| − 1, as [`crate::distortion::d_iso`] adds them.
+    fn d_iso_many(&self, rs: &[f64], s: usize, targets: &[usize], out: &mut Vec<f64>) {
+        let ns = self.ns;
+        out.clear();
+        let count = ns - 1;
+        for group in targets.chunks(LANES) {
+            // missing lanes repeat the first target; their sums are dropped
+            let rows: [&[f64]; LANES] = std::array::from_fn(|q| {
+                let t = group.get(q).copied().unwrap_or(group[0]);
+                &self.data[t * ns..(t + 1) * ns]
+            });
+            let mut acc = [0.0f64; LANES];
+            // l < s, then l > s: two plain ranges vectorise better than a chain
+            for range in [0..s.min(ns), (s + 1).min(ns)..ns] {
+                for l in range {
+                    let x = rs[l];
+                    for q in 0..LANES {
+                        acc[q] += (x - rows[q][l]).abs();
+                    }
+                }
+            }
+            out.extend(acc[..group.len()].iter().map(|&a| {
+                if count == 0 {
+                    0.0
+                } else {
+                    a / count as f64
+                }
+            }));
+        }
+    }
+}
+
+/// [`refine_fixed`] written plainly from `d_iso` on the pair list: the
+/// reference the fast version must reproduce exactly.
+#[cfg(test)]
+pub(crate) fn refine_fixed_plain(
     gs: &BaseGeodesics,
     gt: &BaseGeodesics,
     source_nbhd: &[Vec<BaseId>],
@@ -43,7 +188,6 @@ pub fn refine_fixed(
     let mut pairs: Vec<(usize, usize)> = target_of.iter().copied().enumerate().collect();
     let mut candidates: Vec<usize> = Vec::new();
     let mut sweeps = 0;
-    // A move must win by more than rounding noise, so sweeps terminate.
     const EPS: f64 = 1e-13;
     while sweeps < max_sweeps {
         sweeps += 1;
@@ -203,6 +347,61 @@ mod tests {
                 c.name
             );
             assert!(total(&g, &g, &map) < total(&g, &g, &c.start), "{}", c.name);
+        }
+    }
+
+    #[test]
+    fn the_gathered_table_gives_the_plain_greedy_exactly() {
+        // the built-in pair at two spacings, random and nearly right
+        // starts, with and without fixed sources
+        for (radius, seed) in [(0.1, 3u64), (0.07, 5)] {
+            let (ps, pt) = (Prepared::creature(1), Prepared::creature(4));
+            let (ss, st) = (
+                ps.sample(Spacing::Radius(radius)),
+                pt.sample(Spacing::Radius(radius)),
+            );
+            let (gs, gt) = (ps.base_geodesics(&ss), pt.base_geodesics(&st));
+            let mut s = seed;
+            for trial in 0..6 {
+                let start: Vec<usize> = (0..ss.len())
+                    .map(|i| {
+                        s = s
+                            .wrapping_mul(6364136223846793005)
+                            .wrapping_add(1442695040888963407);
+                        if trial % 2 == 0 {
+                            (s >> 33) as usize % st.len()
+                        } else {
+                            (i + (s >> 60) as usize) % st.len()
+                        }
+                    })
+                    .collect();
+                let fixed: Vec<bool> = (0..ss.len()).map(|i| trial >= 4 && i % 5 == 0).collect();
+                for sweeps in [1, 100] {
+                    let (mut fast, mut plain) = (start.clone(), start.clone());
+                    let nf = refine_fixed(
+                        &gs,
+                        &gt,
+                        &ss.neighbourhoods,
+                        &st.neighbourhoods,
+                        &mut fast,
+                        &fixed,
+                        sweeps,
+                    );
+                    let np = refine_fixed_plain(
+                        &gs,
+                        &gt,
+                        &ss.neighbourhoods,
+                        &st.neighbourhoods,
+                        &mut plain,
+                        &fixed,
+                        sweeps,
+                    );
+                    assert_eq!((nf, &fast), (np, &plain), "r {radius}, trial {trial}");
+                    if sweeps == 100 {
+                        assert_ne!(fast, start, "trial {trial}: nothing moved");
+                    }
+                }
+            }
         }
     }
 
