@@ -18,7 +18,9 @@
 //! Units: D_iso and geodesics are normalised by the mesh diameter; `r` is
 //! the sampling radius as a fraction of the same diameter.
 
+pub mod screen;
 pub mod steer;
+pub use screen::{ScreenOptions, Screening};
 pub use steer::{carry_anchors, carry_init, Steering, SteeringError, VertexPair};
 
 use crate::assign::AssignError;
@@ -61,6 +63,8 @@ pub struct HypothesisOptions {
     pub anchors: Vec<VertexPair>,
     /// The file `anchors` came from, named in errors and recorded.
     pub anchors_file: Option<std::path::PathBuf>,
+    /// Screening of the starts on coarse bases at large N ([`screen`]).
+    pub screen: ScreenOptions,
 }
 
 impl Default for HypothesisOptions {
@@ -74,6 +78,7 @@ impl Default for HypothesisOptions {
             init_file: None,
             anchors: Vec::new(),
             anchors_file: None,
+            screen: ScreenOptions::default(),
         }
     }
 }
@@ -517,6 +522,11 @@ pub struct Confidence {
     /// runner-up (an `ambiguous` verdict, issue 11): how the two dense maps
     /// compared and which won. `None` when no such comparison ran.
     pub dense_decision: Option<DenseDecision>,
+    /// When the starts were screened on coarse bases (large N, see
+    /// [`screen`]): what that did. The hypotheses are then the kept starts'
+    /// only. Absent from the JSON when no screening ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub screening: Option<Screening>,
 }
 
 /// Ground-truth-free scores of one dense map (see
@@ -705,6 +715,7 @@ pub fn choose(
             reason,
             base_margins_r: base_margins(p, &h.em.many_to_one, par),
             dense_decision: None,
+            screening: None,
         },
     }
 }

@@ -1012,8 +1012,24 @@ fn multi_start(
         steering: &steering,
     };
     let list = all_starts(input.es, input.et, &opts.hypotheses, &steering);
+    // issue 12: at large N only the best starts on coarse bases run at full N
+    let (list, screening) = if crate::hypotheses::screen::applies(&problem, &list, h) {
+        let (kept, record) = crate::hypotheses::screen::screen(
+            &problem,
+            [&source.adjacency, &target.adjacency],
+            [source_bases, target_bases],
+            &list,
+            &opts.em,
+            h,
+            par,
+        )?;
+        (kept, Some(record))
+    } else {
+        (list, None)
+    };
     let hypotheses = run_all(&problem, &list, &opts.em, par)?;
-    let choice = choose(&problem, &hypotheses, opts.hypotheses.allow_reflection, par);
+    let mut choice = choose(&problem, &hypotheses, opts.hypotheses.allow_reflection, par);
+    choice.confidence.screening = screening;
     Ok(MultiStart {
         hypotheses,
         confidence: choice.confidence,
