@@ -352,9 +352,11 @@ pub fn run_all(
 ) -> Result<Vec<Hypothesis>, AssignError> {
     let triangles = base_triangles(p.source_nbhd);
     let anchors = &p.steering.anchors;
+    // starts whose EM trajectories meet share the rest of the work
+    let memo = crate::em::Memo::default();
     let one = |&(start, sign_cost): &(Start, f64)| -> Result<Hypothesis, AssignError> {
         let run = |from: EmStart| {
-            crate::em::run_steered(
+            crate::em::run_memo(
                 p.gs,
                 p.gt,
                 p.source_nbhd,
@@ -363,6 +365,7 @@ pub fn run_all(
                 anchors,
                 em,
                 Parallelism::Sequential,
+                Some(&memo),
             )
         };
         let em = match start.from {

@@ -8,6 +8,9 @@ use crate::distortion::total_distortion;
 use crate::geodesic::BaseGeodesics;
 use crate::mesh::{BaseId, BaseMap};
 use crate::Parallelism;
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 /// One EM iteration's record.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -109,6 +112,7 @@ fn m_step(
     target_nbhd: &[Vec<BaseId>],
     fixed: &Fixed,
     opts: &EmOptions,
+    memo: Option<&Memo>,
 ) -> Result<MStep, AssignError> {
     let one_to_one = assign_fixed(cost, &fixed.pairs)?;
     // Sources left unmatched (|S| > |T|) get their cheapest target.
@@ -116,15 +120,36 @@ fn m_step(
     for &(s, t) in &one_to_one {
         target_of[s] = t;
     }
-    let sweeps = refine_fixed(
-        gs,
-        gt,
-        source_nbhd,
-        target_nbhd,
-        &mut target_of,
-        &fixed.rows,
-        opts.max_greedy_sweeps,
-    );
+    // the greedy result is a function of the map it starts from
+    let known = memo.and_then(|m| {
+        let hit = m.greedy.lock().unwrap().get(&target_of).cloned();
+        if hit.is_some() {
+            m.hits[0].fetch_add(1, Ordering::Relaxed);
+        }
+        hit
+    });
+    let (target_of, sweeps) = match known {
+        Some(done) => done,
+        None => {
+            let key = memo.map(|_| target_of.clone());
+            let sweeps = refine_fixed(
+                gs,
+                gt,
+                source_nbhd,
+                target_nbhd,
+                &mut target_of,
+                &fixed.rows,
+                opts.max_greedy_sweeps,
+            );
+            if let (Some(m), Some(key)) = (memo, key) {
+                m.greedy
+                    .lock()
+                    .unwrap()
+                    .insert(key, (target_of.clone(), sweeps));
+            }
+            (target_of, sweeps)
+        }
+    };
     Ok(MStep {
         one_to_one,
         target_of,
@@ -191,6 +216,84 @@ pub fn run_steered(
     opts: &EmOptions,
     par: Parallelism,
 ) -> Result<EmResult, AssignError> {
+    run_memo(
+        gs,
+        gt,
+        source_nbhd,
+        target_nbhd,
+        start,
+        fixed,
+        opts,
+        par,
+        None,
+    )
+}
+
+/// What runs of EM on one problem (the same geodesics, neighbourhoods,
+/// fixed pairs and options) can share: EM is a deterministic function of
+/// the map it has reached, so two starts whose trajectories meet need the
+/// rest computed once. Filled in whatever order the runs finish; every
+/// entry is what the run would compute itself, so results do not depend on
+/// that order.
+#[derive(Debug, Default)]
+pub struct Memo {
+    /// The greedy refinement's result (map, sweeps) from each map it was
+    /// started from.
+    greedy: Mutex<HashMap<Vec<usize>, (Vec<usize>, usize)>>,
+    /// The rest of EM from each accepted many-to-one map.
+    rest: Mutex<HashMap<Vec<usize>, Rest>>,
+    /// Lookups answered from the memo (greedy, rest).
+    hits: [AtomicUsize; 2],
+}
+
+impl Memo {
+    /// Lookups answered so far: (greedy refinements, rests of EM).
+    pub fn hits(&self) -> (usize, usize) {
+        (
+            self.hits[0].load(Ordering::Relaxed),
+            self.hits[1].load(Ordering::Relaxed),
+        )
+    }
+}
+
+/// EM from an accepted many-to-one map φ* on: the iterations after it,
+/// the final many-to-one map and φ₀*.
+#[derive(Debug, Clone)]
+struct Rest {
+    iterations: Vec<Iteration>,
+    many_to_one: Vec<(usize, usize)>,
+    final_o2o: Vec<(usize, usize)>,
+    /// Iterations it was allowed.
+    budget: usize,
+    /// It ended because an iteration no longer lowered D_iso (not at the
+    /// cap), so it is the same for any budget of at least its length.
+    converged: bool,
+}
+
+impl Rest {
+    fn fits(&self, budget: usize) -> bool {
+        if self.converged {
+            self.iterations.len() <= budget
+        } else {
+            self.budget == budget
+        }
+    }
+}
+
+/// [`run_steered`] sharing work with other runs on the same problem
+/// through `memo` (results identical to running without it).
+#[allow(clippy::too_many_arguments)]
+pub fn run_memo(
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    source_nbhd: &[Vec<BaseId>],
+    target_nbhd: &[Vec<BaseId>],
+    start: EmStart,
+    fixed: &[(usize, usize)],
+    opts: &EmOptions,
+    par: Parallelism,
+    memo: Option<&Memo>,
+) -> Result<EmResult, AssignError> {
     let mut rows = vec![false; gs.n];
     for &(s, _) in fixed {
         rows[s] = true;
@@ -205,7 +308,7 @@ pub fn run_steered(
                 one_to_one,
                 target_of,
                 sweeps,
-            } = m_step(d0, gs, gt, source_nbhd, target_nbhd, &fixed, opts)?;
+            } = m_step(d0, gs, gt, source_nbhd, target_nbhd, &fixed, opts, memo)?;
             (one_to_one, target_of, sweeps)
         }
         EmStart::Map(map) => {
@@ -218,8 +321,7 @@ pub fn run_steered(
             (o2o, m2o, 0)
         }
     };
-    let mut best_m2o_pairs: Vec<(usize, usize)> = m2o.iter().copied().enumerate().collect();
-    let mut best_d = total_distortion(gs, gt, &best_m2o_pairs);
+    let best_d = total_distortion(gs, gt, &m2o.iter().copied().enumerate().collect::<Vec<_>>());
     let initial = to_map(&o2o);
     let mut iterations = vec![Iteration {
         D_iso_one_to_one: total_distortion(gs, gt, &o2o),
@@ -227,42 +329,160 @@ pub fn run_steered(
         greedy_sweeps: sweeps,
         accepted: true,
     }];
-    // φ₀*: the assignment on the E-step cost of the current φ*; `None` until
-    // an iteration has computed it for the φ* that ends up final.
-    let mut final_o2o: Option<Vec<(usize, usize)>> = None;
-    for _ in 0..opts.max_iters {
-        let cost = distortion_cost(gs, gt, &best_m2o_pairs, par);
-        let MStep {
-            one_to_one: o2o,
-            target_of: m2o,
-            sweeps,
-        } = m_step(&cost, gs, gt, source_nbhd, target_nbhd, &fixed, opts)?;
-        let pairs: Vec<(usize, usize)> = m2o.iter().copied().enumerate().collect();
-        let d = total_distortion(gs, gt, &pairs);
-        let accepted = d < best_d;
-        iterations.push(Iteration {
-            D_iso_one_to_one: total_distortion(gs, gt, &o2o),
-            D_iso_many_to_one: d,
-            greedy_sweeps: sweeps,
-            accepted,
-        });
-        if !accepted {
-            // This assignment was computed on the cost of the final φ*.
-            final_o2o = Some(o2o);
-            break;
-        }
-        best_d = d;
-        best_m2o_pairs = pairs;
-    }
-    let final_o2o = match final_o2o {
-        Some(o2o) => o2o,
-        // Stopped at the cap (or max_iters = 0): the bipartite step on φ*'s cost.
-        None => assign_fixed(&distortion_cost(gs, gt, &best_m2o_pairs, par), &fixed.pairs)?,
+    let ctx = Ctx {
+        gs,
+        gt,
+        source_nbhd,
+        target_nbhd,
+        fixed: &fixed,
+        opts,
+        par,
+        memo,
     };
+    let rest = ctx.rest(m2o, opts.max_iters)?;
+    iterations.extend(rest.iterations);
     Ok(EmResult {
         initial_one_to_one: initial,
-        one_to_one: to_map(&final_o2o),
-        many_to_one: to_map(&best_m2o_pairs),
+        one_to_one: to_map(&rest.final_o2o),
+        many_to_one: to_map(&rest.many_to_one),
         iterations,
     })
+}
+
+/// The problem an EM run works on.
+struct Ctx<'a> {
+    gs: &'a BaseGeodesics,
+    gt: &'a BaseGeodesics,
+    source_nbhd: &'a [Vec<BaseId>],
+    target_nbhd: &'a [Vec<BaseId>],
+    fixed: &'a Fixed,
+    opts: &'a EmOptions,
+    par: Parallelism,
+    memo: Option<&'a Memo>,
+}
+
+impl Ctx<'_> {
+    /// EM on from the accepted map `m2o` (target of every source) with at
+    /// most `budget` more iterations: alternate E-step and M-step while
+    /// D_iso decreases.
+    fn rest(&self, m2o: Vec<usize>, budget: usize) -> Result<Rest, AssignError> {
+        if let Some(m) = self.memo {
+            if let Some(r) = m.rest.lock().unwrap().get(&m2o).filter(|r| r.fits(budget)) {
+                m.hits[1].fetch_add(1, Ordering::Relaxed);
+                return Ok(r.clone());
+            }
+        }
+        let (gs, gt) = (self.gs, self.gt);
+        let pairs: Vec<(usize, usize)> = m2o.iter().copied().enumerate().collect();
+        let rest = if budget == 0 {
+            // Stopped at the cap (or max_iters = 0): the bipartite step on φ*'s cost.
+            Rest {
+                iterations: Vec::new(),
+                final_o2o: assign_fixed(
+                    &distortion_cost(gs, gt, &pairs, self.par),
+                    &self.fixed.pairs,
+                )?,
+                many_to_one: pairs,
+                budget,
+                converged: false,
+            }
+        } else {
+            let best_d = total_distortion(gs, gt, &pairs);
+            let cost = distortion_cost(gs, gt, &pairs, self.par);
+            let MStep {
+                one_to_one: o2o,
+                target_of: next,
+                sweeps,
+            } = m_step(
+                &cost,
+                gs,
+                gt,
+                self.source_nbhd,
+                self.target_nbhd,
+                self.fixed,
+                self.opts,
+                self.memo,
+            )?;
+            let next_pairs: Vec<(usize, usize)> = next.iter().copied().enumerate().collect();
+            let d = total_distortion(gs, gt, &next_pairs);
+            let accepted = d < best_d;
+            let it = Iteration {
+                D_iso_one_to_one: total_distortion(gs, gt, &o2o),
+                D_iso_many_to_one: d,
+                greedy_sweeps: sweeps,
+                accepted,
+            };
+            if accepted {
+                let mut r = self.rest(next, budget - 1)?;
+                r.iterations.insert(0, it);
+                r.budget = budget;
+                r
+            } else {
+                // This assignment was computed on the cost of the final φ*.
+                Rest {
+                    iterations: vec![it],
+                    many_to_one: pairs,
+                    final_o2o: o2o,
+                    budget,
+                    converged: true,
+                }
+            }
+        };
+        if let Some(m) = self.memo {
+            m.rest.lock().unwrap().insert(m2o, rest.clone());
+        }
+        Ok(rest)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sampling::testing::Prepared;
+    use crate::sampling::Spacing;
+    use crate::spectral::{align_signs, embed, initial_cost, pattern_signs};
+
+    #[test]
+    fn runs_sharing_a_memo_give_what_each_gives_alone() {
+        let (ps, pt) = (Prepared::creature(1), Prepared::creature(4));
+        let (ss, st) = (
+            ps.sample(Spacing::Radius(0.08)),
+            pt.sample(Spacing::Radius(0.08)),
+        );
+        let (gs, gt) = (ps.base_geodesics(&ss), pt.base_geodesics(&st));
+        let opts = crate::spectral::SpectralOptions::default();
+        let (es, et) = (embed(&gs, &opts).unwrap(), embed(&gt, &opts).unwrap());
+        let al = align_signs(&es, &et);
+        // a short cap too, so that rests cut by the cap meet other budgets
+        for max_iters in [20, 2] {
+            let em = EmOptions {
+                max_iters,
+                ..Default::default()
+            };
+            let memo = Memo::default();
+            for &(p, _) in al.ranked.iter().take(64) {
+                let d0 = initial_cost(&es, &et, &pattern_signs(p, es.dims));
+                let run = |memo| {
+                    run_memo(
+                        &gs,
+                        &gt,
+                        &ss.neighbourhoods,
+                        &st.neighbourhoods,
+                        EmStart::Cost(&d0),
+                        &[],
+                        &em,
+                        Parallelism::Sequential,
+                        memo,
+                    )
+                    .unwrap()
+                };
+                assert_eq!(run(Some(&memo)), run(None), "pattern {p}, cap {max_iters}");
+            }
+            let (greedy, rest) = memo.hits();
+            assert!(
+                greedy + rest > 0,
+                "cap {max_iters}: the memo was never used"
+            );
+        }
+    }
 }

@@ -7,7 +7,7 @@ mod driver;
 mod e_step;
 mod greedy;
 
-pub use driver::{assign_fixed, run, run_steered, EmResult, EmStart, Iteration};
+pub use driver::{assign_fixed, run, run_memo, run_steered, EmResult, EmStart, Iteration, Memo};
 pub use e_step::distortion_cost;
 pub use greedy::{refine, refine_fixed};
 

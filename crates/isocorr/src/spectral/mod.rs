@@ -157,18 +157,35 @@ pub fn pattern_signs(p: u32, dims: usize) -> Vec<f64> {
 }
 
 /// Try all 2^M sign patterns on the source embedding; keep the cheapest.
+///
+/// Each pattern's cost is computed by [`SignCost`] (SIMD over target
+/// points), bit for bit the sum of [`dist`] minima that
+/// `align_signs_plain` (in the tests) writes out.
 pub fn align_signs(source: &Embedding, target: &Embedding) -> SignAlignment {
     let m = source.dims.min(target.dims);
+    let arch = pulp::Arch::new();
+    // target coordinates by coordinate (m × np), padded with copies of the
+    // last point (a repeated point leaves every minimum as it is)
+    let np = target.n.div_ceil(8) * 8;
+    let mut cols = vec![0.0; m * np];
+    for k in 0..m {
+        for j in 0..np {
+            cols[k * np + j] = target.point(j.min(target.n.saturating_sub(1)))[k];
+        }
+    }
     let mut ranked: Vec<(u32, f64)> = (0..1u32 << m)
         .map(|p| {
             let signs = pattern_signs(p, m);
-            let cost = (0..source.n)
-                .map(|i| {
-                    (0..target.n)
-                        .map(|j| dist(source.point(i), target.point(j), &signs))
-                        .fold(f64::INFINITY, f64::min)
+            let cost = if target.n == 0 || m > MAX_DIMS {
+                plain_cost(source, target, &signs)
+            } else {
+                arch.dispatch(SignCost {
+                    source,
+                    signs: &signs,
+                    cols: &cols,
+                    np,
                 })
-                .sum();
+            };
             (p, cost)
         })
         .collect();
@@ -177,6 +194,74 @@ pub fn align_signs(source: &Embedding, target: &Embedding) -> SignAlignment {
         signs: pattern_signs(ranked[0].0, m),
         cost: ranked[0].1,
         ranked,
+    }
+}
+
+/// `Σ_i min_j dist(s_i, t_j)` under `signs`, written plainly.
+fn plain_cost(source: &Embedding, target: &Embedding, signs: &[f64]) -> f64 {
+    (0..source.n)
+        .map(|i| {
+            (0..target.n)
+                .map(|j| dist(source.point(i), target.point(j), signs))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .sum()
+}
+
+/// [`plain_cost`] with the squared distances of several target points in
+/// one register, each lane adding the same squared terms in the same order
+/// as [`dist`] (multiply, then add: no fused multiply-add), and one square
+/// root per source point (√ is monotone and correctly rounded, so the root
+/// of the least square is the least root, exactly). A `pulp` kernel, not a
+/// closure (closures do not inherit the target features).
+struct SignCost<'a> {
+    source: &'a Embedding,
+    signs: &'a [f64],
+    /// Target coordinate k of point j at `k * np + j`.
+    cols: &'a [f64],
+    /// Padded target count, a multiple of 8.
+    np: usize,
+}
+
+impl pulp::WithSimd for SignCost<'_> {
+    type Output = f64;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) -> f64 {
+        let SignCost {
+            source,
+            signs,
+            cols,
+            np,
+        } = self;
+        let m = signs.len();
+        let mut heads: [&[S::f64s]; MAX_DIMS] = [&[]; MAX_DIMS];
+        for (k, h) in heads.iter_mut().enumerate().take(m) {
+            *h = S::as_simd_f64s(&cols[k * np..(k + 1) * np]).0;
+        }
+        let vectors = heads[0].len();
+        let mut total = 0.0;
+        for i in 0..source.n {
+            let x = source.point(i);
+            let mut sx = [simd.splat_f64s(0.0); MAX_DIMS];
+            for k in 0..m {
+                sx[k] = simd.splat_f64s(signs[k] * x[k]);
+            }
+            let mut best = simd.splat_f64s(f64::INFINITY);
+            for v in 0..vectors {
+                let d = simd.sub_f64s(sx[0], heads[0][v]);
+                let mut acc = simd.mul_f64s(d, d);
+                for k in 1..m {
+                    let d = simd.sub_f64s(sx[k], heads[k][v]);
+                    acc = simd.add_f64s(acc, simd.mul_f64s(d, d));
+                }
+                best = simd.min_f64s(best, acc);
+            }
+            total += simd.reduce_min_f64s(best).sqrt();
+        }
+        // `Iterator::sum` starts from −0.0, which adds exactly like 0.0 to
+        // these non-negative terms
+        total
     }
 }
 
@@ -200,6 +285,52 @@ mod tests {
     use super::*;
     use crate::sampling::testing::Prepared;
     use crate::sampling::Spacing;
+
+    /// [`align_signs`] written plainly: the reference for the kernel.
+    fn align_signs_plain(source: &Embedding, target: &Embedding) -> Vec<(u32, f64)> {
+        let m = source.dims.min(target.dims);
+        let mut ranked: Vec<(u32, f64)> = (0..1u32 << m)
+            .map(|p| (p, plain_cost(source, target, &pattern_signs(p, m))))
+            .collect();
+        ranked.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        ranked
+    }
+
+    #[test]
+    fn the_sign_cost_kernel_equals_the_plain_sums_bit_for_bit() {
+        let mut seed = 9u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for (ns, nt, dims) in [(1, 1, 1), (5, 3, 2), (17, 13, 6), (40, 33, 7), (9, 70, 3)] {
+            let mut emb = |n: usize| Embedding {
+                n,
+                dims,
+                coords: (0..n * dims).map(|_| rnd()).collect(),
+                eigenvalues: vec![1.0; dims],
+            };
+            let (es, et) = (emb(ns), emb(nt));
+            let fast = align_signs(&es, &et).ranked;
+            let plain = align_signs_plain(&es, &et);
+            assert_eq!(fast.len(), plain.len());
+            for (f, p) in fast.iter().zip(&plain) {
+                assert_eq!(
+                    (f.0, f.1.to_bits()),
+                    (p.0, p.1.to_bits()),
+                    "{ns}×{nt}, M = {dims}"
+                );
+            }
+        }
+        let opts = SpectralOptions::default();
+        let (es, et) = (
+            embed(&geodesics(1), &opts).unwrap(),
+            embed(&geodesics(3), &opts).unwrap(),
+        );
+        assert_eq!(align_signs(&es, &et).ranked, align_signs_plain(&es, &et));
+    }
 
     fn geodesics(pose: u32) -> BaseGeodesics {
         let p = Prepared::creature(pose);
