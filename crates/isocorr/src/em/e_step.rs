@@ -247,10 +247,10 @@ fn plain_block(a: &[f64], b: &[f64], k: usize, out: &mut [f64]) {
     }
 }
 
-/// [`distortion_cost`] written plainly: one [`l1`] per entry. The
-/// reference the blocked SIMD version must reproduce bit for bit.
-#[cfg(test)]
-pub(crate) fn distortion_cost_plain(
+/// [`distortion_cost`] written plainly, sequentially: one [`l1`] per
+/// entry. The reference the blocked SIMD version must reproduce bit for
+/// bit (and the bench's baseline).
+pub fn distortion_cost_plain(
     gs: &BaseGeodesics,
     gt: &BaseGeodesics,
     pairs: &[(usize, usize)],

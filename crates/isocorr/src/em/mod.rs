@@ -8,7 +8,7 @@ mod e_step;
 mod greedy;
 
 pub use driver::{assign_fixed, run, run_memo, run_steered, EmResult, EmStart, Iteration, Memo};
-pub use e_step::distortion_cost;
+pub use e_step::{distortion_cost, distortion_cost_plain};
 pub use greedy::{refine, refine_fixed};
 
 /// Options of the EM iterations.

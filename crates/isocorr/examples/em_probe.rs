@@ -1,0 +1,86 @@
+//! One E-step and one assignment at a given N on a real pair (issue 12):
+//! the blocked SIMD E-step against the plain one (same result, checked),
+//! on one thread and on all, and the assignment of that cost matrix, which
+//! is written to OUT (raw little-endian f64, row-major, rows × cols after
+//! two u64) for SciPy's `linear_sum_assignment` to solve the same matrix.
+//!
+//! ```text
+//! cargo run --release -p isocorr --example em_probe -- SOURCE TARGET BASES OUT
+//! ```
+
+use isocorr::assign::min_cost_assignment;
+use isocorr::em::{distortion_cost, distortion_cost_plain};
+use isocorr::mesh::io::read_mesh;
+use isocorr::mesh::LoadOptions;
+use isocorr::pipeline::PreparedMesh;
+use isocorr::sampling::Spacing;
+use isocorr::spectral::{align_signs, embed, initial_cost, nearest_neighbour_map};
+use isocorr::Parallelism;
+use std::io::Write;
+use std::time::Instant;
+
+fn best_of(reps: usize, mut f: impl FnMut()) -> f64 {
+    (0..reps)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let [a, b, n, out] = args.as_slice() else {
+        eprintln!("usage: em_probe SOURCE TARGET BASES OUT");
+        std::process::exit(2);
+    };
+    let n: usize = n.parse().expect("BASES is a number");
+    let load = |p: &str| {
+        let m = read_mesh(p.as_ref(), &LoadOptions::default())
+            .expect("mesh")
+            .mesh;
+        PreparedMesh::new(m, Parallelism::Rayon)
+    };
+    let (ps, pt) = (load(a), load(b));
+    let ss = ps.sample(Spacing::Bases(n)).expect("sample");
+    let st = pt.sample(Spacing::Radius(ss.radius)).expect("sample");
+    let (gs, gt) = (
+        ps.base_geodesics(&ss, false, Parallelism::Rayon),
+        pt.base_geodesics(&st, false, Parallelism::Rayon),
+    );
+    let opts = Default::default();
+    let (es, et) = (embed(&gs, &opts).unwrap(), embed(&gt, &opts).unwrap());
+    let t = Instant::now();
+    let al = align_signs(&es, &et);
+    let t_align = t.elapsed().as_secs_f64() * 1e3;
+    let map = nearest_neighbour_map(&initial_cost(&es, &et, &al.signs));
+    let pairs: Vec<(usize, usize)> = map.iter().copied().enumerate().collect();
+    let mut cost = None;
+    let fast1 = best_of(3, || {
+        cost = Some(distortion_cost(&gs, &gt, &pairs, Parallelism::Sequential))
+    });
+    let fast2 = best_of(3, || {
+        cost = Some(distortion_cost(&gs, &gt, &pairs, Parallelism::Rayon))
+    });
+    let mut plain = None;
+    let plain1 = best_of(1, || plain = Some(distortion_cost_plain(&gs, &gt, &pairs)));
+    let cost = cost.unwrap();
+    assert_eq!(Some(&cost), plain.as_ref(), "fast and plain E-steps differ");
+    let terms = (gs.n * gt.n * pairs.len()) as f64;
+    let lsap = best_of(3, || {
+        min_cost_assignment(&cost).unwrap();
+    });
+    println!(
+        "N {}×{}  E-step: plain 1 thread {plain1:.1} ms, blocked SIMD 1 thread {fast1:.1} ms ({:.2} G|a-b|/s), all threads {fast2:.1} ms; assignment {lsap:.1} ms; align_signs (64 patterns) {t_align:.1} ms",
+        gs.n,
+        gt.n,
+        terms / fast1 / 1e6
+    );
+    let mut f = std::io::BufWriter::new(std::fs::File::create(out).expect("OUT"));
+    f.write_all(&(cost.rows as u64).to_le_bytes()).unwrap();
+    f.write_all(&(cost.cols as u64).to_le_bytes()).unwrap();
+    for x in &cost.data {
+        f.write_all(&x.to_le_bytes()).unwrap();
+    }
+}
