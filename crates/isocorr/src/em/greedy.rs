@@ -351,6 +351,33 @@ mod tests {
     }
 
     #[test]
+    fn the_gathered_table_gives_d_iso_bit_for_bit() {
+        let (ps, pt) = (Prepared::creature(2), Prepared::creature(5));
+        let (ss, st) = (
+            ps.sample(Spacing::Radius(0.08)),
+            pt.sample(Spacing::Radius(0.08)),
+        );
+        let (gs, gt) = (ps.base_geodesics(&ss), pt.base_geodesics(&st));
+        let mut map: Vec<usize> = (0..gs.n).map(|i| (i * 7 + 2) % gt.n).collect();
+        let mut table = Gathered::new(&gt, &map);
+        let targets: Vec<usize> = (0..gt.n).collect();
+        let mut ds = Vec::new();
+        for round in 0..gs.n {
+            // move one pair, as the greedy step does, then check every entry
+            let (l, m) = (round * 5 % gs.n, round * 3 % gt.n);
+            map[l] = m;
+            table.set(&gt, l, m);
+            let pairs: Vec<(usize, usize)> = map.iter().copied().enumerate().collect();
+            let s = round * 11 % gs.n;
+            table.d_iso_many(gs.row(s), s, &targets, &mut ds);
+            for (t, d) in ds.iter().enumerate() {
+                let plain = d_iso(&gs, &gt, &pairs, s, t);
+                assert_eq!(d.to_bits(), plain.to_bits(), "round {round}, ({s}, {t})");
+            }
+        }
+    }
+
+    #[test]
     fn the_gathered_table_gives_the_plain_greedy_exactly() {
         // the built-in pair at two spacings, random and nearly right
         // starts, with and without fixed sources
