@@ -104,6 +104,7 @@ pub fn assign_fixed(
 
 /// The M-step on a cost: assignment, completion, greedy refinement, with
 /// the `fixed` pairs held where they are.
+#[allow(clippy::too_many_arguments)]
 fn m_step(
     cost: &CostMatrix,
     gs: &BaseGeodesics,
@@ -239,7 +240,7 @@ pub fn run_steered(
 pub struct Memo {
     /// The greedy refinement's result (map, sweeps) from each map it was
     /// started from.
-    greedy: Mutex<HashMap<Vec<usize>, (Vec<usize>, usize)>>,
+    greedy: Mutex<HashMap<Vec<usize>, Refined>>,
     /// The rest of EM from each accepted many-to-one map.
     rest: Mutex<HashMap<Vec<usize>, Rest>>,
     /// Lookups answered from the memo (greedy, rest).
@@ -255,6 +256,9 @@ impl Memo {
         )
     }
 }
+
+/// A greedy refinement's result: the map and the sweeps run.
+type Refined = (Vec<usize>, usize);
 
 /// EM from an accepted many-to-one map φ* on: the iterations after it,
 /// the final many-to-one map and φ₀*.

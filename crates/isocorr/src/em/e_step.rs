@@ -155,6 +155,8 @@ struct L1Block<'a> {
 impl WithSimd for L1Block<'_> {
     type Output = ();
 
+    // the 2 × 2 accumulators are indexed by lane group h in step
+    #[allow(clippy::needless_range_loop)]
     #[inline(always)]
     fn with_simd<S: Simd>(self, simd: S) {
         let L1Block { a, b, k, out } = self;

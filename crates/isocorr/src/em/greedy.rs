@@ -86,11 +86,11 @@ pub fn refine_fixed(
             target_of[i] = tn;
             table.set(gt, i, tn);
             changed = true;
-            for sp in 0..ns {
-                if sp != i && !is_fixed(sp) && target_of[sp] == tn {
+            for (sp, t) in target_of.iter_mut().enumerate() {
+                if sp != i && !is_fixed(sp) && *t == tn {
                     table.d_iso_many(gs.row(sp), sp, &[tj, tn], &mut ds);
                     if ds[0] < ds[1] - EPS {
-                        target_of[sp] = tj;
+                        *t = tj;
                         table.set(gt, sp, tj);
                     }
                 }

@@ -226,6 +226,8 @@ struct SignCost<'a> {
 impl pulp::WithSimd for SignCost<'_> {
     type Output = f64;
 
+    // vector v of every coordinate's column is read in step
+    #[allow(clippy::needless_range_loop)]
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, simd: S) -> f64 {
         let SignCost {
