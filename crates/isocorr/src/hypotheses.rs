@@ -18,7 +18,9 @@
 //! Units: D_iso and geodesics are normalised by the mesh diameter; `r` is
 //! the sampling radius as a fraction of the same diameter.
 
+pub mod screen;
 pub mod steer;
+pub use screen::{ScreenOptions, Screening};
 pub use steer::{carry_anchors, carry_init, Steering, SteeringError, VertexPair};
 
 use crate::assign::AssignError;
@@ -61,6 +63,8 @@ pub struct HypothesisOptions {
     pub anchors: Vec<VertexPair>,
     /// The file `anchors` came from, named in errors and recorded.
     pub anchors_file: Option<std::path::PathBuf>,
+    /// Screening of the starts on coarse bases at large N ([`screen`]).
+    pub screen: ScreenOptions,
 }
 
 impl Default for HypothesisOptions {
@@ -74,6 +78,7 @@ impl Default for HypothesisOptions {
             init_file: None,
             anchors: Vec::new(),
             anchors_file: None,
+            screen: ScreenOptions::default(),
         }
     }
 }
@@ -347,9 +352,11 @@ pub fn run_all(
 ) -> Result<Vec<Hypothesis>, AssignError> {
     let triangles = base_triangles(p.source_nbhd);
     let anchors = &p.steering.anchors;
+    // starts whose EM trajectories meet share the rest of the work
+    let memo = crate::em::Memo::default();
     let one = |&(start, sign_cost): &(Start, f64)| -> Result<Hypothesis, AssignError> {
         let run = |from: EmStart| {
-            crate::em::run_steered(
+            crate::em::run_memo(
                 p.gs,
                 p.gt,
                 p.source_nbhd,
@@ -358,6 +365,7 @@ pub fn run_all(
                 anchors,
                 em,
                 Parallelism::Sequential,
+                Some(&memo),
             )
         };
         let em = match start.from {
@@ -517,6 +525,11 @@ pub struct Confidence {
     /// runner-up (an `ambiguous` verdict, issue 11): how the two dense maps
     /// compared and which won. `None` when no such comparison ran.
     pub dense_decision: Option<DenseDecision>,
+    /// When the starts were screened on coarse bases (large N, see
+    /// [`screen`]): what that did. The hypotheses are then the kept starts'
+    /// only. Absent from the JSON when no screening ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub screening: Option<Screening>,
 }
 
 /// Ground-truth-free scores of one dense map (see
@@ -705,6 +718,7 @@ pub fn choose(
             reason,
             base_margins_r: base_margins(p, &h.em.many_to_one, par),
             dense_decision: None,
+            screening: None,
         },
     }
 }
