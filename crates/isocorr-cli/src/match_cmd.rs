@@ -276,6 +276,16 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
             None => "no substantially different runner-up".into(),
         }
     );
+    if let Some(sc) = &c.screening {
+        s += &format!(
+            "  screening            {} starts ran EM on {} × {} coarse bases ({} distinct coarse map(s)); the {} best ran at full size (docs/scale.md)\n",
+            sc.starts,
+            sc.coarse_bases[0],
+            sc.coarse_bases[1],
+            sc.distinct_coarse_maps,
+            sc.kept.len()
+        );
+    }
     if let Some(won) = c.init_won {
         s += &format!(
             "  init map             hypothesis #{}: {}\n",

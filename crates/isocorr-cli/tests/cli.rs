@@ -1488,3 +1488,46 @@ fn off_data_after_the_last_face_warns_on_stderr_and_in_the_result() {
         .unwrap()
         .contains("1 line(s)"));
 }
+
+/// Above 300 bases the EM starts are screened on a coarse sampling (issue
+/// 12): the summary says so (it would otherwise read "4 EM start(s)" with
+/// no word of the 64 screened) and the result records the same numbers.
+#[test]
+fn a_screened_match_says_how_many_starts_it_screened() {
+    let d = tmp("screened");
+    let (a, b) = (d.join("a.off"), d.join("b.off"));
+    assert!(isocorr(&["synth", "creature", "--out", s(&a)])
+        .status
+        .success());
+    assert!(
+        isocorr(&["synth", "creature", "--pose", "3", "--out", s(&b)])
+            .status
+            .success()
+    );
+    let res = d.join("r.json");
+    let out = isocorr(&["match", s(&a), s(&b), "--bases", "350", "--out", s(&res)]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let sc = &json(&res)["confidence"]["screening"];
+    let line = stdout
+        .lines()
+        .find(|l| l.trim_start().starts_with("screening"))
+        .unwrap_or_else(|| panic!("no screening line in {stdout}"));
+    let expected = format!(
+        "{} starts ran EM on {} × {} coarse bases ({} distinct coarse map(s)); the {} best ran at full size",
+        sc["starts"],
+        sc["coarse_bases"][0],
+        sc["coarse_bases"][1],
+        sc["distinct_coarse_maps"],
+        sc["kept"].as_array().map_or(0, |k| k.len())
+    );
+    assert!(line.contains(&expected), "{line} vs {expected}");
+    // and a default-size match has neither
+    let small = isocorr(&["match", s(&a), s(&b), "--out", s(&res)]);
+    assert!(!String::from_utf8_lossy(&small.stdout).contains("screening"));
+    assert!(json(&res)["confidence"].get("screening").is_none());
+}
