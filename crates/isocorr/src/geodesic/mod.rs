@@ -459,13 +459,20 @@ impl BaseGeodesics {
         }
         let n = bases.len();
         let nv = solver.n_vertices();
-        let batch = match par {
+        // Fields run in batches: the first one field per thread, each next
+        // twice as large. Once a round is known to be beyond, only the
+        // bases that can still raise the maximum run, so small batches
+        // skip more fields; but every batch ends in a join, and a round
+        // that is within runs every field, so batches of one field per
+        // thread left one core idle for much of it (dog0→dog3's
+        // geodesics 187 → 230 ms on 2 cores, barely faster than on 1).
+        // Doubling keeps the first batches small and the join count
+        // logarithmic.
+        let mut batch = match par {
             Parallelism::Sequential => 1,
             Parallelism::Rayon => rayon::current_num_threads().max(1),
         };
-        let mut workspaces: Vec<GeodesicWorkspace> = (0..batch.min(n.max(1)))
-            .map(|_| solver.workspace())
-            .collect();
+        let mut workspace = solver.workspace();
         type PerBase = (Vec<f64>, f64, Option<Vec<f32>>);
         let mut per_base: Vec<Option<PerBase>> = vec![None; n];
         // upper bound on each base's eccentricity
@@ -482,7 +489,10 @@ impl BaseGeodesics {
                 break;
             }
             next.sort_by(|&a, &b| bound[b].total_cmp(&bound[a]).then(a.cmp(&b)));
-            next.truncate(workspaces.len());
+            next.truncate(batch);
+            if par == Parallelism::Rayon {
+                batch = batch.saturating_mul(2);
+            }
             let run = |ws: &mut GeodesicWorkspace, i: usize| -> PerBase {
                 let f = solver.field(ws, bases[i]);
                 let row: Vec<f64> = bases.iter().map(|b| f[b.idx()]).collect();
@@ -495,11 +505,10 @@ impl BaseGeodesics {
                 (row, max, kept)
             };
             let done: Vec<PerBase> = match par {
-                Parallelism::Sequential => vec![run(&mut workspaces[0], next[0])],
-                Parallelism::Rayon => workspaces[..next.len()]
-                    .par_iter_mut()
-                    .zip(&next)
-                    .map(|(ws, &i)| run(ws, i))
+                Parallelism::Sequential => next.iter().map(|&i| run(&mut workspace, i)).collect(),
+                Parallelism::Rayon => next
+                    .par_iter()
+                    .map_init(|| solver.workspace(), |ws, &i| run(ws, i))
                     .collect(),
             };
             for (&i, r) in next.iter().zip(done) {
