@@ -333,6 +333,30 @@ pub struct BaseGeodesics {
     pub fields: Option<Vec<Vec<f32>>>,
 }
 
+/// One base's share of [`BaseGeodesics`]: its row of raw distances to the
+/// bases, the longest finite distance of its field, and the field as f32
+/// when kept.
+type PerBase = (Vec<f64>, f64, Option<Vec<f32>>);
+
+/// The field from base `s` read into its [`PerBase`].
+fn measure_base(
+    solver: &GeodesicSolver,
+    ws: &mut GeodesicWorkspace,
+    bases: &[VertexId],
+    s: VertexId,
+    keep_fields: bool,
+) -> PerBase {
+    let f = solver.field(ws, s);
+    let row: Vec<f64> = bases.iter().map(|b| f[b.idx()]).collect();
+    let max = f
+        .iter()
+        .copied()
+        .filter(|d| d.is_finite())
+        .fold(0.0, f64::max);
+    let kept = keep_fields.then(|| f.iter().map(|&d| d as f32).collect::<Vec<f32>>());
+    (row, max, kept)
+}
+
 impl BaseGeodesics {
     /// Compute from one Dijkstra per base. `diameter_estimate` is the
     /// two-sweep estimate (it is refined upward by every field's maximum).
@@ -363,17 +387,9 @@ impl BaseGeodesics {
         par: Parallelism,
     ) -> Self {
         let run = |ws: &mut GeodesicWorkspace, s: VertexId| {
-            let f = solver.field(ws, s);
-            let row: Vec<f64> = bases.iter().map(|b| f[b.idx()]).collect();
-            let max = f
-                .iter()
-                .copied()
-                .filter(|d| d.is_finite())
-                .fold(0.0, f64::max);
-            let kept = keep_fields.then(|| f.iter().map(|&d| d as f32).collect::<Vec<f32>>());
-            (row, max, kept)
+            measure_base(solver, ws, bases, s, keep_fields)
         };
-        let per_base: Vec<(Vec<f64>, f64, Option<Vec<f32>>)> = match par {
+        let per_base: Vec<PerBase> = match par {
             Parallelism::Sequential => {
                 let mut ws = solver.workspace();
                 bases.iter().map(|&s| run(&mut ws, s)).collect()
@@ -388,11 +404,7 @@ impl BaseGeodesics {
 
     /// The matrix, diameter and fields from each base's (row, longest
     /// distance, kept field), in base order.
-    fn assemble(
-        per_base: Vec<(Vec<f64>, f64, Option<Vec<f32>>)>,
-        diameter_estimate: f64,
-        keep_fields: bool,
-    ) -> Self {
+    fn assemble(per_base: Vec<PerBase>, diameter_estimate: f64, keep_fields: bool) -> Self {
         let n = per_base.len();
         let diameter = per_base
             .iter()
@@ -473,7 +485,6 @@ impl BaseGeodesics {
             Parallelism::Rayon => rayon::current_num_threads().max(1),
         };
         let mut workspace = solver.workspace();
-        type PerBase = (Vec<f64>, f64, Option<Vec<f32>>);
         let mut per_base: Vec<Option<PerBase>> = vec![None; n];
         // upper bound on each base's eccentricity
         let mut bound = vec![f64::INFINITY; n];
@@ -493,16 +504,8 @@ impl BaseGeodesics {
             if par == Parallelism::Rayon {
                 batch = batch.saturating_mul(2);
             }
-            let run = |ws: &mut GeodesicWorkspace, i: usize| -> PerBase {
-                let f = solver.field(ws, bases[i]);
-                let row: Vec<f64> = bases.iter().map(|b| f[b.idx()]).collect();
-                let max = f
-                    .iter()
-                    .copied()
-                    .filter(|d| d.is_finite())
-                    .fold(0.0, f64::max);
-                let kept = keep_fields.then(|| f.iter().map(|&d| d as f32).collect::<Vec<f32>>());
-                (row, max, kept)
+            let run = |ws: &mut GeodesicWorkspace, i: usize| {
+                measure_base(solver, ws, bases, bases[i], keep_fields)
             };
             let done: Vec<PerBase> = match par {
                 Parallelism::Sequential => next.iter().map(|&i| run(&mut workspace, i)).collect(),
