@@ -23,6 +23,7 @@ import scipy
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
+from scipy.spatial.distance import cdist
 
 
 def timed(reps, f):
@@ -55,17 +56,14 @@ def run_lsap(d, meta, reps):
 
 
 def e_step(gs, gt, pairs):
-    """The E-step as a straightforward numpy user writes it: gather the map's columns, then the
-    L1 distance of every source row to every target row, a block of source rows at a time (the
-    full |S| x |T| x |pairs| tensor would need 8 GB at N = 1000)."""
+    """The E-step as a scipy user writes it: gather the map's columns, then the L1 distance of
+    every source row to every target row with scipy's C `cdist(..., "cityblock")` (one thread;
+    1.8x faster than a blocked numpy broadcast at N = 1000, measured by the review)."""
     ls, ms = pairs[:, 0], pairs[:, 1]
     a = gs[:, ls]  # |S| x k
     b = gt[:, ms]  # |T| x k
-    ns, nt, k = a.shape[0], b.shape[0], len(ls)
-    c = np.empty((ns, nt))
-    block = max(1, (1 << 24) // max(1, nt * k))  # about 128 MiB of temporaries
-    for i0 in range(0, ns, block):
-        c[i0:i0 + block] = np.abs(a[i0:i0 + block, None, :] - b[None, :, :]).sum(axis=2)
+    ns, k = a.shape[0], len(ls)
+    c = cdist(a, b, "cityblock")
     own = np.full(ns, -1)
     own[ls] = np.arange(k)
     has = own >= 0

@@ -482,6 +482,8 @@ fn match_arrays(
             truth_geodesics: method(truth_geodesics, "truth_geodesics")?,
             refine,
             memory_limit_mib,
+            // the library's default: screened above 300 bases
+            screen: true,
         })
         .and_then(|s| spacing(s.radius, s.bases).map(|_| s))
     })();

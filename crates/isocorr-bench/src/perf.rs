@@ -738,7 +738,9 @@ struct PerfOptions {
     /// Skip the big cases (N = 1000/3000, the subdivided pair) and repeat
     /// less: a check of the bench itself, not a measurement.
     quick: bool,
-    /// Where the report goes (`docs/performance.md`; `-`: nowhere).
+    /// Where the report goes (`docs/performance.md`, or
+    /// `target/performance-quick.md` with `--quick`, which is no record;
+    /// `-`: nowhere).
     out: PathBuf,
 }
 
@@ -747,16 +749,23 @@ fn parse_options(args: &[String]) -> PerfOptions {
         quick: false,
         out: root().join("docs/performance.md"),
     };
+    let mut explicit_out = false;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
             "--quick" => o.quick = true,
-            "--out" => o.out = PathBuf::from(it.next().expect("--out PATH")),
+            "--out" => {
+                o.out = PathBuf::from(it.next().expect("--out PATH"));
+                explicit_out = true;
+            }
             other => {
                 eprintln!("perf: unknown option {other:?} (try --quick, --out PATH)");
                 std::process::exit(2);
             }
         }
+    }
+    if o.quick && !explicit_out {
+        o.out = root().join("target/performance-quick.md");
     }
     o
 }
@@ -1083,12 +1092,12 @@ pub fn run(args: &[String]) {
     // --- E-step and assignment against numpy / scipy
     out(
         &mut doc,
-        "## E-step and assignment at N bases, against numpy and scipy",
+        "## E-step and assignment at N bases, against scipy",
     );
     out(&mut doc, "");
     out(&mut doc, format!("TOSCA dog0 → dog3, N bases spread over the vertex order (the same ids on both: the identity is the true map), base-to-base Dijkstra matrices, the E-step under the true map (N pairs). The peers read the same matrices from files. E-step bounds: compute, N³ |a−b| accumulations at one {}-lane f64 vector op per cycle per core ({cores} cores × {} MHz); memory, reading both gathered N × N inputs and writing the N × N output once at the measured bandwidth. Assignment: scipy's `linear_sum_assignment` (the same shortest-augmenting-path algorithm `lsap` ports) on our E-step cost, compared by total cost.", lanes, f(mhz, 0)));
     out(&mut doc, "");
-    out(&mut doc, "| N | E-step ours ms | numpy ms | numpy / ours | compute bound ms | memory bound ms | max abs Δ | assignment ours ms | scipy ms | ours / scipy | same total cost | peak MiB |");
+    out(&mut doc, "| N | E-step ours ms (all threads) | scipy cdist ms (one thread) | scipy / ours | compute bound ms | memory bound ms | max abs Δ | assignment ours ms | scipy ms | ours / scipy | same total cost | peak MiB |");
     out(
         &mut doc,
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -1286,7 +1295,7 @@ pub fn run(args: &[String]) {
         "## The whole `isocorr match` over mesh sizes (default options)",
     );
     out(&mut doc, "");
-    out(&mut doc, "The release CLI as a user runs it (`isocorr match A B --out r.json -q`), median wall of the repeats (5 for dog, 3 for the others, 1 for the subdivided pair), its `timings_ms` stages (the paper's stages = sampling + geodesics + spectral + EM), the peak resident memory of the process, and the estimate `match` printed before allocating (`memory: about N MiB …`: meshes, fields and matrices; not the program itself, ≈ 5 MiB). The subdivided pair is michael0/michael2 with every triangle split 1 → 4 at edge midpoints (made by the bench in a temp dir, removed after).");
+    out(&mut doc, format!("The release CLI as a user runs it (`isocorr match A B --out r.json -q`), median wall of the repeats ({} for dog, {} for the others, 1 for the subdivided pair), its `timings_ms` stages (the paper's stages = sampling + geodesics + spectral + EM), the peak resident memory of the process, and the estimate `match` printed before allocating (`memory: about N MiB …`: meshes, fields and matrices; not the program itself, ≈ 5 MiB). The subdivided pair is michael0/michael2 with every triangle split 1 → 4 at edge midpoints (made by the bench in a temp dir, removed after).", q(5), q(3)));
     out(&mut doc, "");
     match_table(&mut doc, &size_runs, "V", |_, r| r.vertices);
     out(&mut doc, "");
@@ -1315,7 +1324,8 @@ pub fn run(args: &[String]) {
             mesh("tosca/michael2.off"),
             Some(3000),
             1,
-            90,
+            // 4× the target, so that a run that completes is seen to
+            240,
         ));
     }
     let n_runs: Vec<(MatchCase, MatchRun)> = n_cases
@@ -1331,7 +1341,7 @@ pub fn run(args: &[String]) {
         "## The whole `isocorr match` over N (TOSCA michael0 → michael2, 52K vertices)",
     );
     out(&mut doc, "");
-    out(&mut doc, "One run each; a run past its time limit (6× its target for 1000, 1.5× for 3000: 30 s and 90 s; 60 s for 300) is killed and shown as `> limit` with the peak it had reached (its estimate is still shown: it is printed before the allocation). The default-N row is in the table above.");
+    out(&mut doc, "One run each; a run past its time limit (6× its target for 1000, 4× for 3000: 30 s and 240 s; 60 s for 300) is killed and shown as `> limit` with the peak it had reached (its estimate is still shown: it is printed before the allocation). The default-N row is in the table above.");
     out(&mut doc, "");
     match_table(&mut doc, &n_runs, "N (source bases)", |_, r| {
         r.bases.0 as f64
@@ -1376,7 +1386,7 @@ pub fn run(args: &[String]) {
             } else {
                 let theirs = median(&mut walls);
                 ref_ratio = theirs / ours.wall_s;
-                out(&mut doc, "TOSCA dog0 → dog3, default options on both, wall from outside (median of 2 reference runs; ours from the table above).");
+                out(&mut doc, format!("TOSCA dog0 → dog3, default options on both, wall from outside (median of {} reference run(s); ours from the table above).", walls.len()));
                 out(&mut doc, "");
                 out(&mut doc, "| | wall ms | peak MiB |");
                 out(&mut doc, "|---|---|---|");
@@ -1485,7 +1495,7 @@ pub fn run(args: &[String]) {
     );
     let (m, v) = big(&n_runs, "--bases 3000", 60.0, f64::INFINITY);
     let stated = find(&n_runs, "--bases 3000").is_some_and(|(_, r)| r.estimate_mib.is_finite());
-    out(&mut doc, format!("| `match` michael, `--bases 3000` | completes, ≤ 60 s, memory stated before allocating | {m}; estimate {} | {v}{} |", find(&n_runs, "--bases 3000").map_or("—".into(), |(_, r)| format!("{} MiB", f(r.estimate_mib, 0))), if stated { "" } else { "; no estimate printed" }));
+    out(&mut doc, format!("| `match` michael, `--bases 3000` | completes, ≤ 60 s, memory stated before allocating | {m}; estimate {} | {v}{} |", find(&n_runs, "--bases 3000").map_or("—".into(), |(_, r)| format!("{} MiB", f(r.estimate_mib, 0))), if stated || find(&n_runs, "--bases 3000").is_none() { "" } else { "; no estimate printed" }));
     let (m, v) = big(&size_runs, "michael0 → michael2 subdivided", 3.0, 2048.0);
     out(&mut doc, format!("| `match` on the subdivided michael pair (≈ 210K vertices), default N | ≤ 3 s, ≤ 2 GiB | {m} | {v} |"));
     for (name, ms) in &dog_loads {

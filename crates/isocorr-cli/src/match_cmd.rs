@@ -37,9 +37,17 @@ pub struct MethodArgs {
     pub(crate) allow_reflection: bool,
     /// EM starts from sign patterns of the spectral alignment, best-ranked
     /// first (at most 2^dims; exchanges of close eigenvectors come on top).
-    /// 1 is the paper's single start.
+    /// 1 is the paper's single start. Above 300 bases on either mesh they
+    /// are screened on a coarse sampling first (see --no-screen).
     #[arg(long, default_value_t = 64)]
     pub(crate) starts: usize,
+    /// Run every EM start at full size whatever the number of bases. By
+    /// default, above 300 bases on either mesh, all starts run EM on a
+    /// coarse subset of about 100 bases and only the 4 best run at full
+    /// size (docs/scale.md): tens of times faster at 1000 bases, and it
+    /// may choose another start than the full search would.
+    #[arg(long)]
+    pub(crate) no_screen: bool,
     /// Geodesics of the method itself: `dijkstra` (edge graph, the paper)
     /// or `fmm` (fast marching: closer to surface geodesics, slower).
     #[arg(long, default_value = "dijkstra", value_parser = parse_method)]
@@ -55,9 +63,10 @@ pub struct MethodArgs {
     /// No progress display.
     #[arg(long, short)]
     pub(crate) quiet: bool,
-    /// Refuse runs needing more memory than this many MiB for distance
-    /// fields and base matrices (exit code 5). The estimate is printed on
-    /// stderr (`memory: about N MiB …`) before they are allocated.
+    /// Refuse runs whose memory estimate (meshes, distance fields, base
+    /// matrices, refinement, dense map) is over this many MiB (exit code
+    /// 5). The estimate is printed on stderr (`memory: about N MiB …`)
+    /// before the large buffers are allocated.
     #[arg(long, default_value_t = 16384)]
     pub(crate) memory_limit_mib: usize,
 }
@@ -151,6 +160,7 @@ impl MethodArgs {
             truth_geodesics: self.truth_geodesics,
             refine: !self.no_refine,
             memory_limit_mib: self.memory_limit_mib,
+            screen: !self.no_screen,
         }
     }
 
@@ -691,6 +701,7 @@ mod tests {
             max_iters: 20,
             allow_reflection: false,
             starts: 64,
+            no_screen: false,
             geodesics: Method::EdgeDijkstra,
             truth_geodesics: Method::FastMarching,
             no_refine: false,

@@ -1026,9 +1026,44 @@ fn match_states_its_memory_estimate_and_a_refusal_names_the_options() {
     ]);
     assert_eq!(out.status.code(), Some(5));
     let stderr = String::from_utf8_lossy(&out.stderr);
+    // refused on the source's own matrices, before the target is sampled:
+    // the figure is a lower bound and says so
     assert!(
-        stderr.contains("needs about") && stderr.contains("--bases") && stderr.contains("--radius"),
+        stderr.contains("needs at least")
+            && stderr.contains("the target is not sampled yet")
+            && stderr.contains("--bases")
+            && stderr.contains("--radius"),
         "{stderr}"
+    );
+    // a limit just under the whole estimate: refused on the estimate it
+    // printed last (a preliminary diameter round's, if that one was already
+    // over), which the message states with both meshes' bases
+    let limit = (num(0) - 1).to_string();
+    let out = isocorr(&[
+        "match",
+        s(&a),
+        s(&a),
+        "--out",
+        s(&res),
+        "--memory-limit-mib",
+        &limit,
+    ]);
+    assert_eq!(out.status.code(), Some(5));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let printed: Vec<&str> = stderr
+        .lines()
+        .filter_map(|l| l.strip_prefix("isocorr: memory: about "))
+        .next_back()
+        .unwrap_or_else(|| panic!("no memory line before the refusal: {stderr}"))
+        .split_whitespace()
+        .collect();
+    let expected = format!(
+        "needs about {} MiB for {} × {} bases",
+        printed[0], printed[3], printed[5]
+    );
+    assert!(
+        stderr.contains(&expected) && stderr.contains("--memory-limit-mib"),
+        "{stderr} vs {expected}"
     );
 }
 
@@ -1526,8 +1561,28 @@ fn a_screened_match_says_how_many_starts_it_screened() {
         sc["kept"].as_array().map_or(0, |k| k.len())
     );
     assert!(line.contains(&expected), "{line} vs {expected}");
+    assert_eq!(
+        json(&res)["hypotheses"].as_array().map(|h| h.len()),
+        Some(4)
+    );
     // and a default-size match has neither
     let small = isocorr(&["match", s(&a), s(&b), "--out", s(&res)]);
     assert!(!String::from_utf8_lossy(&small.stdout).contains("screening"));
     assert!(json(&res)["confidence"].get("screening").is_none());
+    // --no-screen runs every start at full size
+    let full = isocorr(&[
+        "match",
+        s(&a),
+        s(&b),
+        "--bases",
+        "350",
+        "--no-screen",
+        "--out",
+        s(&res),
+    ]);
+    assert!(full.status.success());
+    assert!(!String::from_utf8_lossy(&full.stdout).contains("screening"));
+    let v = json(&res);
+    assert!(v["confidence"].get("screening").is_none());
+    assert!(v["hypotheses"].as_array().map_or(0, |h| h.len()) > 4);
 }

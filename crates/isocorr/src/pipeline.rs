@@ -337,7 +337,7 @@ pub enum MatchError {
     #[error("dense map: {0}")]
     Dense(crate::dense::DenseError),
     /// The run would need more memory than allowed.
-    #[error("this run needs about {needed_mib} MiB for distance fields and base matrices ({source_bases} and {target_bases} bases), over the limit of {limit_mib} MiB; sample fewer bases (a smaller --bases or a larger --radius) or raise the limit (--memory-limit-mib)")]
+    #[error("{}", resource_limit_message(*.needed_mib, *.limit_mib, *.source_bases, *.target_bases))]
     ResourceLimit {
         /// Estimated need.
         needed_mib: usize,
@@ -551,7 +551,11 @@ pub struct MemoryEstimate {
     /// edge graph, curvature, normals) with the loader's text and the
     /// per-thread Dijkstra buffers: [`MESH_BYTES_PER_VERTEX`] per vertex.
     pub meshes: usize,
-    /// The dense map's Krylov bases (f64, both meshes at once).
+    /// The dense map's Krylov bases (f64, both meshes at once) and its
+    /// eigenvectors, k per vertex per mesh, twice (the eigenpairs and
+    /// ZoomOut's embeddings; f64). Measured against the peak of `match
+    /// --dense`: 0.82 on dog0→dog3, 0.81–0.95 on michael0→michael2 (the
+    /// Krylov bases alone: 0.59 and 0.68).
     pub dense: usize,
 }
 
@@ -618,7 +622,8 @@ pub fn memory_estimate(
     let dense = opts.dense.as_ref().map_or(0, |d| {
         let basis =
             ((d.eigen.max_basis_factor * d.k_final as f64) as usize).max(2 * d.k_final + 100);
-        mul(&[8, basis, source_vertices.saturating_add(target_vertices)])
+        let both = source_vertices.saturating_add(target_vertices);
+        mul(&[8, basis, both]).saturating_add(mul(&[2, 8, d.k_final, both]))
     });
     MemoryEstimate {
         source_bases: ns,
@@ -652,6 +657,18 @@ fn check_memory(estimate: &MemoryEstimate, limit: usize) -> Result<(), MatchErro
         });
     }
     Ok(())
+}
+
+/// [`MatchError::ResourceLimit`]'s message. With no target bases yet the
+/// refusal came from the source's own matrices, before the target was
+/// sampled: the figure is then only a lower bound of the run's need.
+fn resource_limit_message(needed: usize, limit: usize, ns: usize, nt: usize) -> String {
+    let need = if nt == 0 {
+        format!("at least {needed} MiB for the source's {ns} bases alone (the target is not sampled yet)")
+    } else {
+        format!("about {needed} MiB for {ns} × {nt} bases (meshes, distance fields, base matrices, refinement, dense map)")
+    };
+    format!("this run needs {need}, over the limit of {limit} MiB; sample fewer bases (a smaller --bases or a larger --radius) or raise the limit (--memory-limit-mib)")
 }
 
 fn ms(t: Instant) -> f64 {

@@ -31,8 +31,13 @@ pub struct MethodSettings {
     pub truth_geodesics: Method,
     /// Refine the many-to-one map to mesh vertices (default true).
     pub refine: bool,
-    /// Memory limit for distance fields and base matrices, MiB (default 16384).
+    /// Memory limit for the match's estimate (meshes, fields, base
+    /// matrices, refinement, dense map), MiB (default 16384).
     pub memory_limit_mib: usize,
+    /// Screen the EM starts on a coarse sampling above 300 bases
+    /// ([`crate::hypotheses::screen`], default true); false runs every
+    /// start at full size whatever N.
+    pub screen: bool,
 }
 
 impl Default for MethodSettings {
@@ -48,6 +53,7 @@ impl Default for MethodSettings {
             truth_geodesics: Method::FastMarching,
             refine: true,
             memory_limit_mib: 16384,
+            screen: true,
         }
     }
 }
@@ -94,6 +100,14 @@ impl MethodSettings {
                 // the paper's single start means no exchange starts either
                 exchange_patterns: if self.starts == 1 { 0 } else { 8 },
                 allow_reflection: self.allow_reflection,
+                screen: if self.screen {
+                    Default::default()
+                } else {
+                    crate::hypotheses::ScreenOptions {
+                        above_bases: usize::MAX,
+                        ..Default::default()
+                    }
+                },
                 ..Default::default()
             },
             spectral: SpectralOptions {
