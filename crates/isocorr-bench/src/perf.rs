@@ -516,6 +516,22 @@ fn read_bandwidth_gbs() -> f64 {
     (v.len() * 8) as f64 / best / 1e9
 }
 
+/// A child's JSON answer, or `None` after writing its table row as
+/// failed (`| label | failed: last stderr line |`).
+fn json_or_failed_row(m: &Measured, doc: &mut String, label: &str) -> Option<Value> {
+    let v = m.json();
+    if v.is_none() {
+        out(
+            doc,
+            format!(
+                "| {label} | failed: {} |",
+                m.stderr.lines().last().unwrap_or("")
+            ),
+        );
+    }
+    v
+}
+
 fn out(s: &mut String, line: impl AsRef<str>) {
     println!("{}", line.as_ref());
     s.push_str(line.as_ref());
@@ -925,14 +941,7 @@ pub fn run(args: &[String]) {
             sc,
             Duration::from_secs(60),
         );
-        let Some(v) = m.json() else {
-            out(
-                &mut doc,
-                format!(
-                    "| {name} | failed: {} |",
-                    m.stderr.lines().last().unwrap_or("")
-                ),
-            );
+        let Some(v) = json_or_failed_row(&m, &mut doc, &name.to_string()) else {
             continue;
         };
         let g = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
@@ -1011,14 +1020,7 @@ pub fn run(args: &[String]) {
             sc,
             Duration::from_secs(120),
         );
-        let Some(v) = m.json() else {
-            out(
-                &mut doc,
-                format!(
-                    "| {name} | failed: {} |",
-                    m.stderr.lines().last().unwrap_or("")
-                ),
-            );
+        let Some(v) = json_or_failed_row(&m, &mut doc, &name.to_string()) else {
             continue;
         };
         let g = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
@@ -1126,14 +1128,7 @@ pub fn run(args: &[String]) {
             sc,
             Duration::from_secs(300),
         );
-        let Some(v) = m.json() else {
-            out(
-                &mut doc,
-                format!(
-                    "| {n} | failed: {} |",
-                    m.stderr.lines().last().unwrap_or("")
-                ),
-            );
+        let Some(v) = json_or_failed_row(&m, &mut doc, &n.to_string()) else {
             continue;
         };
         let (e_ms, a_ms, total) = (
@@ -1166,7 +1161,7 @@ pub fn run(args: &[String]) {
                 np_ms = secs(&pv);
                 diff = pv["max_abs_diff"].as_f64().unwrap_or(f64::NAN);
             } else {
-                eprintln!("perf: numpy E-step failed: {}", pe.stderr);
+                eprintln!("perf: scipy E-step (cdist) failed: {}", pe.stderr);
             }
             let pl = run_measured(
                 Command::new(py)
