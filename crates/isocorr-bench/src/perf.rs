@@ -571,15 +571,15 @@ struct MatchRun {
     failed: Option<String>,
 }
 
-const STAGES: [&str; 7] = [
-    "load",
-    "prepare",
-    "sampling",
-    "geodesics",
-    "spectral",
-    "em",
-    "refine",
-];
+/// The stage columns: the method's stages as the result file names them
+/// (`harness::result::METHOD_STAGES`), but for the dense map, which the
+/// bench's matches do not make.
+fn stages() -> Vec<&'static str> {
+    isocorr::harness::result::METHOD_STAGES
+        .into_iter()
+        .filter(|s| *s != "dense")
+        .collect()
+}
 
 fn run_match(cli: &Path, case: &MatchCase, scratch: &Path) -> MatchRun {
     let res = scratch.join("result.json");
@@ -631,7 +631,7 @@ fn run_match(cli: &Path, case: &MatchCase, scratch: &Path) -> MatchRun {
             let n = |side: &str| v[side]["bases"].as_array().map_or(0, |a| a.len());
             r.bases = (n("source"), n("target"));
             r.vertices = v["source"]["vertices"].as_f64().unwrap_or(f64::NAN);
-            r.stages = STAGES
+            r.stages = stages()
                 .iter()
                 .map(|s| {
                     (
@@ -681,12 +681,12 @@ fn match_table(
     x_name: &str,
     x_of: impl Fn(&MatchCase, &MatchRun) -> f64,
 ) {
-    out(doc, format!("| case | V | N (S/T) | wall ms | {} | paper's stages ms | peak MiB | estimate MiB | estimate / peak |", STAGES.map(|s| format!("{s} ms")).join(" | ")));
+    out(doc, format!("| case | V | N (S/T) | wall ms | {} | paper's stages ms | peak MiB | estimate MiB | estimate / peak |", stages().iter().map(|s| format!("{s} ms")).collect::<Vec<_>>().join(" | ")));
     out(
         doc,
         format!(
             "|---|---|---|---|{}---|---|---|---|",
-            "---|".repeat(STAGES.len())
+            "---|".repeat(stages().len())
         ),
     );
     for (c, r) in runs {
@@ -716,7 +716,11 @@ fn match_table(
                 f(r.vertices, 0),
                 r.bases.0,
                 r.bases.1,
-                STAGES.map(|s| f(stage_ms(r, s), 0)).join(" | "),
+                stages()
+                    .iter()
+                    .map(|s| f(stage_ms(r, s), 0))
+                    .collect::<Vec<_>>()
+                    .join(" | "),
                 f(paper_ms(r), 0),
                 f(r.estimate_mib, 0),
                 ratio,
@@ -740,7 +744,11 @@ fn match_table(
         format!(
             "| exponent in {x_name} (finished runs) | | | {} | {} | {} | {} | | |",
             exp(&|r| r.wall_s),
-            STAGES.map(|s| exp(&|r| stage_ms(r, s))).join(" | "),
+            stages()
+                .iter()
+                .map(|s| exp(&|r| stage_ms(r, s)))
+                .collect::<Vec<_>>()
+                .join(" | "),
             exp(&paper_ms),
             exp(&|r| r.peak_mib),
         ),

@@ -414,6 +414,22 @@ pub fn match_pair(
     })
 }
 
+/// The method's stages in a result's `timings_ms`, in pipeline order:
+/// loading to the dense map. Left out: `dense_tie_break` (part of
+/// `dense`), `truth_fields` and `measures` (measuring against the ground
+/// truth, not the method) and `total`. The summary's method time and the
+/// bench's stage columns read these keys.
+pub const METHOD_STAGES: [&str; 8] = [
+    "load",
+    "prepare",
+    "sampling",
+    "geodesics",
+    "spectral",
+    "em",
+    "refine",
+    "dense",
+];
+
 /// Readable names of the stages, in `MatchMeasures::stages` order.
 fn stage_label(stage: &str) -> &str {
     match stage {

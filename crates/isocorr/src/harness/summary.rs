@@ -39,19 +39,10 @@ pub struct PairResult {
 /// The method's own time of a result file's `timings_ms`, in seconds:
 /// every stage from loading to the dense map, measurement left out.
 fn method_seconds(t: &serde_json::Value) -> f64 {
-    [
-        "load",
-        "prepare",
-        "sampling",
-        "geodesics",
-        "spectral",
-        "em",
-        "refine",
-        "dense",
-    ]
-    .iter()
-    .filter_map(|k| t[*k].as_f64())
-    .sum::<f64>()
+    super::result::METHOD_STAGES
+        .iter()
+        .filter_map(|k| t[*k].as_f64())
+        .sum::<f64>()
         / 1e3
 }
 
