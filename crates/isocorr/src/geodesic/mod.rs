@@ -10,6 +10,7 @@
 
 pub mod dijkstra;
 pub mod fast_marching;
+pub mod lanes;
 
 use crate::geometry::Adjacency;
 use crate::mesh::{TriMesh, VertexId};
