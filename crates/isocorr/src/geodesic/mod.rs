@@ -232,6 +232,9 @@ pub fn distance_fields_with(
     sources: &[VertexId],
     par: Parallelism,
 ) -> Vec<Vec<f64>> {
+    if solver.method() == Method::EdgeDijkstra {
+        return lanes::map_fields(solver.adj, &vertex_ids(sources), par, |_, f| f.to_vec());
+    }
     match par {
         Parallelism::Sequential => {
             let mut ws = solver.workspace();
@@ -245,6 +248,11 @@ pub fn distance_fields_with(
             .map_init(|| solver.workspace(), |ws, &s| solver.field(ws, s).to_vec())
             .collect(),
     }
+}
+
+/// The raw vertex indices of `ids`.
+fn vertex_ids(ids: &[VertexId]) -> Vec<u32> {
+    ids.iter().map(|v| v.0).collect()
 }
 
 /// [`distance_fields_with`] edge-graph Dijkstra.
@@ -347,7 +355,11 @@ fn measure_base(
     s: VertexId,
     keep_fields: bool,
 ) -> PerBase {
-    let f = solver.field(ws, s);
+    measure_field(solver.field(ws, s), bases, keep_fields)
+}
+
+/// The [`PerBase`] of field `f` (#V distances from one base).
+fn measure_field(f: &[f64], bases: &[VertexId], keep_fields: bool) -> PerBase {
     let row: Vec<f64> = bases.iter().map(|b| f[b.idx()]).collect();
     let max = f
         .iter()
@@ -391,6 +403,11 @@ impl BaseGeodesics {
             measure_base(solver, ws, bases, s, keep_fields)
         };
         let per_base: Vec<PerBase> = match par {
+            _ if solver.method() == Method::EdgeDijkstra => {
+                lanes::map_fields(solver.adj, &vertex_ids(bases), par, |_, f| {
+                    measure_field(f, bases, keep_fields)
+                })
+            }
             Parallelism::Sequential => {
                 let mut ws = solver.workspace();
                 bases.iter().map(|&s| run(&mut ws, s)).collect()
@@ -485,7 +502,6 @@ impl BaseGeodesics {
             Parallelism::Sequential => 1,
             Parallelism::Rayon => rayon::current_num_threads().max(1),
         };
-        let mut workspace = solver.workspace();
         let mut per_base: Vec<Option<PerBase>> = vec![None; n];
         // upper bound on each base's eccentricity
         let mut bound = vec![f64::INFINITY; n];
@@ -505,16 +521,11 @@ impl BaseGeodesics {
             if par == Parallelism::Rayon {
                 batch = batch.saturating_mul(2);
             }
-            let run = |ws: &mut GeodesicWorkspace, i: usize| {
-                measure_base(solver, ws, bases, bases[i], keep_fields)
-            };
-            let done: Vec<PerBase> = match par {
-                Parallelism::Sequential => next.iter().map(|&i| run(&mut workspace, i)).collect(),
-                Parallelism::Rayon => next
-                    .par_iter()
-                    .map_init(|| solver.workspace(), |ws, &i| run(ws, i))
-                    .collect(),
-            };
+            let ids: Vec<u32> = next.iter().map(|&i| bases[i].0).collect();
+            // (this path is edge-graph Dijkstra's only: see above)
+            let done: Vec<PerBase> = lanes::map_fields(solver.adj, &ids, par, |_, f| {
+                measure_field(f, bases, keep_fields)
+            });
             for (&i, r) in next.iter().zip(done) {
                 longest = longest.max(r.1);
                 beyond |= r.1 > diameter_estimate;
