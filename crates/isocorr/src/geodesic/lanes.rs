@@ -36,12 +36,14 @@
 //! one vector min per SIMD register.
 //!
 //! Measured (TOSCA, the sample's bases at the default radius, one thread,
-//! 4 f64 lanes with AVX2): the lanes process each vertex 0.6–0.9 times per
-//! field, against once for the scalar Dijkstra, and a processing of four
-//! lanes costs about as much as one scalar vertex; all the bases' fields
-//! take 1.4–2× less time. (AVX-512 would give 8 lanes per register, but
-//! pulp dispatches to it only with its `x86-v4` feature, which would also
-//! switch faer's kernels and so the eigen-solve's rounding: not enabled.)
+//! a loaded 2-core machine, 8 lanes in two AVX2 registers; test `bench`):
+//! per field 0.32 → 0.12 ms on wolf0, 1.47 → 0.93 ms on dog0, 5.2 → 3.5 ms
+//! on michael0 (1.5–2.6×); with 4 lanes each vertex is processed 0.6–0.9
+//! times per field. No gain on michael0 subdivided (210K vertices): its
+//! 8-lane distances (13 MiB) are far out of cache and the sweeps become
+//! memory-bound. (AVX-512 would give 8 lanes per register, but pulp
+//! dispatches to it only with its `x86-v4` feature, which would also switch
+//! faer's kernels and so the eigen-solve's rounding: not enabled.)
 
 use super::dijkstra::DijkstraWorkspace;
 use crate::geometry::Adjacency;
@@ -63,12 +65,15 @@ pub fn simd_lanes() -> usize {
     Arch::new().dispatch(Lanes)
 }
 
-/// Sources relaxed together beside the head: one SIMD register's worth.
-/// Two registers (8 lanes with AVX2) were measured slower per field: the
-/// sources of a batch are then farther apart and each vertex is processed
-/// more often. Below 4 lanes the scalar Dijkstra is used instead.
+/// Sources relaxed together beside the head: two SIMD registers' worth
+/// (8 with AVX2). Measured per field on the sample's bases, one thread
+/// (bench below): 4 lanes 1.2–2.3× faster than the scalar Dijkstra, 8
+/// lanes 1.5–2.6×, 12 and 16 no better on dog0 and slower on michael0
+/// (the sources of a batch are farther apart, each vertex is processed
+/// more often, and the distances leave the L2 cache). Below 4 lanes the
+/// scalar Dijkstra is used instead.
 fn default_lanes() -> usize {
-    simd_lanes()
+    2 * simd_lanes()
 }
 
 /// The fewest lanes worth a batch: a batch with fewer sources beside its
@@ -650,5 +655,111 @@ mod tests {
         assert_eq!(got.len(), 5);
         let p = ws.processed();
         assert!(p >= n && p <= 4 * n, "{p} processings for {n} vertices");
+    }
+
+    /// Per-field time, scalar Dijkstra against the batches, on the
+    /// sample's bases of real meshes (and michael0 subdivided 1 → 4):
+    /// `cargo test --release -p isocorr --lib lanes::tests::bench -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn bench() {
+        use std::time::Instant;
+        let time = |reps: usize, f: &mut dyn FnMut()| {
+            (0..reps)
+                .map(|_| {
+                    let t = Instant::now();
+                    f();
+                    t.elapsed().as_secs_f64() * 1e3
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let pool1 = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        for name in [
+            "tosca/wolf0.off",
+            "tosca/dog0.off",
+            "tosca/michael0.off",
+            "sub",
+        ] {
+            let m = if name == "sub" {
+                let Some(m) = data("tosca/michael0.off") else {
+                    continue;
+                };
+                subdivide(&m)
+            } else {
+                let Some(m) = data(name) else { continue };
+                m
+            };
+            let p = crate::sampling::testing::Prepared::new(m);
+            let s = p.sample(crate::sampling::Spacing::Radius(0.07));
+            let adj = &p.adjacency;
+            let src: Vec<u32> = s.bases.iter().map(|b| b.0).collect();
+            let nf = src.len() as f64;
+            let reps = if name == "sub" { 2 } else { 4 };
+            for (label, par) in [("1 thread", None), ("all threads", Some(()))] {
+                let mut row = format!(
+                    "{name} V {} {} fields, {label}:",
+                    adj.n_vertices(),
+                    src.len()
+                );
+                for lanes in [0, 4, 8, 16] {
+                    let mut run = || {
+                        std::hint::black_box(map_fields_with(
+                            adj,
+                            &src,
+                            Parallelism::Rayon,
+                            lanes,
+                            SimdKind::Dispatch,
+                            |_, f| f[0],
+                        ));
+                    };
+                    let ms = match par {
+                        None => pool1.install(|| time(reps, &mut run)),
+                        Some(()) => time(reps, &mut run),
+                    };
+                    row += &format!("  lanes {lanes}: {:.3} ms/field", ms / nf);
+                }
+                println!("{row}");
+            }
+            let mut ws = LaneWorkspace::new(adj.n_vertices());
+            let mut total = 0;
+            for b in batches(adj, &src, 4) {
+                run_batch(adj, &mut ws, &src, &b, 4, SimdKind::Dispatch, &|_, _| ());
+                total += ws.processed();
+            }
+            println!(
+                "  processings per vertex per lane field (4 lanes): {:.2}",
+                total as f64 / adj.n_vertices() as f64 / (nf - (nf / 5.0).ceil())
+            );
+        }
+    }
+
+    /// Every triangle split 1 → 4 at its edge midpoints.
+    fn subdivide(m: &TriMesh) -> TriMesh {
+        let mut out = m.clone();
+        let mut mid = std::collections::HashMap::new();
+        let mut faces = Vec::with_capacity(4 * m.faces.len());
+        let mut midpoint = |a: u32, b: u32, pos: &mut Vec<[f64; 3]>| {
+            *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                let (p, q) = (pos[a as usize], pos[b as usize]);
+                pos.push([
+                    (p[0] + q[0]) / 2.0,
+                    (p[1] + q[1]) / 2.0,
+                    (p[2] + q[2]) / 2.0,
+                ]);
+                pos.len() as u32 - 1
+            })
+        };
+        for f in &m.faces {
+            let [a, b, c] = *f;
+            let ab = midpoint(a, b, &mut out.positions);
+            let bc = midpoint(b, c, &mut out.positions);
+            let ca = midpoint(c, a, &mut out.positions);
+            faces.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
+        }
+        out.faces = faces;
+        out
     }
 }
