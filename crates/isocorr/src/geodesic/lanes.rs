@@ -29,7 +29,8 @@
 //! quantised key). Paths from sources near the head run mostly outward,
 //! so a sweep in that order settles most lanes of most vertices at once.
 //! The lanes are then relaxed by Gauss–Seidel sweeps over that order,
-//! forward and backward in turn, processing only the vertices whose
+//! forward and backward in turn (graph and distances renumbered by rank
+//! in that order, for locality), processing only the vertices whose
 //! distances dropped since they were last processed (a bitset indexed by
 //! rank in the order), until a sweep processes none. Processing a vertex
 //! pushes all its lanes along each of its edges with one vector add and
@@ -37,10 +38,11 @@
 //!
 //! Measured (TOSCA, the sample's bases at the default radius, one thread,
 //! a loaded 2-core machine, 8 lanes in two AVX2 registers; test `bench`):
-//! per field 0.32 → 0.12 ms on wolf0, 1.47 → 0.93 ms on dog0, 5.2 → 3.5 ms
-//! on michael0 (1.5–2.6×); with 4 lanes each vertex is processed 0.6–0.9
-//! times per field. No gain on michael0 subdivided (210K vertices): its
-//! 8-lane distances (13 MiB) are far out of cache and the sweeps become
+//! per field 0.36 → 0.13 ms on wolf0, 2.5 → 1.3 ms on dog0, 5.7 → 3.7 ms
+//! on michael0, 39 → 31 ms on michael0 subdivided (210K vertices), i.e.
+//! 1.2–2.7×; with 4 lanes each vertex is processed 0.6–1.2 times per
+//! field. The large mesh gains least: its 8-lane distances (13 MiB) are
+//! out of cache and the sweeps are
 //! memory-bound. (AVX-512 would give 8 lanes per register, but pulp
 //! dispatches to it only with its `x86-v4` feature, which would also switch
 //! faer's kernels and so the eigen-solve's rounding: not enabled.)
@@ -91,6 +93,10 @@ pub struct LaneWorkspace {
     order: Vec<u32>,
     /// `rank[v]`: position of `v` in `order`.
     rank: Vec<u32>,
+    /// The edge graph renumbered by rank (CSR).
+    offsets: Vec<u32>,
+    nbrs: Vec<u32>,
+    lens: Vec<f64>,
     /// One bit per rank: the vertex's distances dropped since it was last
     /// processed.
     bits: Vec<u64>,
@@ -111,6 +117,9 @@ impl LaneWorkspace {
             order: Vec::new(),
             rank: Vec::new(),
             bits: Vec::new(),
+            offsets: Vec::new(),
+            nbrs: Vec::new(),
+            lens: Vec::new(),
             count: Vec::new(),
             field: Vec::new(),
             processed: 0,
@@ -124,22 +133,37 @@ impl LaneWorkspace {
     }
 
     /// Relax `sources` (at most `lanes`, lane k for `sources[k]`; the other
-    /// lanes stay infinite) in sweeps over `self.order` with `simd`.
+    /// lanes stay infinite) in sweeps over `self.order` with `simd`. The
+    /// graph and the distances are renumbered by rank first: a sweep then
+    /// walks the distances in memory order and a vertex's neighbours (at
+    /// nearly its distance from the head) lie within a few rings of ranks,
+    /// in cache even on meshes whose distances are not (on michael0
+    /// subdivided, 210K vertices, the sweeps were memory-bound without).
     fn sweep<S: Simd>(&mut self, simd: S, adj: &Adjacency, sources: &[u32], lanes: usize) {
         let n = adj.n_vertices();
+        self.offsets.clear();
+        self.nbrs.clear();
+        self.lens.clear();
+        self.offsets.push(0);
+        for &v in &self.order {
+            let (nb, len) = adj.row(v as usize);
+            self.nbrs.extend(nb.iter().map(|&u| self.rank[u as usize]));
+            self.lens.extend_from_slice(len);
+            self.offsets.push(self.nbrs.len() as u32);
+        }
         self.dist.clear();
         self.dist.resize(n * lanes, f64::INFINITY);
         self.bits.clear();
         self.bits.resize(n.div_ceil(64), 0);
         for (k, &s) in sources.iter().enumerate() {
-            self.dist[s as usize * lanes + k] = 0.0;
             let r = self.rank[s as usize] as usize;
+            self.dist[r * lanes + k] = 0.0;
             self.bits[r / 64] |= 1 << (r % 64);
         }
         self.processed = simd.vectorize(Sweeps {
-            adj,
-            order: &self.order,
-            rank: &self.rank,
+            offsets: &self.offsets,
+            nbrs: &self.nbrs,
+            lens: &self.lens,
             dist: &mut self.dist,
             bits: &mut self.bits,
             regs: lanes / S::F64_LANES,
@@ -191,10 +215,11 @@ fn order_by(order: &mut Vec<u32>, rank: &mut Vec<u32>, count: &mut Vec<u32>, f: 
 
 /// The sweeps of [`LaneWorkspace::sweep`], as a pulp kernel.
 struct Sweeps<'a> {
-    adj: &'a Adjacency,
-    order: &'a [u32],
-    rank: &'a [u32],
-    /// #V × (regs · F64_LANES), vertex-major.
+    /// The graph in ranks (CSR).
+    offsets: &'a [u32],
+    nbrs: &'a [u32],
+    lens: &'a [f64],
+    /// #V × (regs · F64_LANES), by rank.
     dist: &'a mut [f64],
     bits: &'a mut [u64],
     /// SIMD registers per vertex.
@@ -207,9 +232,9 @@ impl WithSimd for Sweeps<'_> {
     #[inline(always)]
     fn with_simd<S: Simd>(self, simd: S) -> usize {
         let Sweeps {
-            adj,
-            order,
-            rank,
+            offsets,
+            nbrs,
+            lens,
             dist,
             bits,
             regs,
@@ -225,7 +250,8 @@ impl WithSimd for Sweeps<'_> {
             ($v:expr) => {{
                 let v = $v as usize;
                 processed += 1;
-                let (nb, len) = adj.row(v);
+                let (a, b) = (offsets[v] as usize, offsets[v + 1] as usize);
+                let (nb, len) = (&nbrs[a..b], &lens[a..b]);
                 for (&u, &w) in nb.iter().zip(len) {
                     let u = u as usize;
                     let w = simd.splat_f64s(w);
@@ -242,8 +268,7 @@ impl WithSimd for Sweeps<'_> {
                                 .iter()
                                 .fold(0, |a, &x| a | x);
                     }
-                    let r = rank[u] as usize;
-                    bits[r / 64] |= any << (r % 64);
+                    bits[u / 64] |= any << (u % 64);
                 }
             }};
         }
@@ -262,7 +287,7 @@ impl WithSimd for Sweeps<'_> {
                     }
                     let b = w.trailing_zeros() as usize;
                     bits[wi] &= !(1u64 << b);
-                    process!(order[wi * 64 + b]);
+                    process!(wi * 64 + b);
                 }
             } else {
                 let mut wi = words;
@@ -274,7 +299,7 @@ impl WithSimd for Sweeps<'_> {
                     }
                     let b = 63 - w.leading_zeros() as usize;
                     bits[wi - 1] &= !(1u64 << b);
-                    process!(order[(wi - 1) * 64 + b]);
+                    process!((wi - 1) * 64 + b);
                 }
             }
             if processed == before {
@@ -388,11 +413,10 @@ fn run_batch<T>(
         SimdKind::Scalar4 => ws.sweep(pulp::Scalar256b, adj, &src, lanes),
         SimdKind::Scalar1 => ws.sweep(pulp::Scalar, adj, &src, lanes),
     }
-    let n = adj.n_vertices();
     let mut field = std::mem::take(&mut ws.field);
     for (lane, &k) in batch.lanes.iter().enumerate() {
         field.clear();
-        field.extend((0..n).map(|v| ws.dist[v * lanes + lane]));
+        field.extend(ws.rank.iter().map(|&r| ws.dist[r as usize * lanes + lane]));
         out.push((k, f(k, &field)));
     }
     ws.field = field;
