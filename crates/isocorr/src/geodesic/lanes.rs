@@ -747,6 +747,56 @@ mod tests {
                 }
                 println!("{row}");
             }
+            {
+                use crate::geodesic::{BaseGeodesics, GeodesicSolver};
+                let solver = GeodesicSolver::dijkstra(adj);
+                let ids = &s.bases;
+                let est = s.diameter;
+                let full =
+                    BaseGeodesics::compute_with(&solver, ids, est, false, Parallelism::Rayon);
+                for d in [est, full.diameter] {
+                    let t_all = time(reps, &mut || {
+                        std::hint::black_box(BaseGeodesics::compute_with(
+                            &solver,
+                            ids,
+                            d,
+                            false,
+                            Parallelism::Rayon,
+                        ));
+                    });
+                    let t_unless = time(reps, &mut || {
+                        std::hint::black_box(BaseGeodesics::compute_unless_beyond(
+                            &solver,
+                            ids,
+                            d,
+                            false,
+                            Parallelism::Rayon,
+                        ));
+                    });
+                    let t_scalar = time(reps, &mut || {
+                        std::hint::black_box(map_fields_with(
+                            adj,
+                            &src,
+                            Parallelism::Rayon,
+                            0,
+                            SimdKind::Dispatch,
+                            |_, f| f[0],
+                        ));
+                    });
+                    if let crate::geodesic::Measured::Beyond { fields_run, .. } =
+                        BaseGeodesics::compute_unless_beyond(
+                            &solver,
+                            ids,
+                            d,
+                            false,
+                            Parallelism::Rayon,
+                        )
+                    {
+                        println!("  beyond: {fields_run} fields run");
+                    }
+                    println!("  diameter {d:.4}: compute_with {t_all:.1} ms, unless_beyond {t_unless:.1} ms, all scalar {t_scalar:.1} ms");
+                }
+            }
             let mut ws = LaneWorkspace::new(adj.n_vertices());
             let mut total = 0;
             for b in batches(adj, &src, 4) {

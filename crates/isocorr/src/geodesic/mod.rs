@@ -7,6 +7,11 @@
 //! for distances through a [`GeodesicSolver`] (or the Dijkstra-only
 //! [`distance_fields`] and [`BaseGeodesics::compute`]), never through a
 //! solver's internals.
+//!
+//! Edge-graph fields from many sources ([`distance_fields_with`],
+//! [`BaseGeodesics`]) are computed several at once in SIMD lanes
+//! ([`lanes`]), bit for bit the single-source Dijkstra's: any
+//! label-correcting process reaches the same rounded shortest-path sums.
 
 pub mod dijkstra;
 pub mod fast_marching;
