@@ -428,9 +428,12 @@ fn run_batch<T>(
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum SimdKind {
     Dispatch,
-    /// 4 lanes emulated in scalar code.
+    /// 4 lanes emulated in scalar code (the tests run pulp's fallbacks,
+    /// which a machine with SIMD never dispatches to).
+    #[cfg_attr(not(test), allow(dead_code))]
     Scalar4,
     /// 1 lane.
+    #[cfg_attr(not(test), allow(dead_code))]
     Scalar1,
 }
 
