@@ -13,7 +13,7 @@ mod validate;
 pub use map::{BaseMap, VertexMap};
 pub(crate) use validate::double_area as validate_double_area;
 use validate::ZERO_AREA_REL;
-pub use validate::{validate, LoadOptions, MeshWarning, Topology};
+pub use validate::{validate, validate_fast, validate_plain, LoadOptions, MeshWarning, Topology};
 
 use std::fmt;
 

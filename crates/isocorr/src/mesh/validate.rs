@@ -232,7 +232,203 @@ pub(crate) const ZERO_AREA_REL: f64 = 1e-14;
 
 /// Check a parsed mesh (SPEC §1); returns it (possibly reduced to its
 /// largest component), the warnings, and the counts found.
+///
+/// A mesh that passes with one component (the usual case) is checked in
+/// one pass over its edges ([`validate_fast`]); any other goes through
+/// [`validate_plain`], which names what is wrong. Both give the same
+/// result on every mesh (tests compare them).
 pub fn validate(
+    mesh: TriMesh,
+    opts: &LoadOptions,
+) -> Result<(TriMesh, Vec<MeshWarning>, Topology), MeshErrorKind> {
+    match validate_fast(&mesh) {
+        Some((warnings, topology)) => Ok((mesh, warnings, topology)),
+        None => validate_plain(mesh, opts),
+    }
+}
+
+/// Half-edges as `u64` keys, sorted, in rows by their smaller vertex:
+/// row `v` is `keys[start[v]..start[v + 1]]`, and a key is
+/// `max vertex << 32 | face << 3 | forward << 2 | k` for the edge from
+/// corner `k` to corner `k + 1` of `face` (`forward`: that runs from the
+/// smaller vertex to the larger). Sorting a row sorts by (max vertex,
+/// face), the order of [`sorted_half_edges`]. Needs fewer than 2^29 faces.
+fn half_edge_rows(nv: usize, faces: &[[u32; 3]]) -> (Vec<u32>, Vec<u64>) {
+    let mut start = vec![0u32; nv + 1];
+    for f in faces {
+        for k in 0..3 {
+            start[f[k].min(f[(k + 1) % 3]) as usize + 1] += 1;
+        }
+    }
+    for v in 0..nv {
+        start[v + 1] += start[v];
+    }
+    let mut keys = vec![0u64; faces.len() * 3];
+    let mut fill = start.clone();
+    for (fi, f) in faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            let slot = &mut fill[a.min(b) as usize];
+            keys[*slot as usize] =
+                (a.max(b) as u64) << 32 | (fi as u64) << 3 | ((a < b) as u64) << 2 | k as u64;
+            *slot += 1;
+        }
+    }
+    for v in 0..nv {
+        keys[start[v] as usize..start[v + 1] as usize].sort_unstable();
+    }
+    (start, keys)
+}
+
+/// [`validate`] for a mesh with no non-manifold edge, one component and a
+/// face of positive area, in one pass over the sorted half-edges; `None`
+/// for any other mesh (or 2^29 faces or more), left to [`validate_plain`].
+///
+/// Why a second path: the plain one walks the edges twice and finds each
+/// corner by searching its face; this one reads the corners from the
+/// half-edge keys and refuses early what it does not handle, which made
+/// validation of TOSCA dog0 about twice as fast.
+pub fn validate_fast(mesh: &TriMesh) -> Option<(Vec<MeshWarning>, Topology)> {
+    let nv = mesh.n_vertices();
+    let faces = &mesh.faces;
+    if faces.len() >= 1 << 29 || faces.is_empty() {
+        return None;
+    }
+    let (start, keys) = half_edge_rows(nv, faces);
+    let mut comps = DisjointSets::new(nv);
+    let mut corners = DisjointSets::new(faces.len() * 3);
+    let mut boundary = DisjointSets::new(nv);
+    let mut on_boundary = vec![false; nv];
+    let (mut edges, mut boundary_edges, mut inconsistent) = (0usize, 0usize, 0usize);
+    // the corners of a half-edge's smaller and larger vertex
+    let ends = |key: u64| -> (u32, u32) {
+        let (f, k) = ((key >> 3) as u32 & ((1 << 29) - 1), (key & 3) as u32);
+        let (here, next) = (3 * f + k, 3 * f + (k + 1) % 3);
+        if key & 4 != 0 {
+            (here, next)
+        } else {
+            (next, here)
+        }
+    };
+    for a in 0..nv {
+        let row = &keys[start[a] as usize..start[a + 1] as usize];
+        let mut i = 0;
+        while i < row.len() {
+            let b = (row[i] >> 32) as u32;
+            let mut j = i + 1;
+            while j < row.len() && (row[j] >> 32) as u32 == b {
+                j += 1;
+            }
+            edges += 1;
+            comps.union(a as u32, b);
+            match j - i {
+                1 => {
+                    boundary_edges += 1;
+                    boundary.union(a as u32, b);
+                    on_boundary[a] = true;
+                    on_boundary[b as usize] = true;
+                }
+                2 => {
+                    if (row[i] ^ row[i + 1]) & 4 == 0 {
+                        inconsistent += 1;
+                    }
+                    let (a1, b1) = ends(row[i]);
+                    let (a2, b2) = ends(row[i + 1]);
+                    corners.union(a1, a2);
+                    corners.union(b1, b2);
+                }
+                _ => return None, // non-manifold: the plain path names it
+            }
+            i = j;
+        }
+    }
+    let mut referenced = vec![false; nv];
+    for f in faces {
+        for &v in f {
+            referenced[v as usize] = true;
+        }
+    }
+    let mut components = 0;
+    let mut n_ref = 0;
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for (v, (&used, &p)) in referenced.iter().zip(&mesh.positions).enumerate() {
+        if used {
+            n_ref += 1;
+            components += (comps.find(v as u32) == v as u32) as usize;
+            // the bounding box of TriMesh::bounding_box: over the vertices
+            // faces use (min and max do not depend on the order)
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+    }
+    if components != 1 {
+        return None;
+    }
+    // TriMesh::zero_area_faces, with the same bounding box
+    let diag2: f64 = (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum();
+    let threshold = ZERO_AREA_REL * diag2;
+    let zero: Vec<u32> = (0..faces.len() as u32)
+        .filter(|&f| 0.5 * double_area(&mesh.positions, &faces[f as usize]) <= threshold)
+        .collect();
+    if zero.len() == faces.len() {
+        return None;
+    }
+    let mut fans = vec![0u32; nv];
+    for (f, face) in faces.iter().enumerate() {
+        for (k, &v) in face.iter().enumerate() {
+            let c = 3 * f as u32 + k as u32;
+            fans[v as usize] += (corners.find(c) == c) as u32;
+        }
+    }
+    let pinched: Vec<u32> = (0..nv as u32).filter(|&v| fans[v as usize] > 1).collect();
+    let boundary_loops = (0..nv as u32)
+        .filter(|&v| on_boundary[v as usize] && boundary.find(v) == v)
+        .count();
+
+    let mut warnings = Vec::new();
+    if n_ref < nv {
+        warnings.push(MeshWarning::UnreferencedVertices { count: nv - n_ref });
+    }
+    if !zero.is_empty() {
+        warnings.push(MeshWarning::ZeroAreaFaces {
+            count: zero.len(),
+            first: zero.iter().take(10).copied().collect(),
+        });
+    }
+    if !pinched.is_empty() {
+        warnings.push(MeshWarning::PinchedVertices {
+            vertices: pinched.clone(),
+        });
+    }
+    if inconsistent > 0 {
+        warnings.push(MeshWarning::InconsistentOrientation {
+            edges: inconsistent,
+        });
+    }
+    let chi = n_ref as i64 - edges as i64 + faces.len() as i64;
+    let genus =
+        (pinched.is_empty() && inconsistent == 0).then(|| (2 - chi - boundary_loops as i64) / 2);
+    let topology = Topology {
+        referenced_vertices: n_ref,
+        edges,
+        boundary_edges,
+        boundary_loops,
+        components,
+        euler_characteristic: chi,
+        genus,
+        pinched_vertices: pinched.len(),
+        zero_area_faces: zero.len(),
+        inconsistent_edges: inconsistent,
+    };
+    Some((warnings, topology))
+}
+
+/// [`validate`] the plain way, for every mesh: the checks one after the
+/// other, each naming what it finds. The same result as [`validate`],
+/// slower on the meshes [`validate_fast`] takes.
+pub fn validate_plain(
     mut mesh: TriMesh,
     opts: &LoadOptions,
 ) -> Result<(TriMesh, Vec<MeshWarning>, Topology), MeshErrorKind> {
@@ -451,6 +647,133 @@ mod tests {
         odd.push([0, 1, 9999]);
         for faces in [creature, odd, vec![]] {
             assert_eq!(sorted_half_edges(&faces), plain(&faces));
+        }
+    }
+
+    /// Meshes with what validation reports: boundaries, pinched vertices,
+    /// zero-area faces, flipped faces, unused vertices.
+    fn odd_meshes() -> Vec<(&'static str, TriMesh)> {
+        let mut out = vec![
+            ("creature", synth::creature(&synth::Pose::numbered(1))),
+            ("sphere", synth::uv_sphere(1.0, 12, 16)),
+            ("torus", synth::torus(2.0, 0.7, 20, 12)),
+            ("grid", synth::plane_grid(6, 5, 1.0, 1.0)),
+            ("cylinder", synth::cylinder(1.0, 2.0, 12, 4)),
+        ];
+        let mut flipped = synth::uv_sphere(1.0, 8, 10);
+        flipped.faces[3].swap(0, 1);
+        flipped.faces[17].swap(1, 2);
+        out.push(("flipped faces", flipped));
+        let mut unused = synth::torus(2.0, 0.7, 10, 8);
+        unused.positions.push([5.0, 5.0, 5.0]);
+        unused.positions.insert(0, [0.0; 3]);
+        unused.faces.iter_mut().flatten().for_each(|v| *v += 1);
+        out.push(("unused vertices", unused));
+        // two tetrahedra sharing vertex 0 (two closed fans), and a grid
+        // with a zero-area sliver and a pinch of two open fans
+        let tet = |o: [f64; 3], s: f64| -> Vec<[f64; 3]> {
+            vec![
+                [o[0] + s, o[1], o[2]],
+                [o[0], o[1] + s, o[2]],
+                [o[0], o[1], o[2] + s],
+            ]
+        };
+        let mut pos = vec![[0.0; 3]];
+        pos.extend(tet([0.0; 3], 1.0));
+        pos.extend(tet([0.0; 3], -1.0));
+        let faces = vec![
+            [0, 2, 1],
+            [0, 1, 3],
+            [0, 3, 2],
+            [1, 2, 3],
+            [0, 5, 4],
+            [0, 4, 6],
+            [0, 6, 5],
+            [4, 5, 6],
+        ];
+        out.push((
+            "pinched tetrahedra",
+            TriMesh {
+                positions: pos,
+                faces,
+            },
+        ));
+        let mut sliver = synth::plane_grid(4, 4, 1.0, 1.0);
+        let a = sliver.positions.len() as u32;
+        sliver.positions.push([0.5, 0.0, 0.0]);
+        sliver.positions.push([0.25, 0.0, 0.0]);
+        sliver.positions.push([2.0, 2.0, 0.0]);
+        sliver.faces.push([0, a, a + 1]); // collinear: zero area
+        sliver.faces.push([0, a + 2, a + 1]);
+        out.push(("sliver and pinch", sliver));
+        out
+    }
+
+    #[test]
+    fn fast_validation_finds_what_the_plain_one_finds() {
+        let mut meshes = odd_meshes();
+        let dog = std::env::var_os("ISOCORR_DATA")
+            .map(std::path::PathBuf::from)
+            .unwrap_or_else(|| {
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data")
+            })
+            .join("tosca/dog0.off");
+        if dog.is_file() {
+            let m = crate::mesh::io::read_mesh(&dog, &LoadOptions::default()).unwrap();
+            meshes.push(("dog0", m.mesh));
+        } else {
+            eprintln!("SKIPPED: {} not found (set ISOCORR_DATA)", dog.display());
+        }
+        let mut seen = [false; 5];
+        for (name, m) in meshes {
+            let (warnings, topology) =
+                validate_fast(&m).unwrap_or_else(|| panic!("{name}: the fast path refused it"));
+            let (kept, plain_warnings, plain_topology) =
+                validate_plain(m.clone(), &LoadOptions::default()).unwrap();
+            assert_eq!(kept, m, "{name}");
+            assert_eq!(warnings, plain_warnings, "{name}");
+            assert_eq!(topology, plain_topology, "{name}");
+            for w in &warnings {
+                let k = match w {
+                    MeshWarning::UnreferencedVertices { .. } => 0,
+                    MeshWarning::ZeroAreaFaces { .. } => 1,
+                    MeshWarning::PinchedVertices { .. } => 2,
+                    MeshWarning::InconsistentOrientation { .. } => 3,
+                    _ => continue,
+                };
+                seen[k] = true;
+            }
+            seen[4] |= topology.boundary_loops > 1;
+        }
+        // every kind of finding was there to be found
+        assert_eq!(seen, [true; 5]);
+    }
+
+    #[test]
+    fn fast_validation_leaves_every_refusal_to_the_plain_one() {
+        let tri = |faces: Vec<[u32; 3]>, n: usize| TriMesh {
+            positions: (0..n)
+                .map(|i| [i as f64, (i * i % 7) as f64, (i % 3) as f64])
+                .collect(),
+            faces,
+        };
+        let cases = [
+            (
+                "non-manifold edge",
+                tri(vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]], 5),
+            ),
+            ("two components", tri(vec![[0, 1, 2], [3, 4, 5]], 6)),
+            (
+                "no positive area",
+                TriMesh {
+                    positions: vec![[0.0; 3], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]],
+                    faces: vec![[0, 1, 2]],
+                },
+            ),
+        ];
+        for (name, m) in cases {
+            assert!(validate_fast(&m).is_none(), "{name}");
+            assert!(validate(m, &LoadOptions::default()).is_err(), "{name}");
         }
     }
 }

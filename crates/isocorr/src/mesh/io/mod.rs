@@ -7,6 +7,7 @@
 //! coordinates and face indices; topological checks (non-manifold edges,
 //! components, pinched vertices) follow in [`crate::mesh::validate`].
 
+mod fast;
 mod obj;
 mod off;
 mod ply;
@@ -389,6 +390,25 @@ pub fn parse_bytes_with_warnings(
     if bytes.iter().all(|b| b.is_ascii_whitespace()) {
         return Err(MeshErrorKind::Empty);
     }
+    let fast = match format {
+        Format::Off => fast::off(bytes).map(|m| (m, Vec::new())),
+        Format::Obj => fast::obj(bytes).map(|m| (m, Vec::new())),
+        Format::Ply => ply::parse_fast(bytes),
+    };
+    match fast {
+        Some(read) => Ok(read),
+        None => parse_bytes_plain(bytes, format),
+    }
+}
+
+/// [`parse_bytes_with_warnings`] without the fast paths: the readers that
+/// name every problem (the fast paths hand every file they do not take to
+/// these, and must read the files they take as these do). The same result
+/// as [`parse_bytes_with_warnings`], slower; for tests and measurements.
+pub fn parse_bytes_plain(
+    bytes: &[u8],
+    format: Format,
+) -> Result<(TriMesh, Vec<MeshWarning>), MeshErrorKind> {
     let mut raw = match format {
         Format::Off => off::parse(bytes)?,
         Format::Obj => obj::parse(bytes)?,

@@ -73,8 +73,18 @@ fn as_indices(p: &Property) -> Option<Vec<i64>> {
     })
 }
 
-pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
-    let bytes = strip_bom(bytes);
+/// The header read, its length in bytes, its line count, and the face
+/// list's name; with the checks both readers make before the payload
+/// (counts against the file size, x/y/z, the face list).
+struct Head<'a> {
+    parser: Parser<DefaultElement>,
+    reader: Reader<Cursor<&'a [u8]>>,
+    header: ply_rs_bw::ply::Header,
+    header_len: u64,
+    face_prop: &'static str,
+}
+
+fn read_head(bytes: &[u8]) -> Result<Head<'_>, MeshErrorKind> {
     if !bytes.starts_with(b"ply") {
         return Err(MeshErrorKind::BadHeader {
             loc: Location { line: Some(1) },
@@ -138,7 +148,24 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
             loc: Location { line: None },
             message: "no 'face' element with a 'vertex_indices' list".into(),
         })?;
+    Ok(Head {
+        parser,
+        reader,
+        header,
+        header_len,
+        face_prop,
+    })
+}
 
+pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
+    let bytes = strip_bom(bytes);
+    let Head {
+        parser,
+        mut reader,
+        header,
+        header_len,
+        face_prop,
+    } = read_head(bytes)?;
     // Sizes are checked here, before the parser runs, so that a short file
     // is told apart from a malformed one by what we count, not by the
     // parser's wording; what the parser then reports is a syntax error.
@@ -188,6 +215,140 @@ pub(super) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
     }
     raw.warnings.extend(trailing);
     Ok(raw)
+}
+
+/// A binary PLY read straight from its bytes, or `None` for the plain
+/// reader (an ASCII file, or anything the plain reader would refuse).
+///
+/// Why by hand: `ply-rs-bw`'s payload reader builds a map from property
+/// name to value for every element (on TOSCA dog0, 29 ms and 39 MiB where
+/// the OFF of the same mesh took 15 ms and 10 MiB). The header still comes
+/// from `ply-rs-bw` and the same checks as the plain reader's; the payload
+/// is walked as [`check_binary_size`] walks it, decoding only x, y, z and
+/// the face list. Like the text fast paths it takes only what the plain
+/// reader reads without complaint (its one warning, data after the last
+/// element, it gives the same), so every error still comes from there.
+pub(super) fn parse_fast(bytes: &[u8]) -> Option<(TriMesh, Vec<MeshWarning>)> {
+    let bytes = strip_bom(bytes);
+    let head = read_head(bytes).ok()?;
+    let big = match head.header.encoding {
+        Encoding::Ascii => return None,
+        Encoding::BinaryBigEndian => true,
+        Encoding::BinaryLittleEndian => false,
+    };
+    let payload = &bytes[head.header_len as usize..];
+    let nv = head.header.elements.get("vertex")?.count;
+    let nf = head.header.elements.get("face")?.count;
+    let mut positions = Vec::with_capacity(nv);
+    let mut faces = Vec::with_capacity(nf);
+    let mut corners = Vec::with_capacity(8);
+    let mut pos = 0usize;
+    for (name, e) in &head.header.elements {
+        // what each property is to us: a coordinate, the corners, or
+        // bytes to step over
+        let role: Vec<(Option<usize>, bool, &PropertyType)> = e
+            .properties
+            .iter()
+            .map(|(prop, p)| {
+                let coord = (name == "vertex")
+                    .then(|| ["x", "y", "z"].iter().position(|c| c == prop))
+                    .flatten();
+                let corners = name == "face" && prop == head.face_prop;
+                (coord, corners, &p.data_type)
+            })
+            .collect();
+        for _ in 0..e.count {
+            let mut p = [0.0; 3];
+            for &(coord, is_corners, t) in &role {
+                match t {
+                    PropertyType::Scalar(st) => {
+                        let size = scalar_size(st) as usize;
+                        let b = payload.get(pos..pos + size)?;
+                        if let Some(k) = coord {
+                            p[k] = scalar_f64(b, st, big)?;
+                        }
+                        if is_corners {
+                            return None; // not a list
+                        }
+                        pos += size;
+                    }
+                    PropertyType::List(count_type, item) => {
+                        let size = scalar_size(count_type) as usize;
+                        let n =
+                            list_length(payload.get(pos..pos + size)?, count_type, big)?.ok()?;
+                        pos += size;
+                        let item_size = scalar_size(item) as usize;
+                        let len = usize::try_from(n).ok()?.checked_mul(item_size)?;
+                        let b = payload.get(pos..pos.checked_add(len)?)?;
+                        if coord.is_some() {
+                            return None; // a coordinate must be a number
+                        }
+                        if is_corners {
+                            corners.clear();
+                            for c in b.chunks_exact(item_size) {
+                                let i = scalar_index(c, item, big)?;
+                                corners.push(u32::try_from(i).ok().filter(|&i| (i as usize) < nv)?);
+                            }
+                            super::fast::push_polygon(&corners, &mut faces)?;
+                        }
+                        pos += len;
+                    }
+                }
+            }
+            if name == "vertex" {
+                check_finite(p, positions.len(), Location { line: None }).ok()?;
+                positions.push(p);
+            }
+        }
+    }
+    if faces.is_empty() {
+        return None;
+    }
+    let trailing = (pos < payload.len()).then(|| MeshWarning::TrailingData {
+        amount: payload.len() - pos,
+        unit: "byte(s)",
+        first_line: None,
+    });
+    Some((TriMesh { positions, faces }, trailing.into_iter().collect()))
+}
+
+/// A binary scalar of type `t` as f64 (exact for every PLY type).
+fn scalar_f64(b: &[u8], t: &ScalarType, big: bool) -> Option<f64> {
+    Some(match t {
+        ScalarType::Float => f32::from_bits(word(b, big)? as u32) as f64,
+        ScalarType::Double => f64::from_bits(word(b, big)?),
+        _ => scalar_index(b, t, big)? as f64,
+    })
+}
+
+/// A binary integer scalar of type `t`; `None` for a float type.
+fn scalar_index(b: &[u8], t: &ScalarType, big: bool) -> Option<i64> {
+    let w = word(b, big)?;
+    Some(match t {
+        ScalarType::Char => w as u8 as i8 as i64,
+        ScalarType::UChar => w as u8 as i64,
+        ScalarType::Short => w as u16 as i16 as i64,
+        ScalarType::UShort => w as u16 as i64,
+        ScalarType::Int => w as u32 as i32 as i64,
+        ScalarType::UInt => w as u32 as i64,
+        ScalarType::Float | ScalarType::Double => return None,
+    })
+}
+
+/// The 1, 2, 4 or 8 bytes `b` as an unsigned number in the file's byte
+/// order.
+#[inline]
+fn word(b: &[u8], big: bool) -> Option<u64> {
+    Some(match (b.len(), big) {
+        (1, _) => b[0] as u64,
+        (2, false) => u16::from_le_bytes(b.try_into().ok()?) as u64,
+        (2, true) => u16::from_be_bytes(b.try_into().ok()?) as u64,
+        (4, false) => u32::from_le_bytes(b.try_into().ok()?) as u64,
+        (4, true) => u32::from_be_bytes(b.try_into().ok()?) as u64,
+        (8, false) => u64::from_le_bytes(b.try_into().ok()?),
+        (8, true) => u64::from_be_bytes(b.try_into().ok()?),
+        _ => return None,
+    })
 }
 
 /// The name of `count` elements called `name`, for messages.

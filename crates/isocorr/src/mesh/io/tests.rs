@@ -583,3 +583,264 @@ fn arrays_are_checked_like_files() {
     f2.extend(tri(&tet).iter().map(|f| f.map(|i| i + 4)));
     assert!(refuse(two, f2).contains("2 connected components"));
 }
+
+// ------------------------------------------------- fast paths = plain ones
+
+/// The real meshes the fast paths are checked on (those present).
+fn real_files() -> Vec<PathBuf> {
+    let dir = std::env::var_os("ISOCORR_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
+    let files: Vec<PathBuf> = [
+        "tosca/dog0.off",
+        "tosca/wolf0.off",
+        "faust/tr_reg_000.off",
+        "scape/mesh000.off",
+        "horse_gallop/horse-gallop-0001.obj",
+        "pdance/pdance-001.obj",
+    ]
+    .iter()
+    .map(|r| dir.join(r))
+    .filter(|p| p.is_file())
+    .collect();
+    if files.is_empty() {
+        eprintln!(
+            "SKIPPED: no real data in {} (set ISOCORR_DATA)",
+            dir.display()
+        );
+    }
+    files
+}
+
+/// Equal to the bit: positions compared as bit patterns (`==` on f64
+/// would let -0.0 pass for 0.0), faces as they are.
+fn assert_same_bits(fast: &TriMesh, plain: &TriMesh, what: &str) {
+    let bits = |m: &TriMesh| -> Vec<[u64; 3]> {
+        m.positions.iter().map(|p| p.map(f64::to_bits)).collect()
+    };
+    assert_eq!(
+        fast.n_vertices(),
+        plain.n_vertices(),
+        "{what}: vertex count"
+    );
+    assert!(bits(fast) == bits(plain), "{what}: positions differ");
+    assert!(fast.faces == plain.faces, "{what}: faces differ");
+}
+
+/// The fast path's mesh and warnings for `bytes`, which it must take, and
+/// the plain reader's; they must agree to the bit.
+fn fast_equals_plain(bytes: &[u8], format: Format, what: &str) {
+    let fast = match format {
+        Format::Off => fast::off(bytes).map(|m| (m, Vec::new())),
+        Format::Obj => fast::obj(bytes).map(|m| (m, Vec::new())),
+        Format::Ply => ply::parse_fast(bytes),
+    };
+    let (fast, fast_warnings) = fast.unwrap_or_else(|| panic!("{what}: the fast path refused it"));
+    let (plain, plain_warnings) = parse_bytes_plain(bytes, format).unwrap();
+    assert_same_bits(&fast, &plain, what);
+    assert_eq!(fast_warnings, plain_warnings, "{what}: warnings");
+}
+
+#[test]
+fn fast_readers_read_real_files_and_their_conversions_as_the_plain_ones() {
+    for path in real_files() {
+        let name = path.display().to_string();
+        let bytes = std::fs::read(&path).unwrap();
+        let format = Format::from_extension(&path).unwrap();
+        fast_equals_plain(&bytes, format, &name);
+        let m = parse_bytes_plain(&bytes, format).unwrap().0;
+        fast_equals_plain(&to_off(&m), Format::Off, &format!("{name} as OFF"));
+        fast_equals_plain(&to_obj(&m), Format::Obj, &format!("{name} as OBJ"));
+        for enc in [
+            PlyEncoding::BinaryLittleEndian,
+            PlyEncoding::BinaryBigEndian,
+        ] {
+            fast_equals_plain(
+                &to_ply(&m, enc),
+                Format::Ply,
+                &format!("{name} as {enc:?} PLY"),
+            );
+        }
+    }
+}
+
+#[test]
+fn fast_readers_read_every_dress_as_the_plain_ones() {
+    let m = synth::creature(&synth::Pose::numbered(3));
+    fast_equals_plain(&to_off(&m), Format::Off, "creature OFF");
+    fast_equals_plain(&to_obj(&m), Format::Obj, "creature OBJ");
+    // comments, blank lines, CRLF, a BOM, counts on the keyword line,
+    // colours after coordinates, extra face numbers, polygons
+    let off = "\u{feff}# c\r\nCOFF 7 2 0 # counts\r\n\r\n0 0 0 1 1 1 1\n1 0 0\n\t1 1 0\n0 1 0\x0b# x\n2 0 0\n2 1 0\n9 9 9\n4 0 1 2 3 7 7\n# q\n4 1 4 5 2\n";
+    fast_equals_plain(off.as_bytes(), Format::Off, "dressed OFF");
+    let forms = "OFF\n3 1\n1e-3 -2.5E+2 +.5\n1. -0 0\n0 1 0\n3 +0 1 002\n";
+    fast_equals_plain(forms.as_bytes(), Format::Off, "number forms");
+    // a/b/c corners, negative indices, a polygon, other statements,
+    // a face before the last vertex it names
+    let obj = "# obj\r\nmtllib a.mtl\nv 0 0 0\nv 1 0 0 1.0\nvn 0 0 1\nvt 0 0\nf 1/1/1 -1//1 3\nv 0 1 0\ng x\ns off\nf 2/1 -1 4 1\nv 0 0 1\nusemtl m\nf +2 3 4\n";
+    fast_equals_plain(obj.as_bytes(), Format::Obj, "dressed OBJ");
+    // PLY: float and double coordinates, u8/i32/u32 list counts, i32/u32
+    // indices, extra properties and an extra element, both byte orders
+    let s = synth::uv_sphere(1.0, 6, 8);
+    for big in [false, true] {
+        for (count, index) in [
+            ("uchar", "int"),
+            ("int", "uint"),
+            ("uint", "int"),
+            ("ushort", "uint"),
+        ] {
+            for extra in [false, true] {
+                let bytes = custom_ply(&s, big, count, index, extra);
+                fast_equals_plain(
+                    &bytes,
+                    Format::Ply,
+                    &format!("PLY {big} {count} {index} {extra}"),
+                );
+            }
+        }
+    }
+    // data after the last element: the same warning
+    let mut bin = to_ply(&s, PlyEncoding::BinaryLittleEndian);
+    bin.extend([0u8; 5]);
+    fast_equals_plain(&bin, Format::Ply, "PLY with trailing bytes");
+}
+
+/// A binary PLY of `m` with float x, double y, float z, `vertex_indices`
+/// as a `count`-counted list of `index` (PLY type names); with `extra`, a
+/// colour and a normal on each vertex, a flag after each face's list and
+/// an `edge` element before the faces.
+fn custom_ply(m: &TriMesh, big: bool, count: &str, index: &str, extra: bool) -> Vec<u8> {
+    let enc = if big {
+        "binary_big_endian"
+    } else {
+        "binary_little_endian"
+    };
+    let mut head = format!(
+        "ply\nformat {enc} 1.0\ncomment made by a test\nelement vertex {}\n",
+        m.n_vertices()
+    );
+    head += "property float x\n";
+    if extra {
+        head += "property uchar red\n";
+    }
+    head += "property double y\nproperty float z\n";
+    if extra {
+        head += "property float nx\nelement edge 2\nproperty int vertex1\nproperty int vertex2\n";
+    }
+    head += &format!(
+        "element face {}\nproperty list {count} {index} vertex_indices\n",
+        m.n_faces()
+    );
+    if extra {
+        head += "property short flags\n";
+    }
+    head += "end_header\n";
+    let mut b = head.into_bytes();
+    macro_rules! put {
+        ($v:expr) => {
+            if big {
+                b.extend($v.to_be_bytes())
+            } else {
+                b.extend($v.to_le_bytes())
+            }
+        };
+    }
+    for p in &m.positions {
+        put!(p[0] as f32);
+        if extra {
+            put!(200u8);
+        }
+        put!(p[1]);
+        put!(p[2] as f32);
+        if extra {
+            put!(-1.5f32);
+        }
+    }
+    if extra {
+        for e in [[0i32, 1], [1, 2]] {
+            put!(e[0]);
+            put!(e[1]);
+        }
+    }
+    for f in &m.faces {
+        match count {
+            "uchar" => put!(3u8),
+            "ushort" => put!(3u16),
+            "int" => put!(3i32),
+            _ => put!(3u32),
+        }
+        for &v in f {
+            if index == "int" {
+                put!(v as i32)
+            } else {
+                put!(v)
+            }
+        }
+        if extra {
+            put!(-7i16);
+        }
+    }
+    b
+}
+
+#[test]
+fn fast_readers_leave_every_problem_to_the_plain_ones() {
+    // each of these the plain reader refuses or warns about; the fast path
+    // must not take it (so the error, and its line, are the plain one's)
+    let off_cases = [
+        TET.replace("3 1 2 3", "3 1 2 4"),     // index out of range
+        TET.replace("3 1 2 3", "3 1 -2 3"),    // negative index
+        TET.replace("3 1 2 3", "3 1 2 1"),     // repeated index
+        TET.replace("3 1 2 3", "2 1 2"),       // too few corners
+        TET.replace("3 1 2 3", "4 1 2 3"),     // count beyond the line
+        TET.replace("0 1 0\n", "0 one 0\n"),   // not a number
+        TET.replace("1 0 0\n", "1 nan 0\n"),   // not finite
+        TET.replace("0 0 1\n", "0 0 1e200\n"), // too large
+        TET.replace("0 0 1\n", "0 0\n"),       // two coordinates
+        format!("{TET}3 0 1 2\n"),             // lines after the last face
+        TET[..TET.find("3 0 1 3").unwrap()].to_string(), // truncated
+        TET.replace("OFF\n", "OFX\n"),         // not OFF
+        TET.replace("4 4 0", "4 0 0"),         // no faces
+        TET.replace("1 0 0\n", "1\u{a0}0 0\n"), // non-ASCII (decoded by the plain reader)
+    ];
+    for (i, off) in off_cases.iter().enumerate() {
+        assert!(fast::off(off.as_bytes()).is_none(), "OFF case {i}: {off:?}");
+        assert!(
+            parse_bytes_plain(off.as_bytes(), Format::Off).map_or(true, |r| !r.1.is_empty())
+                || i == 13,
+            "OFF case {i} is not a problem for the plain reader"
+        );
+    }
+    let obj_cases = [
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n", // past the last vertex
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -1 -2 -4\n", // relative, before the first
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n", // 0 is no OBJ index
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 1\n", // repeated
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n",   // too few
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 x 3\n", // not a number
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf /1 2 3\n", // no vertex index
+        "v 0 0 0\nv inf 0 0\nv 0 1 0\nf 1 2 3\n", // not finite
+        "v 0 0 0\nv 1 0\nv 0 1 0\nf 1 2 3\n",   // two coordinates
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\n",          // no face
+    ];
+    for (i, obj) in obj_cases.iter().enumerate() {
+        assert!(fast::obj(obj.as_bytes()).is_none(), "OBJ case {i}: {obj:?}");
+        assert!(
+            parse_bytes_plain(obj.as_bytes(), Format::Obj).is_err(),
+            "OBJ case {i}"
+        );
+    }
+    let s = synth::uv_sphere(1.0, 6, 8);
+    let le = to_ply(&s, PlyEncoding::BinaryLittleEndian);
+    let mut bad_index = custom_ply(&s, false, "uchar", "int", false);
+    let n = bad_index.len();
+    bad_index[n - 4..].copy_from_slice(&(s.n_vertices() as i32).to_le_bytes());
+    let ply_cases: Vec<Vec<u8>> = vec![
+        le[..le.len() - 7].to_vec(),    // truncated
+        bad_index,                      // index out of range
+        to_ply(&s, PlyEncoding::Ascii), // ASCII: the plain reader's
+    ];
+    for (i, ply) in ply_cases.iter().enumerate() {
+        assert!(ply::parse_fast(ply).is_none(), "PLY case {i}");
+    }
+}
