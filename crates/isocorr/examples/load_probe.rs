@@ -4,11 +4,16 @@
 //!
 //! ```text
 //! cargo run --release -p isocorr --example load_probe -- MESH [REPS]
+//! cargo run --release -p isocorr --example load_probe -- --loop plain|fast MESH N
 //! cargo run --release -p isocorr --example load_probe -- --write MESH DIR
 //! ```
 //!
-//! `--write` writes MESH as DIR/mesh.obj, mesh-le.ply, mesh-be.ply and
-//! mesh-ascii.ply, for timing the other formats on the same mesh.
+//! `--loop` reads, parses and validates MESH N times the plain way (the
+//! readers and validation without their fast paths) or the usual way, and
+//! nothing else: for `perf stat -e task-clock`, which counts CPU time and
+//! so is steadier than wall time on a busy machine. `--write` writes MESH
+//! as DIR/mesh.obj, mesh-le.ply, mesh-be.ply and mesh-ascii.ply, for timing
+//! the other formats on the same mesh.
 
 use isocorr::mesh::io::{
     parse_bytes, parse_bytes_plain, read_mesh, to_obj, to_ply, write_atomic, Format, PlyEncoding,
@@ -49,6 +54,21 @@ fn main() {
         ];
         for (name, bytes) in files {
             write_atomic(&dir.join(name), &bytes).expect("write");
+        }
+        return;
+    }
+    if args.first().map(String::as_str) == Some("--loop") {
+        let path = Path::new(&args[2]);
+        let format = Format::from_extension(path).expect("a .off, .obj or .ply file");
+        let n: usize = args[3].parse().expect("N");
+        for _ in 0..n {
+            let bytes = std::fs::read(path).expect("read");
+            std::hint::black_box(if args[1] == "plain" {
+                let m = parse_bytes_plain(&bytes, format).expect("parse").0;
+                validate_plain(m, &opts).expect("valid").0
+            } else {
+                read_mesh(path, &opts).expect("load").mesh
+            });
         }
         return;
     }

@@ -4,6 +4,7 @@
 
 use super::io::MeshErrorKind;
 use super::TriMesh;
+use crate::Parallelism;
 use std::fmt;
 
 /// How to treat inputs that can be repaired while loading.
@@ -241,7 +242,7 @@ pub fn validate(
     mesh: TriMesh,
     opts: &LoadOptions,
 ) -> Result<(TriMesh, Vec<MeshWarning>, Topology), MeshErrorKind> {
-    match validate_fast(&mesh) {
+    match validate_fast(&mesh, Parallelism::Rayon) {
         Some((warnings, topology)) => Ok((mesh, warnings, topology)),
         None => validate_plain(mesh, opts),
     }
@@ -286,16 +287,75 @@ fn half_edge_rows(nv: usize, faces: &[[u32; 3]]) -> (Vec<u32>, Vec<u64>) {
 ///
 /// Why a second path: the plain one walks the edges twice and finds each
 /// corner by searching its face; this one reads the corners from the
-/// half-edge keys and refuses early what it does not handle, which made
-/// validation of TOSCA dog0 about twice as fast.
-pub fn validate_fast(mesh: &TriMesh) -> Option<(Vec<MeshWarning>, Topology)> {
-    let nv = mesh.n_vertices();
+/// half-edge keys, refuses early what it does not handle, and does the
+/// edge work and the vertex/face work (components, zero-area faces) on two
+/// threads when `par` has them. The result does not depend on `par`.
+pub fn validate_fast(mesh: &TriMesh, par: Parallelism) -> Option<(Vec<MeshWarning>, Topology)> {
     let faces = &mesh.faces;
     if faces.len() >= 1 << 29 || faces.is_empty() {
         return None;
     }
+    let (edges, vertices) = par.join(|| edge_checks(mesh), || vertex_checks(mesh));
+    let (edges, vertices) = (edges?, vertices?);
+    let mut warnings = Vec::new();
+    let n_ref = vertices.referenced;
+    if n_ref < mesh.n_vertices() {
+        warnings.push(MeshWarning::UnreferencedVertices {
+            count: mesh.n_vertices() - n_ref,
+        });
+    }
+    let zero = vertices.zero_area;
+    if !zero.is_empty() {
+        warnings.push(MeshWarning::ZeroAreaFaces {
+            count: zero.len(),
+            first: zero.iter().take(10).copied().collect(),
+        });
+    }
+    let pinched = edges.pinched;
+    if !pinched.is_empty() {
+        warnings.push(MeshWarning::PinchedVertices {
+            vertices: pinched.clone(),
+        });
+    }
+    let inconsistent = edges.inconsistent;
+    if inconsistent > 0 {
+        warnings.push(MeshWarning::InconsistentOrientation {
+            edges: inconsistent,
+        });
+    }
+    let chi = n_ref as i64 - edges.edges as i64 + faces.len() as i64;
+    let genus = (pinched.is_empty() && inconsistent == 0)
+        .then(|| (2 - chi - edges.boundary_loops as i64) / 2);
+    let topology = Topology {
+        referenced_vertices: n_ref,
+        edges: edges.edges,
+        boundary_edges: edges.boundary_edges,
+        boundary_loops: edges.boundary_loops,
+        components: 1,
+        euler_characteristic: chi,
+        genus,
+        pinched_vertices: pinched.len(),
+        zero_area_faces: zero.len(),
+        inconsistent_edges: inconsistent,
+    };
+    Some((warnings, topology))
+}
+
+/// What [`edge_checks`] counts.
+struct EdgeFindings {
+    edges: usize,
+    boundary_edges: usize,
+    boundary_loops: usize,
+    inconsistent: usize,
+    pinched: Vec<u32>,
+}
+
+/// Edges, boundary edges and loops, orientation and pinched vertices, from
+/// the sorted half-edges; `None` at a non-manifold edge.
+fn edge_checks(mesh: &TriMesh) -> Option<EdgeFindings> {
+    let nv = mesh.n_vertices();
+    let faces = &mesh.faces;
     let (start, keys) = half_edge_rows(nv, faces);
-    let mut comps = DisjointSets::new(nv);
     let mut corners = DisjointSets::new(faces.len() * 3);
     let mut boundary = DisjointSets::new(nv);
     let mut on_boundary = vec![false; nv];
@@ -320,7 +380,6 @@ pub fn validate_fast(mesh: &TriMesh) -> Option<(Vec<MeshWarning>, Topology)> {
                 j += 1;
             }
             edges += 1;
-            comps.union(a as u32, b);
             match j - i {
                 1 => {
                     boundary_edges += 1;
@@ -342,14 +401,48 @@ pub fn validate_fast(mesh: &TriMesh) -> Option<(Vec<MeshWarning>, Topology)> {
             i = j;
         }
     }
+    let mut fans = vec![0u32; nv];
+    for (f, face) in faces.iter().enumerate() {
+        for (k, &v) in face.iter().enumerate() {
+            let c = 3 * f as u32 + k as u32;
+            fans[v as usize] += (corners.find(c) == c) as u32;
+        }
+    }
+    let pinched = (0..nv as u32).filter(|&v| fans[v as usize] > 1).collect();
+    let boundary_loops = (0..nv as u32)
+        .filter(|&v| on_boundary[v as usize] && boundary.find(v) == v)
+        .count();
+    Some(EdgeFindings {
+        edges,
+        boundary_edges,
+        boundary_loops,
+        inconsistent,
+        pinched,
+    })
+}
+
+/// What [`vertex_checks`] finds.
+struct VertexFindings {
+    /// Vertices faces use.
+    referenced: usize,
+    /// The zero-area faces.
+    zero_area: Vec<u32>,
+}
+
+/// Referenced vertices and zero-area faces; `None` unless the faces form
+/// one component and one has positive area.
+fn vertex_checks(mesh: &TriMesh) -> Option<VertexFindings> {
+    let (nv, faces) = (mesh.n_vertices(), &mesh.faces);
+    let mut comps = DisjointSets::new(nv);
     let mut referenced = vec![false; nv];
     for f in faces {
+        comps.union(f[0], f[1]);
+        comps.union(f[1], f[2]);
         for &v in f {
             referenced[v as usize] = true;
         }
     }
-    let mut components = 0;
-    let mut n_ref = 0;
+    let (mut components, mut n_ref) = (0, 0);
     let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
     for (v, (&used, &p)) in referenced.iter().zip(&mesh.positions).enumerate() {
         if used {
@@ -369,60 +462,13 @@ pub fn validate_fast(mesh: &TriMesh) -> Option<(Vec<MeshWarning>, Topology)> {
     // TriMesh::zero_area_faces, with the same bounding box
     let diag2: f64 = (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum();
     let threshold = ZERO_AREA_REL * diag2;
-    let zero: Vec<u32> = (0..faces.len() as u32)
+    let zero_area: Vec<u32> = (0..faces.len() as u32)
         .filter(|&f| 0.5 * double_area(&mesh.positions, &faces[f as usize]) <= threshold)
         .collect();
-    if zero.len() == faces.len() {
-        return None;
-    }
-    let mut fans = vec![0u32; nv];
-    for (f, face) in faces.iter().enumerate() {
-        for (k, &v) in face.iter().enumerate() {
-            let c = 3 * f as u32 + k as u32;
-            fans[v as usize] += (corners.find(c) == c) as u32;
-        }
-    }
-    let pinched: Vec<u32> = (0..nv as u32).filter(|&v| fans[v as usize] > 1).collect();
-    let boundary_loops = (0..nv as u32)
-        .filter(|&v| on_boundary[v as usize] && boundary.find(v) == v)
-        .count();
-
-    let mut warnings = Vec::new();
-    if n_ref < nv {
-        warnings.push(MeshWarning::UnreferencedVertices { count: nv - n_ref });
-    }
-    if !zero.is_empty() {
-        warnings.push(MeshWarning::ZeroAreaFaces {
-            count: zero.len(),
-            first: zero.iter().take(10).copied().collect(),
-        });
-    }
-    if !pinched.is_empty() {
-        warnings.push(MeshWarning::PinchedVertices {
-            vertices: pinched.clone(),
-        });
-    }
-    if inconsistent > 0 {
-        warnings.push(MeshWarning::InconsistentOrientation {
-            edges: inconsistent,
-        });
-    }
-    let chi = n_ref as i64 - edges as i64 + faces.len() as i64;
-    let genus =
-        (pinched.is_empty() && inconsistent == 0).then(|| (2 - chi - boundary_loops as i64) / 2);
-    let topology = Topology {
-        referenced_vertices: n_ref,
-        edges,
-        boundary_edges,
-        boundary_loops,
-        components,
-        euler_characteristic: chi,
-        genus,
-        pinched_vertices: pinched.len(),
-        zero_area_faces: zero.len(),
-        inconsistent_edges: inconsistent,
-    };
-    Some((warnings, topology))
+    (zero_area.len() < faces.len()).then_some(VertexFindings {
+        referenced: n_ref,
+        zero_area,
+    })
 }
 
 /// [`validate`] the plain way, for every mesh: the checks one after the
@@ -725,9 +771,13 @@ mod tests {
             eprintln!("SKIPPED: {} not found (set ISOCORR_DATA)", dog.display());
         }
         let mut seen = [false; 5];
-        for (name, m) in meshes {
-            let (warnings, topology) =
-                validate_fast(&m).unwrap_or_else(|| panic!("{name}: the fast path refused it"));
+        let runs = meshes.iter().flat_map(|(name, m)| {
+            [Parallelism::Sequential, Parallelism::Rayon].map(|par| (*name, m, par))
+        });
+        for (name, m, par) in runs {
+            let m = m.clone();
+            let (warnings, topology) = validate_fast(&m, par)
+                .unwrap_or_else(|| panic!("{name}: the fast path refused it"));
             let (kept, plain_warnings, plain_topology) =
                 validate_plain(m.clone(), &LoadOptions::default()).unwrap();
             assert_eq!(kept, m, "{name}");
@@ -772,7 +822,7 @@ mod tests {
             ),
         ];
         for (name, m) in cases {
-            assert!(validate_fast(&m).is_none(), "{name}");
+            assert!(validate_fast(&m, Parallelism::Rayon).is_none(), "{name}");
             assert!(validate(m, &LoadOptions::default()).is_err(), "{name}");
         }
     }

@@ -72,6 +72,66 @@ impl<'a> Cursor<'a> {
         None
     }
 
+    /// The next token on the current line as a coordinate: `None` unless
+    /// it is a number that `str::parse::<f64>` reads (fast-float2 reads
+    /// the same grammar, correctly rounded, so the same bits) and is finite
+    /// and within ±[`MAX_COORDINATE`]. The token ends at whitespace, `#`
+    /// or the end of the buffer; anything else glued to the number makes
+    /// it no number.
+    #[inline]
+    fn coordinate(&mut self) -> Option<f64> {
+        self.skip_blanks();
+        let (v, n): (f64, usize) = fast_float2::parse_partial(&self.b[self.pos..]).ok()?;
+        self.pos += n;
+        if !self.at_token_end() || !v.is_finite() || v.abs() > MAX_COORDINATE {
+            return None;
+        }
+        Some(v)
+    }
+
+    /// The next token on the current line as [`index_below`] reads it,
+    /// scanned and converted in one pass.
+    #[inline]
+    fn index(&mut self, limit: u64) -> Option<u32> {
+        self.skip_blanks();
+        if self.b.get(self.pos) == Some(&b'+') {
+            self.pos += 1;
+        }
+        let start = self.pos;
+        let mut v: u64 = 0;
+        while let Some(&c) = self.b.get(self.pos) {
+            let d = c.wrapping_sub(b'0');
+            if d > 9 {
+                break;
+            }
+            v = v * 10 + d as u64;
+            self.pos += 1;
+            if self.pos - start > 18 {
+                return None;
+            }
+        }
+        (self.pos > start && v < limit && self.at_token_end()).then_some(v as u32)
+    }
+
+    /// Past the whitespace before the next token on this line.
+    #[inline]
+    fn skip_blanks(&mut self) {
+        while let Some(&c) = self.b.get(self.pos) {
+            if c == b'\n' || !is_white(c) {
+                return;
+            }
+            self.pos += 1;
+        }
+    }
+
+    /// `true` where a token ends: whitespace, a comment, the end.
+    #[inline]
+    fn at_token_end(&self) -> bool {
+        self.b
+            .get(self.pos)
+            .is_none_or(|&c| is_white(c) || c == b'#')
+    }
+
     /// Past the end of the current line (its newline included).
     #[inline]
     fn skip_line(&mut self) {
@@ -80,14 +140,6 @@ impl<'a> Cursor<'a> {
             None => self.pos = self.b.len(),
         }
     }
-}
-
-/// A coordinate as `str::parse::<f64>` reads it, if it is finite and
-/// within ±[`MAX_COORDINATE`].
-#[inline]
-fn coordinate(tok: &[u8]) -> Option<f64> {
-    let v: f64 = std::str::from_utf8(tok).ok()?.parse().ok()?;
-    (v.is_finite() && v.abs() <= MAX_COORDINATE).then_some(v)
 }
 
 /// A non-negative decimal integer below `limit`, digits only (an optional
@@ -158,9 +210,9 @@ pub(super) fn off(bytes: &[u8]) -> Option<TriMesh> {
         if !c.next_content_line() {
             return None;
         }
-        let x = coordinate(c.token()?)?;
-        let y = coordinate(c.token()?)?;
-        let z = coordinate(c.token()?)?;
+        let x = c.coordinate()?;
+        let y = c.coordinate()?;
+        let z = c.coordinate()?;
         positions.push([x, y, z]);
         c.skip_line();
     }
@@ -170,10 +222,10 @@ pub(super) fn off(bytes: &[u8]) -> Option<TriMesh> {
         if !c.next_content_line() {
             return None;
         }
-        let n = index_below(c.token()?, 1 << 16)?;
+        let n = c.index(1 << 16)?;
         corners.clear();
         for _ in 0..n {
-            corners.push(index_below(c.token()?, nv as u64)?);
+            corners.push(c.index(nv as u64)?);
         }
         push_polygon(&corners, &mut faces)?;
         c.skip_line();
@@ -198,16 +250,19 @@ pub(super) fn obj(bytes: &[u8]) -> Option<TriMesh> {
     while c.next_content_line() {
         match c.token()? {
             b"v" => {
-                let x = coordinate(c.token()?)?;
-                let y = coordinate(c.token()?)?;
-                let z = coordinate(c.token()?)?;
+                let x = c.coordinate()?;
+                let y = c.coordinate()?;
+                let z = c.coordinate()?;
                 positions.push([x, y, z]);
             }
             b"f" => {
                 corners.clear();
-                while let Some(t) = c.token() {
-                    let idx = t.split(|&b| b == b'/').next()?;
-                    corners.push(obj_index(idx, positions.len())?);
+                loop {
+                    c.skip_blanks();
+                    if c.at_token_end() {
+                        break;
+                    }
+                    corners.push(c.obj_corner(positions.len())?);
                 }
                 push_polygon(&corners, &mut faces)?;
             }
@@ -224,15 +279,44 @@ pub(super) fn obj(bytes: &[u8]) -> Option<TriMesh> {
     Some(TriMesh { positions, faces })
 }
 
-/// An OBJ corner index, 0-based: positive ones are 1-based, negative ones
-/// count back from the `read` vertices read so far.
-#[inline]
-fn obj_index(tok: &[u8], read: usize) -> Option<u32> {
-    match tok.strip_prefix(b"-") {
-        Some(back) => {
-            let k = index_below(back, read as u64 + 1)? as usize;
-            (k > 0).then(|| (read - k) as u32)
+impl Cursor<'_> {
+    /// The next OBJ corner on this line (`a`, `a/t`, `a//n`, `a/t/n`) as a
+    /// 0-based vertex index: `a` 1-based when positive, counting back from
+    /// the `read` vertices read so far when negative. What follows the
+    /// first `/` is not read (the plain reader ignores it too).
+    #[inline]
+    fn obj_corner(&mut self, read: usize) -> Option<u32> {
+        let back = self.b.get(self.pos) == Some(&b'-');
+        self.pos += back as usize;
+        let start = self.pos;
+        if !back && self.b.get(self.pos) == Some(&b'+') {
+            self.pos += 1;
         }
-        None => index_below(tok, u32::MAX as u64)?.checked_sub(1),
+        let mut v: u64 = 0;
+        while let Some(&c) = self.b.get(self.pos) {
+            let d = c.wrapping_sub(b'0');
+            if d > 9 {
+                break;
+            }
+            v = v * 10 + d as u64;
+            self.pos += 1;
+            if self.pos - start > 18 {
+                return None;
+            }
+        }
+        let digits = self.pos > start && self.b[self.pos - 1].is_ascii_digit();
+        if self.b.get(self.pos) == Some(&b'/') {
+            while !self.at_token_end() {
+                self.pos += 1;
+            }
+        }
+        if !digits || !self.at_token_end() {
+            return None;
+        }
+        if back {
+            (v > 0 && v <= read as u64).then(|| (read as u64 - v) as u32)
+        } else {
+            (v > 0 && v < u32::MAX as u64).then(|| (v - 1) as u32)
+        }
     }
 }
