@@ -4,12 +4,12 @@
 //!
 //! ```text
 //! cargo run --release -p isocorr --example load_probe -- MESH [REPS]
-//! cargo run --release -p isocorr --example load_probe -- --loop plain|fast MESH N
+//! cargo run --release -p isocorr --example load_probe -- --loop plain|fast|prepare MESH N
 //! cargo run --release -p isocorr --example load_probe -- --write MESH DIR
 //! ```
 //!
 //! `--loop` reads, parses and validates MESH N times the plain way (the
-//! readers and validation without their fast paths) or the usual way, and
+//! readers and validation without their fast paths) or the usual way (`prepare`: PreparedMesh::new N times), and
 //! nothing else: for `perf stat -e task-clock`, which counts CPU time and
 //! so is steadier than wall time on a busy machine. `--write` writes MESH
 //! as DIR/mesh.obj, mesh-le.ply, mesh-be.ply and mesh-ascii.ply, for timing
@@ -61,6 +61,13 @@ fn main() {
         let path = Path::new(&args[2]);
         let format = Format::from_extension(path).expect("a .off, .obj or .ply file");
         let n: usize = args[3].parse().expect("N");
+        if args[1] == "prepare" {
+            let m = read_mesh(path, &opts).expect("load").mesh;
+            for _ in 0..n {
+                std::hint::black_box(PreparedMesh::new(m.clone(), Parallelism::Rayon));
+            }
+            return;
+        }
         for _ in 0..n {
             let bytes = std::fs::read(path).expect("read");
             std::hint::black_box(if args[1] == "plain" {

@@ -262,6 +262,53 @@ fn mixed_voronoi_areas_of(mesh: &TriMesh, double: &[f64], zero: &[bool]) -> Vec<
     area
 }
 
+/// [`mixed_voronoi_areas_of`] and [`angle_sums_of`] in one pass over the
+/// faces: each face's corners and edge vectors are read once for both.
+/// The same operations in the same order per vertex, so the same bits
+/// (tested against the two functions).
+fn areas_and_angle_sums(mesh: &TriMesh, double: &[f64], zero: &[bool]) -> (Vec<f64>, Vec<f64>) {
+    let mut area = vec![0.0; mesh.n_vertices()];
+    let mut sum = vec![0.0; mesh.n_vertices()];
+    for (fi, f) in mesh.faces.iter().enumerate() {
+        if zero[fi] {
+            continue;
+        }
+        let p = f.map(|v| mesh.positions[v as usize]);
+        let a2 = double[fi];
+        let tri = 0.5 * a2;
+        // edge vectors from corner k to the next two, the cot of its angle,
+        // and whether it is obtuse
+        let mut cot = [0.0; 3];
+        let mut obtuse = None;
+        for k in 0..3 {
+            let u = sub(p[(k + 1) % 3], p[k]);
+            let w = sub(p[(k + 2) % 3], p[k]);
+            let d = dot(u, w);
+            cot[k] = d / a2;
+            if d < 0.0 {
+                obtuse = Some(k);
+            }
+            sum[f[k] as usize] += norm(cross(u, w)).atan2(d);
+        }
+        match obtuse {
+            None => {
+                for k in 0..3 {
+                    let (j, l) = ((k + 1) % 3, (k + 2) % 3);
+                    let ej = sub(p[j], p[k]);
+                    let el = sub(p[l], p[k]);
+                    area[f[k] as usize] += (dot(ej, ej) * cot[l] + dot(el, el) * cot[j]) / 8.0;
+                }
+            }
+            Some(o) => {
+                for k in 0..3 {
+                    area[f[k] as usize] += if k == o { tri / 2.0 } else { tri / 4.0 };
+                }
+            }
+        }
+    }
+    (area, sum)
+}
+
 /// Sum of the corner angles of the non-degenerate faces at each vertex.
 pub fn angle_sums(mesh: &TriMesh) -> Vec<f64> {
     angle_sums_of(mesh, &mesh.zero_area_faces())
@@ -335,8 +382,8 @@ impl SurfaceMeasures {
     pub fn new(mesh: &TriMesh, boundary: &[bool]) -> Self {
         let (double, zero) = double_areas_and_zero(mesh);
         let area = double.iter().map(|&d| 0.5 * d).sum();
-        let vertex_areas = mixed_voronoi_areas_of(mesh, &double, &zero);
-        let deficit = deficits_of(mesh, &angle_sums_of(mesh, &zero), boundary);
+        let (vertex_areas, sums) = areas_and_angle_sums(mesh, &double, &zero);
+        let deficit = deficits_of(mesh, &sums, boundary);
         let curvature = deficit
             .iter()
             .zip(&vertex_areas)
@@ -592,6 +639,10 @@ mod tests {
                 "{name}"
             );
             assert_eq!(one.area.to_bits(), surface_area(&m).to_bits(), "{name}");
+            let (double, zero) = double_areas_and_zero(&m);
+            let (areas, sums) = areas_and_angle_sums(&m, &double, &zero);
+            assert_eq!(bits(&areas), bits(&mixed_voronoi_areas(&m)), "{name}");
+            assert_eq!(bits(&sums), bits(&angle_sums(&m)), "{name}");
             // and the curvature is deficit over area, with the deficits
             // computed on their own (their zero-area flags from the mesh)
             let (deficit, area) = (angle_deficits(&m), mixed_voronoi_areas(&m));

@@ -97,9 +97,11 @@ impl TriMesh {
     pub fn bounding_box(&self) -> ([f64; 3], [f64; 3]) {
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
-        for f in &self.faces {
-            for &v in f {
-                let p = self.positions[v as usize];
+        // each used vertex once, in index order, rather than once per
+        // corner in face order: min and max do not depend on the order or
+        // on repeats, and the positions are read in sequence
+        for (p, used) in self.positions.iter().zip(self.referenced()) {
+            if used {
                 for k in 0..3 {
                     lo[k] = lo[k].min(p[k]);
                     hi[k] = hi[k].max(p[k]);
