@@ -409,6 +409,9 @@ pub fn parse_bytes_plain(
     bytes: &[u8],
     format: Format,
 ) -> Result<(TriMesh, Vec<MeshWarning>), MeshErrorKind> {
+    if bytes.iter().all(|b| b.is_ascii_whitespace()) {
+        return Err(MeshErrorKind::Empty);
+    }
     let mut raw = match format {
         Format::Off => off::parse(bytes)?,
         Format::Obj => obj::parse(bytes)?,

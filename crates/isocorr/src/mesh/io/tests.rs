@@ -844,3 +844,87 @@ fn fast_readers_leave_every_problem_to_the_plain_ones() {
         assert!(ply::parse_fast(ply).is_none(), "PLY case {i}");
     }
 }
+
+/// Every input of the fuzz corpus (3,300 files, most of them malformed)
+/// read with the fast paths and without: the same mesh to the bit and the
+/// same warnings, or the same error text; then validated both ways, with
+/// the same outcome.
+#[test]
+fn fast_paths_agree_with_the_plain_ones_on_the_fuzz_corpus() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/corpus");
+    let (mut inputs, mut fast_read, mut fast_checked) = (0, 0, 0);
+    for (dir, format) in [
+        ("off", Some(Format::Off)),
+        ("obj", Some(Format::Obj)),
+        ("ply", Some(Format::Ply)),
+        ("load_and_prepare", None),
+    ] {
+        let Ok(entries) = std::fs::read_dir(root.join(dir)) else {
+            continue;
+        };
+        for path in entries.flatten().map(|e| e.path()) {
+            let data = std::fs::read(&path).unwrap();
+            // as the fuzz targets read them: the first byte of a
+            // load_and_prepare input picks the format
+            let (format, bytes) = match (format, data.split_first()) {
+                (Some(f), _) => (f, &data[..]),
+                (None, Some((&pick, rest))) => (
+                    [Format::Off, Format::Obj, Format::Ply][pick as usize % 3],
+                    rest,
+                ),
+                (None, None) => continue,
+            };
+            inputs += 1;
+            let what = path.display();
+            let plain = parse_bytes_plain(bytes, format);
+            let fast = parse_bytes_with_warnings(bytes, format);
+            let mesh = match (fast, plain) {
+                (Ok((f, fw)), Ok((p, pw))) => {
+                    assert_same_bits(&f, &p, &what.to_string());
+                    assert_eq!(fw, pw, "{what}");
+                    p
+                }
+                (Err(f), Err(p)) => {
+                    assert_eq!(f.to_string(), p.to_string(), "{what}");
+                    continue;
+                }
+                (f, p) => panic!(
+                    "{what}: fast {:?}, plain {:?}",
+                    f.map(|_| ()),
+                    p.map(|_| ())
+                ),
+            };
+            let took = match format {
+                Format::Off => fast::off(bytes).is_some(),
+                Format::Obj => fast::obj(bytes).is_some(),
+                Format::Ply => ply::parse_fast(bytes).is_some(),
+            };
+            fast_read += took as usize;
+            fast_checked +=
+                crate::mesh::validate_fast(&mesh, crate::Parallelism::Rayon).is_some() as usize;
+            let opts = LoadOptions::default();
+            match (
+                validate(mesh.clone(), &opts),
+                crate::mesh::validate_plain(mesh, &opts),
+            ) {
+                (Ok(f), Ok(p)) => assert!(f == p, "{what}: validation differs"),
+                (Err(f), Err(p)) => assert_eq!(f.to_string(), p.to_string(), "{what}"),
+                (f, p) => panic!(
+                    "{what}: fast {:?}, plain {:?}",
+                    f.map(|_| ()),
+                    p.map(|_| ())
+                ),
+            }
+        }
+    }
+    if inputs == 0 {
+        eprintln!("SKIPPED: no fuzz corpus at {}", root.display());
+        return;
+    }
+    // the fast paths were exercised, not only the plain ones
+    assert!(
+        fast_read > 20 && fast_checked > 20,
+        "{inputs} inputs: {fast_read} read fast, {fast_checked} validated fast"
+    );
+    eprintln!("{inputs} inputs: {fast_read} read fast, {fast_checked} validated fast");
+}
