@@ -758,11 +758,17 @@ pub fn match_meshes(
 
     progress(Stage::Spectral);
     let t = Instant::now();
-    let es = embed(&source_geodesics, &opts.spectral).map_err(|e| MatchError::Spectral {
+    // the two embeddings side by side (each solve is sequential, so this
+    // does not change a bit)
+    let (es, et) = par.join(
+        || embed(&source_geodesics, &opts.spectral),
+        || embed(&target_geodesics, &opts.spectral),
+    );
+    let es = es.map_err(|e| MatchError::Spectral {
         mesh: "source",
         source: e,
     })?;
-    let et = embed(&target_geodesics, &opts.spectral).map_err(|e| MatchError::Spectral {
+    let et = et.map_err(|e| MatchError::Spectral {
         mesh: "target",
         source: e,
     })?;

@@ -15,6 +15,13 @@ pub struct SpectralOptions {
     pub sigma: f64,
     /// Embedding dimension M (the paper: 6). All 2^M sign patterns are tried.
     pub dims: usize,
+    /// Up to this many bases the eigenvectors come from the full dense
+    /// eigendecomposition; above it from a partial solve of the M + 1
+    /// leading ones (`leading_partial`: the same vectors to about 1e-10,
+    /// up to sign, at a fraction of the cost; docs/scale.md). Default 300,
+    /// the start screening's threshold: the default radius (N ≈ 90) always
+    /// takes the full solve.
+    pub full_solve_up_to: usize,
 }
 
 impl Default for SpectralOptions {
@@ -22,6 +29,7 @@ impl Default for SpectralOptions {
         SpectralOptions {
             sigma: 0.5,
             dims: 6,
+            full_solve_up_to: 300,
         }
     }
 }
@@ -85,10 +93,32 @@ pub fn embed(g: &BaseGeodesics, opts: &SpectralOptions) -> Result<Embedding, Spe
         .map(|i| 1.0 / (0..n).map(|j| a[(i, j)]).sum::<f64>().sqrt())
         .collect();
     let b = Mat::from_fn(n, n, |i, j| d_inv_sqrt[i] * a[(i, j)] * d_inv_sqrt[j]);
+    let (eigenvalues, vectors) = if n > opts.full_solve_up_to {
+        leading_partial(b, m)?
+    } else {
+        leading_full(&b, m)?
+    };
+    let mut coords = vec![0.0; n * m];
+    for i in 0..n {
+        for c in 0..m {
+            coords[i * m + c] = d_inv_sqrt[i] * vectors[(i, c)] * eigenvalues[c].max(0.0).sqrt();
+        }
+    }
+    Ok(Embedding {
+        n,
+        dims: m,
+        coords,
+        eigenvalues,
+    })
+}
+
+/// λ_2 … λ_{M+1} of the normalised affinity `b` (largest first) and their
+/// unit eigenvectors (n × M), from the full dense eigendecomposition.
+fn leading_full(b: &Mat<f64>, m: usize) -> Result<(Vec<f64>, Mat<f64>), SpectralError> {
+    let n = b.nrows();
     // Always sequential: faer's parallel tridiagonalisation splits the work
     // by thread count, which changes the last bits of the eigenvectors (and
-    // a near-tie can then change a map). At the N of this method (tens to a
-    // few thousand bases) the solve is a small share of the run.
+    // a near-tie can then change a map).
     let mut s = faer::diag::Diag::<f64>::zeros(n);
     let mut u = Mat::<f64>::zeros(n, n);
     let par = faer::Par::Seq;
@@ -113,19 +143,84 @@ pub fn embed(g: &BaseGeodesics, opts: &SpectralOptions) -> Result<Embedding, Spe
     // faer sorts eigenvalues in nondecreasing order: the largest is last.
     // Skip it (its φ is constant), take the next M.
     let ks: Vec<usize> = (0..m).map(|k| n - 2 - k).collect();
-    let eigenvalues: Vec<f64> = ks.iter().map(|&k| s[k]).collect();
-    let mut coords = vec![0.0; n * m];
+    Ok((
+        ks.iter().map(|&k| s[k]).collect(),
+        Mat::from_fn(n, m, |i, c| u[(i, ks[c])]),
+    ))
+}
+
+/// Residual bound at which [`leading_partial`] takes an eigenpair as
+/// converged (absolute, on `B + I`, whose eigenvalues lie in [0, 2]).
+const PARTIAL_TOLERANCE: f64 = 1e-12;
+
+/// [`leading_full`] by a partial solve: faer's Krylov–Schur
+/// (`matrix_free::eigen::partial_self_adjoint_eigen`, sequential, a fixed
+/// start vector) for the M + 1 leading eigenpairs only, each step one
+/// n × n matrix–vector product instead of the O(n³) full decomposition
+/// (at n = 3000: ≈ 6 s → well under a second). It finds the eigenvalues of
+/// largest magnitude, so it runs on `B + I` (eigenvalues in [0, 2], as
+/// B's lie in [−1, 1]): there the largest magnitudes are B's largest
+/// eigenvalues. The eigenvectors agree with the full solve's to about
+/// [`PARTIAL_TOLERANCE`] / (eigen-gap) up to sign; the sign is fixed here
+/// by making each vector's largest-magnitude entry positive (the full
+/// solve's is arbitrary too: the sign search makes either equivalent).
+fn leading_partial(mut b: Mat<f64>, m: usize) -> Result<(Vec<f64>, Mat<f64>), SpectralError> {
+    use faer::matrix_free::eigen::{
+        partial_self_adjoint_eigen, partial_self_adjoint_eigen_scratch, PartialEigenParams,
+    };
+    let n = b.nrows();
+    // two more than used, so the last one used is not at the subspace's edge
+    let k = m + 3;
+    // the subspace faer's Krylov–Schur works in (it raises a smaller one
+    // to 64 and needs it below n); a problem too small for that is solved
+    // in full
+    let max_dim = (4 * k).max(64);
+    if max_dim >= n {
+        return leading_full(&b, m);
+    }
     for i in 0..n {
-        for (c, &k) in ks.iter().enumerate() {
-            coords[i * m + c] = d_inv_sqrt[i] * u[(i, k)] * s[k].max(0.0).sqrt();
+        b[(i, i)] += 1.0;
+    }
+    let par = faer::Par::Seq;
+    let params = PartialEigenParams {
+        max_dim,
+        ..Default::default()
+    };
+    let mut vecs = Mat::<f64>::zeros(n, k);
+    let mut vals = vec![0.0; k];
+    // a fixed start vector (not constant: that is the trivial eigenvector's
+    // direction only when all degrees are equal, but keep it generic)
+    let v0 = faer::Col::<f64>::from_fn(n, |i| 1.0 + ((i * 7919) % 1009) as f64 / 1009.0);
+    let mut mem =
+        faer::dyn_stack::MemBuffer::new(partial_self_adjoint_eigen_scratch(&b, k, par, params));
+    let info = partial_self_adjoint_eigen(
+        vecs.as_mut(),
+        &mut vals,
+        &b,
+        v0.as_ref(),
+        PARTIAL_TOLERANCE,
+        par,
+        faer::dyn_stack::MemStack::new(&mut mem),
+        params,
+    );
+    if info.n_converged_eigen < m + 1 {
+        return Err(SpectralError::NoConvergence);
+    }
+    let mut order: Vec<usize> = (0..info.n_converged_eigen).collect();
+    order.sort_by(|&x, &y| vals[y].total_cmp(&vals[x]).then(x.cmp(&y)));
+    // order[0] is the trivial eigenvalue 1 (+ 1); take the next M
+    let ks = &order[1..=m];
+    let mut out = Mat::from_fn(n, m, |i, c| vecs[(i, ks[c])]);
+    for c in 0..m {
+        let col = out.col(c);
+        let big = (0..n).fold(0, |a, i| if col[i].abs() > col[a].abs() { i } else { a });
+        if col[big] < 0.0 {
+            for i in 0..n {
+                out[(i, c)] = -out[(i, c)];
+            }
         }
     }
-    Ok(Embedding {
-        n,
-        dims: m,
-        coords,
-        eigenvalues,
-    })
+    Ok((ks.iter().map(|&k| vals[k] - 1.0).collect(), out))
 }
 
 fn dist(a: &[f64], b: &[f64], signs: &[f64]) -> f64 {
@@ -337,6 +432,52 @@ mod tests {
     fn geodesics(pose: u32) -> BaseGeodesics {
         let p = Prepared::creature(pose);
         p.base_geodesics(&p.sample(Spacing::Radius(0.1)))
+    }
+
+    #[test]
+    fn the_partial_solve_gives_the_full_solves_embedding() {
+        // the partial solve (above `full_solve_up_to`) against the full
+        // one on the same bases: the same eigenvalues and, up to each
+        // coordinate's sign, the same coordinates
+        for (pose, radius) in [(1, 0.05), (3, 0.04), (2, 0.03)] {
+            let p = Prepared::creature(pose);
+            let g = p.base_geodesics(&p.sample(Spacing::Radius(radius)));
+            // large enough for the partial solve to run (not its fallback)
+            assert!(g.n > 4 * (9 + 3), "{} bases", g.n);
+            for dims in [1, 6, 9] {
+                let full = SpectralOptions {
+                    dims,
+                    full_solve_up_to: usize::MAX,
+                    ..Default::default()
+                };
+                let partial = SpectralOptions {
+                    full_solve_up_to: 0,
+                    ..full.clone()
+                };
+                let (f, q) = (embed(&g, &full).unwrap(), embed(&g, &partial).unwrap());
+                let what = format!("creature {pose}, {} bases, M = {dims}", g.n);
+                for k in 0..dims {
+                    let dl = (f.eigenvalues[k] - q.eigenvalues[k]).abs();
+                    assert!(dl < 1e-12, "{what}: λ_{} differs by {dl:e}", k + 2);
+                    let sign = if f.point(0)[k] * q.point(0)[k] < 0.0 {
+                        -1.0
+                    } else {
+                        1.0
+                    };
+                    let worst = (0..g.n)
+                        .map(|i| (f.point(i)[k] - sign * q.point(i)[k]).abs())
+                        .fold(0.0, f64::max);
+                    assert!(worst < 1e-10, "{what}: coordinate {k} differs by {worst:e}");
+                }
+                // so the sign search finds the same cost
+                let other = embed(&geodesics(2), &full).unwrap();
+                let (af, aq) = (align_signs(&f, &other), align_signs(&q, &other));
+                assert!(
+                    (af.cost - aq.cost).abs() < 1e-9 * af.cost.max(1.0),
+                    "{what}"
+                );
+            }
+        }
     }
 
     #[test]
