@@ -155,6 +155,7 @@ def match(
     memory_limit_mib: int = 16384,
     largest_component: bool = False,
     threads: Optional[int] = None,
+    screen: bool = True,
 ) -> Result:
     """Match the source mesh (V1, F1) to the target mesh (V2, F2): the
     paper's method with the ``isocorr match`` CLI's defaults; the maps equal
@@ -182,6 +183,9 @@ def match(
       memory_limit_mib: refuse runs needing more memory (ResourceLimitError).
       largest_component: keep each mesh's largest component instead of refusing.
       threads: worker threads (None: all cores); results do not depend on it.
+      screen: above 300 bases, screen the EM starts on coarse bases and run
+        only the best 4 at full size (docs/scale.md); False runs every start
+        at full size (the CLI's ``--no-screen``).
 
     Returns a :class:`Result`. Raises ``BadInputError`` (bad arrays or
     options), ``ResourceLimitError`` (too many bases, memory) or
@@ -207,7 +211,7 @@ def match(
         _count(starts, "starts"), _count(dims, "dims"), _count(max_iters, "max_iters"),
         bool(allow_reflection), bool(refine), str(geodesics), str(truth_geodesics),
         _count(memory_limit_mib, "memory_limit_mib"), bool(largest_component),
-        _opt_count(threads, "threads"),
+        _opt_count(threads, "threads"), bool(screen),
     )
 
 

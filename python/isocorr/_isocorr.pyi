@@ -57,6 +57,7 @@ def match_arrays(
     memory_limit_mib: int,
     largest_component: bool,
     threads: Optional[int],
+    screen: bool,
 ) -> Result: ...
 def load_mesh(
     path: Any, largest_component: bool = False

@@ -447,7 +447,7 @@ fn to_py<'py, T: serde::Serialize>(py: Python<'py>, v: &T) -> PyResult<Bound<'py
 #[pyfunction]
 #[pyo3(signature = (v1, f1, v2, f2, radius, bases, ground_truth, dense, starts, dims, max_iters,
                     allow_reflection, refine, geodesics, truth_geodesics, memory_limit_mib,
-                    largest_component, threads))]
+                    largest_component, threads, screen))]
 #[allow(clippy::too_many_arguments)]
 fn match_arrays(
     py: Python<'_>,
@@ -469,6 +469,7 @@ fn match_arrays(
     memory_limit_mib: usize,
     largest_component: bool,
     threads: Option<usize>,
+    screen: bool,
 ) -> PyResult<MatchResult> {
     let prepared = (|| -> Outcome<MethodSettings> {
         Ok(MethodSettings {
@@ -482,8 +483,7 @@ fn match_arrays(
             truth_geodesics: method(truth_geodesics, "truth_geodesics")?,
             refine,
             memory_limit_mib,
-            // the library's default: screened above 300 bases
-            screen: true,
+            screen,
         })
         .and_then(|s| spacing(s.radius, s.bases).map(|_| s))
     })();

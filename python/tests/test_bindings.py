@@ -153,6 +153,31 @@ def test_same_maps_as_the_cli_on_real_data(tmp_path, cli, data_dir):
     assert len(r.warnings) == len(want["warnings"])
 
 
+def test_screen_false_runs_every_start_as_the_cli_no_screen(tmp_path, cli, poses):
+    """Above 300 bases the starts are screened unless screen=False, which
+    is the CLI's --no-screen: the same maps and confidence as the CLI."""
+    (v1, f1), (v2, f2) = poses
+    a, b = tmp_path / "a.off", tmp_path / "b.off"
+    write_off(a, v1, f1)
+    write_off(b, v2, f2)
+    opts = dict(bases=320, starts=6, refine=False)
+    screened = isocorr.match(v1, f1, v2, f2, **opts)
+    every = isocorr.match(v1, f1, v2, f2, screen=False, **opts)
+    assert screened.confidence["screening"]["starts"] == 6
+    kept = screened.confidence["screening"]["kept"]
+    assert 0 < len(kept) <= 4 and screened.confidence["hypotheses"] == len(kept)
+    assert every.confidence.get("screening") is None
+    assert every.confidence["hypotheses"] == 6
+    for flags, r in ((["--no-screen"], every), ([], screened)):
+        out = tmp_path / f"r{len(flags)}.json"
+        cli("match", a, b, "--bases", 320, "--starts", 6, "--no-refine", *flags,
+            "--out", out, "--quiet")
+        want = read_json(out)
+        for name, m in cli_maps(want).items():
+            np.testing.assert_array_equal(r.maps[name], m, err_msg=f"{flags} {name}")
+        assert plain(r.confidence) == want["confidence"]
+
+
 def test_threads_do_not_change_the_maps(poses):
     (v1, f1), (v2, f2) = poses
     one = isocorr.match(v1, f1, v2, f2, threads=1, starts=8)
