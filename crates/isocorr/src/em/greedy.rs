@@ -51,6 +51,7 @@ pub fn refine_fixed(
     let mut table = Gathered::new(gt, target_of);
     let mut candidates: Vec<usize> = Vec::new();
     let mut ds: Vec<f64> = Vec::new();
+    let mut settled = Settled::new(gs, gt, ns);
     let mut sweeps = 0;
     // A move must win by more than rounding noise, so sweeps terminate.
     const EPS: f64 = 1e-13;
@@ -58,7 +59,7 @@ pub fn refine_fixed(
         sweeps += 1;
         let mut changed = false;
         for i in 0..ns {
-            if is_fixed(i) {
+            if is_fixed(i) || settled.still_stays(i, &source_nbhd[i]) {
                 continue;
             }
             let tj = target_of[i];
@@ -81,9 +82,18 @@ pub fn refine_fixed(
             }
             let (tn, dn) = best;
             if tn == tj || dn >= current - EPS {
+                // i stays: it moves only once the lowest other candidate
+                // falls below current − EPS
+                let lowest = candidates[1..]
+                    .iter()
+                    .zip(&ds[1..])
+                    .filter(|&(&t, _)| t != tj)
+                    .fold(f64::INFINITY, |a, (_, &d)| a.min(d));
+                settled.stays(i, lowest - (current - EPS));
                 continue;
             }
             target_of[i] = tn;
+            settled.moved(gt, i, tj, tn);
             table.set(gt, i, tn);
             changed = true;
             for (sp, t) in target_of.iter_mut().enumerate() {
@@ -91,6 +101,7 @@ pub fn refine_fixed(
                     table.d_iso_many(gs.row(sp), sp, &[tj, tn], &mut ds);
                     if ds[0] < ds[1] - EPS {
                         *t = tj;
+                        settled.moved(gt, sp, tn, tj);
                         table.set(gt, sp, tj);
                     }
                 }
@@ -101,6 +112,84 @@ pub fn refine_fixed(
         }
     }
     sweeps
+}
+
+/// Which sources' greedy decision cannot have changed since it was last
+/// made (so [`refine_fixed`] skips them; the result is the same map, as
+/// `refine_fixed_plain` in the tests checks).
+///
+/// A source i that stayed had every other candidate's d_iso at least
+/// `current − EPS + margin`. Moving pair l from target m to m′ changes any
+/// d_iso(i, t) by at most δ = max_t |g_T(t, m) − g_T(t, m′)| / (|S| − 1)
+/// (one of its |S| − 1 terms), so after moves whose δ sum to A every value
+/// is within A of what it was, and i still stays while margin > 2A (+ the
+/// rounding of both sums). Its candidate set must also be unchanged: no
+/// source in W(s_i) (nor i itself) has moved since. In the late sweeps,
+/// where a few pairs move per sweep, most sources are settled and their
+/// N-term sums over every candidate are not redone.
+struct Settled {
+    /// Moves made so far (a clock).
+    clock: u64,
+    /// Σ δ over the moves so far.
+    drift: f64,
+    /// Clock of each source's last move (0: never).
+    moved_at: Vec<u64>,
+    /// Per source, when it last stayed: (clock, drift, margin).
+    stayed: Vec<Option<(u64, f64, f64)>>,
+    /// Bound on the rounding of one d_iso (a sum of |S| − 1 terms, each at
+    /// most the largest source plus the largest target geodesic), times 4
+    /// for the two values compared, then and now.
+    slack: f64,
+    count: f64,
+}
+
+impl Settled {
+    fn new(gs: &BaseGeodesics, gt: &BaseGeodesics, ns: usize) -> Self {
+        let max = |g: &BaseGeodesics| g.normalised.iter().fold(0.0f64, |a, &x| a.max(x.abs()));
+        let term = max(gs) + max(gt);
+        Settled {
+            clock: 0,
+            drift: 0.0,
+            moved_at: vec![0; ns],
+            stayed: vec![None; ns],
+            // (n − 1) ε Σ|x| bounds a recursive sum's error; 4 sums, and
+            // a factor 4 more for the divisions and the bound's own sums
+            slack: 16.0 * ns as f64 * f64::EPSILON * term.max(f64::MIN_POSITIVE),
+            count: ns.saturating_sub(1).max(1) as f64,
+        }
+    }
+
+    /// Source l moved from target `from` to `to`.
+    fn moved(&mut self, gt: &BaseGeodesics, l: usize, from: usize, to: usize) {
+        let change = gt
+            .row(from)
+            .iter()
+            .zip(gt.row(to))
+            .fold(0.0f64, |a, (&x, &y)| a.max((x - y).abs()));
+        self.clock += 1;
+        // rounded up a little: the bound must not fall short by a rounding
+        self.drift += change / self.count * (1.0 + 1e-12);
+        self.moved_at[l] = self.clock;
+        self.stayed[l] = None;
+    }
+
+    /// Source i stayed with this `margin` (the lowest other candidate's
+    /// d_iso above `current − EPS`; infinite when it has none).
+    fn stays(&mut self, i: usize, margin: f64) {
+        self.stayed[i] = Some((self.clock, self.drift, margin));
+    }
+
+    /// Whether source i (neighbourhood `nbhd`) would stay again.
+    fn still_stays(&self, i: usize, nbhd: &[BaseId]) -> bool {
+        let Some((at, drift, margin)) = self.stayed[i] else {
+            return false;
+        };
+        if at == self.clock {
+            return true;
+        }
+        margin > 2.0 * (self.drift - drift) + self.slack
+            && nbhd.iter().all(|s| self.moved_at[s.idx()] <= at)
+    }
 }
 
 /// Candidates whose d_iso [`Gathered::d_iso_many`] sums side by side:
@@ -429,6 +518,55 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn a_settled_source_is_revisited_when_its_candidates_or_sums_may_have_changed() {
+        let g = segment();
+        let w = nbhd(&[]);
+        let mut st = Settled::new(&g, &g, 6);
+        assert!(!st.still_stays(2, &w[2]), "never evaluated");
+        st.stays(2, 0.1);
+        assert!(st.still_stays(2, &w[2]), "nothing moved since");
+        // a far source moves by one step: every d_iso moves by at most
+        // 0.2 / 5 = 0.04, within half the margin
+        st.moved(&g, 5, 5, 4);
+        assert!(st.still_stays(2, &w[2]));
+        // a second such move: 0.08 > 0.1 / 2, the decision may change
+        st.moved(&g, 5, 4, 5);
+        assert!(!st.still_stays(2, &w[2]));
+        // a neighbour's move changes the candidates, however small its drift
+        st.stays(2, f64::INFINITY);
+        st.moved(&g, 3, 3, 3);
+        assert!(!st.still_stays(2, &w[2]), "W(s2) ∋ s3 moved");
+        // its own move forgets it
+        st.stays(2, f64::INFINITY);
+        st.moved(&g, 2, 2, 1);
+        assert!(!st.still_stays(2, &w[2]));
+    }
+
+    #[test]
+    fn skipping_settled_sources_gives_the_plain_greedy_at_many_bases() {
+        // many bases: a move's drift bound is small against the margins, so
+        // settled sources are skipped (and a neighbour's move, which
+        // changes a source's candidates, must still bring it back)
+        let (ps, pt) = (Prepared::creature(2), Prepared::creature(3));
+        let (ss, st) = (
+            ps.sample(Spacing::Radius(0.03)),
+            pt.sample(Spacing::Radius(0.03)),
+        );
+        assert!(ss.len() > 300, "{} bases", ss.len());
+        let (gs, gt) = (ps.base_geodesics(&ss), pt.base_geodesics(&st));
+        for shift in [0usize, 1, 3] {
+            // nearly right (a shifted identity within the common range)
+            let start: Vec<usize> = (0..ss.len()).map(|i| (i + shift) % st.len()).collect();
+            let (mut fast, mut plain) = (start.clone(), start.clone());
+            let (ws, wt) = (&ss.neighbourhoods, &st.neighbourhoods);
+            let nf = refine_fixed(&gs, &gt, ws, wt, &mut fast, &[], 100);
+            let np = refine_fixed_plain(&gs, &gt, ws, wt, &mut plain, &[], 100);
+            assert_eq!((nf, &fast), (np, &plain), "shift {shift}");
+            assert!(nf > 2, "shift {shift}: {nf} sweeps");
         }
     }
 
