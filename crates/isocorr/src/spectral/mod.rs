@@ -251,6 +251,10 @@ pub fn pattern_signs(p: u32, dims: usize) -> Vec<f64> {
         .collect()
 }
 
+/// Point pairs × patterns above which [`align_signs`] spreads the patterns
+/// over threads (the default N: 90 × 90 × 64 ≈ 5 · 10⁵ stays on one).
+const PARALLEL_SIGN_WORK: usize = 50_000_000;
+
 /// Try all 2^M sign patterns on the source embedding; keep the cheapest.
 ///
 /// Each pattern's cost is computed by [`SignCost`] (SIMD over target
@@ -268,22 +272,30 @@ pub fn align_signs(source: &Embedding, target: &Embedding) -> SignAlignment {
             cols[k * np + j] = target.point(j.min(target.n.saturating_sub(1)))[k];
         }
     }
-    let mut ranked: Vec<(u32, f64)> = (0..1u32 << m)
-        .map(|p| {
-            let signs = pattern_signs(p, m);
-            let cost = if target.n == 0 || m > MAX_DIMS {
-                plain_cost(source, target, &signs)
-            } else {
-                arch.dispatch(SignCost {
-                    source,
-                    signs: &signs,
-                    cols: &cols,
-                    np,
-                })
-            };
-            (p, cost)
-        })
-        .collect();
+    let cost_of = |p: u32| {
+        let signs = pattern_signs(p, m);
+        let cost = if target.n == 0 || m > MAX_DIMS {
+            plain_cost(source, target, &signs)
+        } else {
+            arch.dispatch(SignCost {
+                source,
+                signs: &signs,
+                cols: &cols,
+                np,
+            })
+        };
+        (p, cost)
+    };
+    // each pattern's cost is computed alone, so the patterns may be shared
+    // out among threads without changing a bit; worth it only when the
+    // patterns are many and large (N ≈ 3000: ≈ 0.6 s on one thread)
+    let work = (source.n * target.n) << m;
+    let mut ranked: Vec<(u32, f64)> = if work > PARALLEL_SIGN_WORK {
+        use rayon::prelude::*;
+        (0..1u32 << m).into_par_iter().map(cost_of).collect()
+    } else {
+        (0..1u32 << m).map(cost_of).collect()
+    };
     ranked.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
     SignAlignment {
         signs: pattern_signs(ranked[0].0, m),
@@ -402,7 +414,15 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         };
-        for (ns, nt, dims) in [(1, 1, 1), (5, 3, 2), (17, 13, 6), (40, 33, 7), (9, 70, 3)] {
+        // the last is above PARALLEL_SIGN_WORK: patterns spread over threads
+        for (ns, nt, dims) in [
+            (1, 1, 1),
+            (5, 3, 2),
+            (17, 13, 6),
+            (40, 33, 7),
+            (9, 70, 3),
+            (800, 1000, 6),
+        ] {
             let mut emb = |n: usize| Embedding {
                 n,
                 dims,
