@@ -105,6 +105,13 @@ pub struct RefineOptions {
     /// How far [`adopt`]'s polish may move a point, in multiples of r
     /// (edge-graph distance). Default 0.25.
     pub polish_radius: f64,
+    /// Up to this many source bases a refused Jacobi round is redone
+    /// Gauss–Seidel; above it the refusal ends the refinement. Default 300
+    /// (the start screening's threshold, so the default N ≈ 90 always
+    /// redoes): at 500–3000 bases on the TOSCA pairs measured
+    /// (docs/scale.md) the redo was refused every time, after costing
+    /// about a third of the refinement. `usize::MAX`: always redo.
+    pub redo_up_to: usize,
 }
 
 impl Default for RefineOptions {
@@ -120,6 +127,7 @@ impl Default for RefineOptions {
             weighting: Weighting::Local { width: 1.5 },
             adopt_dense: true,
             polish_radius: 0.25,
+            redo_up_to: 300,
         }
     }
 }
@@ -778,7 +786,8 @@ fn refine_until(
         };
         // A Jacobi round moves every point against the others' old
         // positions, and moves that each help can together hurt: such a
-        // round is redone Gauss–Seidel (each move sees the ones before it).
+        // round is redone Gauss–Seidel (each move sees the ones before it),
+        // up to `opts.redo_up_to` bases.
         let mut schedule = opts.schedule;
         let accepted = loop {
             st.sync_reference();
@@ -831,7 +840,7 @@ fn refine_until(
             // discard the round: back to the points before it (their fields
             // are still known)
             st.points = before.clone();
-            if schedule == Schedule::Jacobi {
+            if schedule == Schedule::Jacobi && n <= opts.redo_up_to {
                 schedule = Schedule::GaussSeidel;
             } else {
                 break None;

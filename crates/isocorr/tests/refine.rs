@@ -678,3 +678,53 @@ fn a_candidate_just_above_the_start_is_polished_under_it_by_few_moves() {
     // its distances are the map's own
     assert_eq!(r.target_distances, d_iso_of(&pt, &m, &r.target_vertices).1);
 }
+
+#[test]
+fn above_redo_up_to_a_refused_jacobi_round_ends_the_refinement() {
+    // The same rounds as with the Gauss–Seidel redo up to the first
+    // refused Jacobi round, where it stops: its histories are a prefix of
+    // the redoing run's and it computes no more fields. Some start must
+    // have a refused round, or the option is not exercised.
+    let mut redone_somewhere = false;
+    for (a, b) in [(1, 4), (2, 5)] {
+        let (_, pt, m) = creature_match(a, b);
+        let good = em_start(&m);
+        let starts = [
+            good.clone(),
+            good.iter().map(|&v| walk(&pt.adjacency, v, 2)).collect(),
+            good.iter().map(|&v| walk(&pt.adjacency, v, 4)).collect(),
+        ];
+        for weighting in [Weighting::Uniform, Weighting::Local { width: 1.5 }] {
+            let always = RefineOptions {
+                weighting,
+                redo_up_to: usize::MAX,
+                ..Default::default()
+            };
+            let never = RefineOptions {
+                redo_up_to: 0,
+                ..always.clone()
+            };
+            for (k, start) in starts.iter().enumerate() {
+                let what = format!("creature {a}→{b}, {weighting:?}, start {k}");
+                let with = run(&pt, &m, start, &always, Parallelism::Rayon);
+                let without = run(&pt, &m, start, &never, Parallelism::Rayon);
+                let h = without.d_iso_history.len();
+                assert!(h <= with.d_iso_history.len(), "{what}");
+                assert_eq!(without.d_iso_history[..], with.d_iso_history[..h], "{what}");
+                assert!(without.fields_computed <= with.fields_computed, "{what}");
+                // (time_ms aside)
+                let key =
+                    |r: &RefinedMap| (r.target_vertices.clone(), r.rounds_run, r.fields_computed);
+                if key(&without) != key(&with) {
+                    redone_somewhere = true;
+                    assert!(
+                        without.rounds < with.rounds
+                            || without.fields_computed < with.fields_computed,
+                        "{what}"
+                    );
+                }
+            }
+        }
+    }
+    assert!(redone_somewhere, "no start had a refused Jacobi round");
+}
