@@ -18,11 +18,18 @@
 //! `sweep` runs the dense map (options from the environment, as `dense`)
 //! on every row of an eval manifest (name, source, target, ground_truth;
 //! `$ISOCORR_DATA/` resolved as `isocorr eval` does), seeded exactly as
-//! `match --dense` seeds it (the refined map, cached in SEEDS_DIR, default
-//! /tmp/dense_probe_seeds, so that variants are compared on the same
-//! seeds), and prints its Princeton mean over all vertices (the eval's
-//! `dense_measures`, fast-marching truth) beside a peer's map from
-//! PEER_DIR/<name>/dense.csv, then the medians.
+//! `match --dense` seeds it (the EM many-to-one map after the dense
+//! tie-break; SEEDS=refined | runner-up for the others), cached in
+//! SEEDS_DIR (default /tmp/dense_probe_seeds7) so that variants are
+//! compared on the same seeds, and prints its Princeton mean over all
+//! vertices (the eval's `dense_measures`, fast-marching truth) beside a
+//! peer's map from PEER_DIR/<name>/dense.csv and the number of vertices
+//! where it differs from the pipeline's own dense map (0 at the defaults),
+//! then the medians. VARIANTS="refined,em/k0=15,…" (seed kind, then
+//! `/key=value` overrides: k0, full, bij, mu, step, samples, sweeps) also
+//! runs those dense maps from the same spectra and prints each one's score
+//! with three unsupervised criteria (target area covered, faces keeping
+//! their orientation, mean edge-length change).
 
 use isocorr::dense::coarse::{coarse_eigenpairs, CoarseOptions};
 use isocorr::dense::eigen::{relative_residuals, smallest_eigenpairs, EigenMethod, EigenOptions};
@@ -353,32 +360,42 @@ fn faer_eigen(args: &[String]) {
     }
 }
 
-/// The pipeline's dense-map seeds (refined points) of a pair, cached.
+/// The pipeline's dense-map seeds of a pair, cached in SEEDS_DIR (default
+/// /tmp/dense_probe_seeds7): `match --dense` with default options, then
+/// the EM many-to-one map it seeded the dense map with (after the dense
+/// tie-break), as `match` does. SEEDS=refined reads the refined points
+/// instead (the dense map at the bases, polished), SEEDS=runner-up the
+/// runner-up hypothesis' EM map (the chosen one's when there is none).
+/// The pipeline's own dense map is cached beside (`NAME.pipe.txt`).
 fn pipeline_seeds(name: &str, source: &TriMesh, target: &TriMesh) -> Vec<(VertexId, VertexId)> {
-    let dir = std::path::PathBuf::from(env("SEEDS_DIR", "/tmp/dense_probe_seeds".to_string()));
-    let file = dir.join(format!("{name}.txt"));
-    if let Ok(text) = std::fs::read_to_string(&file) {
-        return text
-            .lines()
-            .map(|l| {
-                let mut it = l.split_whitespace().map(|x| x.parse::<u32>().unwrap());
-                (VertexId(it.next().unwrap()), VertexId(it.next().unwrap()))
-            })
-            .collect();
+    let dir = std::path::PathBuf::from(env("SEEDS_DIR", "/tmp/dense_probe_seeds7".to_string()));
+    let kind = env("SEEDS", "em".to_string());
+    let file = |k: &str| dir.join(format!("{name}.{k}.txt"));
+    let read = |path: &std::path::Path| -> Option<Vec<(VertexId, VertexId)>> {
+        let text = std::fs::read_to_string(path).ok()?;
+        Some(
+            text.lines()
+                .map(|l| {
+                    let mut it = l.split_whitespace().map(|x| x.parse::<u32>().unwrap());
+                    (VertexId(it.next().unwrap()), VertexId(it.next().unwrap()))
+                })
+                .collect(),
+        )
+    };
+    if let Some(s) = read(&file(&kind)) {
+        return s;
     }
     let (ps, pt) = (
         PreparedMesh::new(source.clone(), Parallelism::Rayon),
         PreparedMesh::new(target.clone(), Parallelism::Rayon),
     );
-    let m = match_meshes(
-        &ps,
-        &pt,
-        &MatchOptions::default(),
-        Parallelism::Rayon,
-        &mut |_| {},
-    )
-    .expect("match");
-    let seeds: Vec<(VertexId, VertexId)> = match &m.refined {
+    let opts = MatchOptions {
+        dense: Some(DenseOptions::default()),
+        ..MatchOptions::default()
+    };
+    let m = match_meshes(&ps, &pt, &opts, Parallelism::Rayon, &mut |_| {}).expect("match");
+    let em = m.vertex_map(&m.em.many_to_one).pairs;
+    let refined: Vec<(VertexId, VertexId)> = match &m.refined {
         Some(r) => m
             .source_sample
             .bases
@@ -386,15 +403,34 @@ fn pipeline_seeds(name: &str, source: &TriMesh, target: &TriMesh) -> Vec<(Vertex
             .copied()
             .zip(r.target_vertices.iter().copied())
             .collect(),
-        None => m.vertex_map(&m.em.many_to_one).pairs,
+        None => em.clone(),
     };
-    std::fs::create_dir_all(&dir).unwrap();
-    let text: String = seeds
+    let runner = m.confidence.runner_up.as_ref().map_or(em.clone(), |r| {
+        m.vertex_map(&m.hypotheses[r.index].em.many_to_one).pairs
+    });
+    let pipe: Vec<(VertexId, VertexId)> = m
+        .dense
+        .as_ref()
+        .unwrap()
+        .target_of
         .iter()
-        .map(|(s, t)| format!("{} {}\n", s.0, t.0))
+        .enumerate()
+        .map(|(s, &t)| (VertexId(s as u32), t))
         .collect();
-    std::fs::write(&file, text).unwrap();
-    seeds
+    std::fs::create_dir_all(&dir).unwrap();
+    for (k, seeds) in [
+        ("em", &em),
+        ("refined", &refined),
+        ("runner-up", &runner),
+        ("pipe", &pipe),
+    ] {
+        let text: String = seeds
+            .iter()
+            .map(|(s, t)| format!("{} {}\n", s.0, t.0))
+            .collect();
+        std::fs::write(file(k), text).unwrap();
+    }
+    read(&file(&kind)).unwrap()
 }
 
 fn dense_options() -> DenseOptions {
@@ -484,6 +520,51 @@ fn sweep(args: &[String]) {
         let dense_ms = ms(t);
         let cpu = cpu_seconds() - cpu0;
         cpu_total += cpu;
+        // VARIANTS="em/k0=30,refined,…": more dense maps from the same
+        // spectra, each scored and printed with the unsupervised criteria
+        let variants = env("VARIANTS", String::new());
+        let variant_maps: Vec<(String, Vec<VertexId>)> = if variants.is_empty() {
+            Vec::new()
+        } else {
+            let sp = isocorr::dense::spectra(&source, &target, &opts, Parallelism::Rayon).unwrap();
+            variants
+                .split(',')
+                .map(|v| {
+                    let mut parts = v.split('/');
+                    let kind = parts.next().unwrap();
+                    let mut o = opts;
+                    for kv in parts {
+                        let (key, val) = kv.split_once('=').unwrap_or((kv, "1"));
+                        match key {
+                            "k0" => o.k_init = val.parse().unwrap(),
+                            "full" => o.full_steps = val.parse().unwrap(),
+                            "bij" => o.bijective = val == "1",
+                            "mu" => o.commutativity = val.parse().unwrap(),
+                            "step" => o.step = val.parse().unwrap(),
+                            "samples" => o.samples = val.parse().unwrap(),
+                            "sweeps" => o.sweeps = val.parse().unwrap(),
+                            _ => panic!("variant key {key}"),
+                        }
+                    }
+                    let seeds = {
+                        std::env::set_var("SEEDS", kind);
+                        let s = pipeline_seeds(name, &source, &target);
+                        std::env::remove_var("SEEDS");
+                        s
+                    };
+                    let d = isocorr::dense::dense_map_from(
+                        &sp,
+                        &source,
+                        &target,
+                        &seeds,
+                        &o,
+                        Parallelism::Rayon,
+                    )
+                    .unwrap();
+                    (v.to_string(), d.target_of)
+                })
+                .collect()
+        };
         let adj = Adjacency::from_mesh(&target);
         let solver = GeodesicSolver::new(Method::FastMarching, &target, &adj);
         let on = DenseTruth {
@@ -524,6 +605,20 @@ fn sweep(args: &[String]) {
             m.unwrap().ground_truth.princeton_mean
         };
         let e = score(&dm.target_of);
+        // the pipeline's own dense map (cached with the seeds): the probe
+        // reproduces it when the options are the defaults
+        let same_as_pipe = {
+            let dir =
+                std::path::PathBuf::from(env("SEEDS_DIR", "/tmp/dense_probe_seeds7".to_string()));
+            std::fs::read_to_string(dir.join(format!("{name}.pipe.txt")))
+                .ok()
+                .map(|t| {
+                    t.lines()
+                        .zip(&dm.target_of)
+                        .filter(|(l, v)| l.split_whitespace().nth(1) != Some(&v.0.to_string()))
+                        .count()
+                })
+        };
         let p = peer.as_ref().and_then(|dir| {
             // the peer's score, cached beside the seeds
             let cache =
@@ -549,15 +644,29 @@ fn sweep(args: &[String]) {
         });
         let tm = dm.timings_ms;
         println!(
-            "{name:20} V {:6} seeds {:3} ours {e:.4} peer {} | dense {dense_ms:.0} ms (cpu {cpu:.2} s) = lap {:.0} + eigen {:.0} + zoomout {:.0} + nearest {:.0}",
+            "{name:20} V {:6} seeds {:3} ours {e:.4} peer {} (≠pipe {}) | dense {dense_ms:.0} ms (cpu {cpu:.2} s) = lap {:.0} + eigen {:.0} + zoomout {:.0} + nearest {:.0}",
             source.n_vertices(),
             dm.seeds_used,
             p.map_or("-".to_string(), |p| format!("{p:.4}{}", if e <= p { " WIN" } else { "" })),
+            same_as_pipe.map_or("-".to_string(), |n| n.to_string()),
             tm.laplacian,
             tm.eigen,
             tm.zoomout,
             tm.nearest
         );
+        for (v, map) in
+            std::iter::once(("base".to_string(), dm.target_of.clone())).chain(variant_maps)
+        {
+            if variants.is_empty() {
+                break;
+            }
+            let e = score(&map);
+            let c = criteria(&source, &target, &map);
+            println!(
+                "  VAR {name} {v} {e:.5} coverage {:.4} handed {:.4} edge {:.4}",
+                c.0, c.1, c.2
+            );
+        }
         ours.push(e);
         if let Some(p) = p {
             theirs.push(p);
@@ -581,6 +690,48 @@ fn sweep(args: &[String]) {
         ours.len(),
         ours.iter().sum::<f64>() / ours.len() as f64
     );
+}
+
+/// Unsupervised scores of a dense map (no ground truth): the share of the
+/// target area its image covers (mixed Voronoi areas of the distinct
+/// targets hit), the share of source faces keeping their orientation, and
+/// the mean |image edge length − edge length| over source edges / mean
+/// source edge length.
+fn criteria(source: &TriMesh, target: &TriMesh, map: &[VertexId]) -> (f64, f64, f64) {
+    let at = isocorr::geometry::mixed_voronoi_areas(target);
+    let mut hit = vec![false; target.n_vertices()];
+    for t in map {
+        hit[t.idx()] = true;
+    }
+    let cover = at
+        .iter()
+        .zip(&hit)
+        .filter(|(_, &h)| h)
+        .map(|(a, _)| a)
+        .sum::<f64>()
+        / at.iter().sum::<f64>();
+    let (ns, _) = isocorr::geometry::oriented_vertex_normals(source);
+    let (nt, _) = isocorr::geometry::oriented_vertex_normals(target);
+    let handed =
+        isocorr::dense::select::dense_handedness(source, &ns, target, &nt, map).unwrap_or(0.0);
+    let d = |p: [f64; 3], q: [f64; 3]| {
+        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+    };
+    let (mut sum, mut len, mut n) = (0.0, 0.0, 0usize);
+    for f in &source.faces {
+        for (a, b) in [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])] {
+            let (a, b) = (a as usize, b as usize);
+            let ls = d(source.positions[a], source.positions[b]);
+            let lt = d(
+                target.positions[map[a].idx()],
+                target.positions[map[b].idx()],
+            );
+            sum += (lt - ls).abs();
+            len += ls;
+            n += 1;
+        }
+    }
+    (cover, handed, sum / len.max(1e-300) * (n > 0) as u8 as f64)
 }
 
 /// User + system CPU seconds of this process so far (all threads).
