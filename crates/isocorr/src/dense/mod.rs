@@ -33,7 +33,10 @@ pub struct DenseOptions {
     /// Size k0 of the functional map fitted to the seeds. Default 20.
     pub k_init: usize,
     /// Size of the last ZoomOut map, = the number of eigenpairs computed
-    /// per mesh. Default 100.
+    /// per mesh. Default 110 (measured in docs/dense.md, session 7: over
+    /// the 52 pairs of manifests/paper.csv the median Princeton mean and
+    /// the pairs at least as good as pyFM's both improve on k 100, and
+    /// with the tolerance below the eigen-solve's basis is no larger).
     pub k_final: usize,
     /// ZoomOut's growth per iteration. Default 5.
     pub step: usize,
@@ -63,7 +66,10 @@ pub struct DenseOptions {
     /// Which triangulation the Laplacian and mass are built on. Default
     /// [`LaplacianKind::Cotan`].
     pub laplacian: LaplacianKind,
-    /// The eigen-solver's tuning.
+    /// The eigen-solver's tuning. Default [`EigenOptions::default`] with
+    /// tolerance 1e-5 instead of 1e-8: the dense maps of 56 measured runs
+    /// had the same Princeton means to four digits, and the Krylov basis
+    /// on dog0 at k 110 is 300 vectors instead of 332 (k 100 at 1e-8: 308).
     pub eigen: EigenOptions,
 }
 
@@ -84,7 +90,7 @@ impl Default for DenseOptions {
     fn default() -> Self {
         DenseOptions {
             k_init: 20,
-            k_final: 100,
+            k_final: 110,
             step: 5,
             samples: 2000,
             full_steps: 3,
@@ -93,7 +99,10 @@ impl Default for DenseOptions {
             sweeps: 2,
             nearest: Nearest::Descent,
             laplacian: LaplacianKind::Cotan,
-            eigen: EigenOptions::default(),
+            eigen: EigenOptions {
+                tolerance: DENSE_EIGEN_TOLERANCE,
+                ..EigenOptions::default()
+            },
         }
     }
 }
@@ -172,6 +181,10 @@ pub enum DenseError {
         source: EigenError,
     },
 }
+
+/// The eigen-solve's convergence tolerance in [`DenseOptions::default`]
+/// (see [`DenseOptions::eigen`]).
+pub const DENSE_EIGEN_TOLERANCE: f64 = 1e-5;
 
 /// Fewest seed pairs accepted.
 pub const MIN_SEEDS: usize = 3;
@@ -875,6 +888,44 @@ mod tests {
             );
             assert!(e[0] < 0.8 * e[1], "{:.4} vs nearest base {:.4}", e[0], e[1]);
         }
+    }
+
+    /// The dense defaults' looser eigen tolerance gives the map of a tight
+    /// solve: nearly every vertex the same, and no worse on the creature.
+    #[test]
+    fn the_dense_eigen_tolerance_gives_the_map_of_a_tight_solve() {
+        let (s, t, seeds) = creature_pair();
+        let loose = small_opts();
+        assert_eq!(loose.eigen.tolerance, DENSE_EIGEN_TOLERANCE);
+        let tight = DenseOptions {
+            eigen: EigenOptions {
+                tolerance: 1e-10,
+                ..loose.eigen
+            },
+            ..loose
+        };
+        let a = dense_map(&s, &t, &seeds, &loose, Parallelism::Rayon).unwrap();
+        let b = dense_map(&s, &t, &seeds, &tight, Parallelism::Rayon).unwrap();
+        assert!(a.eigen_basis.0 <= b.eigen_basis.0 && a.eigen_basis.1 <= b.eigen_basis.1);
+        let same = a
+            .target_of
+            .iter()
+            .zip(&b.target_of)
+            .filter(|(x, y)| x == y)
+            .count() as f64
+            / s.n_vertices() as f64;
+        let e = errors(&t, &[&a.target_of, &b.target_of]);
+        eprintln!(
+            "creature: loose {:.5} tight {:.5}, same target on {:.4}, bases {:?} vs {:?}",
+            e[0], e[1], same, a.eigen_basis, b.eigen_basis
+        );
+        assert!(same >= 0.995, "only {same:.4} of the vertices agree");
+        assert!(
+            e[0] <= 1.02 * e[1],
+            "loose {:.5} vs tight {:.5}",
+            e[0],
+            e[1]
+        );
     }
 
     #[test]
