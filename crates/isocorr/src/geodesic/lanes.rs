@@ -449,7 +449,18 @@ pub fn map_fields<T: Send>(
     f: impl Fn(usize, &[f64]) -> T + Sync,
 ) -> Vec<T> {
     let lanes = default_lanes();
-    if lanes < 4 {
+    // A batch is one thread's work: with fewer sources than a full batch
+    // per thread, batches would leave a core idle (and run part-empty
+    // lanes), so such calls — the first, small rounds of
+    // `BaseGeodesics::compute_unless_beyond`, a refinement's few moved
+    // points — run one scalar field per task instead (dog0→dog3's
+    // geodesics stage: 190–290 ms with batches throughout against
+    // 150–155 ms before the lanes, on 2 cores).
+    let threads = match par {
+        Parallelism::Sequential => 1,
+        Parallelism::Rayon => rayon::current_num_threads().max(1),
+    };
+    if lanes < 4 || sources.len() < threads * (lanes + 1) {
         return map_fields_with(adj, sources, par, 0, SimdKind::Dispatch, f);
     }
     map_fields_with(adj, sources, par, lanes, SimdKind::Dispatch, f)
