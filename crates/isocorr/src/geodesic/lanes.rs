@@ -78,6 +78,14 @@ fn default_lanes() -> usize {
     2 * simd_lanes()
 }
 
+/// Above this many vertices fields run scalar: a batch's #V × lanes
+/// distances (8 lanes: 64 B per vertex) no longer stay in a core's L2
+/// cache (2 MiB here) and the sweeps become memory-bound. Measured on the
+/// 210K-vertex subdivided michael pair (2 cores): geodesics 1.34 s scalar
+/// against 1.83 s in lanes; on michael0 (52K) the lanes still win (1.6×
+/// per field on one thread).
+const MAX_LANE_VERTICES: usize = 100_000;
+
 /// The fewest lanes worth a batch: a batch with fewer sources beside its
 /// head runs them through the scalar Dijkstra.
 const MIN_LANES: usize = 3;
@@ -460,7 +468,7 @@ pub fn map_fields<T: Send>(
         Parallelism::Sequential => 1,
         Parallelism::Rayon => rayon::current_num_threads().max(1),
     };
-    if lanes < 4 || sources.len() < threads * (lanes + 1) {
+    if lanes < 4 || sources.len() < threads * (lanes + 1) || adj.n_vertices() > MAX_LANE_VERTICES {
         return map_fields_with(adj, sources, par, 0, SimdKind::Dispatch, f);
     }
     map_fields_with(adj, sources, par, lanes, SimdKind::Dispatch, f)
