@@ -228,44 +228,54 @@ fn mixed_voronoi_areas_of(mesh: &TriMesh, double: &[f64], zero: &[bool]) -> Vec<
             continue;
         }
         let p = f.map(|v| mesh.positions[v as usize]);
-        let a2 = double[fi];
-        let tri = 0.5 * a2;
-        // cot of the angle at corner k, and whether it is obtuse
-        let mut cot = [0.0; 3];
-        let mut obtuse = None;
+        let share = voronoi_shares(p, double[fi]);
         for k in 0..3 {
-            let u = sub(p[(k + 1) % 3], p[k]);
-            let w = sub(p[(k + 2) % 3], p[k]);
-            let d = dot(u, w);
-            cot[k] = d / a2;
-            if d < 0.0 {
-                obtuse = Some(k);
-            }
-        }
-        match obtuse {
-            None => {
-                for k in 0..3 {
-                    // corner k gets 1/8 (|e_kj|² cot(angle at l) + |e_kl|² cot(angle at j))
-                    let (j, l) = ((k + 1) % 3, (k + 2) % 3);
-                    let ej = sub(p[j], p[k]);
-                    let el = sub(p[l], p[k]);
-                    area[f[k] as usize] += (dot(ej, ej) * cot[l] + dot(el, el) * cot[j]) / 8.0;
-                }
-            }
-            Some(o) => {
-                for k in 0..3 {
-                    area[f[k] as usize] += if k == o { tri / 2.0 } else { tri / 4.0 };
-                }
-            }
+            area[f[k] as usize] += share[k];
         }
     }
     area
 }
 
+/// Each corner's share of a non-degenerate triangle `p` (double area
+/// `a2`) in the mixed Voronoi area.
+fn voronoi_shares(p: [[f64; 3]; 3], a2: f64) -> [f64; 3] {
+    let tri = 0.5 * a2;
+    // cot of the angle at corner k, and whether it is obtuse
+    let mut cot = [0.0; 3];
+    let mut obtuse = None;
+    for k in 0..3 {
+        let u = sub(p[(k + 1) % 3], p[k]);
+        let w = sub(p[(k + 2) % 3], p[k]);
+        let d = dot(u, w);
+        cot[k] = d / a2;
+        if d < 0.0 {
+            obtuse = Some(k);
+        }
+    }
+    std::array::from_fn(|k| match obtuse {
+        // corner k gets 1/8 (|e_kj|² cot(angle at l) + |e_kl|² cot(angle at j))
+        None => {
+            let (j, l) = ((k + 1) % 3, (k + 2) % 3);
+            let ej = sub(p[j], p[k]);
+            let el = sub(p[l], p[k]);
+            (dot(ej, ej) * cot[l] + dot(el, el) * cot[j]) / 8.0
+        }
+        Some(o) if k == o => tri / 2.0,
+        Some(_) => tri / 4.0,
+    })
+}
+
+/// The angle of triangle `p` at corner `k`.
+fn corner_angle(p: [[f64; 3]; 3], k: usize) -> f64 {
+    let u = sub(p[(k + 1) % 3], p[k]);
+    let w = sub(p[(k + 2) % 3], p[k]);
+    norm(cross(u, w)).atan2(dot(u, w))
+}
+
 /// [`mixed_voronoi_areas_of`] and [`angle_sums_of`] in one pass over the
-/// faces: each face's corners and edge vectors are read once for both.
-/// The same operations in the same order per vertex, so the same bits
-/// (tested against the two functions).
+/// faces: each face's corners are read once for both. The same operations
+/// in the same order per vertex, so the same bits (tested against the two
+/// functions).
 fn areas_and_angle_sums(mesh: &TriMesh, double: &[f64], zero: &[bool]) -> (Vec<f64>, Vec<f64>) {
     let mut area = vec![0.0; mesh.n_vertices()];
     let mut sum = vec![0.0; mesh.n_vertices()];
@@ -274,36 +284,10 @@ fn areas_and_angle_sums(mesh: &TriMesh, double: &[f64], zero: &[bool]) -> (Vec<f
             continue;
         }
         let p = f.map(|v| mesh.positions[v as usize]);
-        let a2 = double[fi];
-        let tri = 0.5 * a2;
-        // edge vectors from corner k to the next two, the cot of its angle,
-        // and whether it is obtuse
-        let mut cot = [0.0; 3];
-        let mut obtuse = None;
+        let share = voronoi_shares(p, double[fi]);
         for k in 0..3 {
-            let u = sub(p[(k + 1) % 3], p[k]);
-            let w = sub(p[(k + 2) % 3], p[k]);
-            let d = dot(u, w);
-            cot[k] = d / a2;
-            if d < 0.0 {
-                obtuse = Some(k);
-            }
-            sum[f[k] as usize] += norm(cross(u, w)).atan2(d);
-        }
-        match obtuse {
-            None => {
-                for k in 0..3 {
-                    let (j, l) = ((k + 1) % 3, (k + 2) % 3);
-                    let ej = sub(p[j], p[k]);
-                    let el = sub(p[l], p[k]);
-                    area[f[k] as usize] += (dot(ej, ej) * cot[l] + dot(el, el) * cot[j]) / 8.0;
-                }
-            }
-            Some(o) => {
-                for k in 0..3 {
-                    area[f[k] as usize] += if k == o { tri / 2.0 } else { tri / 4.0 };
-                }
-            }
+            sum[f[k] as usize] += corner_angle(p, k);
+            area[f[k] as usize] += share[k];
         }
     }
     (area, sum)
@@ -323,9 +307,7 @@ fn angle_sums_of(mesh: &TriMesh, zero: &[bool]) -> Vec<f64> {
         }
         let p = f.map(|v| mesh.positions[v as usize]);
         for k in 0..3 {
-            let u = sub(p[(k + 1) % 3], p[k]);
-            let w = sub(p[(k + 2) % 3], p[k]);
-            sum[f[k] as usize] += norm(cross(u, w)).atan2(dot(u, w));
+            sum[f[k] as usize] += corner_angle(p, k);
         }
     }
     sum
