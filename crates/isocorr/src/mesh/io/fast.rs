@@ -97,6 +97,15 @@ impl<'a> Cursor<'a> {
         if self.b.get(self.pos) == Some(&b'+') {
             self.pos += 1;
         }
+        let (v, n) = self.digits()?;
+        (n > 0 && v < limit && self.at_token_end()).then_some(v as u32)
+    }
+
+    /// The decimal digits from here on: their value and how many there
+    /// were; `None` past 18 digits (the value could overflow, and no
+    /// index or count that long is valid).
+    #[inline]
+    fn digits(&mut self) -> Option<(u64, usize)> {
         let start = self.pos;
         let mut v: u64 = 0;
         while let Some(&c) = self.b.get(self.pos) {
@@ -110,7 +119,7 @@ impl<'a> Cursor<'a> {
                 return None;
             }
         }
-        (self.pos > start && v < limit && self.at_token_end()).then_some(v as u32)
+        Some((v, self.pos - start))
     }
 
     /// Past the whitespace before the next token on this line.
@@ -288,23 +297,12 @@ impl Cursor<'_> {
     fn obj_corner(&mut self, read: usize) -> Option<u32> {
         let back = self.b.get(self.pos) == Some(&b'-');
         self.pos += back as usize;
-        let start = self.pos;
         if !back && self.b.get(self.pos) == Some(&b'+') {
             self.pos += 1;
         }
-        let mut v: u64 = 0;
-        while let Some(&c) = self.b.get(self.pos) {
-            let d = c.wrapping_sub(b'0');
-            if d > 9 {
-                break;
-            }
-            v = v * 10 + d as u64;
-            self.pos += 1;
-            if self.pos - start > 18 {
-                return None;
-            }
-        }
-        let digits = self.pos > start && self.b[self.pos - 1].is_ascii_digit();
+        // (18 digits exceed u32: the checks below refuse them too)
+        let (v, n) = self.digits()?;
+        let digits = n > 0;
         if self.b.get(self.pos) == Some(&b'/') {
             while !self.at_token_end() {
                 self.pos += 1;
