@@ -106,11 +106,12 @@ pub struct RefineOptions {
     /// (edge-graph distance). Default 0.25.
     pub polish_radius: f64,
     /// Up to this many source bases a refused Jacobi round is redone
-    /// Gauss–Seidel; above it the refusal ends the refinement. Default 300
-    /// (the start screening's threshold, so the default N ≈ 90 always
-    /// redoes): at 500–3000 bases on the TOSCA pairs measured
-    /// (docs/scale.md) the redo was refused every time, after costing
-    /// about a third of the refinement. `usize::MAX`: always redo.
+    /// Gauss–Seidel; above it the refusal ends the refinement. Default
+    /// `usize::MAX`: always redo. A lower value saves about a third of
+    /// the refinement at 500–3000 bases where the redo is refused (every
+    /// TOSCA match measured there, docs/scale.md) but is not exact: on
+    /// wolf0→wolf2 at 450 bases the redo is accepted and two more rounds
+    /// follow (refined D_grd 0.503 r against 0.544 r without the redo).
     pub redo_up_to: usize,
 }
 
@@ -127,7 +128,7 @@ impl Default for RefineOptions {
             weighting: Weighting::Local { width: 1.5 },
             adopt_dense: true,
             polish_radius: 0.25,
-            redo_up_to: 300,
+            redo_up_to: usize::MAX,
         }
     }
 }

@@ -167,8 +167,10 @@ impl Settled {
             .zip(gt.row(to))
             .fold(0.0f64, |a, (&x, &y)| a.max((x - y).abs()));
         self.clock += 1;
-        // rounded up a little: the bound must not fall short by a rounding
-        self.drift += change / self.count * (1.0 + 1e-12);
+        // rounded up: the running bound must not fall short by a rounding,
+        // of the increment (the factor) or of the sum (`next_up`: a large
+        // total could otherwise absorb a small increment)
+        self.drift = (self.drift + change / self.count * (1.0 + 1e-12)).next_up();
         self.moved_at[l] = self.clock;
         self.stayed[l] = None;
     }
@@ -187,7 +189,8 @@ impl Settled {
         if at == self.clock {
             return true;
         }
-        margin > 2.0 * (self.drift - drift) + self.slack
+        // the drift since, and the bound itself, rounded up
+        margin > (2.0 * (self.drift - drift).next_up() + self.slack).next_up()
             && nbhd.iter().all(|s| self.moved_at[s.idx()] <= at)
     }
 }
