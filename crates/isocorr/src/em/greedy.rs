@@ -168,9 +168,9 @@ impl Settled {
             .fold(0.0f64, |a, (&x, &y)| a.max((x - y).abs()));
         self.clock += 1;
         // rounded up: the running bound must not fall short by a rounding,
-        // of the increment (the factor) or of the sum (`next_up`: a large
+        // of the increment (the factor) or of the sum (`round_up`: a large
         // total could otherwise absorb a small increment)
-        self.drift = (self.drift + change / self.count * (1.0 + 1e-12)).next_up();
+        self.drift = round_up(self.drift + change / self.count * (1.0 + 1e-12));
         self.moved_at[l] = self.clock;
         self.stayed[l] = None;
     }
@@ -190,9 +190,17 @@ impl Settled {
             return true;
         }
         // the drift since, and the bound itself, rounded up
-        margin > (2.0 * (self.drift - drift).next_up() + self.slack).next_up()
+        margin > round_up(2.0 * round_up(self.drift - drift) + self.slack)
             && nbhd.iter().all(|s| self.moved_at[s.idx()] <= at)
     }
+}
+
+/// At least the next float above `x` for a normal `x` ≥ 0 (0 stays 0:
+/// exact): x + 2εx is at least two ulps above x before rounding, so one
+/// after. (`f64::next_up` needs Rust 1.86; the workspace's MSRV is 1.85.)
+#[inline]
+fn round_up(x: f64) -> f64 {
+    x + x * (2.0 * f64::EPSILON)
 }
 
 /// Candidates whose d_iso [`Gathered::d_iso_many`] sums side by side:
