@@ -187,15 +187,7 @@ pub(crate) fn sorted_half_edges(faces: &[[u32; 3]]) -> Vec<(u32, u32, u32, bool)
         .map(|&v| v as usize + 1)
         .max()
         .unwrap_or(0);
-    let mut start = vec![0u32; nv + 1];
-    for f in faces {
-        for k in 0..3 {
-            start[f[k].min(f[(k + 1) % 3]) as usize + 1] += 1;
-        }
-    }
-    for v in 0..nv {
-        start[v + 1] += start[v];
-    }
+    let start = half_edge_row_starts(nv, faces);
     let mut he = vec![(0, 0, 0, false); faces.len() * 3];
     let mut fill = start.clone();
     for (fi, f) in faces.iter().enumerate() {
@@ -210,6 +202,21 @@ pub(crate) fn sorted_half_edges(faces: &[[u32; 3]]) -> Vec<(u32, u32, u32, bool)
         he[start[v] as usize..start[v + 1] as usize].sort_unstable();
     }
     he
+}
+
+/// Where each vertex's row of half-edges starts when they are grouped by
+/// their smaller vertex (a counting sort's prefix sums; #V + 1 entries).
+fn half_edge_row_starts(nv: usize, faces: &[[u32; 3]]) -> Vec<u32> {
+    let mut start = vec![0u32; nv + 1];
+    for f in faces {
+        for k in 0..3 {
+            start[f[k].min(f[(k + 1) % 3]) as usize + 1] += 1;
+        }
+    }
+    for v in 0..nv {
+        start[v + 1] += start[v];
+    }
+    start
 }
 
 /// Twice the area of a triangle.
@@ -255,15 +262,7 @@ pub fn validate(
 /// smaller vertex to the larger). Sorting a row sorts by (max vertex,
 /// face), the order of [`sorted_half_edges`]. Needs fewer than 2^29 faces.
 fn half_edge_rows(nv: usize, faces: &[[u32; 3]]) -> (Vec<u32>, Vec<u64>) {
-    let mut start = vec![0u32; nv + 1];
-    for f in faces {
-        for k in 0..3 {
-            start[f[k].min(f[(k + 1) % 3]) as usize + 1] += 1;
-        }
-    }
-    for v in 0..nv {
-        start[v + 1] += start[v];
-    }
+    let start = half_edge_row_starts(nv, faces);
     let mut keys = vec![0u64; faces.len() * 3];
     let mut fill = start.clone();
     for (fi, f) in faces.iter().enumerate() {
