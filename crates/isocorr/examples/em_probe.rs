@@ -68,11 +68,20 @@ fn main() {
     let cost = cost.unwrap();
     assert_eq!(Some(&cost), plain.as_ref(), "fast and plain E-steps differ");
     let terms = (gs.n * gt.n * pairs.len()) as f64;
+    let mut ours = Vec::new();
     let lsap = best_of(3, || {
-        min_cost_assignment(&cost).unwrap();
+        ours = min_cost_assignment(&cost).unwrap();
     });
+    // the crate our solver reproduces, on the same matrix
+    let mut theirs = Vec::new();
+    let lsap_crate = best_of(3, || {
+        let (r, c) = lsap::solve(cost.rows, cost.cols, &cost.data, false).unwrap();
+        theirs = r.into_iter().zip(c).collect();
+    });
+    theirs.sort_unstable();
+    assert_eq!(ours, theirs, "the assignment differs from lsap's");
     println!(
-        "N {}×{}  E-step: plain 1 thread {plain1:.1} ms, blocked SIMD 1 thread {fast1:.1} ms ({:.2} G|a-b|/s), all threads {fast2:.1} ms; assignment {lsap:.1} ms; align_signs (64 patterns) {t_align:.1} ms",
+        "N {}×{}  E-step: plain 1 thread {plain1:.1} ms, blocked SIMD 1 thread {fast1:.1} ms ({:.2} G|a-b|/s), all threads {fast2:.1} ms; assignment {lsap:.1} ms (the lsap crate {lsap_crate:.1} ms, same pairs); align_signs (64 patterns) {t_align:.1} ms",
         gs.n,
         gt.n,
         terms / fast1 / 1e6

@@ -1,9 +1,13 @@
 //! Minimum-cost linear assignment on a dense, possibly rectangular cost
 //! matrix. No mesh types here: rows and columns are plain indices.
 //!
-//! The solver is the `lsap` crate (a port of SciPy's
-//! `linear_sum_assignment`, shortest augmenting paths); this module is the
-//! small interface the EM step calls, so the solver can be swapped.
+//! The solver is [`sap`]: SciPy's `linear_sum_assignment` (shortest
+//! augmenting paths) as the `lsap` crate ports it, with its inner loop in
+//! SIMD and the same result bit for bit (`lsap` is the reference its tests
+//! compare with); this module is the small interface the EM step calls, so
+//! the solver can be swapped.
+
+mod sap;
 
 pub use crate::cost::CostMatrix;
 
@@ -36,17 +40,9 @@ pub fn min_cost_assignment(cost: &CostMatrix) -> Result<Vec<(usize, usize)>, Ass
     if cost.rows == 0 || cost.cols == 0 {
         return Ok(Vec::new());
     }
-    let (rows, cols) = lsap::solve(cost.rows, cost.cols, &cost.data, false)
-        // Only NaN/inf (checked above) or an infeasible matrix (impossible
-        // for a complete bipartite graph) make lsap fail.
-        .map_err(|_| AssignError::NonFinite {
-            row: 0,
-            col: 0,
-            value: f64::NAN,
-        })?;
-    let mut pairs: Vec<(usize, usize)> = rows.into_iter().zip(cols).collect();
-    pairs.sort_unstable();
-    Ok(pairs)
+    // finite costs (checked above): a complete bipartite graph always has
+    // an assignment
+    Ok(sap::solve(cost.rows, cost.cols, &cost.data))
 }
 
 /// Total cost of a set of pairs.
