@@ -9,7 +9,7 @@
 //! ```
 
 use isocorr::assign::min_cost_assignment;
-use isocorr::em::{distortion_cost, distortion_cost_plain};
+use isocorr::em::{distortion_cost, distortion_cost_plain, refine_fixed, refine_fixed_scalar_sums};
 use isocorr::mesh::io::read_mesh;
 use isocorr::mesh::LoadOptions;
 use isocorr::pipeline::PreparedMesh;
@@ -85,6 +85,46 @@ fn main() {
         gs.n,
         gt.n,
         terms / fast1 / 1e6
+    );
+    // the greedy refinement from the E-step cost's row minima, the SIMD
+    // sums against the scalar loop
+    let start: Vec<usize> = (0..cost.rows).map(|i| cost.argmin_in_row(i)).collect();
+    let greedy = |simd: bool| {
+        let mut map = start.clone();
+        let t = Instant::now();
+        let sweeps = if simd {
+            refine_fixed(
+                &gs,
+                &gt,
+                &ss.neighbourhoods,
+                &st.neighbourhoods,
+                &mut map,
+                &[],
+                100,
+            )
+        } else {
+            refine_fixed_scalar_sums(
+                &gs,
+                &gt,
+                &ss.neighbourhoods,
+                &st.neighbourhoods,
+                &mut map,
+                &[],
+                100,
+            )
+        };
+        (t.elapsed().as_secs_f64() * 1e3, map, sweeps)
+    };
+    let mut times = [f64::INFINITY; 2];
+    for _ in 0..3 {
+        let (a, ma, sa) = greedy(true);
+        let (b, mb, sb) = greedy(false);
+        assert_eq!((ma, sa), (mb, sb), "the greedy maps differ");
+        times = [times[0].min(a), times[1].min(b)];
+    }
+    println!(
+        "greedy from the row minima: SIMD sums {:.1} ms, scalar loop {:.1} ms (same map and sweeps)",
+        times[0], times[1]
     );
     let mut f = std::io::BufWriter::new(std::fs::File::create(out).expect("OUT"));
     f.write_all(&(cost.rows as u64).to_le_bytes()).unwrap();

@@ -4,6 +4,7 @@
 use crate::distortion::d_iso;
 use crate::geodesic::BaseGeodesics;
 use crate::mesh::BaseId;
+use pulp::{Arch, Simd, WithSimd};
 
 /// Refine a complete map (`target_of[s]` for every source base s) in place
 /// and return the number of sweeps run.
@@ -46,9 +47,58 @@ pub fn refine_fixed(
     fixed: &[bool],
     max_sweeps: usize,
 ) -> usize {
+    refine_with(
+        gs,
+        gt,
+        source_nbhd,
+        target_nbhd,
+        target_of,
+        fixed,
+        max_sweeps,
+        true,
+    )
+}
+
+/// [`refine_fixed`] with the d_iso sums in the scalar loop (`pulp`'s
+/// `Scalar`, no SIMD transposes): the same map and sweeps; for the bench
+/// and `examples/em_probe.rs`, which time the two.
+#[doc(hidden)]
+pub fn refine_fixed_scalar_sums(
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    source_nbhd: &[Vec<BaseId>],
+    target_nbhd: &[Vec<BaseId>],
+    target_of: &mut [usize],
+    fixed: &[bool],
+    max_sweeps: usize,
+) -> usize {
+    refine_with(
+        gs,
+        gt,
+        source_nbhd,
+        target_nbhd,
+        target_of,
+        fixed,
+        max_sweeps,
+        false,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn refine_with(
+    gs: &BaseGeodesics,
+    gt: &BaseGeodesics,
+    source_nbhd: &[Vec<BaseId>],
+    target_nbhd: &[Vec<BaseId>],
+    target_of: &mut [usize],
+    fixed: &[bool],
+    max_sweeps: usize,
+    simd: bool,
+) -> usize {
     let is_fixed = |s: usize| fixed.get(s).copied().unwrap_or(false);
     let ns = target_of.len();
     let mut table = Gathered::new(gt, target_of);
+    table.simd = simd;
     let mut candidates: Vec<usize> = Vec::new();
     let mut ds: Vec<f64> = Vec::new();
     let mut settled = Settled::new(gs, gt, ns);
@@ -205,7 +255,8 @@ fn round_up(x: f64) -> f64 {
 
 /// Candidates whose d_iso [`Gathered::d_iso_many`] sums side by side:
 /// independent chains of adds hide the add latency that a single serial
-/// sum waits on.
+/// sum waits on. (16, four AVX2 chains instead of two, measured no faster
+/// on dog at 1000 bases: 461 against 363 ms, load ≈ 8.)
 const LANES: usize = 8;
 
 /// `g_T(t, m_l)` for every target base t and every pair (l, m_l) of a
@@ -214,6 +265,10 @@ const LANES: usize = 8;
 struct Gathered {
     ns: usize,
     data: Vec<f64>,
+    arch: Arch,
+    /// Sum with [`SumsOf8`]'s SIMD path where the machine has it (else
+    /// its scalar loop).
+    simd: bool,
 }
 
 impl Gathered {
@@ -226,7 +281,12 @@ impl Gathered {
                 *x = g[m];
             }
         }
-        Gathered { ns, data }
+        Gathered {
+            ns,
+            data,
+            arch: Arch::new(),
+            simd: true,
+        }
     }
 
     /// Source `l` now maps to `m`: column l becomes `g_T(·, m)` (row m of
@@ -245,21 +305,8 @@ impl Gathered {
         out.clear();
         let count = ns - 1;
         for group in targets.chunks(LANES) {
-            // missing lanes repeat the first target; their sums are dropped
-            let rows: [&[f64]; LANES] = std::array::from_fn(|q| {
-                let t = group.get(q).copied().unwrap_or(group[0]);
-                &self.data[t * ns..(t + 1) * ns]
-            });
             let mut acc = [0.0f64; LANES];
-            // l < s, then l > s: two plain ranges vectorise better than a chain
-            for range in [0..s.min(ns), (s + 1).min(ns)..ns] {
-                for l in range {
-                    let x = rs[l];
-                    for q in 0..LANES {
-                        acc[q] += (x - rows[q][l]).abs();
-                    }
-                }
-            }
+            self.sums(rs, s, group, &mut acc);
             out.extend(acc[..group.len()].iter().map(|&a| {
                 if count == 0 {
                     0.0
@@ -268,6 +315,111 @@ impl Gathered {
                 }
             }));
         }
+    }
+
+    /// `acc[q]` = the sum of d_iso(s, group[q]) (up to R targets; missing
+    /// lanes repeat the first target and are left for the caller to drop).
+    fn sums<const R: usize>(&self, rs: &[f64], s: usize, group: &[usize], acc: &mut [f64; R]) {
+        let ns = self.ns;
+        let rows: [&[f64]; R] = std::array::from_fn(|q| {
+            let t = group.get(q).copied().unwrap_or(group[0]);
+            &self.data[t * ns..(t + 1) * ns]
+        });
+        let op = SumsOf { rs, s, rows, acc };
+        if self.simd {
+            self.arch.dispatch(op)
+        } else {
+            pulp::Scalar::new().vectorize(op)
+        }
+    }
+}
+
+/// `acc[q] += |rs[l] − rows[q][l]|` for l < s, then l > s, in order: the
+/// R serial sums of [`Gathered::d_iso_many`], one per lane (R a multiple
+/// of 4). With four f64 lanes (AVX2) the rows are read four elements at a
+/// time and transposed in registers (`deinterleave_shfl_f64s`, a 4 × 4
+/// transpose per four rows), so lane q of the accumulators still adds row
+/// q's terms one by one in order of l: the same sums bit for bit, with a
+/// quarter of the arithmetic instructions of the scalar loop and no scalar
+/// gathers (the compiler's own code loads one element per row and l).
+/// Other widths run the scalar loop. A `pulp` kernel: closures do not
+/// inherit the target features (see `dense::zoomout::Descend`).
+struct SumsOf<'a, const R: usize> {
+    rs: &'a [f64],
+    s: usize,
+    rows: [&'a [f64]; R],
+    acc: &'a mut [f64; R],
+}
+
+impl<const R: usize> WithSimd for SumsOf<'_, R> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) {
+        let SumsOf { rs, s, rows, acc } = self;
+        let ns = rs.len();
+        let ranges = [0..s.min(ns), (s + 1).min(ns)..ns];
+        if S::F64_LANES != 4 || R % 4 != 0 || R > 16 || R == 0 {
+            // l < s, then l > s: two plain ranges vectorise better than a chain
+            for range in ranges {
+                for l in range {
+                    let x = rs[l];
+                    for q in 0..R {
+                        acc[q] += (x - rows[q][l]).abs();
+                    }
+                }
+            }
+            return;
+        }
+        // macros, not closures, so that everything inlines into the
+        // target-feature context
+        macro_rules! load4 {
+            ($q:expr, $l:expr) => {
+                S::as_simd_f64s(&rows[$q][$l..$l + 4]).0[0]
+            };
+        }
+        let zero = simd.splat_f64s(0.0);
+        // chain g: rows 4g..4g + 4
+        let mut ch = [zero; 4];
+        let chains = R / 4;
+        for range in ranges {
+            let mut l = range.start;
+            while l + 4 <= range.end {
+                let x = [
+                    simd.splat_f64s(rs[l]),
+                    simd.splat_f64s(rs[l + 1]),
+                    simd.splat_f64s(rs[l + 2]),
+                    simd.splat_f64s(rs[l + 3]),
+                ];
+                for g in 0..chains {
+                    // t[k] = (rows[4g][l + k], …, rows[4g + 3][l + k])
+                    let t: [S::f64s; 4] = simd.deinterleave_shfl_f64s([
+                        load4!(4 * g, l),
+                        load4!(4 * g + 1, l),
+                        load4!(4 * g + 2, l),
+                        load4!(4 * g + 3, l),
+                    ]);
+                    for k in 0..4 {
+                        ch[g] = simd.add_f64s(ch[g], simd.abs_f64s(simd.sub_f64s(x[k], t[k])));
+                    }
+                }
+                l += 4;
+            }
+            for l in l..range.end {
+                let x = simd.splat_f64s(rs[l]);
+                for g in 0..chains {
+                    let c = simd.partial_load_f64s(&[
+                        rows[4 * g][l],
+                        rows[4 * g + 1][l],
+                        rows[4 * g + 2][l],
+                        rows[4 * g + 3][l],
+                    ]);
+                    ch[g] = simd.add_f64s(ch[g], simd.abs_f64s(simd.sub_f64s(x, c)));
+                }
+            }
+        }
+        let (out, _) = S::as_mut_simd_f64s(&mut acc[..]);
+        out.copy_from_slice(&ch[..chains]);
     }
 }
 
