@@ -474,29 +474,107 @@ pub fn map_fields<T: Send>(
     map_fields_with(adj, sources, par, lanes, SimdKind::Dispatch, f)
 }
 
-/// [`map_fields`] with `lanes` sources beside each head (a multiple of
-/// the SIMD width; 0: every field by the scalar Dijkstra) and a given SIMD.
-pub(crate) fn map_fields_with<T: Send>(
+/// Sources a batch relaxes in lanes beside its head on a mesh of
+/// `n_vertices` (8 with AVX2), or 0 where [`map_fields`] would run every
+/// field by the scalar Dijkstra (no SIMD wide enough, or more than
+/// [`MAX_LANE_VERTICES`] vertices). For callers that choose their own
+/// batches ([`map_chosen_batches`]).
+pub fn batch_lanes(n_vertices: usize) -> usize {
+    let lanes = default_lanes();
+    if lanes < 4 || n_vertices > MAX_LANE_VERTICES {
+        0
+    } else {
+        lanes
+    }
+}
+
+/// `f(field)` for every source of every batch, where `batches[b]` is a
+/// head source followed by up to [`batch_lanes`] companions chosen by the
+/// caller (a head alone is allowed): each batch runs as one task, the
+/// head's field by the scalar Dijkstra and the companions in lanes beside
+/// it, in the head's sweep order (module docs), whether or not they are
+/// near it (the farther apart, the more sweeps: measured in the test
+/// `bench_chosen`). Results as `batches`, head first; every field bit
+/// for bit [`super::dijkstra::single_source`]'s, for any thread count.
+/// When [`batch_lanes`] is 0 every field is its own task (scalar).
+///
+/// For a caller that knows which fields it will want next, e.g. the
+/// speculative Gauss–Seidel pass of `refine`, whose guesses are not near
+/// each other, so [`map_fields`]'s grouping by proximity does not apply.
+///
+/// Panics when a batch is empty or has more than [`batch_lanes`]
+/// companions (with lanes).
+pub fn map_chosen_batches<T: Send>(
     adj: &Adjacency,
-    sources: &[u32],
+    batches: &[Vec<u32>],
+    par: Parallelism,
+    f: impl Fn(&[f64]) -> T + Sync,
+) -> Vec<Vec<T>> {
+    let lanes = batch_lanes(adj.n_vertices());
+    map_chosen_batches_with(adj, batches, par, lanes, SimdKind::Dispatch, f)
+}
+
+/// [`map_chosen_batches`] with `lanes` per batch (0: scalar) and a given
+/// SIMD.
+pub(crate) fn map_chosen_batches_with<T: Send>(
+    adj: &Adjacency,
+    batches: &[Vec<u32>],
     par: Parallelism,
     lanes: usize,
     simd_kind: SimdKind,
-    f: impl Fn(usize, &[f64]) -> T + Sync,
-) -> Vec<T> {
-    let n = adj.n_vertices();
-    let groups = if lanes == 0 {
-        (0..sources.len())
+    f: impl Fn(&[f64]) -> T + Sync,
+) -> Vec<Vec<T>> {
+    assert!(
+        batches.iter().all(|b| !b.is_empty()),
+        "a batch needs a head"
+    );
+    let sizes: Vec<usize> = batches.iter().map(Vec::len).collect();
+    let flat: Vec<u32> = batches.iter().flatten().copied().collect();
+    let groups: Vec<Batch> = if lanes == 0 {
+        (0..flat.len())
             .map(|head| Batch {
                 head,
                 lanes: Vec::new(),
             })
             .collect()
     } else {
-        batches(adj, sources, lanes)
+        let mut start = 0;
+        sizes
+            .iter()
+            .map(|&len| {
+                assert!(len <= lanes + 1, "at most {lanes} companions in a batch");
+                let b = Batch {
+                    head: start,
+                    lanes: (start + 1..start + len).collect(),
+                };
+                start += len;
+                b
+            })
+            .collect()
     };
+    let mut done = run_batches(adj, &flat, &groups, par, lanes, simd_kind, &|_, d| f(d));
+    let mut out = Vec::with_capacity(batches.len());
+    let mut rest = done.drain(..);
+    for len in sizes {
+        out.push(rest.by_ref().take(len).collect());
+    }
+    out
+}
+
+/// Run `groups` (batches over `sources`) as tasks, each on one thread's
+/// workspace; results in source order.
+fn run_batches<T: Send>(
+    adj: &Adjacency,
+    sources: &[u32],
+    groups: &[Batch],
+    par: Parallelism,
+    lanes: usize,
+    simd_kind: SimdKind,
+    f: &(impl Fn(usize, &[f64]) -> T + Sync),
+) -> Vec<T> {
+    let n = adj.n_vertices();
     let run =
-        |ws: &mut LaneWorkspace, b: &Batch| run_batch(adj, ws, sources, b, lanes, simd_kind, &f);
+        |ws: &mut LaneWorkspace, b: &Batch| run_batch(adj, ws, sources, b, lanes, simd_kind, f);
     let done: Vec<Vec<(usize, T)>> = match par {
         Parallelism::Sequential => {
             let mut ws = LaneWorkspace::new(n);
@@ -514,6 +592,29 @@ pub(crate) fn map_fields_with<T: Send>(
     out.into_iter()
         .map(|t| t.expect("every source is in one batch"))
         .collect()
+}
+
+/// [`map_fields`] with `lanes` sources beside each head (a multiple of
+/// the SIMD width; 0: every field by the scalar Dijkstra) and a given SIMD.
+pub(crate) fn map_fields_with<T: Send>(
+    adj: &Adjacency,
+    sources: &[u32],
+    par: Parallelism,
+    lanes: usize,
+    simd_kind: SimdKind,
+    f: impl Fn(usize, &[f64]) -> T + Sync,
+) -> Vec<T> {
+    let groups = if lanes == 0 {
+        (0..sources.len())
+            .map(|head| Batch {
+                head,
+                lanes: Vec::new(),
+            })
+            .collect()
+    } else {
+        batches(adj, sources, lanes)
+    };
+    run_batches(adj, sources, &groups, par, lanes, simd_kind, &f)
 }
 
 #[cfg(test)]
@@ -630,6 +731,48 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn chosen_batches_equal_single_source_bit_for_bit() {
+        for (name, m) in cases() {
+            let adj = Adjacency::from_mesh(&m);
+            let n = adj.n_vertices() as u32;
+            // batches of sources far apart (as a refinement's guesses
+            // are), a head alone, a short batch (scalar companions), a
+            // repeated source and the isolated vertex
+            let spread: Vec<u32> = (0..40).map(|k| (k * 7919 + 11) % n).collect();
+            let shapes: Vec<Vec<u32>> = vec![
+                spread[..9].to_vec(),
+                vec![spread[9]],
+                spread[10..13].to_vec(),
+                vec![spread[13], spread[14], spread[13], n - 1, spread[15]],
+                spread[16..25].to_vec(),
+            ];
+            for (lanes, kind) in [
+                (simd_lanes().max(1) * 2, SimdKind::Dispatch),
+                (8, SimdKind::Scalar4),
+                (8, SimdKind::Scalar1),
+                (0, SimdKind::Dispatch),
+            ] {
+                for par in [Parallelism::Sequential, Parallelism::Rayon] {
+                    let got =
+                        map_chosen_batches_with(&adj, &shapes, par, lanes, kind, |f| f.to_vec());
+                    assert_eq!(got.len(), shapes.len());
+                    for (b, (fields, srcs)) in got.iter().zip(&shapes).enumerate() {
+                        assert_eq!(fields.len(), srcs.len(), "{name}: batch {b}");
+                        for (k, (f, &s)) in fields.iter().zip(srcs).enumerate() {
+                            assert!(
+                                same(f, &single_source(&adj, s)),
+                                "{name}: batch {b} source {k} ({s}), {lanes} lanes {kind:?} {par:?}"
+                            );
+                        }
+                    }
+                }
+            }
+            let got = map_chosen_batches(&adj, &shapes[..1], Parallelism::Rayon, |f| f.to_vec());
+            assert!(same(&got[0][8], &single_source(&adj, shapes[0][8])));
         }
     }
 
@@ -829,6 +972,105 @@ mod tests {
                 "  processings per vertex per lane field (4 lanes): {:.2}",
                 total as f64 / adj.n_vertices() as f64 / (nf - (nf / 5.0).ceil())
             );
+        }
+    }
+
+    /// Per-field time of batches of sources far apart (consecutive sample
+    /// bases, as the refinement's guessed moves are) against the scalar
+    /// Dijkstra and against batches grouped by proximity, one thread:
+    /// `cargo test --release -p isocorr --lib lanes::tests::bench_chosen -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn bench_chosen() {
+        use std::time::Instant;
+        let pool1 = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        for name in ["tosca/dog0.off", "tosca/michael0.off"] {
+            let Some(m) = data(name) else { continue };
+            let p = crate::sampling::testing::Prepared::new(m);
+            let s = p.sample(crate::sampling::Spacing::Radius(0.07));
+            let adj = &p.adjacency;
+            let src: Vec<u32> = s.bases.iter().map(|b| b.0).collect();
+            let lanes = default_lanes();
+            let nf = (src.len() / (lanes + 1) * (lanes + 1)) as f64;
+            let src = &src[..nf as usize];
+            let chosen: Vec<Vec<u32>> = src.chunks(lanes + 1).map(|c| c.to_vec()).collect();
+            let time = |f: &mut dyn FnMut()| {
+                (0..4)
+                    .map(|_| {
+                        let t = Instant::now();
+                        f();
+                        t.elapsed().as_secs_f64() * 1e3 / nf
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            };
+            pool1.install(|| {
+                let seq = Parallelism::Sequential;
+                let scalar = time(&mut || {
+                    std::hint::black_box(map_fields_with(
+                        adj,
+                        src,
+                        seq,
+                        0,
+                        SimdKind::Dispatch,
+                        |_, f| f[0],
+                    ));
+                });
+                let near = time(&mut || {
+                    std::hint::black_box(map_fields_with(
+                        adj,
+                        src,
+                        seq,
+                        lanes,
+                        SimdKind::Dispatch,
+                        |_, f| f[0],
+                    ));
+                });
+                let far = time(&mut || {
+                    std::hint::black_box(map_chosen_batches(adj, &chosen, seq, |f| f[0]));
+                });
+                let half = lanes / 2;
+                let chosen4: Vec<Vec<u32>> = src.chunks(half + 1).map(|c| c.to_vec()).collect();
+                let far4 = time(&mut || {
+                    std::hint::black_box(map_chosen_batches_with(
+                        adj,
+                        &chosen4,
+                        seq,
+                        half,
+                        SimdKind::Dispatch,
+                        |f| f[0],
+                    ));
+                });
+                // processings per vertex (all lanes at once) per batch
+                let per_vertex = |groups: &[Batch], src: &[u32], lanes: usize| {
+                    let mut ws = LaneWorkspace::new(adj.n_vertices());
+                    let mut total = 0;
+                    for b in groups {
+                        run_batch(adj, &mut ws, src, b, lanes, SimdKind::Dispatch, &|_, _| ());
+                        total += ws.processed();
+                    }
+                    total as f64 / adj.n_vertices() as f64 / groups.len() as f64
+                };
+                let near_groups = batches(adj, src, lanes);
+                let far_groups: Vec<Batch> = (0..chosen.len())
+                    .map(|b| Batch {
+                        head: b * (lanes + 1),
+                        lanes: (b * (lanes + 1) + 1..(b + 1) * (lanes + 1)).collect(),
+                    })
+                    .collect();
+                println!(
+                    "  processings per vertex per batch: near {:.2}, consecutive bases {:.2}",
+                    per_vertex(&near_groups, src, lanes),
+                    per_vertex(&far_groups, src, lanes)
+                );
+                println!(
+                    "{name} V {} {nf} fields, 1 thread, ms/field: scalar {scalar:.3}, \
+                     near batches {near:.3}, consecutive bases {far:.3} ({half} lanes: {far4:.3})",
+                    adj.n_vertices()
+                );
+            });
         }
     }
 
