@@ -445,6 +445,68 @@ fn pick(cands: &[u32], scores: &[f64]) -> (VertexId, f64) {
 /// (2 MiB here), so each field is streamed once per pass, not once per base.
 const SCORE_BLOCK_BYTES: usize = 1 << 20;
 
+/// Candidate-field reads (candidates × N) from which one base's scores are
+/// shared out over the threads ([`State::best_move_in`]): below it the
+/// work (a few microseconds) does not pay for a fork.
+const PARALLEL_SCORE_READS: usize = 1 << 15;
+
+/// Bases a Gauss–Seidel pass scores ahead for a guess
+/// ([`State::field_with_guess`]). Measured (a trace of the redo passes of
+/// `match` on dog0→dog3, michael0→michael2, cat0→cat2): the next base
+/// whose move needs a field is mostly 1–4 bases on (about half the moves
+/// of a redo are the refused Jacobi round's, whose fields are known), and
+/// the guesses were right for 12 of 13 fields on dog0→dog3, 187 of 192 at
+/// `--bases 1000` on michael, 27 of 29 on the 210K-vertex pair. Each base
+/// scored costs the second thread a fraction of a field. Guessing further
+/// (the fields of the next 2–3 guesses, or 8 companions in SIMD lanes,
+/// beside the true one) was measured worse: on dog0→dog3 3 guesses were
+/// right for 15 of 34 fields, 17 of 102 for two lanes batches of 9, and
+/// lanes batches of far-apart sources need 1.5× the sweeps of near ones
+/// (`geodesic::lanes` test `bench_chosen`).
+const GUESS_LOOK_AHEAD: usize = 4;
+
+/// How a Gauss–Seidel pass computes the fields of its moves
+/// ([`State::gauss_seidel`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Speculation {
+    /// One field at a time, when its move is known (the plain pass; kept
+    /// for the tests, which check the other against it).
+    #[cfg_attr(not(test), allow(dead_code))]
+    Off,
+    /// With threads, the field of a guessed next move beside each needed
+    /// one.
+    Ahead,
+}
+
+/// The speculation of a refinement started on this thread: `Ahead`, or in
+/// tests `Off` when [`spec::PLAIN`] is set.
+fn speculation() -> Speculation {
+    #[cfg(test)]
+    if spec::PLAIN.get() {
+        return Speculation::Off;
+    }
+    Speculation::Ahead
+}
+
+/// Test only: switch and counters of the speculative Gauss–Seidel pass.
+#[cfg(test)]
+mod spec {
+    use std::cell::Cell;
+
+    thread_local! {
+        /// Refinements started on this thread run the plain pass.
+        pub static PLAIN: Cell<bool> = const { Cell::new(false) };
+        /// Fields computed on a guess: (taken by the move they were
+        /// guessed for, dropped).
+        pub static GUESSES: Cell<(usize, usize)> = const { Cell::new((0, 0)) };
+    }
+
+    pub fn count(taken: usize, dropped: usize) {
+        let (t, d) = GUESSES.get();
+        GUESSES.set((t + taken, d + dropped));
+    }
+}
+
 /// The working state: current points and their fields.
 ///
 /// Scoring reads the fields directly at the candidates: the earlier
@@ -468,6 +530,8 @@ struct State<'a> {
     fields_computed: usize,
     /// N × N weights of the objective (`None`: uniform).
     weights: Option<Vec<f64>>,
+    /// How a Gauss–Seidel pass computes its fields.
+    speculation: Speculation,
     /// Test only: every move is checked against the earlier vertex-major
     /// table's scoring.
     #[cfg(test)]
@@ -558,48 +622,81 @@ impl<'a> State<'a> {
     }
 
     /// One Gauss–Seidel pass (`balls[i]` is base i's ball): bases move one
-    /// after the other, each seeing the moves before it. The field of each
-    /// new point is needed before the next base is scored, so the pass is
-    /// one field at a time; with threads, the next base's move is guessed
-    /// meanwhile (scored with this base's old point) and the field of the
-    /// guess computed beside this one. A right guess (the usual case: the
-    /// two bases are seldom near, so this base's move barely weighs in the
-    /// next one's scores) halves the wait; a wrong one is dropped, not
-    /// counted. The moves are those of the plain pass.
+    /// after the other, each seeing the moves before it, so the field of
+    /// each new point is needed before the next base is scored. The plain
+    /// pass ([`Speculation::Off`]) computes them one at a time. With
+    /// threads ([`Speculation::Ahead`]), whenever a move needs a field not
+    /// yet computed, a second thread meanwhile guesses the next moves (the
+    /// points as they are, this base still at its old point) and computes
+    /// the field of the first guess that needs one
+    /// ([`Self::field_with_guess`]). The walk goes on in order: a base
+    /// whose true move (scored with every earlier move applied, as in the
+    /// plain pass) was guessed takes the field computed ahead; the first
+    /// that was not starts the next pair. So the moves are the plain
+    /// pass's; the guesses only decide which fields are computed early,
+    /// and a field computed on a wrong guess is dropped, not counted in
+    /// `fields_computed`.
     fn gauss_seidel(&mut self, balls: &[Vec<(u32, f64)>], par: Parallelism) {
         let n = self.n;
+        let ahead = self.speculation == Speculation::Ahead
+            && par == Parallelism::Rayon
+            && rayon::current_num_threads() > 1;
         let mut ready: BTreeMap<VertexId, Vec<f64>> = BTreeMap::new();
-        let solver = self.input.solver;
-        let field = move |v: VertexId| {
-            distance_fields_with(solver, &[v], Parallelism::Sequential).remove(0)
-        };
         for i in 0..n {
             self.sync_reference();
-            let v = self.best_move_in(i, &balls[i]).0;
+            let v = self.best_move_in(i, &balls[i], par).0;
             if v == self.points[i] {
                 continue;
             }
-            let ahead = par == Parallelism::Rayon && i + 1 < n;
+            #[cfg(test)]
+            if self.needs_field(v) && ready.contains_key(&v) {
+                spec::count(1, 0);
+            }
             if ahead && self.needs_field(v) && !ready.contains_key(&v) {
-                // guesses older than this base's are wrong by now
-                ready.clear();
-                let st = &*self;
-                let (fv, guess) = rayon::join(
-                    || field(v),
-                    || {
-                        let u = st.best_move_in(i + 1, &balls[i + 1]).0;
-                        (u != st.points[i + 1] && u != v && st.needs_field(u))
-                            .then(|| (u, field(u)))
-                    },
-                );
-                ready.insert(v, fv);
-                if let Some((u, fu)) = guess {
-                    ready.insert(u, fu);
-                }
+                // a guess not taken by now was wrong
+                #[cfg(test)]
+                spec::count(0, ready.len());
+                ready = self.field_with_guess(i, v, balls);
             }
             self.ensure_fields_with(&[v], Parallelism::Sequential, &mut ready);
             self.points[i] = v;
         }
+        #[cfg(test)]
+        spec::count(0, ready.len());
+    }
+
+    /// The field of base i's move `v`, and beside it (`rayon::join`) the
+    /// field of a guessed move: the bases after i are scored in order with
+    /// the current points (base i still at its old point), at most
+    /// [`GUESS_LOOK_AHEAD`] of them, and the first whose best move is a
+    /// vertex other than `v` whose field is not known is the guess (a base
+    /// that stays, or moves to a known field, needs no field: looking past
+    /// it keeps the second thread busy). Fields by vertex.
+    fn field_with_guess(
+        &self,
+        i: usize,
+        v: VertexId,
+        balls: &[Vec<(u32, f64)>],
+    ) -> BTreeMap<VertexId, Vec<f64>> {
+        let solver = self.input.solver;
+        let field = move |v: VertexId| {
+            distance_fields_with(solver, &[v], Parallelism::Sequential).remove(0)
+        };
+        let last = self.n.min(i + 1 + GUESS_LOOK_AHEAD);
+        let (fv, guess) = rayon::join(
+            || field(v),
+            || {
+                (i + 1..last)
+                    .find_map(|k| {
+                        let u = self.best_move_in(k, &balls[k], Parallelism::Sequential).0;
+                        (u != self.points[k] && u != v && self.needs_field(u)).then_some(u)
+                    })
+                    .map(|u| (u, field(u)))
+            },
+        );
+        let mut ready: BTreeMap<VertexId, Vec<f64>> = guess.into_iter().collect();
+        ready.insert(v, fv);
+        ready
     }
 
     /// Test only: bring the reference table's columns up to the points.
@@ -638,10 +735,26 @@ impl<'a> State<'a> {
         }
     }
 
-    /// The best move of base i within `ball` ([`pick`]).
-    fn best_move_in(&self, i: usize, ball: &[(u32, f64)]) -> (VertexId, f64) {
+    /// The best move of base i within `ball` ([`pick`]); with threads, the
+    /// candidates' scores are shared out in slices (each is its own sum,
+    /// so the slices do not change them).
+    fn best_move_in(&self, i: usize, ball: &[(u32, f64)], par: Parallelism) -> (VertexId, f64) {
         let cands = candidates(self.points[i], ball);
-        let best = pick(&cands, &self.scores(i, &cands));
+        let threads = match par {
+            Parallelism::Sequential => 1,
+            Parallelism::Rayon => rayon::current_num_threads(),
+        };
+        let scores = if threads > 1 && cands.len() * self.n >= PARALLEL_SCORE_READS {
+            let per = cands.len().div_ceil(threads);
+            let mut s = vec![0.0; cands.len()];
+            s.par_chunks_mut(per)
+                .zip(cands.par_chunks(per))
+                .for_each(|(s, c)| self.add_scores(&mut [(i, c, s)]));
+            s
+        } else {
+            self.scores(i, &cands)
+        };
+        let best = pick(&cands, &scores);
         self.check_reference(i, ball, best);
         best
     }
@@ -750,6 +863,7 @@ fn refine_until(
         points: input.start.to_vec(),
         fields_computed: 0,
         weights: weights(input.source_geodesics, input.radius, opts.weighting),
+        speculation: speculation(),
         #[cfg(test)]
         reference: reference::Table::new_if_enabled(nv, n),
     };
@@ -790,6 +904,9 @@ fn refine_until(
         // round is redone Gauss–Seidel (each move sees the ones before it),
         // up to `opts.redo_up_to` bases.
         let mut schedule = opts.schedule;
+        // the balls around `before`, when a Jacobi round computed them: a
+        // Gauss–Seidel redo starts from the same points
+        let mut before_balls: Option<Vec<Vec<(u32, f64)>>> = None;
         let accepted = loop {
             st.sync_reference();
             match schedule {
@@ -800,6 +917,7 @@ fn refine_until(
                         st.best_moves(&b, par).into_iter().map(|m| m.0).collect();
                     st.ensure_fields(&next, par);
                     st.points = next;
+                    before_balls = Some(b);
                 }
                 Schedule::Greedy => {
                     let all: Vec<usize> = (0..n).collect();
@@ -822,8 +940,10 @@ fn refine_until(
                 Schedule::GaussSeidel => {
                     // base i's ball is around its point before the round
                     // (only the bases before it have moved): all at once
-                    let all: Vec<usize> = (0..n).collect();
-                    let b = balls(&st.points, &all);
+                    let b = match before_balls.take() {
+                        Some(b) if st.points == before => b,
+                        _ => balls(&st.points, &(0..n).collect::<Vec<_>>()),
+                    };
                     st.gauss_seidel(&b, par);
                 }
             }
@@ -1086,6 +1206,170 @@ mod tests {
             ..b.clone()
         };
         assert_eq!(a, &b, "{what}");
+    }
+
+    /// `refine` with the plain Gauss–Seidel pass and with the speculative
+    /// one, on two threads: everything but the time equal (the points,
+    /// rounds, histories, distances and `fields_computed`); returns the
+    /// guessed fields (taken, dropped) of the speculative runs.
+    fn speculation_changes_nothing(
+        input: RefineInput,
+        what: &str,
+        schedules: &[Schedule],
+    ) -> (usize, usize) {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let mut guesses = (0, 0);
+        for &schedule in schedules {
+            for weighting in [Weighting::Uniform, Weighting::Local { width: 1.5 }] {
+                let o = RefineOptions {
+                    schedule,
+                    weighting,
+                    ..Default::default()
+                };
+                let (plain, fast) = pool.install(|| {
+                    spec::PLAIN.set(true);
+                    let plain = refine(input, &o, Parallelism::Rayon);
+                    spec::PLAIN.set(false);
+                    spec::GUESSES.set((0, 0));
+                    let fast = refine(input, &o, Parallelism::Rayon);
+                    let (t, d) = spec::GUESSES.get();
+                    guesses = (guesses.0 + t, guesses.1 + d);
+                    (plain, fast)
+                });
+                let what = format!("{what}: {schedule:?}, {weighting:?}");
+                let moves = |r: &RefinedMap| (r.fields_computed, r.rounds, r.rounds_run);
+                assert_eq!(moves(&plain), moves(&fast), "{what}: fields, rounds");
+                let differ: Vec<usize> = (0..plain.target_vertices.len())
+                    .filter(|&i| plain.target_vertices[i] != fast.target_vertices[i])
+                    .collect();
+                assert!(
+                    differ.is_empty(),
+                    "{what}: the points of bases {differ:?} differ"
+                );
+                assert_same(&plain, &fast, &what);
+                assert!(
+                    plain.moved > 0,
+                    "{what}: {schedule:?}, {weighting:?}: nothing moved"
+                );
+            }
+        }
+        guesses
+    }
+
+    /// The map of `pt`'s target base nearest each source base's own
+    /// vertex (the meshes share their vertex order): a start a little off
+    /// the truth.
+    fn nearest_base_start(
+        source_bases: &[VertexId],
+        target_bases: &[VertexId],
+        adj: &crate::geometry::Adjacency,
+    ) -> Vec<VertexId> {
+        let sources: Vec<u32> = target_bases.iter().map(|v| v.0).collect();
+        let (_, label) = crate::geodesic::dijkstra::multi_source(adj, &sources);
+        source_bases
+            .iter()
+            .map(|v| target_bases[label[v.idx()] as usize])
+            .collect()
+    }
+
+    #[test]
+    fn speculative_gauss_seidel_moves_as_the_plain_pass_on_the_creature() {
+        let (ps, pt) = (Prepared::creature(2), Prepared::creature(5));
+        let source_sample = ps.sample(Spacing::Radius(0.07));
+        let source_geodesics = ps.base_geodesics(&source_sample);
+        let target_sample = pt.sample(Spacing::Radius(source_sample.radius));
+        let solver = GeodesicSolver::dijkstra(&pt.adjacency);
+        let kept = BaseGeodesics::compute_with(
+            &solver,
+            &target_sample.bases,
+            pt.diameter,
+            true,
+            Parallelism::Rayon,
+        );
+        let computed = BaseGeodesics {
+            fields: None,
+            ..kept.clone()
+        };
+        let start = nearest_base_start(&source_sample.bases, &target_sample.bases, &pt.adjacency);
+        let mut guesses = (0, 0);
+        for gt in [&computed, &kept] {
+            let input = RefineInput {
+                solver: &solver,
+                target_bases: &target_sample.bases,
+                target_geodesics: gt,
+                source_geodesics: &source_geodesics,
+                start: &start,
+                radius: source_sample.radius,
+            };
+            let what = format!("creature, kept {}", gt.fields.is_some());
+            let g = speculation_changes_nothing(input, &what, &[Schedule::GaussSeidel]);
+            guesses = (guesses.0 + g.0, guesses.1 + g.1);
+        }
+        assert!(
+            guesses.0 > 0,
+            "no guessed field was ever taken: {guesses:?}"
+        );
+    }
+
+    #[test]
+    fn speculative_gauss_seidel_moves_as_the_plain_pass_on_a_real_pair() {
+        let dir = std::env::var_os("ISOCORR_DATA")
+            .map(std::path::PathBuf::from)
+            .unwrap_or_else(|| {
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data")
+            });
+        let load = |name: &str| {
+            let path = dir.join(name);
+            if !path.is_file() {
+                eprintln!(
+                    "SKIPPED: real data {} not found (set ISOCORR_DATA)",
+                    path.display()
+                );
+                return None;
+            }
+            let m = crate::mesh::io::read_mesh(&path, &Default::default()).unwrap();
+            Some(Prepared::new(m.mesh))
+        };
+        let (Some(ps), Some(pt)) = (load("tosca/dog0.off"), load("tosca/dog3.off")) else {
+            return;
+        };
+        let source_sample = ps.sample(Spacing::Radius(0.07));
+        let source_geodesics = ps.base_geodesics(&source_sample);
+        let target_sample = pt.sample(Spacing::Radius(source_sample.radius));
+        let solver = GeodesicSolver::dijkstra(&pt.adjacency);
+        let kept = BaseGeodesics::compute_with(
+            &solver,
+            &target_sample.bases,
+            pt.diameter,
+            true,
+            Parallelism::Rayon,
+        );
+        let start = nearest_base_start(&source_sample.bases, &target_sample.bases, &pt.adjacency);
+        let input = RefineInput {
+            solver: &solver,
+            target_bases: &target_sample.bases,
+            target_geodesics: &kept,
+            source_geodesics: &source_geodesics,
+            start: &start,
+            radius: source_sample.radius,
+        };
+        // Jacobi: the default, whose refused rounds are redone Gauss–Seidel
+        let guesses = speculation_changes_nothing(
+            input,
+            "dog0→dog3",
+            &[Schedule::Jacobi, Schedule::GaussSeidel],
+        );
+        assert!(
+            guesses.0 > 0,
+            "no guessed field was ever taken: {guesses:?}"
+        );
+        eprintln!(
+            "dog0→dog3: guessed fields taken {}, dropped {}",
+            guesses.0, guesses.1
+        );
     }
 
     #[test]
