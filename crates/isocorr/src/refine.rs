@@ -1250,10 +1250,7 @@ mod tests {
                     "{what}: the points of bases {differ:?} differ"
                 );
                 assert_same(&plain, &fast, &what);
-                assert!(
-                    plain.moved > 0,
-                    "{what}: {schedule:?}, {weighting:?}: nothing moved"
-                );
+                assert!(plain.moved > 0, "{what}: nothing moved");
             }
         }
         guesses
