@@ -367,7 +367,11 @@ pub enum Stage {
     Dense,
     /// Not a stage: within sampling, once the target's bases are known and
     /// before its fields and the base matrices are allocated, what the run's
-    /// large buffers will need (again if a diameter round changes it).
+    /// large buffers will need (again if a diameter round changes it). When
+    /// the meshes are measured side by side, once the source's bases are
+    /// known, for each of the target's rounds in order (the target's fields
+    /// were then checked against its own part of the estimate before they
+    /// were allocated).
     Memory(MemoryEstimate),
 }
 
@@ -388,9 +392,11 @@ impl Stage {
 /// Wall time of each stage, in milliseconds.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct StageTimings {
-    /// COES on both meshes.
+    /// COES on both meshes. When the meshes run side by side, this and
+    /// `geodesics` split the wall time of both stages in proportion to the
+    /// time the two threads spent on each (so stages still add up).
     pub sampling: f64,
-    /// Base geodesics on both meshes.
+    /// Base geodesics on both meshes (see `sampling` when side by side).
     pub geodesics: f64,
     /// Embedding, sign search, d⁰.
     pub spectral: f64,
@@ -527,7 +533,7 @@ impl MatchMeasures {
 /// What a match's large buffers will need, by part, in bytes: the
 /// estimate [`match_meshes`] checks against [`MatchOptions::memory_limit`]
 /// and reports as [`Stage::Memory`] before the target's fields and the
-/// base matrices are allocated. The program's own footprint (≈ 5 MiB) is
+/// base matrices are allocated (side by side: see [`Stage::Memory`]). The program's own footprint (≈ 5 MiB) is
 /// not counted; the bench prints this estimate beside the measured peak.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub struct MemoryEstimate {
@@ -675,6 +681,173 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
+/// Both meshes sampled and measured ([`PreparedMesh::sample_and_measure`]).
+struct BothSides {
+    source_side: SampledMesh,
+    target_side: SampledMesh,
+    /// The stage times of both meshes (see [`sample_and_measure_both`]).
+    sampling_ms: f64,
+    geodesics_ms: f64,
+}
+
+/// The source sampled and measured, then the target at the source's
+/// radius, as [`match_meshes`] needs them: the source's memory check (its
+/// own matrices) before the target's, and the target's estimate reported
+/// (`Stage::Memory`) and checked for each of its rounds, as if the target
+/// were sampled after the source.
+///
+/// At a fixed radius (`Spacing::Radius`) the target's sampling does not
+/// depend on the source's result, so under rayon the two run side by
+/// side, each on one thread with its fields in full lanes batches (rather
+/// than one mesh after the other, each over all threads in small
+/// batches). The target's rounds are then checked when it is measured
+/// against the part of the estimate the target alone makes (its fields
+/// and matrix: below the whole estimate whatever the source's bases), and
+/// once the source is done its estimates are reported and checked in
+/// order exactly as one after the other would; a refused run may so have
+/// allocated the target's fields (under the limit) before it is refused.
+/// The source's radius differs from the one asked for only when its last
+/// diameter round rescaled it (`MAX_DIAMETER_ROUNDS`): the target is then
+/// sampled and measured again at that radius. With `--bases N` the
+/// target's radius is the one the source's search found: one after the
+/// other.
+///
+/// Stage times: one after the other, the sums of both meshes'. Side by
+/// side, the two stages' wall time together (the join's) is split between
+/// sampling and geodesics in proportion to the time both threads spent on
+/// each, so that the stages still add up to the wall time.
+fn sample_and_measure_both(
+    source: &PreparedMesh,
+    target: &PreparedMesh,
+    opts: &MatchOptions,
+    par: Parallelism,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<BothSides, MatchError> {
+    let nv = (source.mesh.n_vertices(), target.mesh.n_vertices());
+    // the source's own matrices, before the target's size is known
+    let source_check = |s: &Sample| {
+        opts.memory_limit.map_or(Ok(()), |limit| {
+            check_memory(&memory_estimate(s.len(), 0, (0, 0), opts), limit)
+        })
+    };
+    // refinement starts from the method's fields of the target bases
+    let keep_target =
+        (opts.keep_target_fields && opts.truth_geodesic == opts.geodesic) || opts.refine.is_some();
+    // the join's wall split by the time both threads spent on each stage
+    let split = |wall: f64, sampling: f64, geodesics: f64| {
+        let work = sampling + geodesics;
+        let s = if work > 0.0 {
+            wall * sampling / work
+        } else {
+            0.0
+        };
+        (s, wall - s)
+    };
+    let mut side_by_side = None;
+    // stage times so far: (sampling, geodesics)
+    let mut times;
+    let source_side = match (opts.spacing, par) {
+        (Spacing::Radius(r), Parallelism::Rayon) => {
+            let t0 = Instant::now();
+            let mut target_rounds: Vec<usize> = Vec::new();
+            let (s, t) = par.join(
+                || {
+                    source.sample_and_measure(
+                        "source",
+                        opts.spacing,
+                        opts.geodesic,
+                        false,
+                        Parallelism::Sequential,
+                        &mut |s| source_check(s),
+                    )
+                },
+                || {
+                    target.sample_and_measure(
+                        "target",
+                        Spacing::Radius(r),
+                        opts.geodesic,
+                        keep_target,
+                        Parallelism::Sequential,
+                        &mut |s| {
+                            target_rounds.push(s.len());
+                            opts.memory_limit.map_or(Ok(()), |limit| {
+                                check_memory(&memory_estimate(0, s.len(), nv, opts), limit)
+                            })
+                        },
+                    )
+                },
+            );
+            let wall = ms(t0);
+            let s = s?;
+            // a target that failed (or was refused) spent its time too
+            let (ts, tg) = t
+                .as_ref()
+                .map_or((0.0, 0.0), |t| (t.sampling_ms, t.geodesics_ms));
+            times = split(wall, s.sampling_ms + ts, s.geodesics_ms + tg);
+            if s.sample.radius.to_bits() == r.to_bits() {
+                side_by_side = Some((target_rounds, t));
+            }
+            s
+        }
+        _ => {
+            let s = source.sample_and_measure(
+                "source",
+                opts.spacing,
+                opts.geodesic,
+                false,
+                par,
+                &mut |s| source_check(s),
+            )?;
+            times = (s.sampling_ms, s.geodesics_ms);
+            s
+        }
+    };
+    let ns = source_side.sample.len();
+    let mut reported = None;
+    let mut target_check = |nt: usize| {
+        let estimate = memory_estimate(ns, nt, nv, opts);
+        // told before the check, so that a refusal's caller has seen it
+        // too; again only when a new diameter round changed it
+        if reported != Some(estimate) {
+            progress(Stage::Memory(estimate));
+            reported = Some(estimate);
+        }
+        opts.memory_limit
+            .map_or(Ok(()), |limit| check_memory(&estimate, limit))
+    };
+    let target_side = match side_by_side {
+        Some((target_rounds, target_side)) => {
+            // (a round refused on the target's part alone is refused here)
+            for nt in target_rounds {
+                target_check(nt)?;
+            }
+            target_side?
+        }
+        None => {
+            // one after the other, or a side-by-side target measured at a
+            // radius the source's last round changed (its time counted)
+            let t = target.sample_and_measure(
+                "target",
+                Spacing::Radius(source_side.sample.radius),
+                opts.geodesic,
+                keep_target,
+                par,
+                &mut |s| target_check(s.len()),
+            )?;
+            times.0 += t.sampling_ms;
+            times.1 += t.geodesics_ms;
+            t
+        }
+    };
+    let (sampling_ms, geodesics_ms) = times;
+    Ok(BothSides {
+        source_side,
+        target_side,
+        sampling_ms,
+        geodesics_ms,
+    })
+}
+
 /// Match `source` to `target` (SPEC §4–§7). `progress` is told each stage
 /// as it starts. Deterministic for any thread count.
 pub fn match_meshes(
@@ -687,43 +860,12 @@ pub fn match_meshes(
     // Sampling and base geodesics alternate while the diameter is refined
     // (see `sample_and_measure`): one stage for both.
     progress(Stage::Sampling);
-    let nv = target.mesh.n_vertices();
-    let source_side = source.sample_and_measure(
-        "source",
-        opts.spacing,
-        opts.geodesic,
-        false,
-        par,
-        &mut |s| {
-            // the source's own matrices, before the target's size is known
-            opts.memory_limit.map_or(Ok(()), |limit| {
-                check_memory(&memory_estimate(s.len(), 0, (0, 0), opts), limit)
-            })
-        },
-    )?;
-    let ns = source_side.sample.len();
-    let mut reported = None;
-    let target_side = target.sample_and_measure(
-        "target",
-        Spacing::Radius(source_side.sample.radius),
-        opts.geodesic,
-        // refinement starts from the method's fields of the target bases
-        (opts.keep_target_fields && opts.truth_geodesic == opts.geodesic) || opts.refine.is_some(),
-        par,
-        &mut |s| {
-            let estimate = memory_estimate(ns, s.len(), (source.mesh.n_vertices(), nv), opts);
-            // told before the check, so that a refusal's caller has seen it
-            // too; again only when a new diameter round changed it
-            if reported != Some(estimate) {
-                progress(Stage::Memory(estimate));
-                reported = Some(estimate);
-            }
-            opts.memory_limit
-                .map_or(Ok(()), |limit| check_memory(&estimate, limit))
-        },
-    )?;
-    let t_sampling = source_side.sampling_ms + target_side.sampling_ms;
-    let t_geodesics = source_side.geodesics_ms + target_side.geodesics_ms;
+    let BothSides {
+        source_side,
+        target_side,
+        sampling_ms: t_sampling,
+        geodesics_ms: t_geodesics,
+    } = sample_and_measure_both(source, target, opts, par, progress)?;
     let sampling_rounds = [source_side.rounds, target_side.rounds];
     let diameter_estimates = [source_side.diameter_estimate, target_side.diameter_estimate];
     let (source_sample, source_geodesics) = (source_side.sample, source_side.geodesics);
@@ -1633,6 +1775,163 @@ mod memory_tests {
         assert_eq!(
             memory_estimate(usize::MAX, 2, (1, 1), &plain).bytes(),
             usize::MAX
+        );
+    }
+}
+
+#[cfg(test)]
+mod side_by_side_tests {
+    use super::*;
+    use crate::synth::{creature, Pose};
+
+    /// Source/target pairs: two creature poses as prepared, the same with
+    /// two-sweep estimates lowered so that both meshes take a diameter
+    /// round, and TOSCA dog0 → dog3 (its source takes one).
+    fn pairs() -> Vec<(String, PreparedMesh, PreparedMesh)> {
+        let prep = |m| PreparedMesh::new(m, Parallelism::Rayon);
+        let (a, b) = (
+            prep(creature(&Pose::numbered(1))),
+            prep(creature(&Pose::numbered(4))),
+        );
+        let (mut a2, mut b2) = (a.clone(), b.clone());
+        a2.diameter_estimate *= 0.85;
+        b2.diameter_estimate *= 0.9;
+        let mut out = vec![
+            ("creature 1 → 4".to_string(), a, b),
+            ("creature, short estimates".to_string(), a2, b2),
+        ];
+        let dir = std::env::var_os("ISOCORR_DATA")
+            .map(std::path::PathBuf::from)
+            .unwrap_or_else(|| {
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data")
+            });
+        let (s, t) = (dir.join("tosca/dog0.off"), dir.join("tosca/dog3.off"));
+        if !(s.is_file() && t.is_file()) {
+            eprintln!(
+                "SKIPPED: real data {} not found (set ISOCORR_DATA)",
+                s.display()
+            );
+            return out;
+        }
+        let read = |p: &std::path::Path| {
+            crate::mesh::io::read_mesh(p, &Default::default())
+                .unwrap()
+                .mesh
+        };
+        out.push(("dog0 → dog3".to_string(), prep(read(&s)), prep(read(&t))));
+        out
+    }
+
+    /// What a run of `sample_and_measure_both` shows: the estimates it
+    /// reported, in order, and its result (the error's text when refused).
+    type Seen = (Vec<MemoryEstimate>, Result<BothSides, String>);
+
+    fn run(s: &PreparedMesh, t: &PreparedMesh, opts: &MatchOptions, par: Parallelism) -> Seen {
+        let mut seen = Vec::new();
+        let r = sample_and_measure_both(s, t, opts, par, &mut |st| {
+            if let Stage::Memory(e) = st {
+                seen.push(e);
+            }
+        })
+        .map_err(|e| format!("{e:?}"));
+        (seen, r)
+    }
+
+    fn assert_same_side(case: &str, a: &SampledMesh, b: &SampledMesh) {
+        assert_eq!(a.sample, b.sample, "{case}");
+        assert_eq!(a.rounds, b.rounds, "{case}");
+        assert_eq!(
+            a.diameter_estimate.to_bits(),
+            b.diameter_estimate.to_bits(),
+            "{case}"
+        );
+        let (g, h) = (&a.geodesics, &b.geodesics);
+        assert_eq!(g.diameter.to_bits(), h.diameter.to_bits(), "{case}");
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&g.normalised), bits(&h.normalised), "{case}");
+        assert_eq!(g.fields, h.fields, "{case}");
+    }
+
+    fn assert_same(case: &str, a: &Seen, b: &Seen) {
+        assert_eq!(a.0, b.0, "{case}: reported estimates");
+        match (&a.1, &b.1) {
+            (Ok(x), Ok(y)) => {
+                assert_same_side(&format!("{case}, source"), &x.source_side, &y.source_side);
+                assert_same_side(&format!("{case}, target"), &x.target_side, &y.target_side);
+            }
+            (Err(x), Err(y)) => assert_eq!(x, y, "{case}"),
+            _ => panic!(
+                "{case}: {:?} against {:?}",
+                a.1.as_ref().map(|_| ()),
+                b.1.as_ref().map(|_| ())
+            ),
+        }
+    }
+
+    /// The two meshes measured side by side (under rayon, each on one
+    /// thread) give what one after the other gives (`Sequential`): the same
+    /// samples, rounds and geodesics bit for bit, the same estimates
+    /// reported in the same order, and under memory limits around each
+    /// threshold (the source's own, the target's part alone, the whole
+    /// estimate) the same refusal; on 1, 2 and 3 threads.
+    #[test]
+    fn side_by_side_equals_one_after_the_other() {
+        let mut rounds_seen = [false; 2];
+        for (name, s, t) in pairs() {
+            let opts = MatchOptions::default();
+            let want = run(&s, &t, &opts, Parallelism::Sequential);
+            let m = want.1.as_ref().expect("runs without a limit");
+            for (k, side) in [&m.source_side, &m.target_side].into_iter().enumerate() {
+                rounds_seen[k] |= side.rounds > 1;
+            }
+            // the thresholds: the source's first round alone, the target's
+            // part alone, the largest estimate reported
+            let ns1 = crate::sampling::Sample::new(
+                &s.adjacency,
+                &s.curvature,
+                &s.referenced,
+                s.diameter_estimate,
+                opts.spacing,
+            )
+            .unwrap()
+            .len();
+            let nv = (s.mesh.n_vertices(), t.mesh.n_vertices());
+            let own = memory_estimate(ns1, 0, (0, 0), &opts).bytes();
+            let part = memory_estimate(0, m.target_side.sample.len(), nv, &opts).bytes();
+            let whole = want.0.iter().map(|e| e.bytes()).max().unwrap();
+            assert!(own < part && part < whole, "{name}: {own} {part} {whole}");
+            let limits = [
+                None,
+                Some(0),
+                Some(own),
+                Some(part - 1),
+                Some(part),
+                Some(whole - 1),
+                Some(whole),
+            ];
+            for threads in [1, 2, 3] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                for limit in limits {
+                    let opts = MatchOptions {
+                        memory_limit: limit,
+                        ..Default::default()
+                    };
+                    let want = run(&s, &t, &opts, Parallelism::Sequential);
+                    let got = pool.install(|| run(&s, &t, &opts, Parallelism::Rayon));
+                    assert_same(
+                        &format!("{name}, {threads} threads, limit {limit:?}"),
+                        &got,
+                        &want,
+                    );
+                }
+            }
+        }
+        assert!(
+            rounds_seen[0] && rounds_seen[1],
+            "no diameter round on a side"
         );
     }
 }

@@ -474,6 +474,19 @@ pub fn map_fields<T: Send>(
     map_fields_with(adj, sources, par, lanes, SimdKind::Dispatch, f)
 }
 
+/// The sources one thread's call of [`map_fields`] needs to run them all
+/// in one full batch of lanes (a head and `lanes` beside it) on a graph of
+/// `n_vertices` vertices; 1 where fields run scalar anyway (no SIMD, or
+/// too many vertices).
+pub(crate) fn full_batch(n_vertices: usize) -> usize {
+    let lanes = default_lanes();
+    if lanes < 4 || n_vertices > MAX_LANE_VERTICES {
+        1
+    } else {
+        lanes + 1
+    }
+}
+
 /// [`map_fields`] with `lanes` sources beside each head (a multiple of
 /// the SIMD width; 0: every field by the scalar Dijkstra) and a given SIMD.
 pub(crate) fn map_fields_with<T: Send>(

@@ -330,6 +330,92 @@ pub enum Measured {
     },
 }
 
+/// Groups of bases for [`BaseGeodesics::compute_unless_beyond`]'s rounds
+/// in lanes: a head and the eligible bases a breadth-first search from it
+/// meets first (as [`lanes`] groups a call's sources: sources near the
+/// head share its sweep order best).
+struct Nearest {
+    /// (vertex, base index), sorted: the bases at each vertex.
+    at: Vec<(u32, usize)>,
+    /// BFS stamp per vertex.
+    seen: Vec<u32>,
+    stamp: u32,
+    queue: Vec<u32>,
+}
+
+impl Nearest {
+    fn new(n_vertices: usize, bases: &[VertexId]) -> Self {
+        let mut at: Vec<(u32, usize)> = bases.iter().map(|b| b.0).zip(0..).collect();
+        at.sort_unstable();
+        Nearest {
+            at,
+            seen: vec![0; n_vertices],
+            stamp: 0,
+            queue: Vec::new(),
+        }
+    }
+
+    /// Up to `count` groups of up to `size` bases, disjoint: each headed
+    /// by the first base of `order` not yet grouped, followed by the
+    /// `eligible` ungrouped bases nearest it (BFS hops from its vertex).
+    fn groups(
+        &mut self,
+        adj: &Adjacency,
+        bases: &[VertexId],
+        order: &[usize],
+        eligible: &[bool],
+        size: usize,
+        count: usize,
+    ) -> Vec<Vec<usize>> {
+        let mut taken = vec![false; eligible.len()];
+        let mut out = Vec::new();
+        for &head in order {
+            if out.len() == count {
+                break;
+            }
+            if taken[head] {
+                continue;
+            }
+            taken[head] = true;
+            let mut group = vec![head];
+            let start = bases[head].0;
+            self.stamp = self.stamp.wrapping_add(1);
+            if self.stamp == 0 {
+                self.seen.fill(0);
+                self.stamp = 1;
+            }
+            self.queue.clear();
+            self.queue.push(start);
+            self.seen[start as usize] = self.stamp;
+            let mut qi = 0;
+            'search: while qi < self.queue.len() && group.len() < size {
+                let u = self.queue[qi];
+                qi += 1;
+                let mut i = self.at.partition_point(|&(x, _)| x < u);
+                while i < self.at.len() && self.at[i].0 == u {
+                    let k = self.at[i].1;
+                    if eligible[k] && !taken[k] {
+                        taken[k] = true;
+                        group.push(k);
+                        if group.len() == size {
+                            break 'search;
+                        }
+                    }
+                    i += 1;
+                }
+                for &v in adj.row(u as usize).0 {
+                    if self.seen[v as usize] != self.stamp {
+                        self.seen[v as usize] = self.stamp;
+                        self.queue.push(v);
+                    }
+                }
+            }
+            out.push(group);
+        }
+        out
+    }
+}
+
 /// Geodesic distances between the base vertices of one mesh (SPEC §5) and,
 /// optionally, the full field from each base.
 #[derive(Debug, Clone)]
@@ -471,8 +557,10 @@ impl BaseGeodesics {
     /// out first (as in Takes & Kosters' bounding diameters): once one
     /// field has seen beyond the estimate, a base whose eccentricity is
     /// bounded by that of a base already run (triangle inequality, below)
-    /// cannot raise the maximum and is not run. On dog0 14–18 fields of 96 are
-    /// then run. Only edge-graph Dijkstra obeys the triangle inequality;
+    /// cannot raise the maximum and is not run. On dog0 (its source
+    /// round at the two-sweep estimate) 34 fields of 96 are then run on one
+    /// thread in 4 lanes batches, against 18 one at a time (about the same
+    /// time: a batch of 9 costs about 5 scalar fields). Only edge-graph Dijkstra obeys the triangle inequality;
     /// other solvers run every field.
     pub fn compute_unless_beyond(
         solver: &GeodesicSolver,
@@ -494,44 +582,85 @@ impl BaseGeodesics {
         }
         let n = bases.len();
         let nv = solver.n_vertices();
-        // Fields run in batches: the first one field per thread, each next
-        // twice as large. Once a round is known to be beyond, only the
-        // bases that can still raise the maximum run, so small batches
-        // skip more fields; but every batch ends in a join, and a round
-        // that is within runs every field, so batches of one field per
-        // thread left one core idle for much of it (dog0→dog3's
-        // geodesics 187 → 230 ms on 2 cores, barely faster than on 1).
-        // Doubling keeps the first batches small and the join count
-        // logarithmic.
-        let mut batch = match par {
+        let threads = match par {
             Parallelism::Sequential => 1,
             Parallelism::Rayon => rayon::current_num_threads().max(1),
         };
+        // Where fields run in SIMD lanes, a round runs groups of one full
+        // lanes batch each: a head (the base of largest bound) and the
+        // eligible bases nearest it, one group per thread, twice as many
+        // groups each next round under rayon (see the scalar batches below
+        // for why doubling). A group smaller than a full batch would run
+        // scalar (`lanes::map_fields`), at about twice the cost per field:
+        // with batches of 1, 2, 4 … fields, dog0→dog3's rounds ran mostly
+        // scalar. On one thread a Beyond round's pruning still bites after
+        // every group.
+        let full = lanes::full_batch(nv);
+        let mut near = (full > 1).then(|| Nearest::new(nv, bases));
+        // Scalar fields run in batches: the first one field per thread,
+        // each next twice as large. Once a round is known to be beyond,
+        // only the bases that can still raise the maximum run, so small
+        // batches skip more fields; but every batch ends in a join, and a
+        // round that is within runs every field, so batches of one field
+        // per thread left one core idle for much of it (dog0→dog3's
+        // geodesics 187 → 230 ms on 2 cores, barely faster than on 1).
+        // Doubling keeps the first batches small and the join count
+        // logarithmic.
+        let mut batch = threads;
         let mut per_base: Vec<Option<PerBase>> = vec![None; n];
         // upper bound on each base's eccentricity
         let mut bound = vec![f64::INFINITY; n];
         let mut longest = diameter_estimate;
         let mut beyond = false;
+        let measure = |ids: &[u32], par: Parallelism| -> Vec<PerBase> {
+            // (this path is edge-graph Dijkstra's only: see above)
+            lanes::map_fields(solver.adj, ids, par, |_, f| {
+                measure_field(f, bases, keep_fields)
+            })
+        };
         loop {
             // not run yet and, once the round is known to be beyond, able
             // to raise the maximum: the largest bounds first (ties by index)
-            let mut next: Vec<usize> = (0..n)
-                .filter(|&j| per_base[j].is_none() && !(beyond && bound[j] <= longest))
+            let eligible: Vec<bool> = (0..n)
+                .map(|j| per_base[j].is_none() && !(beyond && bound[j] <= longest))
                 .collect();
+            let mut next: Vec<usize> = (0..n).filter(|&j| eligible[j]).collect();
             if next.is_empty() {
                 break;
             }
             next.sort_by(|&a, &b| bound[b].total_cmp(&bound[a]).then(a.cmp(&b)));
-            next.truncate(batch);
+            let (run, done): (Vec<usize>, Vec<PerBase>) = match near.as_mut() {
+                None => {
+                    next.truncate(batch);
+                    let ids: Vec<u32> = next.iter().map(|&i| bases[i].0).collect();
+                    (next, measure(&ids, par))
+                }
+                Some(near) => {
+                    let groups = near.groups(solver.adj, bases, &next, &eligible, full, batch);
+                    let ids: Vec<Vec<u32>> = groups
+                        .iter()
+                        .map(|g| g.iter().map(|&i| bases[i].0).collect())
+                        .collect();
+                    let done: Vec<Vec<PerBase>> = match par {
+                        Parallelism::Sequential => ids
+                            .iter()
+                            .map(|g| measure(g, Parallelism::Sequential))
+                            .collect(),
+                        Parallelism::Rayon => ids
+                            .par_iter()
+                            .map(|g| measure(g, Parallelism::Sequential))
+                            .collect(),
+                    };
+                    (
+                        groups.into_iter().flatten().collect(),
+                        done.into_iter().flatten().collect(),
+                    )
+                }
+            };
             if par == Parallelism::Rayon {
                 batch = batch.saturating_mul(2);
             }
-            let ids: Vec<u32> = next.iter().map(|&i| bases[i].0).collect();
-            // (this path is edge-graph Dijkstra's only: see above)
-            let done: Vec<PerBase> = lanes::map_fields(solver.adj, &ids, par, |_, f| {
-                measure_field(f, bases, keep_fields)
-            });
-            for (&i, r) in next.iter().zip(done) {
+            for (&i, r) in run.iter().zip(done) {
                 longest = longest.max(r.1);
                 beyond |= r.1 > diameter_estimate;
                 for (b, &d) in bound.iter_mut().zip(&r.0) {
