@@ -9,7 +9,7 @@ use crate::eval::{
 };
 use crate::geodesic::{
     first_connected_vertex, two_sweep_diameter, two_sweep_diameter_with, BaseGeodesics,
-    GeodesicSolver, Measured, Method,
+    GeodesicSolver, KnownFields, Measured, Method,
 };
 use crate::geometry::{Adjacency, SurfaceMeasures};
 use crate::mesh::BaseMap;
@@ -146,6 +146,8 @@ impl PreparedMesh {
         let diameter_estimate = self.diameter_estimate_with(&solver);
         let mut diameter = diameter_estimate;
         let (mut rounds, mut sampling_ms, mut geodesics_ms) = (0, 0.0, 0.0);
+        // a discarded round's fields, for the bases the next round shares
+        let mut known = KnownFields::default();
         loop {
             rounds += 1;
             let t = Instant::now();
@@ -169,12 +171,13 @@ impl PreparedMesh {
             } else {
                 // a round whose fields see farther is only asked for the
                 // diameter they see (see `compute_unless_beyond`)
-                match BaseGeodesics::compute_unless_beyond(
+                match BaseGeodesics::compute_unless_beyond_reusing(
                     &solver,
                     &sample.bases,
                     sample.diameter,
                     keep_fields,
                     par,
+                    &mut known,
                 ) {
                     Measured::Within(g) => g,
                     Measured::Beyond {

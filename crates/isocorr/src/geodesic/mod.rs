@@ -330,6 +330,41 @@ pub enum Measured {
     },
 }
 
+/// Most bytes of f64 fields [`BaseGeodesics::compute_unless_beyond_reusing`]
+/// holds from one sampling round for the next: a few per cent of a large
+/// run's estimate (michael0 `--bases 1000`: ≈ 150 of the 207 fields a
+/// Beyond round runs; every field of the default radius's rounds on TOSCA,
+/// ≤ 36 fields, 15 MiB on michael).
+pub const REUSE_BYTES: usize = 64 << 20;
+
+/// Full edge-graph fields by source vertex, held from one sampling round
+/// for the next ([`BaseGeodesics::compute_unless_beyond_reusing`]).
+#[derive(Debug, Clone, Default)]
+pub struct KnownFields {
+    /// (source vertex, its #V distances), sorted by vertex.
+    fields: Vec<(u32, Vec<f64>)>,
+}
+
+impl KnownFields {
+    /// The field from vertex `v`, when held.
+    fn get(&self, v: u32) -> Option<&[f64]> {
+        self.fields
+            .binary_search_by_key(&v, |f| f.0)
+            .ok()
+            .map(|k| self.fields[k].1.as_slice())
+    }
+
+    /// How many fields are held.
+    pub fn len(&self) -> usize {
+        self.fields.len()
+    }
+
+    /// No field is held.
+    pub fn is_empty(&self) -> bool {
+        self.fields.is_empty()
+    }
+}
+
 /// Groups of bases for [`BaseGeodesics::compute_unless_beyond`]'s rounds
 /// in lanes: a head and the eligible bases a breadth-first search from it
 /// meets first (as [`lanes`] groups a call's sources: sources near the
@@ -569,6 +604,34 @@ impl BaseGeodesics {
         keep_fields: bool,
         par: Parallelism,
     ) -> Measured {
+        let mut known = KnownFields::default();
+        Self::compute_unless_beyond_reusing(
+            solver,
+            bases,
+            diameter_estimate,
+            keep_fields,
+            par,
+            &mut known,
+        )
+    }
+
+    /// [`compute_unless_beyond`](Self::compute_unless_beyond), bit for bit,
+    /// taking the field of any base whose vertex has one in `known` instead
+    /// of running it, and leaving in `known` the fields a Beyond round ran
+    /// (emptied by a Within round): the next sampling round's bases are
+    /// mostly the same vertices (TOSCA at the default radius: 64 of dog0's
+    /// 87, 49 of michael2's 69, 95 of wolf1's 97, all 69 of remeshed hg's
+    /// target), and a field is a function of its source vertex alone.
+    /// `fields_run` counts only the fields run. At most [`REUSE_BYTES`] of
+    /// fields are held.
+    pub fn compute_unless_beyond_reusing(
+        solver: &GeodesicSolver,
+        bases: &[VertexId],
+        diameter_estimate: f64,
+        keep_fields: bool,
+        par: Parallelism,
+        known: &mut KnownFields,
+    ) -> Measured {
         if solver.method() != Method::EdgeDijkstra {
             let g = Self::compute_with(solver, bases, diameter_estimate, keep_fields, par);
             return if g.diameter > diameter_estimate {
@@ -607,18 +670,47 @@ impl BaseGeodesics {
         // Doubling keeps the first batches small and the join count
         // logarithmic.
         let mut batch = threads;
+        // the fields a round may hold for the next one (see REUSE_BYTES)
+        let room = (REUSE_BYTES / (nv.max(1) * 8)).saturating_sub(known.fields.len());
+        let mut held: Vec<(u32, Vec<f64>)> = Vec::new();
+        // sources `ids[k]`, k < `hold`, also hand their fields back
+        let measure = |ids: &[u32], par: Parallelism, hold: usize| {
+            // (this path is edge-graph Dijkstra's only: see above)
+            lanes::map_fields(solver.adj, ids, par, |k, f| {
+                (
+                    measure_field(f, bases, keep_fields),
+                    (k < hold).then(|| f.to_vec()),
+                )
+            })
+        };
+        let mut fields_run = 0;
         let mut per_base: Vec<Option<PerBase>> = vec![None; n];
         // upper bound on each base's eccentricity
         let mut bound = vec![f64::INFINITY; n];
         let mut longest = diameter_estimate;
         let mut beyond = false;
-        let measure = |ids: &[u32], par: Parallelism| -> Vec<PerBase> {
-            // (this path is edge-graph Dijkstra's only: see above)
-            lanes::map_fields(solver.adj, ids, par, |_, f| {
-                measure_field(f, bases, keep_fields)
+        let mut done: Vec<(usize, PerBase)> = bases
+            .iter()
+            .enumerate()
+            .filter_map(|(i, b)| {
+                known
+                    .get(b.0)
+                    .map(|f| (i, measure_field(f, bases, keep_fields)))
             })
-        };
+            .collect();
         loop {
+            for (i, r) in done.drain(..) {
+                longest = longest.max(r.1);
+                beyond |= r.1 > diameter_estimate;
+                for (b, &d) in bound.iter_mut().zip(&r.0) {
+                    *b = b.min(eccentricity_bound(d, r.1, nv));
+                }
+                per_base[i] = Some(r);
+            }
+            if !beyond {
+                // a round that stays within needs none of them
+                held.clear();
+            }
             // not run yet and, once the round is known to be beyond, able
             // to raise the maximum: the largest bounds first (ties by index)
             let eligible: Vec<bool> = (0..n)
@@ -629,52 +721,63 @@ impl BaseGeodesics {
                 break;
             }
             next.sort_by(|&a, &b| bound[b].total_cmp(&bound[a]).then(a.cmp(&b)));
-            let (run, done): (Vec<usize>, Vec<PerBase>) = match near.as_mut() {
+            let groups: Vec<Vec<usize>> = match near.as_mut() {
                 None => {
                     next.truncate(batch);
-                    let ids: Vec<u32> = next.iter().map(|&i| bases[i].0).collect();
-                    (next, measure(&ids, par))
+                    vec![next]
                 }
-                Some(near) => {
-                    let groups = near.groups(solver.adj, bases, &next, &eligible, full, batch);
-                    let ids: Vec<Vec<u32>> = groups
-                        .iter()
-                        .map(|g| g.iter().map(|&i| bases[i].0).collect())
-                        .collect();
-                    let done: Vec<Vec<PerBase>> = match par {
-                        Parallelism::Sequential => ids
-                            .iter()
-                            .map(|g| measure(g, Parallelism::Sequential))
-                            .collect(),
-                        Parallelism::Rayon => ids
-                            .par_iter()
-                            .map(|g| measure(g, Parallelism::Sequential))
-                            .collect(),
-                    };
-                    (
-                        groups.into_iter().flatten().collect(),
-                        done.into_iter().flatten().collect(),
-                    )
-                }
+                Some(near) => near.groups(solver.adj, bases, &next, &eligible, full, batch),
+            };
+            // how many of each group's fields are held, in group order
+            let mut free = room.saturating_sub(held.len());
+            let holds: Vec<usize> = groups
+                .iter()
+                .map(|g| {
+                    let h = g.len().min(free);
+                    free -= h;
+                    h
+                })
+                .collect();
+            let ids: Vec<Vec<u32>> = groups
+                .iter()
+                .map(|g| g.iter().map(|&i| bases[i].0).collect())
+                .collect();
+            let results: Vec<Vec<(PerBase, Option<Vec<f64>>)>> = match (near.is_some(), par) {
+                // scalar: one call over all threads
+                (false, _) => vec![measure(&ids[0], par, holds[0])],
+                (true, Parallelism::Sequential) => ids
+                    .iter()
+                    .zip(&holds)
+                    .map(|(g, &h)| measure(g, Parallelism::Sequential, h))
+                    .collect(),
+                (true, Parallelism::Rayon) => ids
+                    .par_iter()
+                    .zip(&holds)
+                    .map(|(g, &h)| measure(g, Parallelism::Sequential, h))
+                    .collect(),
             };
             if par == Parallelism::Rayon {
                 batch = batch.saturating_mul(2);
             }
-            for (&i, r) in run.iter().zip(done) {
-                longest = longest.max(r.1);
-                beyond |= r.1 > diameter_estimate;
-                for (b, &d) in bound.iter_mut().zip(&r.0) {
-                    *b = b.min(eccentricity_bound(d, r.1, nv));
+            for ((g, r), gid) in groups.iter().zip(results).zip(&ids) {
+                for ((&i, (p, f)), &v) in g.iter().zip(r).zip(gid) {
+                    fields_run += 1;
+                    if let Some(f) = f {
+                        held.push((v, f));
+                    }
+                    done.push((i, p));
                 }
-                per_base[i] = Some(r);
             }
         }
         if beyond {
+            known.fields.append(&mut held);
+            known.fields.sort_by_key(|f| f.0);
             return Measured::Beyond {
                 diameter: longest,
-                fields_run: per_base.iter().filter(|p| p.is_some()).count(),
+                fields_run,
             };
         }
+        known.fields = Vec::new();
         let per_base: Vec<PerBase> = per_base
             .into_iter()
             .map(|p| p.expect("every base is run when none sees beyond"))
@@ -949,6 +1052,80 @@ mod tests {
         }
         // the bound does leave fields out
         assert!(pruned > 0, "no field was left out");
+    }
+
+    /// A discarded round's fields taken for the next round's bases at the
+    /// same vertices give what running every field gives, bit for bit
+    /// (Within: the geodesics; Beyond: the diameter), on 1 thread and all.
+    #[test]
+    fn reusing_a_discarded_rounds_fields_changes_nothing() {
+        let mut reused = 0;
+        for (name, m, bases, _) in unless_beyond_cases() {
+            let adj = Adjacency::from_mesh(&m);
+            let solver = GeodesicSolver::dijkstra(&adj);
+            let nv = adj.n_vertices() as u32;
+            let full =
+                BaseGeodesics::compute(&adj, &bases, 0.0, false, Parallelism::Rayon).diameter;
+            let mut known = KnownFields::default();
+            let first = BaseGeodesics::compute_unless_beyond_reusing(
+                &solver,
+                &bases,
+                0.5 * full,
+                false,
+                Parallelism::Sequential,
+                &mut known,
+            );
+            assert!(
+                matches!(first, Measured::Beyond { diameter, .. } if diameter.to_bits() == full.to_bits()),
+                "{name}"
+            );
+            assert!(!known.is_empty(), "{name}: nothing held");
+            // the next round: two thirds of the bases again, the rest moved
+            let next: Vec<VertexId> = bases
+                .iter()
+                .enumerate()
+                .map(|(k, b)| {
+                    if k % 3 == 2 {
+                        VertexId((b.0 + 7) % nv)
+                    } else {
+                        *b
+                    }
+                })
+                .collect();
+            reused += next.iter().filter(|b| known.get(b.0).is_some()).count();
+            let d2 = BaseGeodesics::compute(&adj, &next, 0.0, false, Parallelism::Rayon).diameter;
+            for par in [Parallelism::Sequential, Parallelism::Rayon] {
+                let want =
+                    BaseGeodesics::compute_with(&solver, &next, d2, true, Parallelism::Rayon);
+                let mut k = known.clone();
+                match BaseGeodesics::compute_unless_beyond_reusing(
+                    &solver, &next, d2, true, par, &mut k,
+                ) {
+                    Measured::Within(g) => {
+                        assert_eq!(g.diameter.to_bits(), want.diameter.to_bits(), "{name}");
+                        assert_eq!(g.normalised, want.normalised, "{name}");
+                        assert_eq!(g.fields, want.fields, "{name}");
+                    }
+                    Measured::Beyond { .. } => panic!("{name}: beyond its diameter"),
+                }
+                assert!(k.is_empty(), "{name}: a Within round keeps fields");
+                let mut k = known.clone();
+                match BaseGeodesics::compute_unless_beyond_reusing(
+                    &solver,
+                    &next,
+                    0.5 * d2,
+                    false,
+                    par,
+                    &mut k,
+                ) {
+                    Measured::Beyond { diameter, .. } => {
+                        assert_eq!(diameter.to_bits(), d2.to_bits(), "{name}")
+                    }
+                    Measured::Within(_) => panic!("{name}: within half its diameter"),
+                }
+            }
+        }
+        assert!(reused > 0, "no field was reused");
     }
 
     #[test]
