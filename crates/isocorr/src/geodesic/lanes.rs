@@ -474,6 +474,14 @@ pub fn map_fields<T: Send>(
     map_fields_with(adj, sources, par, lanes, SimdKind::Dispatch, f)
 }
 
+/// The sources one thread's call of [`map_fields`] needs to run them all
+/// in one full batch of lanes (a head and `lanes` beside it) on a graph of
+/// `n_vertices` vertices; 1 where fields run scalar anyway (no SIMD, or
+/// too many vertices).
+pub(crate) fn full_batch(n_vertices: usize) -> usize {
+    batch_lanes(n_vertices) + 1
+}
+
 /// Sources a batch relaxes in lanes beside its head on a mesh of
 /// `n_vertices` (8 with AVX2), or 0 where [`map_fields`] would run every
 /// field by the scalar Dijkstra (no SIMD wide enough, or more than

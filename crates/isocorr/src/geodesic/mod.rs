@@ -330,6 +330,127 @@ pub enum Measured {
     },
 }
 
+/// Most bytes of f64 fields [`BaseGeodesics::compute_unless_beyond_reusing`]
+/// holds from one sampling round for the next: a few per cent of a large
+/// run's estimate (michael0 `--bases 1000`: ≈ 150 of the 207 fields a
+/// Beyond round runs; every field of the default radius's rounds on TOSCA,
+/// ≤ 36 fields, 15 MiB on michael).
+pub const REUSE_BYTES: usize = 64 << 20;
+
+/// Full edge-graph fields by source vertex, held from one sampling round
+/// for the next ([`BaseGeodesics::compute_unless_beyond_reusing`]).
+#[derive(Debug, Clone, Default)]
+pub struct KnownFields {
+    /// (source vertex, its #V distances), sorted by vertex.
+    fields: Vec<(u32, Vec<f64>)>,
+}
+
+impl KnownFields {
+    /// The field from vertex `v`, when held.
+    fn get(&self, v: u32) -> Option<&[f64]> {
+        self.fields
+            .binary_search_by_key(&v, |f| f.0)
+            .ok()
+            .map(|k| self.fields[k].1.as_slice())
+    }
+
+    /// How many fields are held.
+    pub fn len(&self) -> usize {
+        self.fields.len()
+    }
+
+    /// No field is held.
+    pub fn is_empty(&self) -> bool {
+        self.fields.is_empty()
+    }
+}
+
+/// Groups of bases for [`BaseGeodesics::compute_unless_beyond`]'s rounds
+/// in lanes: a head and the eligible bases a breadth-first search from it
+/// meets first (as [`lanes`] groups a call's sources: sources near the
+/// head share its sweep order best).
+struct Nearest {
+    /// (vertex, base index), sorted: the bases at each vertex.
+    at: Vec<(u32, usize)>,
+    /// BFS stamp per vertex.
+    seen: Vec<u32>,
+    stamp: u32,
+    queue: Vec<u32>,
+}
+
+impl Nearest {
+    fn new(n_vertices: usize, bases: &[VertexId]) -> Self {
+        let mut at: Vec<(u32, usize)> = bases.iter().map(|b| b.0).zip(0..).collect();
+        at.sort_unstable();
+        Nearest {
+            at,
+            seen: vec![0; n_vertices],
+            stamp: 0,
+            queue: Vec::new(),
+        }
+    }
+
+    /// Up to `count` groups of up to `size` bases, disjoint: each headed
+    /// by the first base of `order` not yet grouped, followed by the
+    /// `eligible` ungrouped bases nearest it (BFS hops from its vertex).
+    fn groups(
+        &mut self,
+        adj: &Adjacency,
+        bases: &[VertexId],
+        order: &[usize],
+        eligible: &[bool],
+        size: usize,
+        count: usize,
+    ) -> Vec<Vec<usize>> {
+        let mut taken = vec![false; eligible.len()];
+        let mut out = Vec::new();
+        for &head in order {
+            if out.len() == count {
+                break;
+            }
+            if taken[head] {
+                continue;
+            }
+            taken[head] = true;
+            let mut group = vec![head];
+            let start = bases[head].0;
+            self.stamp = self.stamp.wrapping_add(1);
+            if self.stamp == 0 {
+                self.seen.fill(0);
+                self.stamp = 1;
+            }
+            self.queue.clear();
+            self.queue.push(start);
+            self.seen[start as usize] = self.stamp;
+            let mut qi = 0;
+            'search: while qi < self.queue.len() && group.len() < size {
+                let u = self.queue[qi];
+                qi += 1;
+                let mut i = self.at.partition_point(|&(x, _)| x < u);
+                while i < self.at.len() && self.at[i].0 == u {
+                    let k = self.at[i].1;
+                    if eligible[k] && !taken[k] {
+                        taken[k] = true;
+                        group.push(k);
+                        if group.len() == size {
+                            break 'search;
+                        }
+                    }
+                    i += 1;
+                }
+                for &v in adj.row(u as usize).0 {
+                    if self.seen[v as usize] != self.stamp {
+                        self.seen[v as usize] = self.stamp;
+                        self.queue.push(v);
+                    }
+                }
+            }
+            out.push(group);
+        }
+        out
+    }
+}
+
 /// Geodesic distances between the base vertices of one mesh (SPEC §5) and,
 /// optionally, the full field from each base.
 #[derive(Debug, Clone)]
@@ -471,8 +592,10 @@ impl BaseGeodesics {
     /// out first (as in Takes & Kosters' bounding diameters): once one
     /// field has seen beyond the estimate, a base whose eccentricity is
     /// bounded by that of a base already run (triangle inequality, below)
-    /// cannot raise the maximum and is not run. On dog0 14–18 fields of 96 are
-    /// then run. Only edge-graph Dijkstra obeys the triangle inequality;
+    /// cannot raise the maximum and is not run. On dog0 (its source
+    /// round at the two-sweep estimate) 34 fields of 96 are then run on one
+    /// thread in 4 lanes batches, against 18 one at a time (about the same
+    /// time: a batch of 9 costs about 5 scalar fields). Only edge-graph Dijkstra obeys the triangle inequality;
     /// other solvers run every field.
     pub fn compute_unless_beyond(
         solver: &GeodesicSolver,
@@ -480,6 +603,34 @@ impl BaseGeodesics {
         diameter_estimate: f64,
         keep_fields: bool,
         par: Parallelism,
+    ) -> Measured {
+        let mut known = KnownFields::default();
+        Self::compute_unless_beyond_reusing(
+            solver,
+            bases,
+            diameter_estimate,
+            keep_fields,
+            par,
+            &mut known,
+        )
+    }
+
+    /// [`compute_unless_beyond`](Self::compute_unless_beyond), bit for bit,
+    /// taking the field of any base whose vertex has one in `known` instead
+    /// of running it, and leaving in `known` the fields a Beyond round ran
+    /// (emptied by a Within round): the next sampling round's bases are
+    /// mostly the same vertices (TOSCA at the default radius: 64 of dog0's
+    /// 87, 49 of michael2's 69, 95 of wolf1's 97, all 69 of remeshed hg's
+    /// target), and a field is a function of its source vertex alone.
+    /// `fields_run` counts only the fields run. At most [`REUSE_BYTES`] of
+    /// fields are held.
+    pub fn compute_unless_beyond_reusing(
+        solver: &GeodesicSolver,
+        bases: &[VertexId],
+        diameter_estimate: f64,
+        keep_fields: bool,
+        par: Parallelism,
+        known: &mut KnownFields,
     ) -> Measured {
         if solver.method() != Method::EdgeDijkstra {
             let g = Self::compute_with(solver, bases, diameter_estimate, keep_fields, par);
@@ -494,44 +645,61 @@ impl BaseGeodesics {
         }
         let n = bases.len();
         let nv = solver.n_vertices();
-        // Fields run in batches: the first one field per thread, each next
-        // twice as large. Once a round is known to be beyond, only the
-        // bases that can still raise the maximum run, so small batches
-        // skip more fields; but every batch ends in a join, and a round
-        // that is within runs every field, so batches of one field per
-        // thread left one core idle for much of it (dog0→dog3's
-        // geodesics 187 → 230 ms on 2 cores, barely faster than on 1).
-        // Doubling keeps the first batches small and the join count
-        // logarithmic.
-        let mut batch = match par {
+        let threads = match par {
             Parallelism::Sequential => 1,
             Parallelism::Rayon => rayon::current_num_threads().max(1),
         };
+        // Where fields run in SIMD lanes, a round runs groups of one full
+        // lanes batch each: a head (the base of largest bound) and the
+        // eligible bases nearest it, one group per thread, twice as many
+        // groups each next round under rayon (see the scalar batches below
+        // for why doubling). A group smaller than a full batch would run
+        // scalar (`lanes::map_fields`), at about twice the cost per field:
+        // with batches of 1, 2, 4 … fields, dog0→dog3's rounds ran mostly
+        // scalar. On one thread a Beyond round's pruning still bites after
+        // every group.
+        let full = lanes::full_batch(nv);
+        let mut near = (full > 1).then(|| Nearest::new(nv, bases));
+        // Scalar fields run in batches: the first one field per thread,
+        // each next twice as large. Once a round is known to be beyond,
+        // only the bases that can still raise the maximum run, so small
+        // batches skip more fields; but every batch ends in a join, and a
+        // round that is within runs every field, so batches of one field
+        // per thread left one core idle for much of it (dog0→dog3's
+        // geodesics 187 → 230 ms on 2 cores, barely faster than on 1).
+        // Doubling keeps the first batches small and the join count
+        // logarithmic.
+        let mut batch = threads;
+        // the fields a round may hold for the next one (see REUSE_BYTES)
+        let room = (REUSE_BYTES / (nv.max(1) * 8)).saturating_sub(known.fields.len());
+        let mut held: Vec<(u32, Vec<f64>)> = Vec::new();
+        // sources `ids[k]`, k < `hold`, also hand their fields back
+        let measure = |ids: &[u32], par: Parallelism, hold: usize| {
+            // (this path is edge-graph Dijkstra's only: see above)
+            lanes::map_fields(solver.adj, ids, par, |k, f| {
+                (
+                    measure_field(f, bases, keep_fields),
+                    (k < hold).then(|| f.to_vec()),
+                )
+            })
+        };
+        let mut fields_run = 0;
         let mut per_base: Vec<Option<PerBase>> = vec![None; n];
         // upper bound on each base's eccentricity
         let mut bound = vec![f64::INFINITY; n];
         let mut longest = diameter_estimate;
         let mut beyond = false;
+        let mut done: Vec<(usize, PerBase)> = bases
+            .iter()
+            .enumerate()
+            .filter_map(|(i, b)| {
+                known
+                    .get(b.0)
+                    .map(|f| (i, measure_field(f, bases, keep_fields)))
+            })
+            .collect();
         loop {
-            // not run yet and, once the round is known to be beyond, able
-            // to raise the maximum: the largest bounds first (ties by index)
-            let mut next: Vec<usize> = (0..n)
-                .filter(|&j| per_base[j].is_none() && !(beyond && bound[j] <= longest))
-                .collect();
-            if next.is_empty() {
-                break;
-            }
-            next.sort_by(|&a, &b| bound[b].total_cmp(&bound[a]).then(a.cmp(&b)));
-            next.truncate(batch);
-            if par == Parallelism::Rayon {
-                batch = batch.saturating_mul(2);
-            }
-            let ids: Vec<u32> = next.iter().map(|&i| bases[i].0).collect();
-            // (this path is edge-graph Dijkstra's only: see above)
-            let done: Vec<PerBase> = lanes::map_fields(solver.adj, &ids, par, |_, f| {
-                measure_field(f, bases, keep_fields)
-            });
-            for (&i, r) in next.iter().zip(done) {
+            for (i, r) in done.drain(..) {
                 longest = longest.max(r.1);
                 beyond |= r.1 > diameter_estimate;
                 for (b, &d) in bound.iter_mut().zip(&r.0) {
@@ -539,13 +707,77 @@ impl BaseGeodesics {
                 }
                 per_base[i] = Some(r);
             }
+            if !beyond {
+                // a round that stays within needs none of them
+                held.clear();
+            }
+            // not run yet and, once the round is known to be beyond, able
+            // to raise the maximum: the largest bounds first (ties by index)
+            let eligible: Vec<bool> = (0..n)
+                .map(|j| per_base[j].is_none() && !(beyond && bound[j] <= longest))
+                .collect();
+            let mut next: Vec<usize> = (0..n).filter(|&j| eligible[j]).collect();
+            if next.is_empty() {
+                break;
+            }
+            next.sort_by(|&a, &b| bound[b].total_cmp(&bound[a]).then(a.cmp(&b)));
+            let groups: Vec<Vec<usize>> = match near.as_mut() {
+                None => {
+                    next.truncate(batch);
+                    vec![next]
+                }
+                Some(near) => near.groups(solver.adj, bases, &next, &eligible, full, batch),
+            };
+            // how many of each group's fields are held, in group order
+            let mut free = room.saturating_sub(held.len());
+            let holds: Vec<usize> = groups
+                .iter()
+                .map(|g| {
+                    let h = g.len().min(free);
+                    free -= h;
+                    h
+                })
+                .collect();
+            let ids: Vec<Vec<u32>> = groups
+                .iter()
+                .map(|g| g.iter().map(|&i| bases[i].0).collect())
+                .collect();
+            let results: Vec<Vec<(PerBase, Option<Vec<f64>>)>> = match (near.is_some(), par) {
+                // scalar: one call over all threads
+                (false, _) => vec![measure(&ids[0], par, holds[0])],
+                (true, Parallelism::Sequential) => ids
+                    .iter()
+                    .zip(&holds)
+                    .map(|(g, &h)| measure(g, Parallelism::Sequential, h))
+                    .collect(),
+                (true, Parallelism::Rayon) => ids
+                    .par_iter()
+                    .zip(&holds)
+                    .map(|(g, &h)| measure(g, Parallelism::Sequential, h))
+                    .collect(),
+            };
+            if par == Parallelism::Rayon {
+                batch = batch.saturating_mul(2);
+            }
+            for ((g, r), gid) in groups.iter().zip(results).zip(&ids) {
+                for ((&i, (p, f)), &v) in g.iter().zip(r).zip(gid) {
+                    fields_run += 1;
+                    if let Some(f) = f {
+                        held.push((v, f));
+                    }
+                    done.push((i, p));
+                }
+            }
         }
         if beyond {
+            known.fields.append(&mut held);
+            known.fields.sort_by_key(|f| f.0);
             return Measured::Beyond {
                 diameter: longest,
-                fields_run: per_base.iter().filter(|p| p.is_some()).count(),
+                fields_run,
             };
         }
+        known.fields = Vec::new();
         let per_base: Vec<PerBase> = per_base
             .into_iter()
             .map(|p| p.expect("every base is run when none sees beyond"))
@@ -820,6 +1052,80 @@ mod tests {
         }
         // the bound does leave fields out
         assert!(pruned > 0, "no field was left out");
+    }
+
+    /// A discarded round's fields taken for the next round's bases at the
+    /// same vertices give what running every field gives, bit for bit
+    /// (Within: the geodesics; Beyond: the diameter), on 1 thread and all.
+    #[test]
+    fn reusing_a_discarded_rounds_fields_changes_nothing() {
+        let mut reused = 0;
+        for (name, m, bases, _) in unless_beyond_cases() {
+            let adj = Adjacency::from_mesh(&m);
+            let solver = GeodesicSolver::dijkstra(&adj);
+            let nv = adj.n_vertices() as u32;
+            let full =
+                BaseGeodesics::compute(&adj, &bases, 0.0, false, Parallelism::Rayon).diameter;
+            let mut known = KnownFields::default();
+            let first = BaseGeodesics::compute_unless_beyond_reusing(
+                &solver,
+                &bases,
+                0.5 * full,
+                false,
+                Parallelism::Sequential,
+                &mut known,
+            );
+            assert!(
+                matches!(first, Measured::Beyond { diameter, .. } if diameter.to_bits() == full.to_bits()),
+                "{name}"
+            );
+            assert!(!known.is_empty(), "{name}: nothing held");
+            // the next round: two thirds of the bases again, the rest moved
+            let next: Vec<VertexId> = bases
+                .iter()
+                .enumerate()
+                .map(|(k, b)| {
+                    if k % 3 == 2 {
+                        VertexId((b.0 + 7) % nv)
+                    } else {
+                        *b
+                    }
+                })
+                .collect();
+            reused += next.iter().filter(|b| known.get(b.0).is_some()).count();
+            let d2 = BaseGeodesics::compute(&adj, &next, 0.0, false, Parallelism::Rayon).diameter;
+            for par in [Parallelism::Sequential, Parallelism::Rayon] {
+                let want =
+                    BaseGeodesics::compute_with(&solver, &next, d2, true, Parallelism::Rayon);
+                let mut k = known.clone();
+                match BaseGeodesics::compute_unless_beyond_reusing(
+                    &solver, &next, d2, true, par, &mut k,
+                ) {
+                    Measured::Within(g) => {
+                        assert_eq!(g.diameter.to_bits(), want.diameter.to_bits(), "{name}");
+                        assert_eq!(g.normalised, want.normalised, "{name}");
+                        assert_eq!(g.fields, want.fields, "{name}");
+                    }
+                    Measured::Beyond { .. } => panic!("{name}: beyond its diameter"),
+                }
+                assert!(k.is_empty(), "{name}: a Within round keeps fields");
+                let mut k = known.clone();
+                match BaseGeodesics::compute_unless_beyond_reusing(
+                    &solver,
+                    &next,
+                    0.5 * d2,
+                    false,
+                    par,
+                    &mut k,
+                ) {
+                    Measured::Beyond { diameter, .. } => {
+                        assert_eq!(diameter.to_bits(), d2.to_bits(), "{name}")
+                    }
+                    Measured::Within(_) => panic!("{name}: within half its diameter"),
+                }
+            }
+        }
+        assert!(reused > 0, "no field was reused");
     }
 
     #[test]
