@@ -20,6 +20,7 @@
 
 pub mod screen;
 pub mod steer;
+pub mod swap;
 pub use screen::{ScreenOptions, Screening};
 pub use steer::{carry_anchors, carry_init, Steering, SteeringError, VertexPair};
 
@@ -65,6 +66,8 @@ pub struct HypothesisOptions {
     pub anchors_file: Option<std::path::PathBuf>,
     /// Screening of the starts on coarse bases at large N ([`screen`]).
     pub screen: ScreenOptions,
+    /// The part-swap search after the choice ([`swap`]).
+    pub swap: swap::SwapOptions,
 }
 
 impl Default for HypothesisOptions {
@@ -79,6 +82,7 @@ impl Default for HypothesisOptions {
             anchors: Vec::new(),
             anchors_file: None,
             screen: ScreenOptions::default(),
+            swap: swap::SwapOptions::default(),
         }
     }
 }
@@ -96,6 +100,11 @@ pub enum StartFrom {
     /// partial map of the anchors (each base placed by its geodesic
     /// distances to the landmarks).
     Anchors,
+    /// The part-swap search ([`swap`]): the chosen map with a cluster of
+    /// bases sent to the target's mirror image, then EM. Never in a start
+    /// list; added to the hypotheses only when it replaced the choice, with
+    /// the pattern, exchange and sign cost of the map it came from.
+    PartSwap,
 }
 
 /// Where one EM run started.
@@ -387,6 +396,9 @@ pub fn run_all(
                 anchors,
                 Parallelism::Sequential,
             )))?,
+            StartFrom::PartSwap => {
+                unreachable!("part-swap hypotheses come from swap::part_swap, not from a start")
+            }
         };
         let target_of: Vec<usize> = em.many_to_one.pairs.iter().map(|q| q.1.idx()).collect();
         let pairs: Vec<(usize, usize)> = target_of.iter().copied().enumerate().collect();
@@ -530,6 +542,11 @@ pub struct Confidence {
     /// only. Absent from the JSON when no screening ran.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub screening: Option<Screening>,
+    /// What the part-swap search ([`swap`]) did, when it ran; absent from
+    /// the JSON otherwise. When it replaced the choice, `chosen` is the
+    /// hypothesis it added (start `part_swap`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub part_swap: Option<swap::SwapReport>,
 }
 
 /// Ground-truth-free scores of one dense map (see
@@ -616,7 +633,33 @@ pub fn choose(
     allow_reflection: bool,
     par: Parallelism,
 ) -> Choice {
-    let order = ranking(hyps, allow_reflection);
+    choice_of(p, hyps, ranking(hyps, allow_reflection), allow_reflection, par)
+}
+
+/// [`choose`] with `hyps[c]` chosen whatever the ranking says (the part-swap
+/// search's accepted map); the runner-up is sought down the ranking as
+/// usual.
+pub fn choose_given(
+    p: &Problem,
+    hyps: &[Hypothesis],
+    c: usize,
+    allow_reflection: bool,
+    par: Parallelism,
+) -> Choice {
+    let mut order = ranking(hyps, allow_reflection);
+    order.retain(|&i| i != c);
+    order.insert(0, c);
+    choice_of(p, hyps, order, allow_reflection, par)
+}
+
+/// The choice of `order[0]` (order: a ranking of `hyps`) and its confidence.
+fn choice_of(
+    p: &Problem,
+    hyps: &[Hypothesis],
+    order: Vec<usize>,
+    allow_reflection: bool,
+    par: Parallelism,
+) -> Choice {
     let c = order[0];
     let h = &hyps[c];
     let r = p.radius;
@@ -719,6 +762,7 @@ pub fn choose(
             base_margins_r: base_margins(p, &h.em.many_to_one, par),
             dense_decision: None,
             screening: None,
+            part_swap: None,
         },
     }
 }

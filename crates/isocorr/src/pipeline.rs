@@ -1172,8 +1172,65 @@ fn multi_start(
     } else {
         (list, None)
     };
-    let hypotheses = run_all(&problem, &list, &opts.em, par)?;
+    let mut hypotheses = run_all(&problem, &list, &opts.em, par)?;
     let mut choice = choose(&problem, &hypotheses, opts.hypotheses.allow_reflection, par);
+    // ---- SYM: the part-swap search after the choice (hypotheses::swap) ----
+    if h.swap.enabled && screening.is_none() {
+        let solver = target.solver(opts.geodesic);
+        // the refinement as the vertex-level judge (only with refinement:
+        // it needs the target bases' fields, kept for it)
+        let judge = |target_of: &[usize]| {
+            let ro = opts.refine.as_ref().expect("judge only with refinement");
+            let start: Vec<crate::mesh::VertexId> =
+                target_of.iter().map(|&t| target_bases[t]).collect();
+            let input = crate::refine::RefineInput {
+                solver: &solver,
+                target_bases,
+                target_geodesics: input.target_geodesics,
+                source_geodesics: input.source_geodesics,
+                start: &start,
+                radius: input.source_sample.radius,
+            };
+            let r = crate::refine::refine(input, ro, par);
+            r.d_iso_history.last().copied().unwrap_or(f64::INFINITY)
+        };
+        let judge: Option<crate::hypotheses::swap::Judge> = (opts.refine.is_some()
+            && input.target_geodesics.fields.is_some())
+        .then_some(&judge);
+        let c = choice.chosen;
+        let (swapped, report) = crate::hypotheses::swap::part_swap(
+            &problem,
+            &hypotheses[c].em,
+            hypotheses[c].D_iso,
+            &opts.em,
+            &h.swap,
+            judge,
+            par,
+        )?;
+        if let Some(sw) = swapped {
+            hypotheses.push(crate::hypotheses::Hypothesis {
+                start: crate::hypotheses::Start {
+                    from: crate::hypotheses::StartFrom::PartSwap,
+                    pattern: hypotheses[c].start.pattern,
+                    exchange: hypotheses[c].start.exchange,
+                },
+                sign_cost: hypotheses[c].sign_cost,
+                D_iso: sw.d_iso,
+                handedness: sw.handedness,
+                anchor_conflicts: 0,
+                em: sw.em,
+            });
+            choice = crate::hypotheses::choose_given(
+                &problem,
+                &hypotheses,
+                hypotheses.len() - 1,
+                opts.hypotheses.allow_reflection,
+                par,
+            );
+        }
+        choice.confidence.part_swap = Some(report);
+    }
+    // ---- end of SYM's block ----
     choice.confidence.screening = screening;
     Ok(MultiStart {
         hypotheses,
