@@ -327,3 +327,246 @@ pub fn part_swap(
     report.accepted = jb < jc;
     Ok((report.accepted.then_some(best), report))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geodesic::{BaseGeodesics, GeodesicSolver};
+    use crate::hypotheses::{BaseFrames, Steering};
+    use crate::mesh::VertexId;
+    use crate::sampling::testing::Prepared;
+    use crate::sampling::{Sample, Spacing};
+    use crate::spectral::{embed, Embedding};
+
+    /// The creature in two poses, sampled and measured as a match does,
+    /// with the target bases' fields kept (ground truth and the judge).
+    struct Fixture {
+        pt: Prepared,
+        ss: Sample,
+        st: Sample,
+        gs: BaseGeodesics,
+        gt: BaseGeodesics,
+        es: Embedding,
+        et: Embedding,
+        sf: BaseFrames,
+        tf: BaseFrames,
+        steering: Steering,
+    }
+
+    impl Fixture {
+        fn new(a: u32, b: u32) -> Self {
+            let (ps, pt) = (Prepared::creature(a), Prepared::creature(b));
+            let ss = ps.sample(Spacing::Radius(0.07));
+            let st = pt.sample(Spacing::Radius(ss.radius));
+            let gs = ps.base_geodesics(&ss);
+            let gt = BaseGeodesics::compute(
+                &pt.adjacency,
+                &st.bases,
+                pt.diameter,
+                true,
+                Parallelism::Rayon,
+            );
+            let opts = Default::default();
+            let (es, et) = (embed(&gs, &opts).unwrap(), embed(&gt, &opts).unwrap());
+            let frames = |p: &Prepared, s: &Sample| {
+                let (n, _) = crate::geometry::oriented_vertex_normals(&p.mesh);
+                BaseFrames {
+                    points: s.bases.iter().map(|b| p.mesh.positions[b.idx()]).collect(),
+                    normals: s.bases.iter().map(|b| n[b.idx()]).collect(),
+                }
+            };
+            let (sf, tf) = (frames(&ps, &ss), frames(&pt, &st));
+            Fixture {
+                pt,
+                ss,
+                st,
+                gs,
+                gt,
+                es,
+                et,
+                sf,
+                tf,
+                steering: Steering::default(),
+            }
+        }
+
+        fn problem(&self) -> Problem<'_> {
+            Problem {
+                gs: &self.gs,
+                gt: &self.gt,
+                source_nbhd: &self.ss.neighbourhoods,
+                target_nbhd: &self.st.neighbourhoods,
+                es: &self.es,
+                et: &self.et,
+                source_frames: &self.sf,
+                target_frames: &self.tf,
+                radius: self.ss.radius,
+                steering: &self.steering,
+            }
+        }
+
+        /// The target base nearest (geodesically) to target vertex `v`.
+        fn nearest_base(&self, v: usize) -> usize {
+            let f = self.gt.fields.as_ref().unwrap();
+            (0..f.len())
+                .min_by(|&x, &y| f[x][v].total_cmp(&f[y][v]).then(x.cmp(&y)))
+                .unwrap()
+        }
+
+        /// Mean ground-truth error of a many-to-one base map, in r (the
+        /// identity is the true vertex map).
+        fn d_grd_r(&self, target_of: &[usize]) -> f64 {
+            let f = self.gt.fields.as_ref().unwrap();
+            let sum: f64 = target_of
+                .iter()
+                .zip(&self.ss.bases)
+                .map(|(&t, v)| f[t][v.idx()] as f64 / self.gt.diameter)
+                .sum();
+            sum / target_of.len() as f64 / self.ss.radius
+        }
+
+        fn em_from(&self, start: &[usize], em: &EmOptions) -> EmResult {
+            crate::em::run_steered(
+                &self.gs,
+                &self.gt,
+                &self.ss.neighbourhoods,
+                &self.st.neighbourhoods,
+                EmStart::Map(start),
+                &[],
+                em,
+                Parallelism::Sequential,
+            )
+            .unwrap()
+        }
+
+        /// The refinement's final D_iso of a base map (the pipeline's judge).
+        fn judge(&self, target_of: &[usize]) -> f64 {
+            let solver = GeodesicSolver::dijkstra(&self.pt.adjacency);
+            let start: Vec<VertexId> = target_of.iter().map(|&t| self.st.bases[t]).collect();
+            let input = crate::refine::RefineInput {
+                solver: &solver,
+                target_bases: &self.st.bases,
+                target_geodesics: &self.gt,
+                source_geodesics: &self.gs,
+                start: &start,
+                radius: self.ss.radius,
+            };
+            let r = crate::refine::refine(input, &Default::default(), Parallelism::Sequential);
+            *r.d_iso_history.last().unwrap()
+        }
+    }
+
+    fn targets(m: &crate::mesh::BaseMap) -> Vec<usize> {
+        m.pairs.iter().map(|q| q.1.idx()).collect()
+    }
+
+    /// The creature's rest pose: hind legs at x ≈ −0.42, y = ±0.15, below
+    /// the body (z < 0.75); a base's side is the sign of y there.
+    fn hind_leg_side(v: usize) -> Option<bool> {
+        let rest = crate::synth::creature(&crate::synth::Pose::rest());
+        let [x, y, z] = rest.positions[v];
+        (x < -0.25 && z < 0.75).then_some(y > 0.0)
+    }
+
+    /// EM that keeps its start: on the creature (nearly isometric, hind legs
+    /// 0.3 apart) full EM from a map with swapped hind legs puts them back
+    /// by itself, so the tests hold EM still to see what the candidates
+    /// alone repair; on horse14 → horse17 EM keeps the swap (the real-data
+    /// test in tests/right_map.rs).
+    fn still() -> EmOptions {
+        EmOptions {
+            max_iters: 0,
+            ..Default::default()
+        }
+    }
+
+    /// The right map (EM from the truth) and the same map with the two hind
+    /// legs exchanged by the creature's mirror (y → −y in the rest pose),
+    /// as the EM result of that start under [`still`].
+    fn right_and_swapped(fx: &Fixture) -> (EmResult, EmResult) {
+        let truth: Vec<usize> = fx.ss.bases.iter().map(|v| fx.nearest_base(v.idx())).collect();
+        let right = fx.em_from(&truth, &EmOptions::default());
+        let rest = crate::synth::creature(&crate::synth::Pose::rest());
+        let mirror_vertex = |v: usize| {
+            let [x, y, z] = rest.positions[v];
+            let d = |q: &[f64; 3]| (q[0] - x).powi(2) + (q[1] + y).powi(2) + (q[2] - z).powi(2);
+            (0..rest.positions.len())
+                .min_by(|&a, &b| d(&rest.positions[a]).total_cmp(&d(&rest.positions[b])))
+                .unwrap()
+        };
+        let mut swapped = targets(&right.many_to_one);
+        for (s, v) in fx.ss.bases.iter().enumerate() {
+            if hind_leg_side(v.idx()).is_some() {
+                swapped[s] = fx.nearest_base(mirror_vertex(v.idx()));
+            }
+        }
+        (right, fx.em_from(&swapped, &still()))
+    }
+
+    #[test]
+    fn the_part_swap_repairs_swapped_hind_legs() {
+        let fx = Fixture::new(1, 4);
+        let p = fx.problem();
+        let (right, swapped) = right_and_swapped(&fx);
+        let (dr, ds) = (
+            fx.d_grd_r(&targets(&right.many_to_one)),
+            fx.d_grd_r(&targets(&swapped.many_to_one)),
+        );
+        // the case: the legs are swapped, and EM (held still) keeps them so:
+        // what the choice hands over without the move
+        assert!(ds > dr + 0.3, "not swapped: D_grd {ds:.3} r against {dr:.3} r");
+        assert_eq!(fx.em_from(&targets(&swapped.many_to_one), &still()).many_to_one, swapped.many_to_one);
+        let pairs: Vec<(usize, usize)> = targets(&swapped.many_to_one).into_iter().enumerate().collect();
+        let d_iso = total_distortion(&fx.gs, &fx.gt, &pairs);
+        let judge = |t: &[usize]| fx.judge(t);
+        let (fixed, report) = part_swap(
+            &p,
+            &swapped,
+            d_iso,
+            &still(),
+            &SwapOptions::default(),
+            Some(&judge),
+            Parallelism::Rayon,
+        )
+        .unwrap();
+        let fixed = fixed.unwrap_or_else(|| panic!("not repaired: {report:?}"));
+        assert!(report.accepted);
+        let df = fx.d_grd_r(&targets(&fixed.em.many_to_one));
+        assert!(df < dr + 0.1, "D_grd {df:.3} r after the move, the right map's {dr:.3} r ({report:?})");
+        // no hind-leg base left on the other leg
+        let f = fx.gt.fields.as_ref().unwrap();
+        for (s, &t) in targets(&fixed.em.many_to_one).iter().enumerate() {
+            let v = fx.ss.bases[s].idx();
+            if hind_leg_side(v).is_some() {
+                let err = f[t][v] as f64 / fx.gt.diameter / fx.ss.radius;
+                assert!(err < 3.0, "base {s} still {err:.2} r off ({report:?})");
+            }
+        }
+    }
+
+    #[test]
+    fn the_part_swap_is_the_same_for_any_thread_count_and_keeps_a_right_map() {
+        let fx = Fixture::new(1, 4);
+        let p = fx.problem();
+        let (right, swapped) = right_and_swapped(&fx);
+        let judge = |t: &[usize]| fx.judge(t);
+        for em in [&swapped, &right] {
+            let pairs: Vec<(usize, usize)> = targets(&em.many_to_one).into_iter().enumerate().collect();
+            let d_iso = total_distortion(&fx.gs, &fx.gt, &pairs);
+            let run = |par| {
+                let (s, r) = part_swap(&p, em, d_iso, &still(), &SwapOptions::default(), Some(&judge), par).unwrap();
+                (s.map(|s| (s.em, s.d_iso, s.handedness, s.cluster)), r)
+            };
+            let (a, b) = (run(Parallelism::Sequential), run(Parallelism::Rayon));
+            assert_eq!(a, b);
+        }
+        // from the right map, nothing is accepted that is worse
+        let pairs: Vec<(usize, usize)> = targets(&right.many_to_one).into_iter().enumerate().collect();
+        let d_iso = total_distortion(&fx.gs, &fx.gt, &pairs);
+        let (s, report) = part_swap(&p, &right, d_iso, &EmOptions::default(), &SwapOptions::default(), Some(&judge), Parallelism::Rayon).unwrap();
+        if let Some(s) = s {
+            let d = fx.d_grd_r(&targets(&s.em.many_to_one));
+            assert!(d < fx.d_grd_r(&targets(&right.many_to_one)) + 0.1, "{report:?}");
+        }
+    }
+}
