@@ -27,12 +27,15 @@
 //!    [`SwapOptions::em_runs`] run EM from their map.
 //! 3. **Acceptance** (strict and deterministic), for the best EM result
 //!    (least D_iso, then candidate order) that preserves orientation,
-//!    differs from φ and contradicts no anchor: accepted when its D_iso is
-//!    strictly below φ's; or, when it is less than [`SwapOptions::margin_r`]
-//!    above it and a vertex-level judge is given (the refinement of
-//!    [`crate::refine`]: the same objective without the quantisation to
-//!    target bases), when the judge's D_iso of its map is strictly below the
-//!    judge's D_iso of φ.
+//!    differs from φ and contradicts no anchor, and whose D_iso is less than
+//!    [`SwapOptions::margin_r`] above φ's: with a vertex-level judge (the
+//!    refinement of [`crate::refine`], run whenever the match refines: the
+//!    same objective without the quantisation to target bases, and the map
+//!    the result reports), accepted when the judge's D_iso of its map is
+//!    strictly below the judge's D_iso of φ; without one (no refinement),
+//!    when its D_iso is strictly below φ's. (Accepting on a lower base D_iso
+//!    alone even with a judge was measured and dropped: on cat1 → cat3 and
+//!    victoria0 → victoria2 it made the refined map worse, docs/right-map.md.)
 //!
 //! Why a judge: the base-to-base D_iso cannot tell the swapped hind legs of
 //! horse14 → horse17 from the right map (EM from the truth reaches 0.2997 r,
@@ -297,11 +300,6 @@ pub fn part_swap(
     };
     report.best = Some(best.cluster);
     report.best_D_iso_r = Some(best.d_iso / r);
-    if best.d_iso < chosen_d_iso {
-        report.accepted = true;
-        report.reason = "its D_iso is below the chosen map's".into();
-        return Ok((Some(best), report));
-    }
     if best.d_iso >= chosen_d_iso + opts.margin_r * r {
         report.reason = format!(
             "its D_iso exceeds the chosen map's by {:.4} r, not less than {} r",
@@ -311,15 +309,21 @@ pub fn part_swap(
         return Ok((None, report));
     }
     let Some(judge) = judge else {
-        report.reason = "within the margin, but there is no vertex-level judge (no refinement)".into();
-        return Ok((None, report));
+        report.accepted = best.d_iso < chosen_d_iso;
+        report.reason = if report.accepted {
+            "no vertex-level judge (no refinement), and its D_iso is below the chosen map's".into()
+        } else {
+            "no vertex-level judge (no refinement), and its D_iso is not below the chosen map's".into()
+        };
+        return Ok((report.accepted.then_some(best), report));
     };
     let t = targets(&best.em.many_to_one);
     let (jc, jb) = par.join(|| judge(&chosen), || judge(&t));
     report.judged_r = Some((jc / r, jb / r));
     let verdict = if jb < jc { "less" } else { "no less" };
     report.reason = format!(
-        "D_iso within {} r of the chosen map's; refined to vertices it distorts {verdict} ({:.4} r against {:.4} r)",
+        "D_iso {:+.4} r against the chosen map's (within {} r); refined to vertices it distorts {verdict} ({:.4} r against {:.4} r)",
+        (best.d_iso - chosen_d_iso) / r,
         opts.margin_r,
         jb / r,
         jc / r
