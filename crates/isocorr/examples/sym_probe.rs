@@ -66,15 +66,33 @@ fn main() {
             normals: bases.iter().map(|b| n[b.idx()]).collect(),
         }
     };
-    let (sf, tfr) = (frames(&ps, &m.source_sample.bases), frames(&pt, &m.target_sample.bases));
+    let (sf, tfr) = (
+        frames(&ps, &m.source_sample.bases),
+        frames(&pt, &m.target_sample.bases),
+    );
     let tris = isocorr::hypotheses::base_triangles(&m.source_sample.neighbourhoods);
-    let hand = |t: &[usize]| isocorr::hypotheses::handedness(&tris, &sf, &tfr, t).unwrap_or(f64::NAN);
+    let hand =
+        |t: &[usize]| isocorr::hypotheses::handedness(&tris, &sf, &tfr, t).unwrap_or(f64::NAN);
     let chosen: Vec<usize> = m.em.many_to_one.pairs.iter().map(|q| q.1.idx()).collect();
     println!("N {} / {}, r {r:.4}", gs.n, gt.n);
-    println!("part swap: {}", serde_json::to_string(&m.confidence.part_swap).unwrap());
+    println!(
+        "part swap: {}",
+        serde_json::to_string(&m.confidence.part_swap).unwrap()
+    );
     println!("EM {:.1} ms", m.timings.em);
-    println!("truth map:  D_iso {:.4} r  D_grd {:.3} r hand {:.3}", diso(&truth), dgrd(&truth), hand(&truth));
-    println!("chosen:     D_iso {:.4} r  D_grd {:.3} r hand {:.3} (#{})", diso(&chosen), dgrd(&chosen), hand(&chosen), m.confidence.chosen);
+    println!(
+        "truth map:  D_iso {:.4} r  D_grd {:.3} r hand {:.3}",
+        diso(&truth),
+        dgrd(&truth),
+        hand(&truth)
+    );
+    println!(
+        "chosen:     D_iso {:.4} r  D_grd {:.3} r hand {:.3} (#{})",
+        diso(&chosen),
+        dgrd(&chosen),
+        hand(&chosen),
+        m.confidence.chosen
+    );
     let em = run_steered(
         gs,
         gt,
@@ -87,7 +105,12 @@ fn main() {
     )
     .unwrap();
     let t2: Vec<usize> = em.many_to_one.pairs.iter().map(|q| q.1.idx()).collect();
-    println!("EM(truth):  D_iso {:.4} r  D_grd {:.3} r hand {:.3}", diso(&t2), dgrd(&t2), hand(&t2));
+    println!(
+        "EM(truth):  D_iso {:.4} r  D_grd {:.3} r hand {:.3}",
+        diso(&t2),
+        dgrd(&t2),
+        hand(&t2)
+    );
     let solver = pt.solver(opts.geodesic);
     let refined = |start: Vec<isocorr::mesh::VertexId>| {
         let input = isocorr::refine::RefineInput {
@@ -102,7 +125,11 @@ fn main() {
         let h = &rm.d_iso_history;
         (h[0] / r, h[h.len() - 1] / r)
     };
-    let at = |t: &[usize]| t.iter().map(|&b| m.target_sample.bases[b]).collect::<Vec<_>>();
+    let at = |t: &[usize]| {
+        t.iter()
+            .map(|&b| m.target_sample.bases[b])
+            .collect::<Vec<_>>()
+    };
     println!("refined D_iso (start -> end) / r: chosen {:?}  EM(truth) {:?}  truth-bases {:?}  true vertices {:?}",
         refined(at(&chosen)), refined(at(&t2)), refined(at(&truth)), refined(m.source_sample.bases.clone()));
     if std::env::var("ALL").is_ok() {
@@ -131,11 +158,30 @@ fn main() {
         let cands = isocorr::hypotheses::swap::exchange_candidates(&p, &chosen, &so);
         println!("{} candidates", cands.len());
         for c in &cands {
-            let e = run_steered(gs, gt, &m.source_sample.neighbourhoods, &m.target_sample.neighbourhoods,
-                EmStart::Map(&c.start), &[], &opts.em, Parallelism::Sequential).unwrap();
+            let e = run_steered(
+                gs,
+                gt,
+                &m.source_sample.neighbourhoods,
+                &m.target_sample.neighbourhoods,
+                EmStart::Map(&c.start),
+                &[],
+                &opts.em,
+                Parallelism::Sequential,
+            )
+            .unwrap();
             let t3: Vec<usize> = e.many_to_one.pairs.iter().map(|q| q.1.idx()).collect();
-            println!("c {:?} rho {} |U| {:3} raw {:.4} D_grd {:.3} EM {:.4} hand {:.3} D_grd {:.3}{}", c.centres, c.radius_r, c.moved,
-                c.d_iso / r, dgrd(&c.start), diso(&t3), hand(&t3), dgrd(&t3), if t3 == chosen { " =chosen" } else { "" });
+            println!(
+                "c {:?} rho {} |U| {:3} raw {:.4} D_grd {:.3} EM {:.4} hand {:.3} D_grd {:.3}{}",
+                c.centres,
+                c.radius_r,
+                c.moved,
+                c.d_iso / r,
+                dgrd(&c.start),
+                diso(&t3),
+                hand(&t3),
+                dgrd(&t3),
+                if t3 == chosen { " =chosen" } else { "" }
+            );
         }
     }
     let wrong: Vec<usize> = (0..chosen.len())

@@ -633,7 +633,13 @@ pub fn choose(
     allow_reflection: bool,
     par: Parallelism,
 ) -> Choice {
-    choice_of(p, hyps, ranking(hyps, allow_reflection), allow_reflection, par)
+    choice_of(
+        p,
+        hyps,
+        ranking(hyps, allow_reflection),
+        allow_reflection,
+        par,
+    )
 }
 
 /// [`choose`] with `hyps[c]` chosen whatever the ranking says (the part-swap

@@ -1194,9 +1194,8 @@ fn multi_start(
             let r = crate::refine::refine(input, ro, par);
             r.d_iso_history.last().copied().unwrap_or(f64::INFINITY)
         };
-        let judge: Option<crate::hypotheses::swap::Judge> = (opts.refine.is_some()
-            && input.target_geodesics.fields.is_some())
-        .then_some(&judge);
+        let judge: Option<crate::hypotheses::swap::Judge> =
+            (opts.refine.is_some() && input.target_geodesics.fields.is_some()).then_some(&judge);
         let c = choice.chosen;
         let (swapped, report) = crate::hypotheses::swap::part_swap(
             &problem,

@@ -211,7 +211,10 @@ fn a_single_start_is_never_confident() {
 /// the search's report saying it replaced the choice.
 #[test]
 fn horse14_to_horse17_keeps_its_hind_legs_apart() {
-    let (Some(a), Some(b)) = (data_file("tosca/horse14.off"), data_file("tosca/horse17.off")) else {
+    let (Some(a), Some(b)) = (
+        data_file("tosca/horse14.off"),
+        data_file("tosca/horse17.off"),
+    ) else {
         return;
     };
     let load = |p: &std::path::Path| {
@@ -222,20 +225,35 @@ fn horse14_to_horse17_keeps_its_hind_legs_apart() {
     };
     let (ps, pt) = (load(&a), load(&b));
     let m = run(&ps, &pt, &options(Default::default()), Parallelism::Rayon);
-    let report = m.confidence.part_swap.as_ref().expect("the part-swap search ran");
+    let report = m
+        .confidence
+        .part_swap
+        .as_ref()
+        .expect("the part-swap search ran");
     let d = d_grd_r(&m, &ps, &pt);
-    assert!(d < 0.5, "D_grd {d:.3} r (the swapped map: 0.71 r); {report:?}");
+    assert!(
+        d < 0.5,
+        "D_grd {d:.3} r (the swapped map: 0.71 r); {report:?}"
+    );
     let truth = m.truth_geodesics.as_ref().unwrap();
     let fields = truth.fields.as_ref().unwrap();
     for s in [5usize, 6, 14, 15, 25, 26] {
         let v = m.source_sample.bases[s].idx();
         let t = m.em.many_to_one.pairs[s].1.idx();
         let err = fields[t][v] as f64 / truth.diameter / m.radius();
-        assert!(err < 2.0, "hind-leg base {s} is {err:.2} r from its true place");
+        assert!(
+            err < 2.0,
+            "hind-leg base {s} is {err:.2} r from its true place"
+        );
     }
     assert!(report.accepted, "{report:?}");
     // and the same for one thread
-    let one = run(&ps, &pt, &options(Default::default()), Parallelism::Sequential);
+    let one = run(
+        &ps,
+        &pt,
+        &options(Default::default()),
+        Parallelism::Sequential,
+    );
     assert_eq!(one.em, m.em);
     assert_eq!(one.confidence, m.confidence);
 }

@@ -32,7 +32,8 @@
 //!    refinement of [`crate::refine`], run whenever the match refines: the
 //!    same objective without the quantisation to target bases, and the map
 //!    the result reports), accepted when the judge's D_iso of its map is
-//!    strictly below the judge's D_iso of φ; without one (no refinement),
+//!    below the judge's D_iso of φ by more than [`SwapOptions::judge_gain`]
+//!    of it; without one (no refinement),
 //!    when its D_iso is strictly below φ's. (Accepting on a lower base D_iso
 //!    alone even with a judge was measured and dropped: on cat1 → cat3 and
 //!    victoria0 → victoria2 it made the refined map worse, docs/right-map.md.)
@@ -74,6 +75,12 @@ pub struct SwapOptions {
     /// many r goes to the vertex-level judge (default 0.02, the choice's
     /// own ambiguity margin [`super::AMBIGUOUS_MARGIN_R`]).
     pub margin_r: f64,
+    /// The judge must find the candidate's refined D_iso lower than the
+    /// chosen map's by at least this fraction of it (default 0.01): a gain
+    /// the refinement's own start-dependence could give is no evidence (on
+    /// dog0 → dog4 a candidate refined 0.08 % lower had D_grd 0.230 → 0.258
+    /// r; the accepted gains on the manifest are 3–13 %).
+    pub judge_gain: f64,
     /// Skip the search when either mesh has more bases than this (EM per
     /// candidate grows as N³; default 300, where screening starts).
     pub up_to_bases: usize,
@@ -88,6 +95,7 @@ impl Default for SwapOptions {
             radii_r: vec![2.0, 3.0, 4.0, 6.0],
             em_runs: 4,
             margin_r: super::AMBIGUOUS_MARGIN_R,
+            judge_gain: 0.01,
             up_to_bases: 300,
         }
     }
@@ -185,7 +193,8 @@ pub fn exchange_candidates(p: &Problem, chosen: &[usize], opts: &SwapOptions) ->
             }
             let mut inside = vec![false; ns];
             ba.iter().chain(&bb).for_each(|&s| inside[s] = true);
-            let rest: Vec<(usize, usize)> = pairs.iter().copied().filter(|q| !inside[q.0]).collect();
+            let rest: Vec<(usize, usize)> =
+                pairs.iter().copied().filter(|q| !inside[q.0]).collect();
             // each ball re-placed inside the other's image region by d_iso
             // against the bases outside both
             let place = |s: usize, around: usize| {
@@ -290,8 +299,7 @@ pub fn part_swap(
         .filter(|s| {
             s.handedness.is_some_and(|h| h > 0.5)
                 && s.em.many_to_one != chosen_em.many_to_one
-                && super::anchor_conflicts(p.gs, p.gt, &targets(&s.em.many_to_one), anchors, r)
-                    == 0
+                && super::anchor_conflicts(p.gs, p.gt, &targets(&s.em.many_to_one), anchors, r) == 0
         })
         .reduce(|a, b| if b.d_iso < a.d_iso { b } else { a });
     let Some(best) = best else {
@@ -313,14 +321,20 @@ pub fn part_swap(
         report.reason = if report.accepted {
             "no vertex-level judge (no refinement), and its D_iso is below the chosen map's".into()
         } else {
-            "no vertex-level judge (no refinement), and its D_iso is not below the chosen map's".into()
+            "no vertex-level judge (no refinement), and its D_iso is not below the chosen map's"
+                .into()
         };
         return Ok((report.accepted.then_some(best), report));
     };
     let t = targets(&best.em.many_to_one);
     let (jc, jb) = par.join(|| judge(&chosen), || judge(&t));
     report.judged_r = Some((jc / r, jb / r));
-    let verdict = if jb < jc { "less" } else { "no less" };
+    let accepted = jb < jc * (1.0 - opts.judge_gain);
+    let verdict = if accepted {
+        "less".to_string()
+    } else {
+        format!("not {} % less", 100.0 * opts.judge_gain)
+    };
     report.reason = format!(
         "D_iso {:+.4} r against the chosen map's (within {} r); refined to vertices it distorts {verdict} ({:.4} r against {:.4} r)",
         (best.d_iso - chosen_d_iso) / r,
@@ -328,7 +342,7 @@ pub fn part_swap(
         jb / r,
         jc / r
     );
-    report.accepted = jb < jc;
+    report.accepted = accepted;
     Ok((report.accepted.then_some(best), report))
 }
 
@@ -488,7 +502,12 @@ mod tests {
     /// legs exchanged by the creature's mirror (y → −y in the rest pose),
     /// as the EM result of that start under [`still`].
     fn right_and_swapped(fx: &Fixture) -> (EmResult, EmResult) {
-        let truth: Vec<usize> = fx.ss.bases.iter().map(|v| fx.nearest_base(v.idx())).collect();
+        let truth: Vec<usize> = fx
+            .ss
+            .bases
+            .iter()
+            .map(|v| fx.nearest_base(v.idx()))
+            .collect();
         let right = fx.em_from(&truth, &EmOptions::default());
         let rest = crate::synth::creature(&crate::synth::Pose::rest());
         let mirror_vertex = |v: usize| {
@@ -518,9 +537,19 @@ mod tests {
         );
         // the case: the legs are swapped, and EM (held still) keeps them so:
         // what the choice hands over without the move
-        assert!(ds > dr + 0.3, "not swapped: D_grd {ds:.3} r against {dr:.3} r");
-        assert_eq!(fx.em_from(&targets(&swapped.many_to_one), &still()).many_to_one, swapped.many_to_one);
-        let pairs: Vec<(usize, usize)> = targets(&swapped.many_to_one).into_iter().enumerate().collect();
+        assert!(
+            ds > dr + 0.3,
+            "not swapped: D_grd {ds:.3} r against {dr:.3} r"
+        );
+        assert_eq!(
+            fx.em_from(&targets(&swapped.many_to_one), &still())
+                .many_to_one,
+            swapped.many_to_one
+        );
+        let pairs: Vec<(usize, usize)> = targets(&swapped.many_to_one)
+            .into_iter()
+            .enumerate()
+            .collect();
         let d_iso = total_distortion(&fx.gs, &fx.gt, &pairs);
         let judge = |t: &[usize]| fx.judge(t);
         let (fixed, report) = part_swap(
@@ -536,7 +565,10 @@ mod tests {
         let fixed = fixed.unwrap_or_else(|| panic!("not repaired: {report:?}"));
         assert!(report.accepted);
         let df = fx.d_grd_r(&targets(&fixed.em.many_to_one));
-        assert!(df < dr + 0.1, "D_grd {df:.3} r after the move, the right map's {dr:.3} r ({report:?})");
+        assert!(
+            df < dr + 0.1,
+            "D_grd {df:.3} r after the move, the right map's {dr:.3} r ({report:?})"
+        );
         // no hind-leg base left on the other leg
         let f = fx.gt.fields.as_ref().unwrap();
         for (s, &t) in targets(&fixed.em.many_to_one).iter().enumerate() {
@@ -555,22 +587,47 @@ mod tests {
         let (right, swapped) = right_and_swapped(&fx);
         let judge = |t: &[usize]| fx.judge(t);
         for em in [&swapped, &right] {
-            let pairs: Vec<(usize, usize)> = targets(&em.many_to_one).into_iter().enumerate().collect();
+            let pairs: Vec<(usize, usize)> =
+                targets(&em.many_to_one).into_iter().enumerate().collect();
             let d_iso = total_distortion(&fx.gs, &fx.gt, &pairs);
             let run = |par| {
-                let (s, r) = part_swap(&p, em, d_iso, &still(), &SwapOptions::default(), Some(&judge), par).unwrap();
+                let (s, r) = part_swap(
+                    &p,
+                    em,
+                    d_iso,
+                    &still(),
+                    &SwapOptions::default(),
+                    Some(&judge),
+                    par,
+                )
+                .unwrap();
                 (s.map(|s| (s.em, s.d_iso, s.handedness, s.cluster)), r)
             };
             let (a, b) = (run(Parallelism::Sequential), run(Parallelism::Rayon));
             assert_eq!(a, b);
         }
         // from the right map, nothing is accepted that is worse
-        let pairs: Vec<(usize, usize)> = targets(&right.many_to_one).into_iter().enumerate().collect();
+        let pairs: Vec<(usize, usize)> = targets(&right.many_to_one)
+            .into_iter()
+            .enumerate()
+            .collect();
         let d_iso = total_distortion(&fx.gs, &fx.gt, &pairs);
-        let (s, report) = part_swap(&p, &right, d_iso, &EmOptions::default(), &SwapOptions::default(), Some(&judge), Parallelism::Rayon).unwrap();
+        let (s, report) = part_swap(
+            &p,
+            &right,
+            d_iso,
+            &EmOptions::default(),
+            &SwapOptions::default(),
+            Some(&judge),
+            Parallelism::Rayon,
+        )
+        .unwrap();
         if let Some(s) = s {
             let d = fx.d_grd_r(&targets(&s.em.many_to_one));
-            assert!(d < fx.d_grd_r(&targets(&right.many_to_one)) + 0.1, "{report:?}");
+            assert!(
+                d < fx.d_grd_r(&targets(&right.many_to_one)) + 0.1,
+                "{report:?}"
+            );
         }
     }
 }
