@@ -155,6 +155,23 @@ fn main() {
             centre_pairs: std::env::var("PAIRS").map_or(8, |v| v.parse().unwrap()),
             ..Default::default()
         };
+        let best = (0..5)
+            .map(|_| {
+                let t = std::time::Instant::now();
+                let _ = isocorr::hypotheses::swap::part_swap(
+                    &p,
+                    &m.em,
+                    m.hypotheses[m.confidence.chosen].D_iso,
+                    &opts.em,
+                    &so,
+                    None,
+                    Parallelism::Sequential,
+                )
+                .unwrap();
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .fold(f64::INFINITY, f64::min);
+        println!("part_swap without the judge, one thread: best of 5 {best:.2} ms");
         let cands = isocorr::hypotheses::swap::exchange_candidates(&p, &chosen, &so);
         println!("{} candidates", cands.len());
         for c in &cands {

@@ -841,15 +841,20 @@ pub fn match_meshes(
 
     progress(Stage::Refine);
     let t = Instant::now();
-    let refined = refine_map(
-        target,
-        (&source_sample, &target_sample),
-        (&source_geodesics, &target_geodesics),
-        &em,
-        dense.as_ref(),
-        opts,
-        par,
-    );
+    // the part-swap judge's refinement of the chosen map, when there is no
+    // dense map (which the refinement would read instead)
+    let judged = multi.refined_by_judge.take().filter(|_| dense.is_none());
+    let refined = judged.or_else(|| {
+        refine_map(
+            target,
+            (&source_sample, &target_sample),
+            (&source_geodesics, &target_geodesics),
+            &em,
+            dense.as_ref(),
+            opts,
+            par,
+        )
+    });
     // the method's fields served refinement only
     target_geodesics.fields = None;
     let t_refine = ms(t);
@@ -1081,6 +1086,8 @@ struct MultiStart {
     hypotheses: Vec<crate::hypotheses::Hypothesis>,
     confidence: crate::hypotheses::Confidence,
     orientation: [crate::geometry::OrientationReport; 2],
+    /// The chosen map's refinement when the part-swap judge computed it.
+    refined_by_judge: Option<crate::refine::RefinedMap>,
 }
 
 /// EM from every start of [`crate::hypotheses::starts`], each result scored
@@ -1175,8 +1182,10 @@ fn multi_start(
     let mut hypotheses = run_all(&problem, &list, &opts.em, par)?;
     let mut choice = choose(&problem, &hypotheses, opts.hypotheses.allow_reflection, par);
     // ---- SYM: the part-swap search after the choice (hypotheses::swap) ----
+    let mut refined_by_judge = None;
     if h.swap.enabled && screening.is_none() {
         let solver = target.solver(opts.geodesic);
+        let judged = std::sync::Mutex::new(Vec::new());
         // the refinement as the vertex-level judge (only with refinement:
         // it needs the target bases' fields, kept for it)
         let judge = |target_of: &[usize]| {
@@ -1192,7 +1201,9 @@ fn multi_start(
                 radius: input.source_sample.radius,
             };
             let r = crate::refine::refine(input, ro, par);
-            r.d_iso_history.last().copied().unwrap_or(f64::INFINITY)
+            let d = r.d_iso_history.last().copied().unwrap_or(f64::INFINITY);
+            judged.lock().unwrap().push((target_of.to_vec(), r));
+            d
         };
         let judge: Option<crate::hypotheses::swap::Judge> =
             (opts.refine.is_some() && input.target_geodesics.fields.is_some()).then_some(&judge);
@@ -1228,6 +1239,21 @@ fn multi_start(
             );
         }
         choice.confidence.part_swap = Some(report);
+        // the judge refined the winner exactly as the refinement stage
+        // would (same inputs, options and threads): kept, not redone
+        let won: Vec<usize> = hypotheses[choice.chosen]
+            .em
+            .many_to_one
+            .pairs
+            .iter()
+            .map(|q| q.1.idx())
+            .collect();
+        refined_by_judge = judged
+            .into_inner()
+            .unwrap()
+            .into_iter()
+            .find(|(t, _)| *t == won)
+            .map(|(_, r)| r);
     }
     // ---- end of SYM's block ----
     choice.confidence.screening = screening;
@@ -1235,6 +1261,7 @@ fn multi_start(
         hypotheses,
         confidence: choice.confidence,
         orientation: [so, to],
+        refined_by_judge,
     })
 }
 
