@@ -1531,6 +1531,7 @@ mod tie_break_tests {
             hypotheses: m.hypotheses.clone(),
             confidence,
             orientation: m.orientation.clone(),
+            refined_by_judge: None,
         };
         let spectra = crate::dense::spectra(
             &ps.mesh,
