@@ -100,8 +100,8 @@ pub enum StartFrom {
     /// partial map of the anchors (each base placed by its geodesic
     /// distances to the landmarks).
     Anchors,
-    /// The part-swap search ([`swap`]): the chosen map with a cluster of
-    /// bases sent to the target's mirror image, then EM. Never in a start
+    /// The part-swap search ([`swap`]): the chosen map with the images of
+    /// two balls of source bases exchanged, then EM. Never in a start
     /// list; added to the hypotheses only when it replaced the choice, with
     /// the pattern, exchange and sign cost of the map it came from.
     PartSwap,

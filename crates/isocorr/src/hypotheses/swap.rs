@@ -31,7 +31,9 @@
 //!    [`SwapOptions::margin_r`] above φ's: with a vertex-level judge (the
 //!    refinement of [`crate::refine`], run whenever the match refines: the
 //!    same objective without the quantisation to target bases, and the map
-//!    the result reports), accepted when the judge's D_iso of its map is
+//!    the result reports — except with a dense map, whose refined map is
+//!    read from the dense map instead, so the judge's values then differ
+//!    from the reported refinement), accepted when the judge's D_iso of its map is
 //!    below the judge's D_iso of φ by more than [`SwapOptions::judge_gain`]
 //!    of it; without one (no refinement),
 //!    when its D_iso is strictly below φ's. (Accepting on a lower base D_iso
@@ -76,7 +78,7 @@ pub struct SwapOptions {
     /// own ambiguity margin [`super::AMBIGUOUS_MARGIN_R`]).
     pub margin_r: f64,
     /// The judge must find the candidate's refined D_iso lower than the
-    /// chosen map's by at least this fraction of it (default 0.01): a gain
+    /// chosen map's by more than this fraction of it (default 0.01): a gain
     /// the refinement's own start-dependence could give is no evidence (on
     /// dog0 → dog4 a candidate refined 0.08 % lower had D_grd 0.230 → 0.258
     /// r; the accepted gains on the manifest are 3–13 %).
