@@ -296,6 +296,24 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
             sc.kept.len()
         );
     }
+    // the part-swap search (docs/right-map.md), whenever it replaced the
+    // choice or its vertex-level judge was asked: a choice decided by a few
+    // per cent of refined D_iso is worth a user's look
+    if let Some(ps) = c
+        .part_swap
+        .as_ref()
+        .filter(|p| p.accepted || p.judged_r.is_some())
+    {
+        s += &format!(
+            "  part swap            {}: {}\n",
+            if ps.accepted {
+                "REPLACED the choice (two regions' images exchanged)"
+            } else {
+                "judged, not taken"
+            },
+            ps.reason
+        );
+    }
     if let Some(won) = c.init_won {
         s += &format!(
             "  init map             hypothesis #{}: {}\n",

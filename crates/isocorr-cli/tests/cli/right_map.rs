@@ -136,3 +136,37 @@ fn the_report_names_the_result_map_and_is_the_same_for_one_and_two_threads() {
     let refl = run_match(&a, &b, &d.join("refl.json"), &["--allow-reflection"]);
     assert_eq!(refl["options"]["hypotheses"]["allow_reflection"], true);
 }
+
+/// The summary tells a user when the part-swap search (docs/right-map.md)
+/// replaced the choice: TOSCA horse14 → horse17, whose hind legs the
+/// paper's objective alone would leave swapped. Skips visibly without the
+/// data.
+#[test]
+fn the_summary_names_a_part_swap_that_replaced_the_choice() {
+    let (Some(a), Some(b)) = (
+        super::common::data_file("tosca/horse14.off"),
+        super::common::data_file("tosca/horse17.off"),
+    ) else {
+        return;
+    };
+    let d = tmp("part-swap-summary");
+    let res = d.join("r.json");
+    let out = isocorr(&["match", s(&a), s(&b), "--out", s(&res)]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&res).unwrap()).unwrap();
+    let ps = &v["confidence"]["part_swap"];
+    assert_eq!(ps["accepted"], true, "part_swap: {ps}");
+    let line = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("part swap"))
+        .unwrap_or_else(|| panic!("no part-swap line in the summary:\n{text}"));
+    assert!(line.contains("REPLACED the choice"), "{line}");
+    assert!(line.contains(ps["reason"].as_str().unwrap()), "{line}");
+}

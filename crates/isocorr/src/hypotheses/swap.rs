@@ -305,7 +305,11 @@ pub fn part_swap(
         })
         .reduce(|a, b| if b.d_iso < a.d_iso { b } else { a });
     let Some(best) = best else {
-        report.reason = "no candidate's EM kept orientation and left the chosen map".into();
+        report.reason = if report.candidates == 0 {
+            "no candidate: no two regions' images could be exchanged".into()
+        } else {
+            "no candidate's EM kept orientation and left the chosen map".into()
+        };
         return Ok((None, report));
     };
     report.best = Some(best.cluster);
