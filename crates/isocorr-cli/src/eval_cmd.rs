@@ -27,7 +27,7 @@ pub struct EvalArgs {
     /// Output folder: pairs/<name>.json, summary.csv, summary.md.
     #[arg(long)]
     out: PathBuf,
-    /// Pairs run at once (each pair also uses the thread pool).
+    /// Pairs run at once, each on its own --threads threads (jobs x threads in all).
     #[arg(long, default_value_t = 1)]
     jobs: usize,
     /// Data folder for `$ISOCORR_DATA/` paths [default: $ISOCORR_DATA, else ../shared/data].
@@ -195,6 +195,7 @@ pub fn eval_command(a: EvalArgs) -> CliResult<()> {
             bar.set_message(name.to_string());
         }
         Progress::Warning { text, .. } => bar.suspend(|| eprintln!("isocorr: warning: {text}")),
+        Progress::PairStarted { .. } => {}
     })?;
     bar.finish_and_clear();
     report(&summary, &a.out, started)

@@ -23,7 +23,9 @@ use std::time::Instant;
 /// How to run a manifest.
 #[derive(Debug, Clone)]
 pub struct RunOptions {
-    /// Pairs run at once (each pair also uses the thread pool); at least 1.
+    /// Pairs run at once, at least 1. Each runs on its own pool of the
+    /// caller's thread count (`jobs` x that many threads in all), one
+    /// pair after another.
     pub jobs: usize,
     /// The folder `$ISOCORR_DATA/` paths point into ([`default_data_dir`]).
     pub data_dir: PathBuf,
@@ -99,6 +101,12 @@ impl RunOptions {
 /// What [`run_manifest`] tells its caller as it goes (from worker threads).
 #[derive(Debug, Clone, Copy)]
 pub enum Progress<'a> {
+    /// A row started (before its resume check): at most `jobs` rows are
+    /// between this and their [`Progress::PairDone`] at once.
+    PairStarted {
+        /// The row's name.
+        name: &'a str,
+    },
     /// A row finished (ran, was kept by `resume`, or failed).
     PairDone {
         /// The row's name.
@@ -186,40 +194,67 @@ pub fn run_manifest(
         dir: pairs_dir.clone(),
         error,
     })?;
-    // Each row's match runs on the caller's thread count (`--threads`,
-    // `threads=`); the jobs pool only schedules rows. (Run inside the jobs
-    // pool itself, a match got `jobs` threads: one, by default.)
+    // `jobs` drivers, plain threads, each with its own pool of the caller's
+    // thread count (`--threads`, `threads=`), so that every pair runs on
+    // that many threads whatever `jobs` is, and one pair at a time per
+    // pool. Rows must not be handed to a pool from a rayon worker or share
+    // one pool: a rayon thread waiting for its job runs other queued jobs
+    // meanwhile, so every row got queued at once (`--jobs 1` ran up to
+    // `threads` pairs together) and a worker waiting inside one pair's
+    // stage ran a whole other pair there, its time booked to that stage
+    // (session 8: EM 22.6 s on pjump50-pdance150, 0.04-0.45 s alone).
     let threads = rayon::current_num_threads();
-    let work = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| HarnessError::Options(format!("cannot start {threads} thread(s): {e}")))?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(opts.jobs)
-        .build()
-        .map_err(|e| HarnessError::Options(format!("cannot start {} job(s): {e}", opts.jobs)))?;
+    let pools = (0..opts.jobs.min(rows.len()))
+        .map(|_| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| {
+                    HarnessError::Options(format!(
+                        "cannot start {} job(s) of {threads} thread(s): {e}",
+                        opts.jobs
+                    ))
+                })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let outcomes: Vec<Outcome> = pool.install(|| {
-        use rayon::prelude::*;
-        rows.par_iter()
-            .map(|row| {
-                // A panic in one pair is that pair's failure, not the run's.
-                let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    work.install(|| run_row(row, &res, &record, out_dir, opts.resume, progress))
-                }))
-                .unwrap_or_else(|_| Err("internal error (panic) while matching this pair".into()));
-                progress(Progress::PairDone {
-                    name: &row.name,
-                    done: done.fetch_add(1, Ordering::Relaxed) + 1,
-                    total: rows.len(),
-                });
+    let drive = |pool: &rayon::ThreadPool| {
+        let mut mine = Vec::new();
+        loop {
+            let i = next.fetch_add(1, Ordering::Relaxed);
+            let Some(row) = rows.get(i) else {
+                return mine;
+            };
+            // A panic in one pair is that pair's failure, not the run's.
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                pool.install(|| run_row(row, &res, &record, out_dir, opts.resume, progress))
+            }))
+            .unwrap_or_else(|_| Err("internal error (panic) while matching this pair".into()));
+            progress(Progress::PairDone {
+                name: &row.name,
+                done: done.fetch_add(1, Ordering::Relaxed) + 1,
+                total: rows.len(),
+            });
+            mine.push((
+                i,
                 Outcome {
                     row: (*row).clone(),
                     result,
-                }
-            })
+                },
+            ));
+        }
+    };
+    let mut finished: Vec<(usize, Outcome)> = std::thread::scope(|scope| {
+        let drivers: Vec<_> = pools.iter().map(|p| scope.spawn(|| drive(p))).collect();
+        drivers
+            .into_iter()
+            // a driver catches its pairs' panics; one from `progress` is the caller's
+            .flat_map(|d| d.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
             .collect()
     });
+    finished.sort_by_key(|(i, _)| *i);
+    let outcomes: Vec<Outcome> = finished.into_iter().map(|(_, o)| o).collect();
     let peers = if opts.peers.is_empty() {
         Vec::new()
     } else {
@@ -345,6 +380,7 @@ fn run_row(
     resume: bool,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<PairResult, String> {
+    progress(Progress::PairStarted { name: &row.name });
     let file = out_dir.join("pairs").join(format!("{}.json", row.name));
     let key = record.key(row);
     if resume {
@@ -443,4 +479,104 @@ fn run_row(
     // them, so that all three give the same summary
     PairResult::read(&bytes, &file, &key)
         .ok_or_else(|| format!("internal error: {} does not read back", file.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    /// What a run showed of its rows' timing.
+    struct Seen {
+        /// The most rows between their start and done at once.
+        most_at_once: usize,
+        /// The rows in the order they finished.
+        done: Vec<String>,
+        /// The pairs' own times (`timings_ms.total`) added up, s.
+        pair_seconds: f64,
+        /// The run's wall time, s.
+        wall: f64,
+    }
+
+    fn run(manifest: &Manifest, jobs: usize, threads: usize, out: &Path) -> Seen {
+        let state = Mutex::new((0usize, 0usize, Vec::new()));
+        let opts = RunOptions {
+            jobs,
+            dense: false,
+            ..RunOptions::default()
+        };
+        let start = Instant::now();
+        let summary = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                run_manifest(manifest, &opts, out, &|p| {
+                    let mut s = state.lock().unwrap();
+                    match p {
+                        Progress::PairStarted { .. } => {
+                            s.0 += 1;
+                            s.1 = s.1.max(s.0);
+                        }
+                        Progress::PairDone { name, .. } => {
+                            s.0 -= 1;
+                            s.2.push(name.to_string());
+                        }
+                        Progress::Warning { .. } => {}
+                    }
+                })
+            })
+            .unwrap();
+        let wall = start.elapsed().as_secs_f64();
+        assert_eq!(summary.failed(), 0);
+        let (_, most_at_once, done) = state.into_inner().unwrap();
+        Seen {
+            most_at_once,
+            done,
+            pair_seconds: summary.pair_seconds(),
+            wall,
+        }
+    }
+
+    /// `jobs` bounds the rows in flight, and a pair's times are its own.
+    /// Session 8's eval (`--jobs 1`) had every row queued on the thread
+    /// pool at once: a worker waiting inside one pair's stage took up
+    /// another whole pair, so that stage's time held the other pair's
+    /// (EM 22.6 s on pjump50-pdance150, 0.04-0.45 s alone). With one job
+    /// the rows run one after another, so the pairs' own times add up to
+    /// no more than the run's wall time and they finish in manifest order.
+    #[test]
+    fn rows_in_flight_are_bounded_by_jobs_and_pair_times_do_not_overlap() {
+        let mut text = String::from("name,source,target,ground_truth\n");
+        for (a, b) in [(1, 2), (1, 3), (1, 4), (2, 3), (2, 4), (3, 4)] {
+            text += &format!("c{a}-{b},builtin:creature:{a},builtin:creature:{b},none\n");
+        }
+        let manifest = Manifest::parse(&text, Path::new("m.csv")).unwrap();
+        let names: Vec<String> = manifest.rows.iter().map(|r| r.name.clone()).collect();
+        let out = std::env::temp_dir().join(format!("isocorr-runner-jobs-{}", std::process::id()));
+        for (jobs, threads) in [(1, 2), (1, 3), (2, 2)] {
+            let seen = run(
+                &manifest,
+                jobs,
+                threads,
+                &out.join(format!("j{jobs}t{threads}")),
+            );
+            let case = format!("--jobs {jobs}, {threads} threads");
+            assert!(
+                seen.most_at_once <= jobs,
+                "{case}: {} rows ran at once",
+                seen.most_at_once
+            );
+            if jobs == 1 {
+                assert_eq!(seen.done, names, "{case}: finishing order");
+                assert!(
+                    seen.pair_seconds <= seen.wall,
+                    "{case}: the pairs' times add up to {:.3} s in a {:.3} s run",
+                    seen.pair_seconds,
+                    seen.wall
+                );
+            }
+        }
+        let _ = std::fs::remove_dir_all(&out);
+    }
 }
