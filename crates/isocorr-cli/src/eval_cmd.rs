@@ -236,7 +236,7 @@ fn report(summary: &Summary, out: &Path, started: Instant) -> CliResult<()> {
         crate::report::summary_markdown(
             &summary.manifest,
             &view,
-            summary.pair_seconds(),
+            (summary.method_seconds(), summary.pair_seconds()),
             plot,
             &format!(
                 "the method's base-to-base distances by {}, the ground-truth errors (D_grd, Princeton, flip check) by {} on the target",
@@ -323,7 +323,7 @@ fn outcomes_view(outcomes: &[Outcome]) -> Vec<crate::report::PairOutcome<'_>> {
             result: o
                 .result
                 .as_ref()
-                .map(|r| (&r.measures, r.bases.0, r.bases.1, r.seconds))
+                .map(|r| (&r.measures, r.bases.0, r.bases.1, r.method_seconds))
                 .map_err(|e| e.as_str()),
         })
         .collect()

@@ -20,7 +20,8 @@ pub struct PairOutcome<'a> {
     pub bases: Option<usize>,
     /// The manifest's `table3` category, if the pair belongs to Table 3.
     pub table3: Option<Table3>,
-    /// (measures, |S|, |T|, seconds) or the error.
+    /// (measures, |S|, |T|, the method's own seconds: loading to dense map,
+    /// measuring against the ground truth left out) or the error.
     pub result: Result<(&'a MatchMeasures, usize, usize, f64), &'a str>,
     /// Measures of the maps from the paper's single start (EM from the
     /// best-ranked sign pattern alone), when the pair ran.
@@ -251,7 +252,8 @@ pub fn princeton_plot(
     Ok(true)
 }
 
-/// The whole `summary.md`; `seconds` is the pairs' own times added up (from
+/// The whole `summary.md`; `seconds` is the pairs' own times added up (the
+/// method's, and with the measures against the ground truth; from
 /// their result files, so that a merge of shards writes what one run does;
 /// only the date, machine and command lines describe the writing process);
 /// `plot` names the Princeton plot beside it;
@@ -259,7 +261,7 @@ pub fn princeton_plot(
 pub fn summary_markdown(
     manifest: &Path,
     outcomes: &[PairOutcome],
-    seconds: f64,
+    seconds: (f64, f64),
     plot: Option<&str>,
     geodesics: &str,
 ) -> String {
@@ -277,8 +279,10 @@ pub fn summary_markdown(
     let _ = writeln!(s, "- command: `isocorr {}`", args.join(" "));
     let _ = writeln!(
         s,
-        "- {} pair(s), {failed} failed, {seconds:.1} s in all (the pairs' own times added up)",
-        outcomes.len()
+        "- {} pair(s), {failed} failed, {:.1} s of the method in all, {:.1} s with the measures against the ground truth (the pairs' own times added up)",
+        outcomes.len(),
+        seconds.0,
+        seconds.1
     );
     let _ = writeln!(s, "- geodesics: {geodesics}");
     let _ = writeln!(
@@ -287,7 +291,8 @@ pub fn summary_markdown(
          D_grd needs ground truth, the flip verdict landmarks with their symmetry. Stages: the initial \
          one-to-one map (assignment on the spectral cost), the final one-to-one and many-to-one maps of EM, \
          and the spectral baseline of Jain & Zhang (nearest neighbour in the aligned embedding), the \
-         comparison of the paper's last column."
+         comparison of the paper's last column. *s* is the method's own time for the pair, loading to dense \
+         map (measuring against the ground truth is left out; the pair file's `timings_ms` has every stage)."
     );
     if let Some(p) = plot {
         let _ = writeln!(s, "\n![Cumulative Princeton error per group]({p})");
@@ -449,7 +454,7 @@ fn right_map_table(s: &mut String, outcomes: &[PairOutcome]) {
         s,
         "- the paper's share is that of its TOSCA (Nonrigid World) pairs free of symmetric flips (GMDS: 27 %)"
     );
-    // (name, starts, EM ms, pair seconds) of every pair that ran
+    // (name, starts, EM ms, the method's seconds) of every pair that ran
     let em: Vec<(&str, usize, f64, f64)> = outcomes
         .iter()
         .filter_map(|o| Some((o.name, o.em?, o.result.as_ref().ok()?.3)))
@@ -462,7 +467,7 @@ fn right_map_table(s: &mut String, outcomes: &[PairOutcome]) {
         let secs: f64 = em.iter().map(|x| x.3).sum();
         let _ = writeln!(
             s,
-            "- cost of the starts: {} EM start(s) per pair; EM over all of them {:.0} ms per pair (median; most {:.0} ms, on {}), {:.0} % of all pairs' time (`isocorr-bench match` times 1 start against the default)",
+            "- cost of the starts: {} EM start(s) per pair; EM over all of them {:.0} ms per pair (median; most {:.0} ms, on {}), {:.0} % of the method's time over all pairs (`isocorr-bench match` times 1 start against the default)",
             if lo == hi { lo.to_string() } else { format!("{lo}–{hi}") },
             median(&ms),
             slowest.2,
@@ -925,7 +930,7 @@ mod tests {
             .zip(names)
             .map(|(m, n)| outcome(n, "horse_gallop", None, m))
             .collect();
-        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
+        let md = summary_markdown(Path::new("m.csv"), &outs, (1.0, 1.5), None, "test");
         let line = line_with(&md, "the paper's 0.35 r");
         assert!(line.contains("2 of 5 pair(s)"), "{line}");
         assert!(line.contains("at or below"), "{line}");
@@ -944,7 +949,7 @@ mod tests {
             outcome("jd1", "jump_dance", None, &ms[0]),
             outcome("dw1", "dog_wolf", None, &ms[1]),
         ];
-        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
+        let md = summary_markdown(Path::new("m.csv"), &outs, (1.0, 1.5), None, "test");
         assert!(
             !md.contains("D_grd initial 1-1"),
             "no ground truth, no D_grd table:\n{md}"
@@ -980,7 +985,7 @@ mod tests {
     fn a_group_without_ground_truth_or_paper_row_gets_the_distortion_table() {
         let m = measures(0.5, None, None);
         let outs = vec![outcome("dm", "tosca_across_humans", None, &m)];
-        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
+        let md = summary_markdown(Path::new("m.csv"), &outs, (1.0, 1.5), None, "test");
         assert!(!md.contains("D_grd initial 1-1"), "{md}");
         assert!(!md.contains("*paper:"), "{md}");
         let ours = line_with(&md, "| dm |");
@@ -996,7 +1001,7 @@ mod tests {
     fn ground_truth_groups_show_the_papers_baseline_and_distortion_figures_too() {
         let m = measures(0.3, Some(0.3), None);
         let outs = vec![outcome("p", "pjump", None, &m)];
-        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
+        let md = summary_markdown(Path::new("m.csv"), &outs, (1.0, 1.5), None, "test");
         let grd = line_with(&md, "*paper: Jumping Man* | ≈80 | *0.57*");
         assert!(
             grd.contains("*0.57* | *0.52* | *0.40* | *0.52* | *1.92* | *0.24* | *0.38*"),
@@ -1032,7 +1037,7 @@ mod tests {
                 em: None,
             },
         ];
-        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
+        let md = summary_markdown(Path::new("m.csv"), &outs, (1.0, 1.5), None, "test");
         assert!(md.contains("## Table 3"), "{md}");
         let animals = line_with(&md, "| Within animals");
         // mean of 0.40 and 0.60 (d_iso† = 3×): 0.5, 1.5; median of all four: (0.4+0.6)/2
@@ -1059,7 +1064,7 @@ mod tests {
         let md = summary_markdown(
             Path::new("m.csv"),
             &[outcome("p", "g", None, &m)],
-            1.0,
+            (1.0, 1.5),
             None,
             "test",
         );
@@ -1117,7 +1122,7 @@ mod tests {
                 em: None,
             },
         ];
-        let md = summary_markdown(Path::new("m.csv"), &outs, 1.0, None, "test");
+        let md = summary_markdown(Path::new("m.csv"), &outs, (1.0, 1.5), None, "test");
         let tosca = line_with(&md, "| tosca | ");
         assert_eq!(
             tosca,
@@ -1143,7 +1148,7 @@ mod tests {
         // with 72 starts and 400 ms: 1000 ms of EM in 7 s
         let cost = line_with(&md, "cost of the starts");
         assert!(
-            cost.contains("64–72 EM start(s) per pair; EM over all of them 100 ms per pair (median; most 400 ms, on f1), 14 % of all pairs' time"),
+            cost.contains("64–72 EM start(s) per pair; EM over all of them 100 ms per pair (median; most 400 ms, on f1), 14 % of the method's time over all pairs"),
             "{cost}"
         );
         assert!(

@@ -236,3 +236,59 @@ fn the_single_start_measures_of_a_default_run_equal_a_starts_1_run() {
     assert_eq!(cell("single", "hypotheses"), "1");
     assert!(["confident", "ambiguous"].contains(&cell("many", "verdict").as_str()));
 }
+
+/// The report's `s` columns are the method's own time for the pair
+/// (loading to dense map, as the dense table's and a peer's seconds are,
+/// and as the paper's Table 1 seconds beside them): measuring the maps
+/// against the ground truth is left out. Before, they were the pair's
+/// `timings_ms.total`, the measures in it (cat0-cat2: 10.6 s, 3.7 s of
+/// it the method).
+#[test]
+fn the_seconds_columns_are_the_method_s_own_time() {
+    let d = tmp("report-seconds");
+    let manifest = d.join("m.csv");
+    std::fs::write(
+        &manifest,
+        "name,group,source,target,ground_truth,bases\n\
+         c1-c4,creature,builtin:creature:1,builtin:creature:4,identity,40\n\
+         t-c1-c4,table1,builtin:creature:1,builtin:creature:4,identity,80\n",
+    )
+    .unwrap();
+    let out = d.join("out");
+    let o = isocorr(&["eval", s(&manifest), "--out", s(&out), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    let (mut method_all, mut total_all) = (0.0, 0.0);
+    for name in ["c1-c4", "t-c1-c4"] {
+        let t = &json(&out.join(format!("pairs/{name}.json")))["timings_ms"];
+        let method: f64 = isocorr::harness::result::METHOD_STAGES
+            .iter()
+            .map(|k| t[*k].as_f64().unwrap_or(0.0))
+            .sum::<f64>()
+            / 1e3;
+        let total = t["total"].as_f64().unwrap() / 1e3;
+        assert!(
+            total - method > 0.005,
+            "{name}: the measures take no time to tell the two apart"
+        );
+        (method_all, total_all) = (method_all + method, total_all + total);
+        let row = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| {name} |")))
+            .unwrap_or_else(|| panic!("no row of {name}: {md}"));
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        // the group table ends with `s`, Table 1 with `s | paper s`
+        let secs = if name == "c1-c4" {
+            cells[cells.len() - 2]
+        } else {
+            cells[cells.len() - 3]
+        };
+        assert_eq!(secs, format!("{method:.2}"), "{name}: {row}");
+    }
+    let all = md.lines().find(|l| l.contains("in all")).unwrap();
+    assert!(
+        all.contains(&format!("{method_all:.1} s of the method in all"))
+            && all.contains(&format!("{total_all:.1} s with the measures")),
+        "{all}"
+    );
+}

@@ -229,6 +229,16 @@ impl Summary {
             .sum()
     }
 
+    /// The method's own times of the pairs added up, s: [`Self::pair_seconds`]
+    /// without measuring the maps against the ground truth.
+    pub fn method_seconds(&self) -> f64 {
+        self.outcomes
+            .iter()
+            .filter_map(|o| o.result.as_ref().ok())
+            .map(|r| r.method_seconds)
+            .sum()
+    }
+
     /// The text of summary.csv: [`CSV_HEADER`], then per row one line per
     /// stage of the result (one `failed` line for a failed row), then the
     /// dense rows of each method.
