@@ -65,6 +65,10 @@ pub struct PairRun {
     /// When the ground truth does not cover the whole match, what it
     /// misses (also among `value`'s `warnings`): for the caller to show.
     pub coverage_warning: Option<String>,
+    /// The source and target as the match prepared them, for measuring
+    /// other maps of the match (the eval's single start) without
+    /// preparing the meshes again.
+    pub prepared: (PreparedMesh, PreparedMesh),
 }
 
 /// The match of a pair failed; the message names both meshes.
@@ -411,6 +415,7 @@ pub fn match_pair(
         matched: m,
         measures,
         coverage_warning,
+        prepared: (source.prepared, target.prepared),
     })
 }
 

@@ -14,7 +14,6 @@ use crate::geodesic::Method;
 use crate::mesh::io::write_atomic;
 use crate::mesh::{LoadOptions, MeshWarning, TriMesh};
 use crate::pipeline::{Match, MatchMeasures, PreparedMesh};
-use crate::Parallelism;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -297,26 +296,19 @@ pub fn run_manifest(
 /// (a test compares the two) without a second match. The spectral
 /// baseline does not depend on the start. When the first start was
 /// chosen its maps are the result's, so its measures are too; otherwise
-/// they are measured here, on the meshes prepared again (`match_pair`
-/// does not hand its prepared meshes back). Measured on
-/// manifests/paper.csv: 40 of 65 pairs prepared again, 2.9 s of the
-/// eval's 72.6 s.
+/// they are measured here, on the meshes as the match prepared them.
 fn single_start(
     m: &Match,
     measures: &MatchMeasures,
-    meshes: (TriMesh, TriMesh),
+    (ps, pt): &(PreparedMesh, PreparedMesh),
     truth: Option<&GroundTruth>,
     landmarks: Option<&Landmarks>,
 ) -> MatchMeasures {
     if m.confidence.chosen == 0 {
         return measures.clone();
     }
-    let (ps, pt) = rayon::join(
-        || PreparedMesh::new(meshes.0, Parallelism::Rayon),
-        || PreparedMesh::new(meshes.1, Parallelism::Rayon),
-    );
     let em = &m.hypotheses[0].em;
-    let f = |map| m.measure(map, &ps, &pt, truth, landmarks);
+    let f = |map| m.measure(map, ps, pt, truth, landmarks);
     MatchMeasures {
         initial_one_to_one: f(&em.initial_one_to_one),
         one_to_one: f(&em.one_to_one),
@@ -428,7 +420,6 @@ fn run_row(
             .map_err(|e| e.to_string())?
     };
     let (sp, tp) = (PathBuf::from(sp), PathBuf::from(tp));
-    let meshes = (sm.clone(), tm.clone());
     let truth_kept = truth.clone();
     let run = match_pair(
         PairRequest {
@@ -462,7 +453,7 @@ fn run_row(
     let single = single_start(
         &m,
         &run.measures,
-        meshes,
+        &run.prepared,
         truth_kept.as_ref(),
         landmarks.as_ref(),
     );
