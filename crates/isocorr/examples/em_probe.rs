@@ -9,7 +9,7 @@
 //! ```
 
 use isocorr::assign::min_cost_assignment;
-use isocorr::em::{distortion_cost, distortion_cost_plain, refine_fixed, refine_fixed_scalar_sums};
+use isocorr::em::{distortion_cost, distortion_cost_plain, refine_fixed, Sums};
 use isocorr::mesh::io::read_mesh;
 use isocorr::mesh::LoadOptions;
 use isocorr::pipeline::PreparedMesh;
@@ -92,27 +92,17 @@ fn main() {
     let greedy = |simd: bool| {
         let mut map = start.clone();
         let t = Instant::now();
-        let sweeps = if simd {
-            refine_fixed(
-                &gs,
-                &gt,
-                &ss.neighbourhoods,
-                &st.neighbourhoods,
-                &mut map,
-                &[],
-                100,
-            )
-        } else {
-            refine_fixed_scalar_sums(
-                &gs,
-                &gt,
-                &ss.neighbourhoods,
-                &st.neighbourhoods,
-                &mut map,
-                &[],
-                100,
-            )
-        };
+        let sums = if simd { Sums::Simd } else { Sums::Scalar };
+        let sweeps = refine_fixed(
+            &gs,
+            &gt,
+            &ss.neighbourhoods,
+            &st.neighbourhoods,
+            &mut map,
+            &[],
+            100,
+            sums,
+        );
         (t.elapsed().as_secs_f64() * 1e3, map, sweeps)
     };
     let mut times = [f64::INFINITY; 2];

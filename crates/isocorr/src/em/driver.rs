@@ -1,7 +1,7 @@
 //! The EM loop (SPEC §7): start from the spectral cost d⁰, then alternate
 //! E-step and M-step while D_iso of the many-to-one map decreases.
 
-use super::{distortion_cost, refine_fixed, EmOptions};
+use super::{distortion_cost, refine_fixed, EmOptions, Sums};
 use crate::assign::{min_cost_assignment, AssignError};
 use crate::cost::CostMatrix;
 use crate::distortion::total_distortion;
@@ -141,6 +141,7 @@ fn m_step(
                 &mut target_of,
                 &fixed.rows,
                 opts.max_greedy_sweeps,
+                Sums::Simd,
             );
             if let (Some(m), Some(key)) = (memo, key) {
                 m.greedy

@@ -24,7 +24,28 @@ pub fn refine(
     target_of: &mut [usize],
     max_sweeps: usize,
 ) -> usize {
-    refine_fixed(gs, gt, source_nbhd, target_nbhd, target_of, &[], max_sweeps)
+    refine_fixed(
+        gs,
+        gt,
+        source_nbhd,
+        target_nbhd,
+        target_of,
+        &[],
+        max_sweeps,
+        Sums::Simd,
+    )
+}
+
+/// How [`refine_fixed`] adds up its d_iso sums: the same terms in the same
+/// order either way, so the same map and sweeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sums {
+    /// `pulp`'s SIMD path where the machine has one, else its scalar loop
+    /// (what EM uses).
+    Simd,
+    /// The scalar loop alone (`pulp`'s `Scalar`, no SIMD transposes): for
+    /// the bench and `examples/em_probe.rs`, which time the two.
+    Scalar,
 }
 
 /// [`refine`] that never moves a source s with `fixed[s]` (user anchors):
@@ -38,6 +59,8 @@ pub fn refine(
 /// move, and for up to [`LANES`] candidates at once: contiguous reads and
 /// independent sums instead of one gathered, serial sum per candidate
 /// (`refine_fixed_plain`, in the tests, is the reference it must equal).
+/// `sums` picks how the sums are added; the map and sweeps are the same.
+#[allow(clippy::too_many_arguments)]
 pub fn refine_fixed(
     gs: &BaseGeodesics,
     gt: &BaseGeodesics,
@@ -46,59 +69,12 @@ pub fn refine_fixed(
     target_of: &mut [usize],
     fixed: &[bool],
     max_sweeps: usize,
-) -> usize {
-    refine_with(
-        gs,
-        gt,
-        source_nbhd,
-        target_nbhd,
-        target_of,
-        fixed,
-        max_sweeps,
-        true,
-    )
-}
-
-/// [`refine_fixed`] with the d_iso sums in the scalar loop (`pulp`'s
-/// `Scalar`, no SIMD transposes): the same map and sweeps; for the bench
-/// and `examples/em_probe.rs`, which time the two.
-#[doc(hidden)]
-pub fn refine_fixed_scalar_sums(
-    gs: &BaseGeodesics,
-    gt: &BaseGeodesics,
-    source_nbhd: &[Vec<BaseId>],
-    target_nbhd: &[Vec<BaseId>],
-    target_of: &mut [usize],
-    fixed: &[bool],
-    max_sweeps: usize,
-) -> usize {
-    refine_with(
-        gs,
-        gt,
-        source_nbhd,
-        target_nbhd,
-        target_of,
-        fixed,
-        max_sweeps,
-        false,
-    )
-}
-
-#[allow(clippy::too_many_arguments)]
-fn refine_with(
-    gs: &BaseGeodesics,
-    gt: &BaseGeodesics,
-    source_nbhd: &[Vec<BaseId>],
-    target_nbhd: &[Vec<BaseId>],
-    target_of: &mut [usize],
-    fixed: &[bool],
-    max_sweeps: usize,
-    simd: bool,
+    sums: Sums,
 ) -> usize {
     let is_fixed = |s: usize| fixed.get(s).copied().unwrap_or(false);
     let ns = target_of.len();
     let mut table = Gathered::new(gt, target_of);
-    table.simd = simd;
+    table.simd = sums == Sums::Simd;
     let mut candidates: Vec<usize> = Vec::new();
     let mut ds: Vec<f64> = Vec::new();
     let mut settled = Settled::new(gs, gt, ns);
@@ -655,7 +631,7 @@ mod tests {
                     })
                     .collect();
                 let fixed: Vec<bool> = (0..ss.len()).map(|i| trial >= 4 && i % 5 == 0).collect();
-                for sweeps in [1, 100] {
+                for (sweeps, sums) in [(1, Sums::Simd), (100, Sums::Simd), (100, Sums::Scalar)] {
                     let (mut fast, mut plain) = (start.clone(), start.clone());
                     let nf = refine_fixed(
                         &gs,
@@ -665,6 +641,7 @@ mod tests {
                         &mut fast,
                         &fixed,
                         sweeps,
+                        sums,
                     );
                     let np = refine_fixed_plain(
                         &gs,
@@ -675,7 +652,11 @@ mod tests {
                         &fixed,
                         sweeps,
                     );
-                    assert_eq!((nf, &fast), (np, &plain), "r {radius}, trial {trial}");
+                    assert_eq!(
+                        (nf, &fast),
+                        (np, &plain),
+                        "r {radius}, trial {trial}, {sums:?} sums"
+                    );
                     if sweeps == 100 {
                         assert_ne!(fast, start, "trial {trial}: nothing moved");
                     }
@@ -726,7 +707,7 @@ mod tests {
             let start: Vec<usize> = (0..ss.len()).map(|i| (i + shift) % st.len()).collect();
             let (mut fast, mut plain) = (start.clone(), start.clone());
             let (ws, wt) = (&ss.neighbourhoods, &st.neighbourhoods);
-            let nf = refine_fixed(&gs, &gt, ws, wt, &mut fast, &[], 100);
+            let nf = refine_fixed(&gs, &gt, ws, wt, &mut fast, &[], 100, Sums::Simd);
             let np = refine_fixed_plain(&gs, &gt, ws, wt, &mut plain, &[], 100);
             assert_eq!((nf, &fast), (np, &plain), "shift {shift}");
             assert!(nf > 2, "shift {shift}: {nf} sweeps");

@@ -9,7 +9,7 @@ mod greedy;
 
 pub use driver::{assign_fixed, run, run_memo, run_steered, EmResult, EmStart, Iteration, Memo};
 pub use e_step::{distortion_cost, distortion_cost_plain};
-pub use greedy::{refine, refine_fixed, refine_fixed_scalar_sums};
+pub use greedy::{refine, refine_fixed, Sums};
 
 /// Options of the EM iterations.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
