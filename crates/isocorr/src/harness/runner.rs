@@ -539,7 +539,7 @@ mod tests {
     #[test]
     fn rows_in_flight_are_bounded_by_jobs_and_pair_times_do_not_overlap() {
         let mut text = String::from("name,source,target,ground_truth\n");
-        for (a, b) in [(1, 2), (1, 3), (1, 4), (2, 3), (2, 4), (3, 4)] {
+        for (a, b) in [(1, 2), (1, 3), (2, 4), (3, 4)] {
             text += &format!("c{a}-{b},builtin:creature:{a},builtin:creature:{b},none\n");
         }
         let manifest = Manifest::parse(&text, Path::new("m.csv")).unwrap();

@@ -222,20 +222,20 @@ impl Summary {
     /// The pairs' own times added up, s (not the run's wall time: with
     /// `jobs` > 1 pairs overlap; for a merge, the shards' pairs').
     pub fn pair_seconds(&self) -> f64 {
-        self.outcomes
-            .iter()
-            .filter_map(|o| o.result.as_ref().ok())
-            .map(|r| r.seconds)
-            .sum()
+        self.sum_of(|r| r.seconds)
     }
 
     /// The method's own times of the pairs added up, s: [`Self::pair_seconds`]
     /// without measuring the maps against the ground truth.
     pub fn method_seconds(&self) -> f64 {
+        self.sum_of(|r| r.method_seconds)
+    }
+
+    fn sum_of(&self, f: impl Fn(&PairResult) -> f64) -> f64 {
         self.outcomes
             .iter()
             .filter_map(|o| o.result.as_ref().ok())
-            .map(|r| r.method_seconds)
+            .map(f)
             .sum()
     }
 
