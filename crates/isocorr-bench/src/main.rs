@@ -13,6 +13,7 @@
 //! Times are the median of several runs, on the machine's thread pool.
 
 mod dense_measures;
+mod orders;
 mod perf;
 
 use isocorr::geodesic::{distance_fields, distance_fields_with, BaseGeodesics};
@@ -496,6 +497,28 @@ fn dense_pairs() {
     }
 }
 
+/// `orders`: one field's cost in several vertex orders (orders.rs) on
+/// dog0, michael0, michael0 subdivided 1 → 4 and dog0 shuffled.
+fn orders_bench() {
+    let load = |rel: &str| {
+        read_mesh(&data_dir().join(rel), &LoadOptions::default())
+            .unwrap()
+            .mesh
+    };
+    let dog = load("tosca/dog0.off");
+    let michael = load("tosca/michael0.off");
+    let sub = perf::subdivide(&michael);
+    let shuffled = orders::renumbered(&dog, &orders::random_order(dog.n_vertices(), 7));
+    let sub_shuffled = orders::renumbered(&sub, &orders::random_order(sub.n_vertices(), 7));
+    orders::run(vec![
+        ("dog0".into(), dog),
+        ("dog0 shuffled".into(), shuffled),
+        ("michael0".into(), michael),
+        ("michael0 subdivided".into(), sub),
+        ("michael0 subdivided, shuffled".into(), sub_shuffled),
+    ]);
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let what = args.get(1).cloned().unwrap_or_else(|| "geodesics".into());
@@ -510,6 +533,7 @@ fn main() {
         "fmm" => fmm(),
         "dense_measures" => dense_measures::run(),
         "dense" => dense_pairs(),
+        "orders" => orders_bench(),
         other => {
             eprintln!(
                 "unknown benchmark {other:?}; try: perf, geodesics, match, dense, queues, fmm, dense_measures"

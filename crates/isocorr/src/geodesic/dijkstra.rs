@@ -5,8 +5,36 @@
 //! Hand-written rather than taken from a graph crate: we need a reusable
 //! workspace that resets only what a truncated search touched (COES runs
 //! thousands of small searches), and deterministic tie-breaking of labels.
+//!
+//! # Renumbering
+//!
+//! Full fields ([`DijkstraWorkspace::field`], and the batches of
+//! [`super::lanes`]) run on the graph's [`CacheOrder`] when it has one
+//! (a graph of ≥ 16K vertices numbered far from locally, e.g. a
+//! subdivided or shuffled file: [`Adjacency::cache_order`]), a reverse
+//! Cuthill–McKee renumbering in which a vertex's neighbours lie close in
+//! memory, and are mapped back to the mesh's numbering (one gather of #V
+//! distances per field). The distances are the same floats, bit for bit:
+//! D(v) is the least left-to-right rounded sum fl(…fl(0 + w₁)… + w_k)
+//! over the edge paths to v, a property of the weighted graph alone,
+//! which the renumbering keeps edge for edge (each row's lengths are
+//! copied, the same f64s); and every queue here ends at exactly D,
+//! whatever order it pops equal keys in (the heap breaks f32 key ties by
+//! vertex number, the buckets pop in any order: both label-correcting,
+//! see [`super::lanes`]' module docs for why any such order reaches D).
+//!
+//! Truncated searches ([`DijkstraWorkspace::ball`],
+//! [`DijkstraWorkspace::for_each_in_ball`]) and the multi-source LABELS
+//! run in the mesh's own numbering. A ball's *order* (the order the search
+//! reached its vertices, which callers keep: the refinement's candidate
+//! order, hence its ties) depends on the numbering; and a label is not a
+//! property of the graph alone when sums round to a tie: a vertex takes
+//! the lower label of two equal rounded distances only if both reach it,
+//! and which do depends on the order the queue met the vertices before
+//! it. Both are cheap next to the full fields (a ball is small; labels
+//! run once per call).
 
-use crate::geometry::Adjacency;
+use crate::geometry::{Adjacency, CacheOrder};
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
@@ -122,6 +150,9 @@ pub struct DijkstraWorkspace {
     /// How many times the last run processed (relaxed the edges of) a
     /// vertex: #reached when no vertex was processed twice.
     processed: usize,
+    /// A field run in a [`CacheOrder`], mapped back to the graph's own
+    /// numbering.
+    out: Vec<f64>,
 }
 
 impl DijkstraWorkspace {
@@ -135,6 +166,7 @@ impl DijkstraWorkspace {
             buckets: Vec::new(),
             done: vec![f64::NAN; n],
             processed: 0,
+            out: Vec::new(),
         }
     }
 
@@ -288,16 +320,39 @@ impl DijkstraWorkspace {
     }
 
     /// Distances from `source` to every vertex (`INFINITY` if unreachable).
-    /// The slice is valid until the next call.
+    /// The slice is valid until the next call. Run in `adj`'s
+    /// [`Adjacency::cache_order`] when it has one (module docs).
     pub fn field(&mut self, adj: &Adjacency, source: u32) -> &[f64] {
         self.field_with(adj, source, Queue::for_graph(adj))
     }
 
     /// [`field`](Self::field) with a given queue (the result is the same
-    /// for every queue; this is for tests and benchmarks).
+    /// for every queue; this is for tests and benchmarks). Run in `adj`'s
+    /// [`Adjacency::cache_order`] when it has one, and mapped back.
     pub fn field_with(&mut self, adj: &Adjacency, source: u32, queue: Queue) -> &[f64] {
+        match adj.cache_order() {
+            Some(c) => self.field_in(c, source, queue),
+            None => self.plain_field_with(adj, source, queue),
+        }
+    }
+
+    /// [`field_with`](Self::field_with) in `adj`'s own numbering, never
+    /// renumbered (for tests and benchmarks: the same distances).
+    pub fn plain_field_with(&mut self, adj: &Adjacency, source: u32, queue: Queue) -> &[f64] {
         self.run::<false>(adj, &[source], f64::INFINITY, queue);
         &self.dist
+    }
+
+    /// The field from `source` (a vertex of the original graph) run on
+    /// `c.graph` and returned in the original numbering: #V distances,
+    /// bit for bit [`plain_field_with`](Self::plain_field_with)'s on the
+    /// original graph (module docs, "Renumbering").
+    pub fn field_in(&mut self, c: &CacheOrder, source: u32, queue: Queue) -> &[f64] {
+        self.run::<false>(&c.graph, &[c.rank[source as usize]], f64::INFINITY, queue);
+        let dist = &self.dist;
+        self.out.clear();
+        self.out.extend(c.rank.iter().map(|&r| dist[r as usize]));
+        &self.out
     }
 
     /// Every vertex within `radius` of `source` (inclusive), with its
@@ -355,7 +410,7 @@ pub fn multi_source(adj: &Adjacency, sources: &[u32]) -> (Vec<f64>, Vec<u32>) {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::mesh::TriMesh;
     use crate::synth;
@@ -545,5 +600,96 @@ mod tests {
             }
         }
         assert!(ties > 100, "the case has ties ({ties})");
+    }
+
+    /// `m` with its vertices shuffled (a fixed xorshift Fisher–Yates): a
+    /// raw file's worst order.
+    pub(crate) fn shuffled(m: &TriMesh, seed: u64) -> TriMesh {
+        let n = m.n_vertices();
+        let mut x = seed | 1;
+        let mut order: Vec<u32> = (0..n as u32).collect();
+        for i in (1..n).rev() {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            order.swap(i, (x % (i as u64 + 1)) as usize);
+        }
+        let mut rank = vec![0u32; n];
+        for (i, &v) in order.iter().enumerate() {
+            rank[v as usize] = i as u32;
+        }
+        TriMesh {
+            positions: order.iter().map(|&v| m.positions[v as usize]).collect(),
+            faces: m
+                .faces
+                .iter()
+                .map(|f| f.map(|v| rank[v as usize]))
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn renumbered_fields_balls_and_labels_equal_the_own_order_bit_for_bit() {
+        for (name, m) in queue_meshes() {
+            let m = shuffled(&m, 99);
+            let own = Adjacency::from_mesh(&m).in_own_order();
+            assert!(own.cache_order().is_none());
+            let adj = own.with_cache_order(crate::geometry::rcm_order(&own));
+            let c = adj.cache_order().expect("given one");
+            assert!(
+                c.graph.mean_edge_gap() < 0.2 * own.mean_edge_gap(),
+                "{name}: the order is local"
+            );
+            let n = own.n_vertices();
+            let mut ws = DijkstraWorkspace::new(n);
+            let mut plain = DijkstraWorkspace::new(n);
+            for s in (0..n as u32).step_by(89) {
+                for q in [Queue::heap(&own), Queue::for_graph(&own)] {
+                    let want = plain.plain_field_with(&own, s, q).to_vec();
+                    let got = ws.field_with(&adj, s, q);
+                    assert!(
+                        got.iter()
+                            .zip(&want)
+                            .all(|(a, b)| a.to_bits() == b.to_bits()),
+                        "{name}, source {s}, {q:?}"
+                    );
+                }
+                let want = reference(&own, s);
+                assert!(ws
+                    .field(&adj, s)
+                    .iter()
+                    .zip(&want)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()));
+                let r = 3.0 * own.mean_edge_length();
+                assert_eq!(
+                    ws.ball(&adj, s, r),
+                    plain.ball(&own, s, r),
+                    "{name}, source {s}"
+                );
+            }
+            let sources: Vec<u32> = (0..n as u32).step_by(n / 7).collect();
+            assert_eq!(
+                multi_source(&adj, &sources),
+                multi_source(&own, &sources),
+                "{name}"
+            );
+        }
+    }
+
+    #[test]
+    fn only_large_graphs_numbered_far_from_locally_are_renumbered() {
+        let grid = synth::plane_grid(130, 130, 1.0, 1.0);
+        assert!(grid.n_vertices() >= crate::geometry::MIN_CACHE_ORDER_VERTICES);
+        assert!(
+            Adjacency::from_mesh(&grid).cache_order().is_none(),
+            "a grid is local"
+        );
+        let adj = Adjacency::from_mesh(&shuffled(&grid, 5));
+        assert!(adj.mean_edge_gap() > crate::geometry::MAX_LOCAL_EDGE_GAP);
+        assert!(adj.cache_order().is_some(), "a shuffled grid is renumbered");
+        let small = synth::creature(&synth::Pose::rest());
+        assert!(Adjacency::from_mesh(&shuffled(&small, 5))
+            .cache_order()
+            .is_none());
     }
 }

@@ -47,7 +47,7 @@
 //! dispatches to it only with its `x86-v4` feature, which would also switch
 //! faer's kernels and so the eigen-solve's rounding: not enabled.)
 
-use super::dijkstra::DijkstraWorkspace;
+use super::dijkstra::{DijkstraWorkspace, Queue};
 use crate::geometry::Adjacency;
 use crate::Parallelism;
 use pulp::{Arch, Simd, WithSimd};
@@ -384,9 +384,12 @@ fn batches(adj: &Adjacency, sources: &[u32], lanes: usize) -> Vec<Batch> {
 }
 
 /// One batch: `f(k, field)` for the head and each lane, in the batch's
-/// order (head first).
+/// order (head first). `adj` may be a [`crate::geometry::CacheOrder`]'s graph, `back` then
+/// its `rank`: each field is handed to `f` in the original numbering.
+#[allow(clippy::too_many_arguments)]
 fn run_batch<T>(
     adj: &Adjacency,
+    back: Option<&[u32]>,
     ws: &mut LaneWorkspace,
     sources: &[u32],
     batch: &Batch,
@@ -394,13 +397,28 @@ fn run_batch<T>(
     simd_kind: SimdKind,
     f: &(impl Fn(usize, &[f64]) -> T + Sync),
 ) -> Vec<(usize, T)> {
+    // `field` in the original numbering (`adj`'s own when `back` is None)
+    fn mapped<'a>(field: &'a [f64], back: Option<&[u32]>, out: &'a mut Vec<f64>) -> &'a [f64] {
+        match back {
+            None => field,
+            Some(rank) => {
+                out.clear();
+                out.extend(rank.iter().map(|&r| field[r as usize]));
+                out
+            }
+        }
+    }
     let mut out = Vec::with_capacity(1 + batch.lanes.len());
-    let head = ws.dijkstra.field(adj, sources[batch.head]);
-    out.push((batch.head, f(batch.head, head)));
+    let head = ws
+        .dijkstra
+        .plain_field_with(adj, sources[batch.head], Queue::for_graph(adj));
+    out.push((batch.head, f(batch.head, mapped(head, back, &mut ws.field))));
     if batch.lanes.len() < MIN_LANES {
         for &k in &batch.lanes {
-            let field = ws.dijkstra.field(adj, sources[k]);
-            out.push((k, f(k, field)));
+            let field = ws
+                .dijkstra
+                .plain_field_with(adj, sources[k], Queue::for_graph(adj));
+            out.push((k, f(k, mapped(field, back, &mut ws.field))));
         }
         return out;
     }
@@ -420,6 +438,13 @@ fn run_batch<T>(
         }
         SimdKind::Scalar4 => ws.sweep(pulp::Scalar256b, adj, &src, lanes),
         SimdKind::Scalar1 => ws.sweep(pulp::Scalar, adj, &src, lanes),
+    }
+    // the sweep rank of each vertex in the original numbering
+    if let Some(rank) = back {
+        let swept = &ws.rank;
+        ws.count.clear();
+        ws.count.extend(rank.iter().map(|&r| swept[r as usize]));
+        std::mem::swap(&mut ws.count, &mut ws.rank);
     }
     let mut field = std::mem::take(&mut ws.field);
     for (lane, &k) in batch.lanes.iter().enumerate() {
@@ -485,8 +510,7 @@ pub(crate) fn full_batch(n_vertices: usize) -> usize {
 /// Sources a batch relaxes in lanes beside its head on a mesh of
 /// `n_vertices` (8 with AVX2), or 0 where [`map_fields`] would run every
 /// field by the scalar Dijkstra (no SIMD wide enough, or more than
-/// [`MAX_LANE_VERTICES`] vertices). For callers that choose their own
-/// batches ([`map_chosen_batches`]).
+/// [`MAX_LANE_VERTICES`] vertices).
 pub fn batch_lanes(n_vertices: usize) -> usize {
     let lanes = default_lanes();
     if lanes < 4 || n_vertices > MAX_LANE_VERTICES {
@@ -496,83 +520,12 @@ pub fn batch_lanes(n_vertices: usize) -> usize {
     }
 }
 
-/// `f(field)` for every source of every batch, where `batches[b]` is a
-/// head source followed by up to [`batch_lanes`] companions chosen by the
-/// caller (a head alone is allowed): each batch runs as one task, the
-/// head's field by the scalar Dijkstra and the companions in lanes beside
-/// it, in the head's sweep order (module docs), whether or not they are
-/// near it (the farther apart, the more sweeps: measured in the test
-/// `bench_chosen`). Results as `batches`, head first; every field bit
-/// for bit [`super::dijkstra::single_source`]'s, for any thread count.
-/// When [`batch_lanes`] is 0 every field is its own task (scalar).
-///
-/// For a caller that knows which fields it will want next, e.g. the
-/// speculative Gauss–Seidel pass of `refine`, whose guesses are not near
-/// each other, so [`map_fields`]'s grouping by proximity does not apply.
-///
-/// Panics when a batch is empty or has more than [`batch_lanes`]
-/// companions (with lanes).
-pub fn map_chosen_batches<T: Send>(
-    adj: &Adjacency,
-    batches: &[Vec<u32>],
-    par: Parallelism,
-    f: impl Fn(&[f64]) -> T + Sync,
-) -> Vec<Vec<T>> {
-    let lanes = batch_lanes(adj.n_vertices());
-    map_chosen_batches_with(adj, batches, par, lanes, SimdKind::Dispatch, f)
-}
-
-/// [`map_chosen_batches`] with `lanes` per batch (0: scalar) and a given
-/// SIMD.
-pub(crate) fn map_chosen_batches_with<T: Send>(
-    adj: &Adjacency,
-    batches: &[Vec<u32>],
-    par: Parallelism,
-    lanes: usize,
-    simd_kind: SimdKind,
-    f: impl Fn(&[f64]) -> T + Sync,
-) -> Vec<Vec<T>> {
-    assert!(
-        batches.iter().all(|b| !b.is_empty()),
-        "a batch needs a head"
-    );
-    let sizes: Vec<usize> = batches.iter().map(Vec::len).collect();
-    let flat: Vec<u32> = batches.iter().flatten().copied().collect();
-    let groups: Vec<Batch> = if lanes == 0 {
-        (0..flat.len())
-            .map(|head| Batch {
-                head,
-                lanes: Vec::new(),
-            })
-            .collect()
-    } else {
-        let mut start = 0;
-        sizes
-            .iter()
-            .map(|&len| {
-                assert!(len <= lanes + 1, "at most {lanes} companions in a batch");
-                let b = Batch {
-                    head: start,
-                    lanes: (start + 1..start + len).collect(),
-                };
-                start += len;
-                b
-            })
-            .collect()
-    };
-    let mut done = run_batches(adj, &flat, &groups, par, lanes, simd_kind, &|_, d| f(d));
-    let mut out = Vec::with_capacity(batches.len());
-    let mut rest = done.drain(..);
-    for len in sizes {
-        out.push(rest.by_ref().take(len).collect());
-    }
-    out
-}
-
 /// Run `groups` (batches over `sources`) as tasks, each on one thread's
 /// workspace; results in source order.
+#[allow(clippy::too_many_arguments)]
 fn run_batches<T: Send>(
     adj: &Adjacency,
+    back: Option<&[u32]>,
     sources: &[u32],
     groups: &[Batch],
     par: Parallelism,
@@ -581,8 +534,9 @@ fn run_batches<T: Send>(
     f: &(impl Fn(usize, &[f64]) -> T + Sync),
 ) -> Vec<T> {
     let n = adj.n_vertices();
-    let run =
-        |ws: &mut LaneWorkspace, b: &Batch| run_batch(adj, ws, sources, b, lanes, simd_kind, f);
+    let run = |ws: &mut LaneWorkspace, b: &Batch| {
+        run_batch(adj, back, ws, sources, b, lanes, simd_kind, f)
+    };
     let done: Vec<Vec<(usize, T)>> = match par {
         Parallelism::Sequential => {
             let mut ws = LaneWorkspace::new(n);
@@ -612,6 +566,16 @@ pub(crate) fn map_fields_with<T: Send>(
     simd_kind: SimdKind,
     f: impl Fn(usize, &[f64]) -> T + Sync,
 ) -> Vec<T> {
+    // in the graph's cache order when it has one (module docs of
+    // `super::dijkstra`, "Renumbering"), each field mapped back for `f`
+    let renumbered: Vec<u32>;
+    let (adj, back, sources) = match adj.cache_order() {
+        Some(c) => {
+            renumbered = sources.iter().map(|&s| c.rank[s as usize]).collect();
+            (&c.graph, Some(&c.rank[..]), &renumbered[..])
+        }
+        None => (adj, None, sources),
+    };
     let groups = if lanes == 0 {
         (0..sources.len())
             .map(|head| Batch {
@@ -622,7 +586,7 @@ pub(crate) fn map_fields_with<T: Send>(
     } else {
         batches(adj, sources, lanes)
     };
-    run_batches(adj, sources, &groups, par, lanes, simd_kind, &f)
+    run_batches(adj, back, sources, &groups, par, lanes, simd_kind, &f)
 }
 
 #[cfg(test)]
@@ -701,14 +665,24 @@ mod tests {
 
     #[test]
     fn lane_fields_equal_single_source_bit_for_bit() {
+        // each case as it is, and shuffled and run in a cache order (the
+        // fields mapped back, compared with the shuffled graph's own)
+        let mut graphs = Vec::new();
         for (name, m) in cases() {
-            let adj = Adjacency::from_mesh(&m);
-            let n = adj.n_vertices() as u32;
+            let shuffled = crate::geodesic::dijkstra::tests::shuffled(&m, 3);
+            let own = Adjacency::from_mesh(&shuffled).in_own_order();
+            let renumbered = own.with_cache_order(crate::geometry::rcm_order(&own));
+            graphs.push((name.clone(), Adjacency::from_mesh(&m).in_own_order(), None));
+            graphs.push((format!("{name} shuffled"), own, Some(renumbered)));
+        }
+        for (name, own, renumbered) in &graphs {
+            let n = own.n_vertices() as u32;
             // spread sources, a repeated one, and the isolated vertex
             let mut sources: Vec<u32> = (0..37).map(|k| (k * 7919) % n).collect();
             sources.push(sources[3]);
             sources.push(n - 1);
-            let want: Vec<Vec<f64>> = sources.iter().map(|&s| single_source(&adj, s)).collect();
+            let want: Vec<Vec<f64>> = sources.iter().map(|&s| single_source(own, s)).collect();
+            let adj = renumbered.as_ref().unwrap_or(own);
             for (lanes, kind) in [
                 (simd_lanes().max(1) * 2, SimdKind::Dispatch),
                 (simd_lanes().max(1), SimdKind::Dispatch),
@@ -726,7 +700,7 @@ mod tests {
                             .unwrap();
                         for par in [Parallelism::Sequential, Parallelism::Rayon] {
                             let got = pool.install(|| {
-                                map_fields_with(&adj, src, par, lanes, kind, |k, f| (k, f.to_vec()))
+                                map_fields_with(adj, src, par, lanes, kind, |k, f| (k, f.to_vec()))
                             });
                             for (k, (kk, f)) in got.iter().enumerate() {
                                 assert_eq!(k, *kk);
@@ -739,48 +713,6 @@ mod tests {
                     }
                 }
             }
-        }
-    }
-
-    #[test]
-    fn chosen_batches_equal_single_source_bit_for_bit() {
-        for (name, m) in cases() {
-            let adj = Adjacency::from_mesh(&m);
-            let n = adj.n_vertices() as u32;
-            // batches of sources far apart (as a refinement's guesses
-            // are), a head alone, a short batch (scalar companions), a
-            // repeated source and the isolated vertex
-            let spread: Vec<u32> = (0..40).map(|k| (k * 7919 + 11) % n).collect();
-            let shapes: Vec<Vec<u32>> = vec![
-                spread[..9].to_vec(),
-                vec![spread[9]],
-                spread[10..13].to_vec(),
-                vec![spread[13], spread[14], spread[13], n - 1, spread[15]],
-                spread[16..25].to_vec(),
-            ];
-            for (lanes, kind) in [
-                (simd_lanes().max(1) * 2, SimdKind::Dispatch),
-                (8, SimdKind::Scalar4),
-                (8, SimdKind::Scalar1),
-                (0, SimdKind::Dispatch),
-            ] {
-                for par in [Parallelism::Sequential, Parallelism::Rayon] {
-                    let got =
-                        map_chosen_batches_with(&adj, &shapes, par, lanes, kind, |f| f.to_vec());
-                    assert_eq!(got.len(), shapes.len());
-                    for (b, (fields, srcs)) in got.iter().zip(&shapes).enumerate() {
-                        assert_eq!(fields.len(), srcs.len(), "{name}: batch {b}");
-                        for (k, (f, &s)) in fields.iter().zip(srcs).enumerate() {
-                            assert!(
-                                same(f, &single_source(&adj, s)),
-                                "{name}: batch {b} source {k} ({s}), {lanes} lanes {kind:?} {par:?}"
-                            );
-                        }
-                    }
-                }
-            }
-            let got = map_chosen_batches(&adj, &shapes[..1], Parallelism::Rayon, |f| f.to_vec());
-            assert!(same(&got[0][8], &single_source(&adj, shapes[0][8])));
         }
     }
 
@@ -842,6 +774,7 @@ mod tests {
         let mut ws = LaneWorkspace::new(n);
         let got = run_batch(
             &adj,
+            None,
             &mut ws,
             &sources,
             &b[0],
@@ -973,112 +906,22 @@ mod tests {
             let mut ws = LaneWorkspace::new(adj.n_vertices());
             let mut total = 0;
             for b in batches(adj, &src, 4) {
-                run_batch(adj, &mut ws, &src, &b, 4, SimdKind::Dispatch, &|_, _| ());
+                run_batch(
+                    adj,
+                    None,
+                    &mut ws,
+                    &src,
+                    &b,
+                    4,
+                    SimdKind::Dispatch,
+                    &|_, _| (),
+                );
                 total += ws.processed();
             }
             println!(
                 "  processings per vertex per lane field (4 lanes): {:.2}",
                 total as f64 / adj.n_vertices() as f64 / (nf - (nf / 5.0).ceil())
             );
-        }
-    }
-
-    /// Per-field time of batches of sources far apart (consecutive sample
-    /// bases, as the refinement's guessed moves are) against the scalar
-    /// Dijkstra and against batches grouped by proximity, one thread:
-    /// `cargo test --release -p isocorr --lib lanes::tests::bench_chosen -- --ignored --nocapture`.
-    #[test]
-    #[ignore]
-    fn bench_chosen() {
-        use std::time::Instant;
-        let pool1 = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap();
-        for name in ["tosca/dog0.off", "tosca/michael0.off"] {
-            let Some(m) = data(name) else { continue };
-            let p = crate::sampling::testing::Prepared::new(m);
-            let s = p.sample(crate::sampling::Spacing::Radius(0.07));
-            let adj = &p.adjacency;
-            let src: Vec<u32> = s.bases.iter().map(|b| b.0).collect();
-            let lanes = default_lanes();
-            let nf = (src.len() / (lanes + 1) * (lanes + 1)) as f64;
-            let src = &src[..nf as usize];
-            let chosen: Vec<Vec<u32>> = src.chunks(lanes + 1).map(|c| c.to_vec()).collect();
-            let time = |f: &mut dyn FnMut()| {
-                (0..4)
-                    .map(|_| {
-                        let t = Instant::now();
-                        f();
-                        t.elapsed().as_secs_f64() * 1e3 / nf
-                    })
-                    .fold(f64::INFINITY, f64::min)
-            };
-            pool1.install(|| {
-                let seq = Parallelism::Sequential;
-                let scalar = time(&mut || {
-                    std::hint::black_box(map_fields_with(
-                        adj,
-                        src,
-                        seq,
-                        0,
-                        SimdKind::Dispatch,
-                        |_, f| f[0],
-                    ));
-                });
-                let near = time(&mut || {
-                    std::hint::black_box(map_fields_with(
-                        adj,
-                        src,
-                        seq,
-                        lanes,
-                        SimdKind::Dispatch,
-                        |_, f| f[0],
-                    ));
-                });
-                let far = time(&mut || {
-                    std::hint::black_box(map_chosen_batches(adj, &chosen, seq, |f| f[0]));
-                });
-                let half = lanes / 2;
-                let chosen4: Vec<Vec<u32>> = src.chunks(half + 1).map(|c| c.to_vec()).collect();
-                let far4 = time(&mut || {
-                    std::hint::black_box(map_chosen_batches_with(
-                        adj,
-                        &chosen4,
-                        seq,
-                        half,
-                        SimdKind::Dispatch,
-                        |f| f[0],
-                    ));
-                });
-                // processings per vertex (all lanes at once) per batch
-                let per_vertex = |groups: &[Batch], src: &[u32], lanes: usize| {
-                    let mut ws = LaneWorkspace::new(adj.n_vertices());
-                    let mut total = 0;
-                    for b in groups {
-                        run_batch(adj, &mut ws, src, b, lanes, SimdKind::Dispatch, &|_, _| ());
-                        total += ws.processed();
-                    }
-                    total as f64 / adj.n_vertices() as f64 / groups.len() as f64
-                };
-                let near_groups = batches(adj, src, lanes);
-                let far_groups: Vec<Batch> = (0..chosen.len())
-                    .map(|b| Batch {
-                        head: b * (lanes + 1),
-                        lanes: (b * (lanes + 1) + 1..(b + 1) * (lanes + 1)).collect(),
-                    })
-                    .collect();
-                println!(
-                    "  processings per vertex per batch: near {:.2}, consecutive bases {:.2}",
-                    per_vertex(&near_groups, src, lanes),
-                    per_vertex(&far_groups, src, lanes)
-                );
-                println!(
-                    "{name} V {} {nf} fields, 1 thread, ms/field: scalar {scalar:.3}, \
-                     near batches {near:.3}, consecutive bases {far:.3} ({half} lanes: {far4:.3})",
-                    adj.n_vertices()
-                );
-            });
         }
     }
 

@@ -33,7 +33,8 @@ pub(crate) fn norm(a: V3) -> f64 {
 
 /// Vertex adjacency of the edge graph in compressed rows, with Euclidean
 /// edge lengths: the neighbours of `v` are
-/// `neighbours[offsets[v]..offsets[v+1]]`, sorted by index, and
+/// `neighbours[offsets[v]..offsets[v+1]]`, sorted by index (except in a
+/// [`CacheOrder`]'s graph, whose rows keep the original rows' order), and
 /// `lengths` runs parallel to `neighbours`.
 #[derive(Debug, Clone)]
 pub struct Adjacency {
@@ -53,6 +54,41 @@ pub struct Adjacency {
     mean_edge: f64,
     /// 5th percentile of edge lengths.
     short_edge: f64,
+    /// The same graph renumbered for the geodesic kernels' locality
+    /// ([`Adjacency::cache_order`]), made on first use; `None` when the
+    /// graph is small enough to be left as it is (or is itself one).
+    cache: std::sync::OnceLock<Option<Box<CacheOrder>>>,
+}
+
+/// Graphs with at least this many vertices, numbered far from locally
+/// ([`MAX_LOCAL_EDGE_GAP`]), run their full distance fields in
+/// [`Adjacency::cache_order`]'s numbering. Below it the graph and its
+/// distances (≈ 90 B per vertex) stay in a core's L2 cache (2 MiB here)
+/// whatever the numbering, and the map back would be overhead.
+pub const MIN_CACHE_ORDER_VERTICES: usize = 16_384;
+
+/// A graph whose edges join vertices at most this far apart in number on
+/// average (mean |i − j| over the edges) is left in its own order: a
+/// vertex's neighbours' data then lie within ≈ 4096 × 90 B of its own,
+/// inside a core's L2 cache, and renumbering measured no faster (TOSCA
+/// dog0: 307, michael0: 1292; after reverse Cuthill–McKee 128 and 240).
+/// Midpoint subdivision (new vertices after the old, in edge order: 53166
+/// on michael0 subdivided) and shuffled files (≈ #V / 3) are far above.
+pub const MAX_LOCAL_EDGE_GAP: f64 = 4096.0;
+
+/// An edge graph renumbered so that neighbours lie close in memory
+/// (reverse Cuthill–McKee, [`rcm_order`]): `graph` is the same graph with
+/// vertex `order[i]` numbered `i`, and `rank` is `order`'s inverse. Each
+/// row keeps its edges (with their lengths, the same f64s) in the
+/// original row's order.
+#[derive(Debug, Clone)]
+pub struct CacheOrder {
+    /// The renumbered graph (its own `cache_order` is `None`).
+    pub graph: Adjacency,
+    /// `order[i]`: the original vertex numbered `i` in `graph`.
+    pub order: Vec<u32>,
+    /// `rank[v]`: the number of original vertex `v` in `graph`.
+    pub rank: Vec<u32>,
 }
 
 impl Adjacency {
@@ -85,7 +121,98 @@ impl Adjacency {
             max_edge,
             mean_edge,
             short_edge,
+            cache: std::sync::OnceLock::new(),
         }
+    }
+
+    /// This graph renumbered for locality, made on first call (so a mesh
+    /// whose geodesics are never asked for never pays for it), or `None`
+    /// when it has fewer than [`MIN_CACHE_ORDER_VERTICES`] vertices or is
+    /// numbered locally already ([`MAX_LOCAL_EDGE_GAP`]).
+    pub fn cache_order(&self) -> Option<&CacheOrder> {
+        self.cache
+            .get_or_init(|| {
+                (self.n_vertices() >= MIN_CACHE_ORDER_VERTICES
+                    && self.mean_edge_gap() > MAX_LOCAL_EDGE_GAP)
+                    .then(|| Box::new(self.renumbered(rcm_order(self))))
+            })
+            .as_deref()
+    }
+
+    /// Mean |i − j| over the edges (i, j) (0 without edges): how far
+    /// apart in memory a vertex's neighbours lie.
+    pub fn mean_edge_gap(&self) -> f64 {
+        let mut sum = 0u64;
+        for v in 0..self.n_vertices() {
+            for &u in self.row(v).0 {
+                sum += (u as i64 - v as i64).unsigned_abs();
+            }
+        }
+        sum as f64 / self.neighbours.len().max(1) as f64
+    }
+
+    /// A copy of this graph whose [`cache_order`](Self::cache_order) is
+    /// `None`: the geodesic kernels run it in its own numbering (to
+    /// compare against, in tests and benchmarks).
+    pub fn in_own_order(&self) -> Adjacency {
+        let mut a = self.without_cache();
+        a.cache = std::sync::OnceLock::from(None);
+        a
+    }
+
+    /// A copy of this graph whose [`cache_order`](Self::cache_order) is
+    /// [`renumbered(order)`](Self::renumbered), whatever its size.
+    pub fn with_cache_order(&self, order: Vec<u32>) -> Adjacency {
+        let mut a = self.without_cache();
+        a.cache = std::sync::OnceLock::from(Some(Box::new(self.renumbered(order))));
+        a
+    }
+
+    fn without_cache(&self) -> Adjacency {
+        Adjacency {
+            offsets: self.offsets.clone(),
+            neighbours: self.neighbours.clone(),
+            lengths: self.lengths.clone(),
+            boundary: self.boundary.clone(),
+            max_edge: self.max_edge,
+            mean_edge: self.mean_edge,
+            short_edge: self.short_edge,
+            cache: std::sync::OnceLock::new(),
+        }
+    }
+
+    /// This graph with vertex `order[i]` numbered `i` (`order` a
+    /// permutation of the vertices); the edge statistics are copied, not
+    /// recomputed, so that they are the same floats.
+    pub fn renumbered(&self, order: Vec<u32>) -> CacheOrder {
+        let n = self.n_vertices();
+        assert_eq!(order.len(), n, "an order names every vertex");
+        let mut rank = vec![u32::MAX; n];
+        for (i, &v) in order.iter().enumerate() {
+            assert_eq!(rank[v as usize], u32::MAX, "vertex {v} named twice");
+            rank[v as usize] = i as u32;
+        }
+        let mut offsets = Vec::with_capacity(n + 1);
+        let mut neighbours = Vec::with_capacity(self.neighbours.len());
+        let mut lengths = Vec::with_capacity(self.lengths.len());
+        offsets.push(0);
+        for &v in &order {
+            let (nb, len) = self.row(v as usize);
+            neighbours.extend(nb.iter().map(|&u| rank[u as usize]));
+            lengths.extend_from_slice(len);
+            offsets.push(neighbours.len() as u32);
+        }
+        let graph = Adjacency {
+            offsets,
+            neighbours,
+            lengths,
+            boundary: order.iter().map(|&v| self.boundary[v as usize]).collect(),
+            max_edge: self.max_edge,
+            mean_edge: self.mean_edge,
+            short_edge: self.short_edge,
+            cache: std::sync::OnceLock::from(None),
+        };
+        CacheOrder { graph, order, rank }
     }
 
     /// #V flags: `true` for each vertex on a boundary edge (an edge with one
@@ -120,6 +247,65 @@ impl Adjacency {
     pub fn mean_edge_length(&self) -> f64 {
         self.mean_edge
     }
+}
+
+/// Breadth-first order of the edge graph's vertices: component by
+/// component (each started at its lowest vertex), neighbours in row order.
+/// `order[i]` is the vertex numbered `i`.
+pub fn bfs_order(adj: &Adjacency) -> Vec<u32> {
+    graph_order(adj, false)
+}
+
+/// Reverse Cuthill–McKee order: breadth-first from a pseudo-peripheral
+/// vertex of each component (the last one a search from the component's
+/// lowest vertex reaches), neighbours by increasing degree, the whole
+/// sequence reversed. `order[i]` is the vertex numbered `i`.
+pub fn rcm_order(adj: &Adjacency) -> Vec<u32> {
+    let mut o = graph_order(adj, true);
+    o.reverse();
+    o
+}
+
+fn graph_order(adj: &Adjacency, rcm: bool) -> Vec<u32> {
+    let n = adj.n_vertices();
+    let degree = |v: u32| adj.offsets[v as usize + 1] - adj.offsets[v as usize];
+    let mut seen = vec![false; n];
+    let mut order = Vec::with_capacity(n);
+    let mut nbrs: Vec<u32> = Vec::new();
+    for start in 0..n as u32 {
+        if seen[start as usize] {
+            continue;
+        }
+        let first = order.len();
+        let mut search = |root: u32, order: &mut Vec<u32>, seen: &mut Vec<bool>| {
+            order.truncate(first);
+            seen[root as usize] = true;
+            order.push(root);
+            let mut qi = first;
+            while qi < order.len() {
+                let u = order[qi];
+                qi += 1;
+                nbrs.clear();
+                nbrs.extend(adj.row(u as usize).0.iter().filter(|&&v| !seen[v as usize]));
+                if rcm {
+                    nbrs.sort_by_key(|&v| (degree(v), v));
+                }
+                for &v in &nbrs {
+                    seen[v as usize] = true;
+                    order.push(v);
+                }
+            }
+        };
+        search(start, &mut order, &mut seen);
+        if rcm {
+            let far = *order.last().unwrap();
+            for &v in &order[first..] {
+                seen[v as usize] = false;
+            }
+            search(far, &mut order, &mut seen);
+        }
+    }
+    order
 }
 
 /// Area of each face.
