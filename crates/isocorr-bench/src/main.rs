@@ -534,6 +534,31 @@ fn main() {
         "dense_measures" => dense_measures::run(),
         "dense" => dense_pairs(),
         "orders" => orders_bench(),
+        // `renumber IN OUT [subdivide] [shuffle]`: the bench's 1 → 4
+        // subdivision of a mesh and/or its vertices shuffled, for probes
+        "renumber" => {
+            let [input, output, rest @ ..] = rest else {
+                eprintln!("usage: isocorr-bench renumber IN OUT [subdivide] [shuffle]");
+                std::process::exit(2);
+            };
+            let m = read_mesh(std::path::Path::new(input), &LoadOptions::default())
+                .unwrap_or_else(|e| {
+                    eprintln!("{input}: {e}");
+                    std::process::exit(1)
+                })
+                .mesh;
+            let mut s = m;
+            if rest.iter().any(|x| x == "subdivide") {
+                s = perf::subdivide(&s);
+            }
+            if rest.iter().any(|x| x == "shuffle") {
+                s = orders::renumbered(&s, &orders::random_order(s.n_vertices(), 7));
+            }
+            if let Err(e) = isocorr::mesh::io::write_mesh(std::path::Path::new(output), &s) {
+                eprintln!("{output}: {e}");
+                std::process::exit(1);
+            }
+        }
         other => {
             eprintln!(
                 "unknown benchmark {other:?}; try: perf, geodesics, match, dense, queues, fmm, dense_measures"

@@ -5,10 +5,8 @@
 //! checked bit for bit against the graph's own order.
 
 use isocorr::geodesic::dijkstra::{DijkstraWorkspace, Queue};
-use isocorr::geodesic::distance_fields;
 use isocorr::geometry::{bfs_order, rcm_order, Adjacency, CacheOrder};
-use isocorr::mesh::{TriMesh, VertexId};
-use isocorr::Parallelism;
+use isocorr::mesh::TriMesh;
 use std::time::Instant;
 
 /// `m` with vertex `order[i]` renumbered `i`.
@@ -98,57 +96,74 @@ fn time_fields(
     (best, out)
 }
 
-/// The orders' table over `meshes`.
+/// The orders' table over `meshes`: every order timed in turn, round
+/// after round (the machine's load moves between rounds), best round kept.
 pub fn run(meshes: Vec<(String, TriMesh)>) {
-    println!("| mesh | V | order | mean edge gap | ms per field (1 thread, best of 5, incl. map back) | ns / (V log2 V) | all threads, `distance_fields`, ms per field | order build ms |");
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("| mesh | V | order | mean edge gap | ms per field (1 thread, best of 5 interleaved rounds, incl. map back) | ns / (V log2 V) | order + renumbering ms |");
+    println!("|---|---|---|---|---|---|---|");
     for (name, m) in meshes {
         let n = m.n_vertices();
         let adj = Adjacency::from_mesh(&m).in_own_order();
         let sources: Vec<u32> = (0..12).map(|k| ((k * n) / 12) as u32).collect();
-        let many: Vec<VertexId> = (0..48).map(|k| VertexId(((k * n) / 48) as u32)).collect();
         let queue = Queue::for_graph(&adj);
         let mut ws = DijkstraWorkspace::new(n);
-        let (ms0, want) = time_fields(&sources, 5, |s| {
-            ws.plain_field_with(&adj, s, queue).to_vec()
-        });
-        let vlog = n as f64 * (n as f64).log2();
-        let all = |a: &Adjacency| {
-            let t = Instant::now();
-            std::hint::black_box(distance_fields(a, &many, Parallelism::Rayon));
-            t.elapsed().as_secs_f64() * 1e3 / many.len() as f64
-        };
-        println!(
-            "| {name} | {n} | as is | {:.0} | {ms0:.2} | {:.2} | {:.2} | |",
-            adj.mean_edge_gap(),
-            ms0 * 1e6 / vlog,
-            all(&adj)
-        );
+        let want: Vec<Vec<f64>> = sources
+            .iter()
+            .map(|&s| ws.plain_field_with(&adj, s, queue).to_vec())
+            .collect();
         type OrderFn = fn(&TriMesh, &Adjacency) -> Vec<u32>;
         let orders: [(&str, OrderFn); 3] = [
             ("BFS", |_, a| bfs_order(a)),
-            ("RCM", |_, a| rcm_order(a)),
+            ("RCM (used)", |_, a| rcm_order(a)),
             ("Morton", |m, _| morton_order(m)),
         ];
+        let mut built: Vec<(&str, CacheOrder, f64)> = Vec::new();
         for (oname, of) in orders {
             let t = Instant::now();
-            let order = of(&m, &adj);
-            let c: CacheOrder = adj.renumbered(order.clone());
-            let t_order = t.elapsed().as_secs_f64() * 1e3;
-            let (ms, got) = time_fields(&sources, 5, |s| ws.field_in(&c, s, queue).to_vec());
-            assert!(
-                want.iter()
-                    .flatten()
-                    .zip(got.iter().flatten())
-                    .all(|(a, b)| a.to_bits() == b.to_bits()),
-                "{name} {oname}: the fields differ"
+            let c = adj.renumbered(of(&m, &adj));
+            built.push((oname, c, t.elapsed().as_secs_f64() * 1e3));
+        }
+        for (oname, c, _) in &built {
+            for (s, w) in sources.iter().zip(&want) {
+                let got = ws.field_in(c, *s, queue);
+                assert!(
+                    got.iter().zip(w).all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "{name} {oname}: the fields differ"
+                );
+            }
+        }
+        let mut best = vec![f64::INFINITY; 1 + built.len()];
+        for _ in 0..5 {
+            best[0] = best[0].min(
+                time_fields(&sources, 1, |s| {
+                    std::hint::black_box(ws.plain_field_with(&adj, s, queue));
+                    Vec::new()
+                })
+                .0,
             );
-            let cached = adj.with_cache_order(order);
+            for (k, (_, c, _)) in built.iter().enumerate() {
+                best[k + 1] = best[k + 1].min(
+                    time_fields(&sources, 1, |s| {
+                        std::hint::black_box(ws.field_in(c, s, queue));
+                        Vec::new()
+                    })
+                    .0,
+                );
+            }
+        }
+        let vlog = n as f64 * (n as f64).log2();
+        println!(
+            "| {name} | {n} | as is | {:.0} | {:.2} | {:.2} | |",
+            adj.mean_edge_gap(),
+            best[0],
+            best[0] * 1e6 / vlog
+        );
+        for (k, (oname, c, t)) in built.iter().enumerate() {
             println!(
-                "| {name} | {n} | {oname} | {:.0} | {ms:.2} | {:.2} | {:.2} | {t_order:.1} |",
+                "| {name} | {n} | {oname} | {:.0} | {:.2} | {:.2} | {t:.1} |",
                 c.graph.mean_edge_gap(),
-                ms * 1e6 / vlog,
-                all(&cached),
+                best[k + 1],
+                best[k + 1] * 1e6 / vlog
             );
         }
     }

@@ -715,6 +715,14 @@ struct BothSides {
 /// target's radius is the one the source's search found: one after the
 /// other.
 ///
+/// Each side runs its own fields on its one thread only when they run in
+/// lanes batches (whose batches a second thread would split); where they
+/// run one scalar field per task anyway (graphs above the lanes' size
+/// limit, e.g. 210K vertices) each side runs over the whole pool, so that
+/// the thread done first takes fields from the other side rather than
+/// idle while the mesh with more fields finishes (results identical: every
+/// field is the same whatever thread runs it).
+///
 /// Stage times: one after the other, the sums of both meshes'. Side by
 /// side, the two stages' wall time together (the join's) is split between
 /// sampling and geodesics in proportion to the time both threads spent on
@@ -753,6 +761,13 @@ fn sample_and_measure_both(
         (Spacing::Radius(r), Parallelism::Rayon) => {
             let t0 = Instant::now();
             let mut target_rounds: Vec<usize> = Vec::new();
+            let inner = |n: usize| {
+                if crate::geodesic::lanes::full_batch(n) == 1 {
+                    Parallelism::Rayon
+                } else {
+                    Parallelism::Sequential
+                }
+            };
             let (s, t) = par.join(
                 || {
                     source.sample_and_measure(
@@ -760,7 +775,7 @@ fn sample_and_measure_both(
                         opts.spacing,
                         opts.geodesic,
                         false,
-                        Parallelism::Sequential,
+                        inner(nv.0),
                         &mut |s| source_check(s),
                     )
                 },
@@ -770,7 +785,7 @@ fn sample_and_measure_both(
                         Spacing::Radius(r),
                         opts.geodesic,
                         keep_target,
-                        Parallelism::Sequential,
+                        inner(nv.1),
                         &mut |s| {
                             target_rounds.push(s.len());
                             opts.memory_limit.map_or(Ok(()), |limit| {

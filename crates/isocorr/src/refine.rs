@@ -1272,8 +1272,21 @@ mod tests {
             .collect()
     }
 
-    #[test]
-    fn speculative_gauss_seidel_moves_as_the_plain_pass_on_the_creature() {
+    /// The creature in two poses (one vertex order), sampled as a match
+    /// samples them: the target's base geodesics with their fields kept
+    /// and without, and a start mapping each source base to the target
+    /// base nearest its own vertex on the target, a little off the truth.
+    struct CreaturePair {
+        pt: Prepared,
+        source_sample: crate::sampling::Sample,
+        source_geodesics: BaseGeodesics,
+        target_sample: crate::sampling::Sample,
+        kept: BaseGeodesics,
+        computed: BaseGeodesics,
+        start: Vec<VertexId>,
+    }
+
+    fn creature_pair() -> CreaturePair {
         let (ps, pt) = (Prepared::creature(2), Prepared::creature(5));
         let source_sample = ps.sample(Spacing::Radius(0.07));
         let source_geodesics = ps.base_geodesics(&source_sample);
@@ -1291,6 +1304,29 @@ mod tests {
             ..kept.clone()
         };
         let start = nearest_base_start(&source_sample.bases, &target_sample.bases, &pt.adjacency);
+        CreaturePair {
+            pt,
+            source_sample,
+            source_geodesics,
+            target_sample,
+            kept,
+            computed,
+            start,
+        }
+    }
+
+    #[test]
+    fn speculative_gauss_seidel_moves_as_the_plain_pass_on_the_creature() {
+        let CreaturePair {
+            pt,
+            source_sample,
+            source_geodesics,
+            target_sample,
+            kept,
+            computed,
+            start,
+        } = creature_pair();
+        let solver = GeodesicSolver::dijkstra(&pt.adjacency);
         let mut guesses = (0, 0);
         for gt in [&computed, &kept] {
             let input = RefineInput {
@@ -1371,32 +1407,16 @@ mod tests {
 
     #[test]
     fn scoring_from_the_fields_moves_as_the_table_did() {
-        // the creature in two poses (one vertex order), sampled as a match
-        // samples them; the start maps each source base to the target base
-        // nearest its own vertex on the target, a little off the truth
-        let (ps, pt) = (Prepared::creature(2), Prepared::creature(5));
-        let source_sample = ps.sample(Spacing::Radius(0.07));
-        let source_geodesics = ps.base_geodesics(&source_sample);
-        let target_sample = pt.sample(Spacing::Radius(source_sample.radius));
+        let CreaturePair {
+            pt,
+            source_sample,
+            source_geodesics,
+            target_sample,
+            kept,
+            computed,
+            start,
+        } = creature_pair();
         let solver = GeodesicSolver::dijkstra(&pt.adjacency);
-        let kept = BaseGeodesics::compute_with(
-            &solver,
-            &target_sample.bases,
-            pt.diameter,
-            true,
-            Parallelism::Rayon,
-        );
-        let computed = BaseGeodesics {
-            fields: None,
-            ..kept.clone()
-        };
-        let sources: Vec<u32> = target_sample.bases.iter().map(|v| v.0).collect();
-        let (_, label) = crate::geodesic::dijkstra::multi_source(&pt.adjacency, &sources);
-        let start: Vec<VertexId> = source_sample
-            .bases
-            .iter()
-            .map(|v| target_sample.bases[label[v.idx()] as usize])
-            .collect();
         // a candidate a little off the start: every 8th point pushed two
         // edges away, for the greedy polish of `adopt`
         let mut candidate = start.clone();

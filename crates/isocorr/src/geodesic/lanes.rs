@@ -812,22 +812,35 @@ mod tests {
             "tosca/dog0.off",
             "tosca/michael0.off",
             "sub",
+            "sub, own order",
+            "sub, shuffled",
         ] {
-            let m = if name == "sub" {
+            let m = if name.starts_with("sub") {
                 let Some(m) = data("tosca/michael0.off") else {
                     continue;
                 };
-                subdivide(&m)
+                let m = subdivide(&m);
+                if name == "sub, shuffled" {
+                    crate::geodesic::dijkstra::tests::shuffled(&m, 7)
+                } else {
+                    m
+                }
             } else {
                 let Some(m) = data(name) else { continue };
                 m
             };
             let p = crate::sampling::testing::Prepared::new(m);
             let s = p.sample(crate::sampling::Spacing::Radius(0.07));
-            let adj = &p.adjacency;
+            // "own order": the graph never renumbered (`cache_order` None)
+            let own = p.adjacency.in_own_order();
+            let adj = if name == "sub, own order" {
+                &own
+            } else {
+                &p.adjacency
+            };
             let src: Vec<u32> = s.bases.iter().map(|b| b.0).collect();
             let nf = src.len() as f64;
-            let reps = if name == "sub" { 2 } else { 4 };
+            let reps = if name.starts_with("sub") { 2 } else { 4 };
             for (label, par) in [("1 thread", None), ("all threads", Some(()))] {
                 let mut row = format!(
                     "{name} V {} {} fields, {label}:",
