@@ -462,7 +462,8 @@ const PARALLEL_SCORE_READS: usize = 1 << 15;
 /// beside the true one) was measured worse: on dog0→dog3 3 guesses were
 /// right for 15 of 34 fields, 17 of 102 for two lanes batches of 9, and
 /// lanes batches of far-apart sources need 1.5× the sweeps of near ones
-/// (`geodesic::lanes` test `bench_chosen`).
+/// (Session 8's `geodesic::lanes` test `bench_chosen`, removed with the
+/// caller-chosen batches it measured in Session 9, docs/refine.md).
 const GUESS_LOOK_AHEAD: usize = 4;
 
 /// How a Gauss–Seidel pass computes the fields of its moves
