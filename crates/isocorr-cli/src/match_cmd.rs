@@ -314,6 +314,20 @@ fn summary(value: &serde_json::Value, m: &Match, measures: &MatchMeasures, out: 
             ps.reason
         );
     }
+    // the near-tie judge (docs/right-map.md), whenever it had contenders:
+    // like the part swap, a choice made on a few per cent of refined D_iso
+    if let Some(nt) = &c.near_ties {
+        s += &format!(
+            "  near ties            {} near-tied map(s) refined to vertices, {}: {}\n",
+            nt.contenders.len(),
+            if nt.replaced {
+                "REPLACED the choice"
+            } else {
+                "choice kept"
+            },
+            nt.reason
+        );
+    }
     if let Some(won) = c.init_won {
         s += &format!(
             "  init map             hypothesis #{}: {}\n",

@@ -18,6 +18,7 @@
 //! Units: D_iso and geodesics are normalised by the mesh diameter; `r` is
 //! the sampling radius as a fraction of the same diameter.
 
+pub mod near_ties;
 pub mod screen;
 pub mod steer;
 pub mod swap;
@@ -68,6 +69,9 @@ pub struct HypothesisOptions {
     pub screen: ScreenOptions,
     /// The part-swap search after the choice ([`swap`]).
     pub swap: swap::SwapOptions,
+    /// The vertex-level judge of near-tied hypotheses, after the choice and
+    /// before the part-swap search ([`near_ties`]).
+    pub near_ties: near_ties::NearTieOptions,
 }
 
 impl Default for HypothesisOptions {
@@ -83,6 +87,7 @@ impl Default for HypothesisOptions {
             anchors_file: None,
             screen: ScreenOptions::default(),
             swap: swap::SwapOptions::default(),
+            near_ties: near_ties::NearTieOptions::default(),
         }
     }
 }
@@ -511,7 +516,8 @@ pub struct Confidence {
     pub chosen_start: Start,
     /// Index of the hypothesis from the user's `--init` map, if given.
     pub init_hypothesis: Option<usize>,
-    /// Whether that hypothesis was chosen (`None` without an init map).
+    /// Whether that hypothesis's map is the chosen one, or the chosen map
+    /// is the part-swap search's repair of it (`None` without an init map).
     pub init_won: Option<bool>,
     /// Anchors held fixed (on distinct bases).
     pub anchors: usize,
@@ -547,6 +553,11 @@ pub struct Confidence {
     /// hypothesis it added (start `part_swap`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub part_swap: Option<swap::SwapReport>,
+    /// What the near-tie judge ([`near_ties`]) did, when it had contenders
+    /// to judge; absent from the JSON otherwise. When a contender replaced
+    /// the choice, `chosen` is that contender.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub near_ties: Option<near_ties::NearTieReport>,
 }
 
 /// Ground-truth-free scores of one dense map (see
@@ -754,10 +765,12 @@ fn choice_of(
             chosen: c,
             chosen_start: h.start,
             init_hypothesis: hyps.iter().position(|h| h.start.from == StartFrom::Init),
+            // the init won when the chosen map is the init start's own map,
+            // also when another route (the part-swap search) reached it
             init_won: hyps
                 .iter()
-                .any(|h| h.start.from == StartFrom::Init)
-                .then_some(h.start.from == StartFrom::Init),
+                .find(|h| h.start.from == StartFrom::Init)
+                .map(|i| h.start.from == StartFrom::Init || i.em.many_to_one == h.em.many_to_one),
             anchors: p.steering.anchors.len(),
             discarded_by_anchors: discarded,
             D_iso_r: h.D_iso / r,
@@ -769,6 +782,7 @@ fn choice_of(
             dense_decision: None,
             screening: None,
             part_swap: None,
+            near_ties: None,
         },
     }
 }

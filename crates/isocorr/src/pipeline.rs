@@ -946,7 +946,9 @@ pub fn match_meshes(
         crate::spectral::pattern_signs(st.pattern, alignment.signs.len())
     };
     // ---- end of issue 10's call site ----
-    let t_em = ms(t);
+    // the vertex-level judges' refinements ran inside the search: their
+    // time is booked under refinement (below), not EM
+    let t_em = (ms(t) - multi.judge_ms).max(0.0);
 
     let t = Instant::now();
     let mut t_tie_break = 0.0;
@@ -1002,7 +1004,7 @@ pub fn match_meshes(
     });
     // the method's fields served refinement only
     target_geodesics.fields = None;
-    let t_refine = ms(t);
+    let t_refine = ms(t) + multi.judge_ms;
     Ok(Match {
         source_sample,
         target_sample,
@@ -1231,8 +1233,10 @@ struct MultiStart {
     hypotheses: Vec<crate::hypotheses::Hypothesis>,
     confidence: crate::hypotheses::Confidence,
     orientation: [crate::geometry::OrientationReport; 2],
-    /// The chosen map's refinement when the part-swap judge computed it.
+    /// The chosen map's refinement when a vertex-level judge computed it.
     refined_by_judge: Option<crate::refine::RefinedMap>,
+    /// Time the judges' refinements took, ms (booked under refinement).
+    judge_ms: f64,
 }
 
 /// EM from every start of [`crate::hypotheses::starts`], each result scored
@@ -1326,33 +1330,81 @@ fn multi_start(
     };
     let mut hypotheses = run_all(&problem, &list, &opts.em, par)?;
     let mut choice = choose(&problem, &hypotheses, opts.hypotheses.allow_reflection, par);
-    // ---- SYM: the part-swap search after the choice (hypotheses::swap) ----
-    let mut refined_by_judge = None;
-    if h.swap.enabled && screening.is_none() {
-        let solver = target.solver(opts.geodesic);
-        let judged = std::sync::Mutex::new(Vec::new());
-        // the refinement as the vertex-level judge (only with refinement:
-        // it needs the target bases' fields, kept for it)
-        let judge = |target_of: &[usize]| {
-            let ro = opts.refine.as_ref().expect("judge only with refinement");
-            let start: Vec<crate::mesh::VertexId> =
-                target_of.iter().map(|&t| target_bases[t]).collect();
-            let input = crate::refine::RefineInput {
-                solver: &solver,
-                target_bases,
-                target_geodesics: input.target_geodesics,
-                source_geodesics: input.source_geodesics,
-                start: &start,
-                radius: input.source_sample.radius,
-            };
-            let r = crate::refine::refine(input, ro, par);
-            let d = r.d_iso_history.last().copied().unwrap_or(f64::INFINITY);
-            judged.lock().unwrap().push((target_of.to_vec(), r));
-            d
+    // ---- SYM and RIGHT: vertex-level judges after the choice ----
+    // the refinement as the vertex-level judge (only with refinement: it
+    // needs the target bases' fields, kept for it); each map is refined
+    // once, however many judges ask, and the winner's refinement is kept
+    let solver = target.solver(opts.geodesic);
+    // each judged map, its refinement and when that ran (the swap's judge
+    // refines two maps side by side, so the wall time is the union)
+    type Judged = (Vec<usize>, crate::refine::RefinedMap, [Instant; 2]);
+    let judged = std::sync::Mutex::new(Vec::<Judged>::new());
+    let judge = |target_of: &[usize]| {
+        let done = |list: &[Judged]| {
+            list.iter()
+                .find(|(t, _, _)| t.as_slice() == target_of)
+                .map(|(_, r, _)| r.d_iso_history.last().copied().unwrap_or(f64::INFINITY))
         };
-        let judge: Option<crate::hypotheses::swap::Judge> =
-            (opts.refine.is_some() && input.target_geodesics.fields.is_some()).then_some(&judge);
+        if let Some(d) = done(&judged.lock().unwrap()) {
+            return d;
+        }
+        let ro = opts.refine.as_ref().expect("judge only with refinement");
+        let start: Vec<crate::mesh::VertexId> =
+            target_of.iter().map(|&t| target_bases[t]).collect();
+        let input = crate::refine::RefineInput {
+            solver: &solver,
+            target_bases,
+            target_geodesics: input.target_geodesics,
+            source_geodesics: input.source_geodesics,
+            start: &start,
+            radius: input.source_sample.radius,
+        };
+        let began = Instant::now();
+        let r = crate::refine::refine(input, ro, par);
+        let d = r.d_iso_history.last().copied().unwrap_or(f64::INFINITY);
+        judged
+            .lock()
+            .unwrap()
+            .push((target_of.to_vec(), r, [began, Instant::now()]));
+        d
+    };
+    let judge: Option<crate::hypotheses::swap::Judge> =
+        (opts.refine.is_some() && input.target_geodesics.fields.is_some() && screening.is_none())
+            .then_some(&judge);
+    // RIGHT: near-tied hypotheses judged at vertex level (hypotheses::near_ties)
+    if let (true, Some(j)) = (h.near_ties.enabled, judge) {
+        let order = crate::hypotheses::ranking(&hypotheses, h.allow_reflection);
+        if let Some((winner, report)) = crate::hypotheses::near_ties::judge_near_ties(
+            &problem,
+            &hypotheses,
+            &order,
+            h.allow_reflection,
+            &h.near_ties,
+            j,
+        ) {
+            if report.replaced {
+                choice = crate::hypotheses::choose_given(
+                    &problem,
+                    &hypotheses,
+                    winner,
+                    h.allow_reflection,
+                    par,
+                );
+                // the verdict stays the base-level one (docs/right-map.md);
+                // the reason says the vertex level decided
+                choice.confidence.reason += &format!(
+                    "; chosen over the near tie #{} at vertex level ({:.1} % lower refined D_iso)",
+                    report.chosen_before,
+                    100.0 * report.gain
+                );
+            }
+            choice.confidence.near_ties = Some(report);
+        }
+    }
+    // SYM: the part-swap search after the choice (hypotheses::swap)
+    if h.swap.enabled && screening.is_none() {
         let c = choice.chosen;
+        let near_ties = choice.confidence.near_ties.take();
         let (swapped, report) = crate::hypotheses::swap::part_swap(
             &problem,
             &hypotheses[c].em,
@@ -1382,24 +1434,47 @@ fn multi_start(
                 opts.hypotheses.allow_reflection,
                 par,
             );
+            // the swap repaired the init start's map: the init found it
+            if hypotheses[c].start.from == crate::hypotheses::StartFrom::Init {
+                choice.confidence.init_won = Some(true);
+            }
         }
+        choice.confidence.near_ties = near_ties;
         choice.confidence.part_swap = Some(report);
-        // the judge refined the winner exactly as the refinement stage
-        // would (same inputs, options and threads): kept, not redone
-        let won: Vec<usize> = hypotheses[choice.chosen]
-            .em
-            .many_to_one
-            .pairs
-            .iter()
-            .map(|q| q.1.idx())
-            .collect();
-        refined_by_judge = judged
-            .into_inner()
-            .unwrap()
-            .into_iter()
-            .find(|(t, _)| *t == won)
-            .map(|(_, r)| r);
     }
+    // the judges refined the winner exactly as the refinement stage would
+    // (same inputs, options and threads): kept, not redone; the judges'
+    // time is the refinement's, not EM's
+    let won: Vec<usize> = hypotheses[choice.chosen]
+        .em
+        .many_to_one
+        .pairs
+        .iter()
+        .map(|q| q.1.idx())
+        .collect();
+    let judged = judged.into_inner().unwrap();
+    let judge_ms = {
+        let mut spans: Vec<[Instant; 2]> = judged.iter().map(|j| j.2).collect();
+        spans.sort();
+        let mut total = 0.0;
+        let mut open: Option<[Instant; 2]> = None;
+        for [a, b] in spans {
+            open = match open {
+                Some([s, e]) if a <= e => Some([s, e.max(b)]),
+                Some([s, e]) => {
+                    total += (e - s).as_secs_f64();
+                    Some([a, b])
+                }
+                None => Some([a, b]),
+            };
+        }
+        total += open.map_or(0.0, |[s, e]| (e - s).as_secs_f64());
+        total * 1e3
+    };
+    let refined_by_judge = judged
+        .into_iter()
+        .find(|(t, _, _)| *t == won)
+        .map(|(_, r, _)| r);
     // ---- end of SYM's block ----
     choice.confidence.screening = screening;
     Ok(MultiStart {
@@ -1407,6 +1482,7 @@ fn multi_start(
         confidence: choice.confidence,
         orientation: [so, to],
         refined_by_judge,
+        judge_ms,
     })
 }
 
@@ -1677,6 +1753,7 @@ mod tie_break_tests {
             confidence,
             orientation: m.orientation.clone(),
             refined_by_judge: None,
+            judge_ms: 0.0,
         };
         let spectra = crate::dense::spectra(
             &ps.mesh,

@@ -206,9 +206,11 @@ fn a_single_start_is_never_confident() {
 /// Session 8 (helper SYM): TOSCA horse14 → horse17, whose chosen map used
 /// to swap the left and right hind legs (D_grd 0.71 r, the hind-leg bases
 /// 5 ↔ 6, 14 ↔ 15, 25 ↔ 26 each 4–8 r from their true place). The
-/// part-swap search (`hypotheses::swap`) must put them back: D_grd below a
-/// bound the swapped map exceeds, the hind-leg bases near their truth, and
-/// the search's report saying it replaced the choice.
+/// vertex-level judges must put them back: D_grd below a bound the swapped
+/// map exceeds, the hind-leg bases near their truth, and a report saying
+/// which judge replaced the choice. Since session 9 the near-tie judge
+/// (`hypotheses::near_ties`) finds the right map among the hypotheses
+/// first; [`horse14_to_horse17_without_the_part_swap`] checks it alone.
 #[test]
 fn horse14_to_horse17_keeps_its_hind_legs_apart() {
     let (Some(a), Some(b)) = (
@@ -224,13 +226,43 @@ fn horse14_to_horse17_keeps_its_hind_legs_apart() {
         )
     };
     let (ps, pt) = (load(&a), load(&b));
-    let m = run(&ps, &pt, &options(Default::default()), Parallelism::Rayon);
-    let report = m
-        .confidence
-        .part_swap
-        .as_ref()
-        .expect("the part-swap search ran");
-    let d = d_grd_r(&m, &ps, &pt);
+    hind_legs_apart(&ps, &pt, Default::default());
+}
+
+/// Session 9 (helper RIGHT): horse14 → horse17 with the part-swap search
+/// off: the near-tie judge alone must choose the right map (#1, 0.0008 r
+/// dearer at the bases, 3.6 % cheaper refined). Fails with the near-tie
+/// judge off.
+#[test]
+fn horse14_to_horse17_without_the_part_swap() {
+    let (Some(a), Some(b)) = (
+        data_file("tosca/horse14.off"),
+        data_file("tosca/horse17.off"),
+    ) else {
+        return;
+    };
+    let load = |p: &std::path::Path| {
+        PreparedMesh::new(
+            read_mesh(p, &LoadOptions::default()).unwrap().mesh,
+            Parallelism::Rayon,
+        )
+    };
+    let (ps, pt) = (load(&a), load(&b));
+    let mut h = HypothesisOptions::default();
+    h.swap.enabled = false;
+    hind_legs_apart(&ps, &pt, h);
+}
+
+/// horse14 → horse17 under `h`: D_grd, the hind-leg bases, a judge's report
+/// that it replaced the choice, and the same result on one thread.
+fn hind_legs_apart(ps: &PreparedMesh, pt: &PreparedMesh, h: HypothesisOptions) {
+    let (ps, pt) = (ps, pt);
+    let m = run(ps, pt, &options(h.clone()), Parallelism::Rayon);
+    let report = (
+        m.confidence.near_ties.as_ref(),
+        m.confidence.part_swap.as_ref(),
+    );
+    let d = d_grd_r(&m, ps, pt);
     assert!(
         d < 0.5,
         "D_grd {d:.3} r (the swapped map: 0.71 r); {report:?}"
@@ -246,14 +278,12 @@ fn horse14_to_horse17_keeps_its_hind_legs_apart() {
             "hind-leg base {s} is {err:.2} r from its true place"
         );
     }
-    assert!(report.accepted, "{report:?}");
-    // and the same for one thread
-    let one = run(
-        &ps,
-        &pt,
-        &options(Default::default()),
-        Parallelism::Sequential,
+    assert!(
+        report.0.is_some_and(|n| n.replaced) || report.1.is_some_and(|s| s.accepted),
+        "{report:?}"
     );
+    // and the same for one thread
+    let one = run(ps, pt, &options(h), Parallelism::Sequential);
     assert_eq!(one.em, m.em);
     assert_eq!(one.confidence, m.confidence);
 }

@@ -137,12 +137,14 @@ fn the_report_names_the_result_map_and_is_the_same_for_one_and_two_threads() {
     assert_eq!(refl["options"]["hypotheses"]["allow_reflection"], true);
 }
 
-/// The summary tells a user when the part-swap search (docs/right-map.md)
+/// The summary tells a user when a vertex-level judge (docs/right-map.md)
 /// replaced the choice: TOSCA horse14 → horse17, whose hind legs the
-/// paper's objective alone would leave swapped. Skips visibly without the
-/// data.
+/// paper's objective alone would leave swapped; since session 9 the
+/// near-tie judge takes the right map from the hypotheses, and the part
+/// swap, asked after it, is named as judged and not taken. Skips visibly
+/// without the data.
 #[test]
-fn the_summary_names_a_part_swap_that_replaced_the_choice() {
+fn the_summary_names_a_judge_that_replaced_the_choice() {
     let (Some(a), Some(b)) = (
         super::common::data_file("tosca/horse14.off"),
         super::common::data_file("tosca/horse17.off"),
@@ -161,12 +163,21 @@ fn the_summary_names_a_part_swap_that_replaced_the_choice() {
         String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&res).unwrap()).unwrap();
+    let nt = &v["confidence"]["near_ties"];
+    assert_eq!(nt["replaced"], true, "near_ties: {nt}");
+    let line = |name: &str| {
+        text.lines()
+            .find(|l| l.trim_start().starts_with(name))
+            .unwrap_or_else(|| panic!("no {name} line in the summary:\n{text}"))
+            .to_string()
+    };
+    let near = line("near ties");
+    assert!(near.contains("REPLACED the choice"), "{near}");
+    assert!(near.contains(nt["reason"].as_str().unwrap()), "{near}");
     let ps = &v["confidence"]["part_swap"];
-    assert_eq!(ps["accepted"], true, "part_swap: {ps}");
-    let line = text
-        .lines()
-        .find(|l| l.trim_start().starts_with("part swap"))
-        .unwrap_or_else(|| panic!("no part-swap line in the summary:\n{text}"));
-    assert!(line.contains("REPLACED the choice"), "{line}");
-    assert!(line.contains(ps["reason"].as_str().unwrap()), "{line}");
+    let swap = line("part swap");
+    assert!(swap.contains(ps["reason"].as_str().unwrap()), "{swap}");
+    // the reason of the verdict says the vertex level decided
+    let reason = v["confidence"]["reason"].as_str().unwrap();
+    assert!(reason.contains("at vertex level"), "{reason}");
 }

@@ -353,7 +353,7 @@ pub fn part_swap(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::geodesic::{BaseGeodesics, GeodesicSolver};
     use crate::hypotheses::{BaseFrames, Steering};
@@ -364,21 +364,21 @@ mod tests {
 
     /// The creature in two poses, sampled and measured as a match does,
     /// with the target bases' fields kept (ground truth and the judge).
-    struct Fixture {
-        pt: Prepared,
-        ss: Sample,
-        st: Sample,
-        gs: BaseGeodesics,
-        gt: BaseGeodesics,
+    pub(crate) struct Fixture {
+        pub(crate) pt: Prepared,
+        pub(crate) ss: Sample,
+        pub(crate) st: Sample,
+        pub(crate) gs: BaseGeodesics,
+        pub(crate) gt: BaseGeodesics,
         es: Embedding,
         et: Embedding,
-        sf: BaseFrames,
-        tf: BaseFrames,
+        pub(crate) sf: BaseFrames,
+        pub(crate) tf: BaseFrames,
         steering: Steering,
     }
 
     impl Fixture {
-        fn new(a: u32, b: u32) -> Self {
+        pub(crate) fn new(a: u32, b: u32) -> Self {
             let (ps, pt) = (Prepared::creature(a), Prepared::creature(b));
             let ss = ps.sample(Spacing::Radius(0.07));
             let st = pt.sample(Spacing::Radius(ss.radius));
@@ -414,7 +414,7 @@ mod tests {
             }
         }
 
-        fn problem(&self) -> Problem<'_> {
+        pub(crate) fn problem(&self) -> Problem<'_> {
             Problem {
                 gs: &self.gs,
                 gt: &self.gt,
@@ -430,7 +430,7 @@ mod tests {
         }
 
         /// The target base nearest (geodesically) to target vertex `v`.
-        fn nearest_base(&self, v: usize) -> usize {
+        pub(crate) fn nearest_base(&self, v: usize) -> usize {
             let f = self.gt.fields.as_ref().unwrap();
             (0..f.len())
                 .min_by(|&x, &y| f[x][v].total_cmp(&f[y][v]).then(x.cmp(&y)))
@@ -439,7 +439,7 @@ mod tests {
 
         /// Mean ground-truth error of a many-to-one base map, in r (the
         /// identity is the true vertex map).
-        fn d_grd_r(&self, target_of: &[usize]) -> f64 {
+        pub(crate) fn d_grd_r(&self, target_of: &[usize]) -> f64 {
             let f = self.gt.fields.as_ref().unwrap();
             let sum: f64 = target_of
                 .iter()
@@ -449,7 +449,7 @@ mod tests {
             sum / target_of.len() as f64 / self.ss.radius
         }
 
-        fn em_from(&self, start: &[usize], em: &EmOptions) -> EmResult {
+        pub(crate) fn em_from(&self, start: &[usize], em: &EmOptions) -> EmResult {
             crate::em::run_steered(
                 &self.gs,
                 &self.gt,
@@ -464,7 +464,7 @@ mod tests {
         }
 
         /// The refinement's final D_iso of a base map (the pipeline's judge).
-        fn judge(&self, target_of: &[usize]) -> f64 {
+        pub(crate) fn judge(&self, target_of: &[usize]) -> f64 {
             let solver = GeodesicSolver::dijkstra(&self.pt.adjacency);
             let start: Vec<VertexId> = target_of.iter().map(|&t| self.st.bases[t]).collect();
             let input = crate::refine::RefineInput {
@@ -480,7 +480,7 @@ mod tests {
         }
     }
 
-    fn targets(m: &crate::mesh::BaseMap) -> Vec<usize> {
+    pub(crate) fn targets(m: &crate::mesh::BaseMap) -> Vec<usize> {
         m.pairs.iter().map(|q| q.1.idx()).collect()
     }
 
@@ -497,7 +497,7 @@ mod tests {
     /// by itself, so the tests hold EM still to see what the candidates
     /// alone repair; on horse14 → horse17 EM keeps the swap (the real-data
     /// test in tests/right_map.rs).
-    fn still() -> EmOptions {
+    pub(crate) fn still() -> EmOptions {
         EmOptions {
             max_iters: 0,
             ..Default::default()
@@ -507,7 +507,7 @@ mod tests {
     /// The right map (EM from the truth) and the same map with the two hind
     /// legs exchanged by the creature's mirror (y → −y in the rest pose),
     /// as the EM result of that start under [`still`].
-    fn right_and_swapped(fx: &Fixture) -> (EmResult, EmResult) {
+    pub(crate) fn right_and_swapped(fx: &Fixture) -> (EmResult, EmResult) {
         let truth: Vec<usize> = fx
             .ss
             .bases
