@@ -282,8 +282,69 @@ fn hind_legs_apart(ps: &PreparedMesh, pt: &PreparedMesh, h: HypothesisOptions) {
         report.0.is_some_and(|n| n.replaced) || report.1.is_some_and(|s| s.accepted),
         "{report:?}"
     );
+    // the judge refined the result's map: that time is the refinement's
+    // (it used to be booked under EM, with refinement at about 0)
+    let refined = m.refined.as_ref().expect("a refined map");
+    assert!(
+        m.timings.refine >= refined.time_ms,
+        "refinement booked {} ms, the refinement itself took {} ms",
+        m.timings.refine,
+        refined.time_ms
+    );
     // and the same for one thread
     let one = run(ps, pt, &options(h), Parallelism::Sequential);
     assert_eq!(one.em, m.em);
     assert_eq!(one.confidence, m.confidence);
+}
+
+/// Session 9 (helper RIGHT): horse14 → horse17 with the hind-leg swap (the
+/// choice without the judges) given as the init map and the near-tie judge
+/// off: the init start reaches that map, the part swap repairs it, and the
+/// report must credit the init (`init_won`; it said `false` when the chosen
+/// start was the part swap's).
+#[test]
+fn an_init_map_the_part_swap_repaired_counts_as_won() {
+    let (Some(a), Some(b)) = (
+        data_file("tosca/horse14.off"),
+        data_file("tosca/horse17.off"),
+    ) else {
+        return;
+    };
+    let load = |p: &std::path::Path| {
+        PreparedMesh::new(
+            read_mesh(p, &LoadOptions::default()).unwrap().mesh,
+            Parallelism::Rayon,
+        )
+    };
+    let (ps, pt) = (load(&a), load(&b));
+    let mut h = HypothesisOptions::default();
+    h.near_ties.enabled = false;
+    h.swap.enabled = false;
+    let swapped = run(&ps, &pt, &options(h.clone()), Parallelism::Rayon);
+    let init: Vec<isocorr::hypotheses::VertexPair> = swapped
+        .vertex_map(&swapped.em.many_to_one)
+        .pairs
+        .iter()
+        .enumerate()
+        .map(|(i, &(source, target))| isocorr::hypotheses::VertexPair {
+            line: i + 1,
+            source,
+            target,
+        })
+        .collect();
+    h.swap.enabled = true;
+    h.init = Some(init);
+    let m = run(&ps, &pt, &options(h), Parallelism::Rayon);
+    let c = &m.confidence;
+    let i = c.init_hypothesis.expect("an init hypothesis");
+    assert_eq!(
+        m.hypotheses[i].em.many_to_one, swapped.em.many_to_one,
+        "the init start did not keep the swapped map"
+    );
+    assert!(
+        c.part_swap.as_ref().is_some_and(|p| p.accepted),
+        "{:?}",
+        c.part_swap
+    );
+    assert_eq!(c.init_won, Some(true), "{c:?}");
 }
