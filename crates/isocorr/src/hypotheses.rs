@@ -7,7 +7,10 @@
 //! So EM runs from every start in [`starts`] (the ranked sign patterns, plus
 //! exchanges of eigenvectors whose eigenvalues are close), each result is
 //! scored by [`handedness`], and [`choose`] keeps the orientation-preserving
-//! map with the lowest D_iso. Ground truth is never looked at.
+//! map with the lowest D_iso. Ground truth is never looked at. Two
+//! vertex-level judges may then revise the choice: near-tied hypotheses
+//! that place a part elsewhere are refined and compared ([`near_ties`]),
+//! and exchanges of two regions' images are tried ([`swap`]).
 //!
 //! Users can steer the search ([`steer`]): a map of their own (`--init`)
 //! runs as one more hypothesis, from that map, and competes in the same
