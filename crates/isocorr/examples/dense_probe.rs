@@ -207,6 +207,9 @@ fn dense(args: &[String]) {
     let d = DenseOptions::default();
     let opts = DenseOptions {
         full_steps: env("FULL", d.full_steps),
+        restart_k: env("RK", d.restart_k),
+        restart_top: env("RTOP", d.restart_top),
+        restart_step: env("RSTEP", d.restart_step),
         bijective: env("BIJ", 0) == 1,
         k_init: env("K0", d.k_init),
         k_final: env("K", d.k_final),
@@ -441,6 +444,9 @@ fn dense_options() -> DenseOptions {
         step: env("STEP", d.step),
         samples: env("SAMPLES", d.samples),
         full_steps: env("FULL", d.full_steps),
+        restart_k: env("RK", d.restart_k),
+        restart_top: env("RTOP", d.restart_top),
+        restart_step: env("RSTEP", d.restart_step),
         bijective: env("BIJ", 0) == 1,
         commutativity: env("MU", d.commutativity),
         sweeps: env("SWEEPS", d.sweeps),
@@ -538,6 +544,9 @@ fn sweep(args: &[String]) {
                         match key {
                             "k0" => o.k_init = val.parse().unwrap(),
                             "full" => o.full_steps = val.parse().unwrap(),
+                            "rk" => o.restart_k = val.parse().unwrap(),
+                            "rtop" => o.restart_top = val.parse().unwrap(),
+                            "rstep" => o.restart_step = val.parse().unwrap(),
                             "bij" => o.bijective = val == "1",
                             "mu" => o.commutativity = val.parse().unwrap(),
                             "step" => o.step = val.parse().unwrap(),
@@ -546,7 +555,15 @@ fn sweep(args: &[String]) {
                             _ => panic!("variant key {key}"),
                         }
                     }
-                    let seeds = {
+                    // "self": every vertex with the base run's dense map
+                    // (a second ZoomOut from the first one's result)
+                    let seeds = if kind == "self" {
+                        dm.target_of
+                            .iter()
+                            .enumerate()
+                            .map(|(s, &t)| (VertexId(s as u32), t))
+                            .collect()
+                    } else {
                         std::env::set_var("SEEDS", kind);
                         let s = pipeline_seeds(name, &source, &target);
                         std::env::remove_var("SEEDS");

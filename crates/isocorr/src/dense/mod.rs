@@ -50,6 +50,19 @@ pub struct DenseOptions {
     /// the 52 pairs of manifests/paper.csv the median Princeton mean went
     /// 0.0152 → 0.0149 and ours ≤ pyFM's on 19 instead of 14 pairs).
     pub full_steps: usize,
+    /// ZoomOut restart: when > 0, a first ZoomOut on the samples runs from
+    /// the seed fit up to `restart_top`, its samples' point map is
+    /// projected back onto a map of this size (the weighted least-squares
+    /// fit at `restart_k`), and the ZoomOut proper starts again from that
+    /// map instead of the seed fit. The first pass's map is a band-limited
+    /// summary of a whole-surface map, a better start than a fit to the
+    /// sparse seeds (measured in docs/dense.md, session 9). 0: no restart.
+    pub restart_k: usize,
+    /// The size the first (restart) ZoomOut pass grows to before it is
+    /// projected back to `restart_k`; clamped to `k_final`.
+    pub restart_top: usize,
+    /// The first (restart) pass's growth per iteration.
+    pub restart_step: usize,
     /// Read every point map with the bijective term too and run ZoomOut
     /// in both directions ([`zoomout::bijective_embeddings`]). Default
     /// false.
@@ -94,6 +107,9 @@ impl Default for DenseOptions {
             step: 5,
             samples: 2000,
             full_steps: 3,
+            restart_k: 0,
+            restart_top: 110,
+            restart_step: 5,
             bijective: false,
             commutativity: 0.1,
             sweeps: 2,
@@ -318,6 +334,12 @@ impl std::fmt::Debug for Spectra {
 }
 
 fn check_options(opts: &DenseOptions) -> Result<(), DenseError> {
+    if opts.restart_k > 0 && (opts.restart_top <= opts.restart_k || opts.restart_step == 0) {
+        return Err(DenseError::Options(format!(
+            "need restart_top > restart_k and restart_step > 0 when restarting (got restart_k {}, restart_top {}, restart_step {})",
+            opts.restart_k, opts.restart_top, opts.restart_step
+        )));
+    }
     if opts.k_init == 0 || opts.k_final < opts.k_init || opts.step == 0 || opts.samples == 0 {
         return Err(DenseError::Options(format!(
             "need 0 < k_init ≤ k_final, step > 0, samples > 0 (got k_init {}, k_final {}, step {}, samples {})",
@@ -553,6 +575,34 @@ pub fn dense_map_from(
         );
         (target_rows, zoomout_ms, ms(t0))
     } else {
+        // the restart: a first pass up to restart_top, projected back
+        let c0 = if opts.restart_k > 0 && opts.restart_k < k {
+            let top = opts.restart_top.min(k);
+            let c1 = zoomout::zoomout_on_samples(
+                &sp_s.rows,
+                &sp_t.rows,
+                k,
+                &samples_s,
+                &weights,
+                &samples_t,
+                c0,
+                top,
+                opts.restart_step,
+                par,
+            );
+            zoomout::project_on_samples(
+                &sp_s.rows,
+                &sp_t.rows,
+                k,
+                (&samples_s, &weights),
+                &samples_t,
+                c1.as_ref(),
+                opts.restart_k,
+                par,
+            )
+        } else {
+            c0
+        };
         let mut c = zoomout::zoomout_on_samples(
             &sp_s.rows, &sp_t.rows, k, &samples_s, &weights, &samples_t, c0, k_samples, opts.step,
             par,
@@ -890,6 +940,50 @@ mod tests {
         }
     }
 
+    /// The ZoomOut restart (a first pass to k_final on the samples,
+    /// projected back to a small map, then ZoomOut again): deterministic
+    /// for 1 and 2 threads and sequentially, complete, a different map,
+    /// and more accurate on the creature than the same options without it.
+    #[test]
+    fn the_zoomout_restart_is_deterministic_and_improves_the_creature() {
+        let (s, t, seeds) = creature_pair();
+        // k 60 restarted at 30, as the defaults' 110 at 30 (at k 40 the
+        // creature's plain map is already as good: measured 0.0204 plain,
+        // 0.0207–0.0211 restarted at 10–25)
+        let plain = DenseOptions {
+            k_final: 60,
+            restart_k: 0,
+            ..small_opts()
+        };
+        let restarted = DenseOptions {
+            restart_k: 30,
+            restart_top: 60,
+            ..plain
+        };
+        let run = |o: &DenseOptions, threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| dense_map(&s, &t, &seeds, o, Parallelism::Rayon).unwrap())
+        };
+        let (a, b) = (run(&restarted, 1), run(&restarted, 2));
+        assert_eq!(a.target_of, b.target_of);
+        let seq = dense_map(&s, &t, &seeds, &restarted, Parallelism::Sequential).unwrap();
+        assert_eq!(a.target_of, seq.target_of);
+        assert_eq!(a.target_of.len(), s.n_vertices());
+        let p = run(&plain, 2);
+        assert_ne!(a.target_of, p.target_of, "the restart changed nothing");
+        let e = errors(&t, &[&a.target_of, &p.target_of]);
+        eprintln!("creature: restarted {:.5}, plain {:.5}", e[0], e[1]);
+        assert!(
+            e[0] < 0.95 * e[1],
+            "restarted {:.5} vs plain {:.5}",
+            e[0],
+            e[1]
+        );
+    }
+
     /// The dense defaults' looser eigen tolerance gives the map of a tight
     /// solve: nearly every vertex the same, and no worse on the creature.
     #[test]
@@ -960,10 +1054,23 @@ mod tests {
             dense_map(&s, &t, &seeds[..2], &o, Parallelism::Rayon),
             Err(DenseError::TooFewSeeds { usable: 2, .. })
         ));
-        let bad = DenseOptions { step: 0, ..o };
-        assert!(matches!(
-            dense_map(&s, &t, &seeds, &bad, Parallelism::Rayon),
-            Err(DenseError::Options(_))
-        ));
+        for bad in [
+            DenseOptions { step: 0, ..o },
+            DenseOptions {
+                restart_k: 30,
+                restart_top: 30,
+                ..o
+            },
+            DenseOptions {
+                restart_k: 10,
+                restart_step: 0,
+                ..o
+            },
+        ] {
+            assert!(matches!(
+                dense_map(&s, &t, &seeds, &bad, Parallelism::Rayon),
+                Err(DenseError::Options(_))
+            ));
+        }
     }
 }

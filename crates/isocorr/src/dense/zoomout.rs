@@ -291,6 +291,38 @@ pub fn zoomout_on_samples(
     }
 }
 
+/// The map of size `k` (k × k) of the samples' point map read from `c`:
+/// each source sample's nearest target sample by the adjoint read-out,
+/// then the weighted least squares `Σ_q w_q ‖Φ_S[q, ..k] C − Φ_T[t(q),
+/// ..k]‖²`. With k below c's size this is ZoomOut's restart: the point
+/// map of a large C summarised by a small one.
+#[allow(clippy::too_many_arguments)]
+pub fn project_on_samples(
+    phi_s_rows: &[f64],
+    phi_t_rows: &[f64],
+    kk: usize,
+    (samples_s, weights_s): (&[u32], &[f64]),
+    samples_t: &[u32],
+    c: MatRef<'_, f64>,
+    k: usize,
+    par: crate::Parallelism,
+) -> Mat<f64> {
+    let k = k.min(kk);
+    let (y, cand) = sample_embeddings(phi_s_rows, phi_t_rows, kk, samples_s, samples_t, c);
+    let nn = nearest_rows(&y, &cand, c.nrows(), par);
+    let targets: Vec<u32> = nn.iter().map(|&i| samples_t[i as usize]).collect();
+    let (gram, a) = weighted_block(phi_s_rows, kk, samples_s, weights_s, k);
+    refit_samples(
+        gram.as_ref(),
+        a.as_ref(),
+        phi_t_rows,
+        kk,
+        &targets,
+        weights_s,
+        k,
+    )
+}
+
 /// Row-major side-by-side `[a | b]` of two n × k row-major blocks.
 fn side_by_side(a: &[f64], b: &[f64], k: usize) -> Vec<f64> {
     let mut out = Vec::with_capacity(a.len() + b.len());
