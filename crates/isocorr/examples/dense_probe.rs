@@ -8,7 +8,8 @@
 //! `dense` seeds the dense map with the EM's many-to-one map and prints its
 //! Princeton error on ≈ NEVAL (300) source vertices (fast marching), beside
 //! the sparse map spread by nearest base. Options by environment: K0, K,
-//! STEP, SAMPLES, MU, SWEEPS, B, LAP (cotan | idt: the
+//! STEP, SAMPLES, MU, SWEEPS, B, RK, RTOP, RSTEP, RSAMPLES (the ZoomOut
+//! restart), LAP (cotan | idt: the
 //! Laplacian; also read by `eigen`).
 //!
 //! ```text
@@ -26,7 +27,9 @@
 //! peer's map from PEER_DIR/<name>/dense.csv and the number of vertices
 //! where it differs from the pipeline's own dense map (0 at the defaults),
 //! then the medians. VARIANTS="refined,em/k0=15,…" (seed kind, then
-//! `/key=value` overrides: k0, full, bij, mu, step, samples, sweeps) also
+//! `/key=value` overrides: k0, full, bij, mu, step, samples, sweeps, and
+//! the ZoomOut restart's rk, rtop, rstep, rsamples; the seed kind `self`
+//! seeds every vertex with the default run's dense map) also
 //! runs those dense maps from the same spectra and prints each one's score
 //! with three unsupervised criteria (target area covered, faces keeping
 //! their orientation, mean edge-length change).
@@ -210,6 +213,7 @@ fn dense(args: &[String]) {
         restart_k: env("RK", d.restart_k),
         restart_top: env("RTOP", d.restart_top),
         restart_step: env("RSTEP", d.restart_step),
+        restart_samples: env("RSAMPLES", d.restart_samples),
         bijective: env("BIJ", 0) == 1,
         k_init: env("K0", d.k_init),
         k_final: env("K", d.k_final),
@@ -447,6 +451,7 @@ fn dense_options() -> DenseOptions {
         restart_k: env("RK", d.restart_k),
         restart_top: env("RTOP", d.restart_top),
         restart_step: env("RSTEP", d.restart_step),
+        restart_samples: env("RSAMPLES", d.restart_samples),
         bijective: env("BIJ", 0) == 1,
         commutativity: env("MU", d.commutativity),
         sweeps: env("SWEEPS", d.sweeps),
@@ -547,6 +552,7 @@ fn sweep(args: &[String]) {
                             "rk" => o.restart_k = val.parse().unwrap(),
                             "rtop" => o.restart_top = val.parse().unwrap(),
                             "rstep" => o.restart_step = val.parse().unwrap(),
+                            "rsamples" => o.restart_samples = val.parse().unwrap(),
                             "bij" => o.bijective = val == "1",
                             "mu" => o.commutativity = val.parse().unwrap(),
                             "step" => o.step = val.parse().unwrap(),

@@ -57,12 +57,23 @@ pub struct DenseOptions {
     /// map instead of the seed fit. The first pass's map is a band-limited
     /// summary of a whole-surface map, a better start than a fit to the
     /// sparse seeds (measured in docs/dense.md, session 9). 0: no restart.
+    /// Default 0. `restart_k: 30` (with `restart_samples: 0`) is the most
+    /// accurate setting measured (over the 52 rows of manifests/paper.csv
+    /// median 0.01305 → 0.01264, at least as good as pyFM on 32 instead
+    /// of 29; no pair worse by more than 6 %) but costs ≈ 0.38 s more CPU
+    /// on a 25K pair, which bar 3 cannot pay yet (docs/dense.md, session 9).
     pub restart_k: usize,
     /// The size the first (restart) ZoomOut pass grows to before it is
     /// projected back to `restart_k`; clamped to `k_final`.
     pub restart_top: usize,
     /// The first (restart) pass's growth per iteration.
     pub restart_step: usize,
+    /// About this many vertices per mesh carry the first (restart) pass
+    /// (its own grid sample); 0: the `samples` of the ZoomOut proper.
+    /// Default 0. Fewer (600, 1000) cost a tenth to a quarter of a
+    /// 2000-sample pass but made single pairs much worse (remeshed-cat
+    /// +43 %, pjump1-pjump100 +30 %; docs/dense.md, session 9).
+    pub restart_samples: usize,
     /// Read every point map with the bijective term too and run ZoomOut
     /// in both directions ([`zoomout::bijective_embeddings`]). Default
     /// false.
@@ -110,6 +121,7 @@ impl Default for DenseOptions {
             restart_k: 0,
             restart_top: 110,
             restart_step: 5,
+            restart_samples: 0,
             bijective: false,
             commutativity: 0.1,
             sweeps: 2,
@@ -578,13 +590,24 @@ pub fn dense_map_from(
         // the restart: a first pass up to restart_top, projected back
         let c0 = if opts.restart_k > 0 && opts.restart_k < k {
             let top = opts.restart_top.min(k);
+            let own;
+            let (rs_s, rw_s, rs_t) =
+                if opts.restart_samples > 0 && opts.restart_samples != opts.samples {
+                    let ss = grid_sample(source, &sp_s.lap, opts.restart_samples);
+                    let st = grid_sample(target, &sp_t.lap, opts.restart_samples);
+                    let (_, w) = voronoi_cells(&adj_s, &sp_s.lap, &ss);
+                    own = (ss, w, st);
+                    (&own.0[..], &own.1[..], &own.2[..])
+                } else {
+                    (&samples_s[..], &weights[..], &samples_t[..])
+                };
             let c1 = zoomout::zoomout_on_samples(
                 &sp_s.rows,
                 &sp_t.rows,
                 k,
-                &samples_s,
-                &weights,
-                &samples_t,
+                rs_s,
+                rw_s,
+                rs_t,
                 c0,
                 top,
                 opts.restart_step,
@@ -594,8 +617,8 @@ pub fn dense_map_from(
                 &sp_s.rows,
                 &sp_t.rows,
                 k,
-                (&samples_s, &weights),
-                &samples_t,
+                (rs_s, rw_s),
+                rs_t,
                 c1.as_ref(),
                 opts.restart_k,
                 par,
@@ -974,6 +997,14 @@ mod tests {
         assert_eq!(a.target_of.len(), s.n_vertices());
         let p = run(&plain, 2);
         assert_ne!(a.target_of, p.target_of, "the restart changed nothing");
+        // the first pass on its own, smaller sample: deterministic too
+        let own = DenseOptions {
+            restart_samples: 300,
+            ..restarted
+        };
+        let (c, d) = (run(&own, 1), run(&own, 2));
+        assert_eq!(c.target_of, d.target_of);
+        assert_ne!(c.target_of, a.target_of, "restart_samples was ignored");
         let e = errors(&t, &[&a.target_of, &p.target_of]);
         eprintln!("creature: restarted {:.5}, plain {:.5}", e[0], e[1]);
         assert!(
