@@ -203,6 +203,20 @@ fn a_single_start_is_never_confident() {
     );
 }
 
+/// TOSCA horse14 and horse17, prepared; `None` (the test skips, visibly)
+/// without the data.
+fn horse14_and_horse17() -> Option<(PreparedMesh, PreparedMesh)> {
+    let a = data_file("tosca/horse14.off")?;
+    let b = data_file("tosca/horse17.off")?;
+    let load = |p: &std::path::Path| {
+        PreparedMesh::new(
+            read_mesh(p, &LoadOptions::default()).unwrap().mesh,
+            Parallelism::Rayon,
+        )
+    };
+    Some((load(&a), load(&b)))
+}
+
 /// Session 8 (helper SYM): TOSCA horse14 → horse17, whose chosen map used
 /// to swap the left and right hind legs (D_grd 0.71 r, the hind-leg bases
 /// 5 ↔ 6, 14 ↔ 15, 25 ↔ 26 each 4–8 r from their true place). The
@@ -213,19 +227,9 @@ fn a_single_start_is_never_confident() {
 /// first; [`horse14_to_horse17_without_the_part_swap`] checks it alone.
 #[test]
 fn horse14_to_horse17_keeps_its_hind_legs_apart() {
-    let (Some(a), Some(b)) = (
-        data_file("tosca/horse14.off"),
-        data_file("tosca/horse17.off"),
-    ) else {
+    let Some((ps, pt)) = horse14_and_horse17() else {
         return;
     };
-    let load = |p: &std::path::Path| {
-        PreparedMesh::new(
-            read_mesh(p, &LoadOptions::default()).unwrap().mesh,
-            Parallelism::Rayon,
-        )
-    };
-    let (ps, pt) = (load(&a), load(&b));
     hind_legs_apart(&ps, &pt, Default::default());
 }
 
@@ -235,19 +239,9 @@ fn horse14_to_horse17_keeps_its_hind_legs_apart() {
 /// judge off.
 #[test]
 fn horse14_to_horse17_without_the_part_swap() {
-    let (Some(a), Some(b)) = (
-        data_file("tosca/horse14.off"),
-        data_file("tosca/horse17.off"),
-    ) else {
+    let Some((ps, pt)) = horse14_and_horse17() else {
         return;
     };
-    let load = |p: &std::path::Path| {
-        PreparedMesh::new(
-            read_mesh(p, &LoadOptions::default()).unwrap().mesh,
-            Parallelism::Rayon,
-        )
-    };
-    let (ps, pt) = (load(&a), load(&b));
     let mut h = HypothesisOptions::default();
     h.swap.enabled = false;
     hind_legs_apart(&ps, &pt, h);
@@ -304,19 +298,9 @@ fn hind_legs_apart(ps: &PreparedMesh, pt: &PreparedMesh, h: HypothesisOptions) {
 /// start was the part swap's).
 #[test]
 fn an_init_map_the_part_swap_repaired_counts_as_won() {
-    let (Some(a), Some(b)) = (
-        data_file("tosca/horse14.off"),
-        data_file("tosca/horse17.off"),
-    ) else {
+    let Some((ps, pt)) = horse14_and_horse17() else {
         return;
     };
-    let load = |p: &std::path::Path| {
-        PreparedMesh::new(
-            read_mesh(p, &LoadOptions::default()).unwrap().mesh,
-            Parallelism::Rayon,
-        )
-    };
-    let (ps, pt) = (load(&a), load(&b));
     let mut h = HypothesisOptions::default();
     h.near_ties.enabled = false;
     h.swap.enabled = false;
