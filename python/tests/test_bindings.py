@@ -347,7 +347,10 @@ def test_the_gil_is_released_during_a_match(poses):
     try:
         time.sleep(0.05)
         t0 = time.perf_counter()
-        isocorr.match(v1, f1, v2, f2, threads=1)
+        # with the dense map, so the match lasts long enough to tell (the
+        # sparse match alone is now ≈ 0.2 s on a quiet machine: session 9's
+        # CI failed the guard below at 0.19 s; with dense ≈ 0.7 s)
+        isocorr.match(v1, f1, v2, f2, threads=1, dense=True)
         t1 = time.perf_counter()
     finally:
         stop.set()
