@@ -8,6 +8,9 @@
 //! cargo run --release -p isocorr-bench -- dense_measures  # cost of scoring a dense map, good and flipped
 //! cargo run --release -p isocorr-bench -- perf        # every stage and the whole match over sizes and N,
 //!                                                     # peers in the same run; writes docs/performance.md
+//! cargo run --release -p isocorr-bench -- orders      # Dijkstra per field in several vertex orders
+//! cargo run --release -p isocorr-bench -- renumber IN OUT [subdivide] [shuffle]
+//!                                                     # writes a mesh subdivided 1 → 4 and/or shuffled
 //! ```
 //! Real meshes come from `ISOCORR_DATA` (default `../shared/data`).
 //! Times are the median of several runs, on the machine's thread pool.
@@ -561,7 +564,8 @@ fn main() {
         }
         other => {
             eprintln!(
-                "unknown benchmark {other:?}; try: perf, geodesics, match, dense, queues, fmm, dense_measures"
+                "unknown benchmark {other:?}; try: perf, geodesics, match, dense, queues, fmm, \
+                 dense_measures, orders, renumber IN OUT [subdivide] [shuffle]"
             );
             std::process::exit(2);
         }
