@@ -16,13 +16,44 @@
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
-use faer::{Accum, Mat, MatRef, Par};
+use faer::reborrow::{Reborrow, ReborrowMut};
+use faer::{Accum, Mat, MatMut, MatRef, Par};
 use pulp::{Arch, Simd, WithSimd};
 use rayon::prelude::*;
 
 /// Row-major copy of the first `k` columns of `phi`: row r at
 /// `[r * k .. (r + 1) * k]`.
+///
+/// A transpose by tiles of [`TILE`] rows: column by column over all n
+/// rows, every write lands on another cache line of `out` (rows are
+/// k · 8 bytes apart), and at n = 25K, k = 110 that plain loop was ≈ 3 %
+/// of all CPU time of `match --dense`; a tile's part of `out` (TILE × k
+/// doubles) stays in L1 while the k columns are read into it.
 pub fn rows_of(phi: MatRef<'_, f64>, k: usize) -> Vec<f64> {
+    let n = phi.nrows();
+    let mut out = vec![0.0; n * k];
+    if k == 0 {
+        return out;
+    }
+    for (t, tile) in out.chunks_mut(TILE * k).enumerate() {
+        let r0 = t * TILE;
+        let rows = tile.len() / k;
+        for j in 0..k {
+            let c = phi.col(j).subrows(r0, rows);
+            for (i, &x) in c.iter().enumerate() {
+                tile[i * k + j] = x;
+            }
+        }
+    }
+    out
+}
+
+/// Rows per tile of [`rows_of`]: 32 rows of k ≤ 150 doubles is ≤ 38 KB.
+const TILE: usize = 32;
+
+/// [`rows_of`] written plainly (the reference in tests).
+#[cfg(test)]
+fn rows_of_plain(phi: MatRef<'_, f64>, k: usize) -> Vec<f64> {
     let n = phi.nrows();
     let mut out = vec![0.0; n * k];
     for j in 0..k {
@@ -140,7 +171,8 @@ pub fn fit_from_seeds(
 
 /// For each row of `y` (n × k, row-major), the row of `cand` (m × k,
 /// row-major) nearest in Euclidean distance (lowest index on a tie).
-/// Brute force by blocks of a matrix product: ‖t‖² − 2 y·t.
+/// Brute force by blocks of a matrix product: ‖t‖² − 2 y·t, then the
+/// argmin of each row's m values by [`argmin_sum`].
 pub fn nearest_rows(y: &[f64], cand: &[f64], k: usize, par: crate::Parallelism) -> Vec<u32> {
     let n = y.len() / k.max(1);
     let m = cand.len() / k.max(1);
@@ -154,50 +186,167 @@ pub fn nearest_rows(y: &[f64], cand: &[f64], k: usize, par: crate::Parallelism) 
         .map(|t| cand[t * k..(t + 1) * k].iter().map(|x| x * x).sum::<f64>() as f32)
         .collect();
     const CHUNK: usize = 256;
-    let work = |(ci, out): (usize, &mut [u32])| {
+    let arch = Arch::new();
+    // the two per-chunk matrices are kept per thread (`for_each_init`):
+    // m × CHUNK f32 is 2 MB at m = 2000, and a fresh one per chunk was
+    // page-faulted in afresh on every call
+    let new_buffers = || (Mat::<f32>::zeros(k, CHUNK), Mat::<f32>::zeros(m, CHUNK));
+    let work = |(ym, s): &mut (Mat<f32>, Mat<f32>), (ci, out): (usize, &mut [u32])| {
         let r0 = ci * CHUNK;
         let rows = out.len();
-        let ym = Mat::<f32>::from_fn(k, rows, |j, i| y[(r0 + i) * k + j] as f32);
+        let mut ym = ym.as_mut().get_mut(.., ..rows);
+        for i in 0..rows {
+            for j in 0..k {
+                ym[(j, i)] = y[(r0 + i) * k + j] as f32;
+            }
+        }
         // m × rows, so that each row's m products are one contiguous
         // column (the argmin below streams it; row-major access strode by
         // `rows` and was most of this function's time)
-        let mut s = Mat::<f32>::zeros(m, rows);
+        let mut s = s.as_mut().get_mut(.., ..rows);
         matmul(
-            s.as_mut(),
+            s.rb_mut(),
             Accum::Replace,
             cm.transpose(),
-            ym.as_ref(),
+            ym.rb(),
             -2.0f32,
             Par::Seq,
         );
         for (i, o) in out.iter_mut().enumerate() {
-            let mut best = f32::INFINITY;
-            let mut arg = 0u32;
-            for (t, (&p, &q)) in s.col_as_slice(i).iter().zip(&norms).enumerate() {
-                let d = p + q;
-                if d < best {
-                    best = d;
-                    arg = t as u32;
-                }
-            }
-            *o = arg;
+            let col = s
+                .rb()
+                .col(i)
+                .try_as_col_major()
+                .expect("column-major")
+                .as_slice();
+            *o = argmin_sum(arch, col, &norms);
         }
     };
     let mut out = vec![0u32; n];
     match par {
-        crate::Parallelism::Sequential => out.chunks_mut(CHUNK).enumerate().for_each(work),
-        crate::Parallelism::Rayon => out.par_chunks_mut(CHUNK).enumerate().for_each(work),
+        crate::Parallelism::Sequential => {
+            let mut buf = new_buffers();
+            out.chunks_mut(CHUNK)
+                .enumerate()
+                .for_each(|c| work(&mut buf, c))
+        }
+        crate::Parallelism::Rayon => out
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each_init(new_buffers, work),
     }
     out
 }
 
+/// The index t of the smallest `p[t] + q[t]` (f32 sums), the lowest index
+/// on a tie; NaN sums are never chosen, and 0 is returned when no sum is
+/// below +∞ — exactly what the plain loop [`argmin_sum_scalar`] returns.
+///
+/// Why a kernel: the plain loop (a compare and a data-dependent branch per
+/// candidate) took longer than the f32 matrix product feeding it (3.5 % vs
+/// 2 % of all CPU time of `match --dense` on dog0→dog3). Here each SIMD
+/// lane keeps its own running minimum and index (a strict `<`, so each
+/// lane keeps its first occurrence), four such accumulators side by side
+/// to hide the compare–select latency, and the lanes are combined by
+/// (value, index) at the end: the same index as the sequential loop.
+pub fn argmin_sum(arch: Arch, p: &[f32], q: &[f32]) -> u32 {
+    arch.dispatch(ArgminSum { p, q })
+}
+
+/// Reference for [`argmin_sum`]: the sequential loop.
+pub fn argmin_sum_scalar(p: &[f32], q: &[f32]) -> u32 {
+    let mut best = f32::INFINITY;
+    let mut arg = 0u32;
+    for (t, (&a, &b)) in p.iter().zip(q).enumerate() {
+        let d = a + b;
+        if d < best {
+            best = d;
+            arg = t as u32;
+        }
+    }
+    arg
+}
+
+struct ArgminSum<'a> {
+    p: &'a [f32],
+    q: &'a [f32],
+}
+
+impl WithSimd for ArgminSum<'_> {
+    type Output = u32;
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) -> u32 {
+        let ArgminSum { p, q } = self;
+        let len = p.len().min(q.len());
+        let (p, q) = (&p[..len], &q[..len]);
+        let lanes = S::F32_LANES;
+        const ACC: usize = 4;
+        // the SIMD head covers whole groups of ACC vectors; the rest goes
+        // through the scalar loop below, which continues the sequential
+        // order (every tail index is above every head index)
+        let head = len / (lanes * ACC) * (lanes * ACC);
+        let (ph, _) = S::as_simd_f32s(&p[..head]);
+        let (qh, _) = S::as_simd_f32s(&q[..head]);
+        let iota: Vec<u32> = (0..(lanes * ACC) as u32).collect();
+        let mut idx: [S::u32s; ACC] =
+            std::array::from_fn(|a| simd.partial_load_u32s(&iota[a * lanes..(a + 1) * lanes]));
+        let step = simd.splat_u32s((lanes * ACC) as u32);
+        let mut best = [simd.splat_f32s(f32::INFINITY); ACC];
+        let mut arg = [simd.splat_u32s(0); ACC];
+        for (pv, qv) in ph.chunks_exact(ACC).zip(qh.chunks_exact(ACC)) {
+            for a in 0..ACC {
+                let d = simd.add_f32s(pv[a], qv[a]);
+                let lt = simd.less_than_f32s(d, best[a]);
+                best[a] = simd.select_f32s(lt, d, best[a]);
+                arg[a] = simd.select_u32s(lt, idx[a], arg[a]);
+                idx[a] = simd.add_u32s(idx[a], step);
+            }
+        }
+        let (mut b, mut t) = (f32::INFINITY, 0u32);
+        let mut bv = vec![0f32; lanes];
+        let mut av = vec![0u32; lanes];
+        for a in 0..ACC {
+            simd.partial_store_f32s(&mut bv, best[a]);
+            simd.partial_store_u32s(&mut av, arg[a]);
+            for (&x, &i) in bv.iter().zip(&av) {
+                // a lane that never found a value below +∞ holds (∞, 0),
+                // which can only tie the initial (∞, 0)
+                if x < b || (x == b && i < t) {
+                    (b, t) = (x, i);
+                }
+            }
+        }
+        for (i, (&x, &y)) in p[head..].iter().zip(&q[head..]).enumerate() {
+            let d = x + y;
+            if d < b {
+                (b, t) = (d, (head + i) as u32);
+            }
+        }
+        t
+    }
+}
+
 /// `Y = rows(Φ[rows, ..k]) · C` as a row-major n × k' block (C is k × k').
+///
+/// The product is written straight into the row-major result, and when
+/// `rows` is every row in order (the full-vertex steps) Φ is read in place
+/// instead of gathered: at 25K rows each skipped copy was an n × k matrix
+/// (22 MB at k 110) allocated, page-faulted in and transposed.
 pub fn embed_rows(phi_rows: &[f64], kk: usize, rows: &[u32], c: MatRef<'_, f64>) -> Vec<f64> {
     let (k, k2) = (c.nrows(), c.ncols());
-    let a = Mat::from_fn(rows.len(), k, |i, j| phi_rows[rows[i] as usize * kk + j]);
-    let mut y = Mat::<f64>::zeros(rows.len(), k2);
-    matmul(y.as_mut(), Accum::Replace, a.as_ref(), c, 1.0, Par::Seq);
-    rows_of(y.as_ref(), k2)
+    let n = rows.len();
+    let mut out = vec![0.0; n * k2];
+    let dst = MatMut::from_row_major_slice_mut(&mut out, n, k2);
+    let all = n * kk == phi_rows.len() && rows.iter().enumerate().all(|(i, &r)| r as usize == i);
+    if all {
+        let a = MatRef::from_row_major_slice(phi_rows, n, kk.max(1)).get(.., ..k);
+        matmul(dst, Accum::Replace, a, c, 1.0, Par::Seq);
+    } else {
+        let a = Mat::from_fn(n, k, |i, j| phi_rows[rows[i] as usize * kk + j]);
+        matmul(dst, Accum::Replace, a.as_ref(), c, 1.0, Par::Seq);
+    }
+    out
 }
 
 /// Gather rows `rows` of a row-major K-wide matrix, first k columns.
@@ -583,10 +732,20 @@ pub fn point_map_all_rows(
 ) -> Vec<u32> {
     let k = c.nrows();
     let n_t = phi_t_rows.len() / kk.max(1);
-    let all_s: Vec<u32> = (0..start.len() as u32).collect();
     let all_t: Vec<u32> = (0..n_t as u32).collect();
-    let (y, z) = sample_embeddings(phi_s_rows, phi_t_rows, kk, &all_s, &all_t, c);
-    spread_by_descent(&y, &z, k, k, start, source_nbrs, target_nbrs, sweeps, par)
+    // the queries are Φ_S's own rows (first k of kk columns), read in place
+    let z = embed_rows(phi_t_rows, kk, &all_t, c.transpose());
+    descend_all(
+        (phi_s_rows, kk),
+        &z,
+        k,
+        k,
+        start,
+        source_nbrs,
+        target_nbrs,
+        sweeps,
+        par,
+    )
 }
 
 /// Final point map over all source rows: for each source row s, descend
@@ -610,10 +769,37 @@ pub fn spread_by_descent(
     sweeps: usize,
     par: crate::Parallelism,
 ) -> Vec<u32> {
+    descend_all(
+        (y_rows, k),
+        phi_t_rows,
+        kk,
+        k,
+        start,
+        source_nbrs,
+        target_nbrs,
+        sweeps,
+        par,
+    )
+}
+
+/// [`spread_by_descent`] with the queries' row stride given: query s is
+/// `y_rows[s * stride..s * stride + k]`.
+#[allow(clippy::too_many_arguments)]
+fn descend_all(
+    (y_rows, stride): (&[f64], usize),
+    phi_t_rows: &[f64],
+    kk: usize,
+    k: usize,
+    start: &[u32],
+    source_nbrs: (&[u32], &[u32]),
+    target_nbrs: (&[u32], &[u32]),
+    sweeps: usize,
+    par: crate::Parallelism,
+) -> Vec<u32> {
     let arch = Arch::new();
     let descend = |s: usize, t: u32| -> (u32, f64) {
         arch.dispatch(Descend {
-            y: &y_rows[s * k..(s + 1) * k],
+            y: &y_rows[s * stride..s * stride + k],
             phi_t_rows,
             kk,
             target_nbrs,
@@ -968,6 +1154,87 @@ mod tests {
             "the propagation changed nothing: a weak test"
         );
     }
+    /// The SIMD argmin against the sequential loop, on lengths that leave
+    /// every kind of tail (below one SIMD group, not a multiple of the
+    /// lane count), with many exact ties (small integers), the minimum in
+    /// the head, in the tail and repeated across lanes, and NaN / ∞ sums.
+    /// Fails if a lane, an accumulator or the tail is dropped, or if a tie
+    /// goes to a higher index.
+    #[test]
+    fn simd_argmin_is_the_sequential_argmin() {
+        let arch = Arch::new();
+        let mut s = 12345u64;
+        let mut next = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 33) as u32
+        };
+        let mut checked_tail_min = false;
+        for len in [0usize, 1, 7, 31, 32, 33, 95, 200, 1999, 2048] {
+            for trial in 0..40 {
+                let mut p: Vec<f32> = (0..len).map(|_| (next() % 9) as f32).collect();
+                let q: Vec<f32> = (0..len).map(|_| (next() % 5) as f32 * 0.5).collect();
+                match trial % 5 {
+                    // a unique minimum at a random place
+                    1 if len > 0 => p[next() as usize % len] = -3.0,
+                    // NaN and ∞ sprinkled in
+                    2 if len > 0 => {
+                        for _ in 0..len / 3 + 1 {
+                            p[next() as usize % len] = f32::NAN;
+                            p[next() as usize % len] = f32::INFINITY;
+                        }
+                    }
+                    // nothing below ∞
+                    3 => p.iter_mut().for_each(|x| *x = f32::NAN),
+                    // the minimum only in the last element (the tail)
+                    4 if len > 0 => {
+                        p[len - 1] = -5.0;
+                        checked_tail_min |= len % 32 != 0;
+                    }
+                    _ => {}
+                }
+                let want = argmin_sum_scalar(&p, &q);
+                assert_eq!(argmin_sum(arch, &p, &q), want, "len {len}, trial {trial}");
+            }
+        }
+        assert!(checked_tail_min);
+    }
+
+    /// The tiled transpose and the in-place product against the plain
+    /// copies: the same numbers (the transpose bit for bit), at row counts
+    /// that are not a multiple of the tile.
+    #[test]
+    fn row_major_copies_and_embeddings_match_the_plain_ones() {
+        for (n, k) in [(1usize, 1usize), (33, 5), (100, 110), (65, 0)] {
+            let phi =
+                Mat::<f64>::from_fn(n, k.max(1), |i, j| ((i * 31 + j * 17) % 23) as f64 - 11.0);
+            let phi = phi.as_ref().get(.., ..k);
+            assert_eq!(rows_of(phi, k), rows_of_plain(phi, k), "n {n}, k {k}");
+        }
+        let (n, kk, k) = (301usize, 12usize, 9usize);
+        let phi = rows_of(
+            Mat::<f64>::from_fn(n, kk, |i, j| (0.37 * (i * kk + j) as f64).sin()).as_ref(),
+            kk,
+        );
+        let c = Mat::<f64>::from_fn(k, k, |i, j| (1.3 * (i + 2 * j) as f64).cos());
+        let all: Vec<u32> = (0..n as u32).collect();
+        let some: Vec<u32> = (0..n as u32).rev().step_by(3).collect();
+        for rows in [&all, &some] {
+            let got = embed_rows(&phi, kk, rows, c.as_ref());
+            for (i, &r) in rows.iter().enumerate() {
+                for j in 0..k {
+                    let want: f64 = (0..k).map(|q| phi[r as usize * kk + q] * c[(q, j)]).sum();
+                    assert!(
+                        (got[i * k + j] - want).abs() <= 1e-12 * k as f64,
+                        "row {r}, column {j}: {} vs {want}",
+                        got[i * k + j]
+                    );
+                }
+            }
+        }
+    }
+
     /// The SIMD descent against scalar distances: at widths that leave
     /// tails (k = 1, 3, 37, 100, 101) it stops at a vertex no neighbour of
     /// which is nearer, and reports that vertex's squared distance. Fails
