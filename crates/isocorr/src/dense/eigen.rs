@@ -319,7 +319,13 @@ pub fn smallest_eigenpairs(
     let cap =
         (((opts.max_basis_factor * k as f64) as usize).max(2 * k + 100) + b).min(n - b) / b * b;
     let cap = cap.max(b);
-    let mut v = Mat::<f64>::zeros(n, cap + b);
+    // zero-initialised by the allocator (`vec!` of 0.0 asks for zeroed
+    // memory: fresh pages the kernel maps in only when first written), so
+    // the columns of the cap that the solve never reaches cost nothing;
+    // `Mat::zeros` wrote every page of all cap + b columns (≈ 90 MB on a
+    // 25K mesh at k 110, a third of it never used) before the first solve
+    let mut v_store = vec![0.0f64; n * (cap + b)];
+    let mut v = MatMut::from_column_major_slice_mut(&mut v_store, n, cap + b);
     // H = Vᵀ Op V, block upper Hessenberg (block tridiagonal in exact
     // arithmetic) from the Gram–Schmidt coefficients.
     let mut h = Mat::<f64>::zeros(cap + b, cap);
@@ -341,14 +347,14 @@ pub fn smallest_eigenpairs(
         }
     }
     let mut r0 = Mat::<f64>::zeros(b, b);
-    orthonormalise_block(v.as_mut(), 0, b, r0.as_mut(), &mut rand);
+    orthonormalise_block(v.rb_mut(), 0, b, r0.as_mut(), &mut rand);
     let mut m = 0; // columns of V whose Op image has been taken
     let mut result = None;
     let mut last_res = f64::INFINITY;
     let mut next_check = 0;
     while m < cap {
         // Y = Op V_j, into the next block's slot
-        let (done, mut next) = v.as_mut().split_at_col_mut(m + b);
+        let (done, mut next) = v.rb_mut().split_at_col_mut(m + b);
         let mut y = next.rb_mut().get_mut(.., ..b);
         y.copy_from(done.rb().get(.., m..m + b));
         let t_s = Instant::now();
@@ -382,7 +388,7 @@ pub fn smallest_eigenpairs(
         }
         let mut r = Mat::<f64>::zeros(b, b);
         orthonormalise_block(
-            v.as_mut().get_mut(.., ..m + 2 * b),
+            v.rb_mut().get_mut(.., ..m + 2 * b),
             m + b,
             b,
             r.as_mut(),
@@ -438,14 +444,15 @@ pub fn smallest_eigenpairs(
     matmul(
         phi.as_mut(),
         Accum::Replace,
-        v.as_ref().get(.., ..m),
+        v.rb().get(.., ..m),
         qk.as_ref(),
         1.0,
         Par::Seq,
     );
+    let sqrt_mass: Vec<f64> = lap.mass.iter().map(|x| x.sqrt()).collect();
     for j in 0..k {
-        for i in 0..n {
-            phi[(i, j)] /= lap.mass[i].sqrt();
+        for (x, &d) in phi.col_mut(j).iter_mut().zip(&sqrt_mass) {
+            *x /= d;
         }
     }
     let values = (0..k).map(|j| 1.0 / theta[m - 1 - j] - sigma).collect();

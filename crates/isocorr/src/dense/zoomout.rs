@@ -343,8 +343,24 @@ pub fn embed_rows(phi_rows: &[f64], kk: usize, rows: &[u32], c: MatRef<'_, f64>)
         let a = MatRef::from_row_major_slice(phi_rows, n, kk.max(1)).get(.., ..k);
         matmul(dst, Accum::Replace, a, c, 1.0, Par::Seq);
     } else {
-        let a = Mat::from_fn(n, k, |i, j| phi_rows[rows[i] as usize * kk + j]);
-        matmul(dst, Accum::Replace, a.as_ref(), c, 1.0, Par::Seq);
+        let a = gather(phi_rows, kk, rows, k);
+        let a = MatRef::from_row_major_slice(&a, n, k);
+        matmul(dst, Accum::Replace, a, c, 1.0, Par::Seq);
+    }
+    out
+}
+
+/// Rows `rows` of a row-major K-wide matrix, first k columns, row i
+/// scaled by √w_i: row-major (rows.len() × k).
+fn weighted_rows(phi_rows: &[f64], kk: usize, rows: &[u32], w: &[f64], k: usize) -> Vec<f64> {
+    let mut out = Vec::with_capacity(rows.len() * k);
+    for (&r, &wi) in rows.iter().zip(w) {
+        let s = wi.sqrt();
+        out.extend(
+            phi_rows[r as usize * kk..r as usize * kk + k]
+                .iter()
+                .map(|x| x * s),
+        );
     }
     out
 }
@@ -424,15 +440,13 @@ pub fn zoomout_on_samples(
         let nn = nearest_rows(&y, &cand, k, par);
         let k2 = (k + step.max(1)).min(k_final);
         let targets: Vec<u32> = nn.iter().map(|&i| samples_t[i as usize]).collect();
-        let b = Mat::from_fn(samples_s.len(), k2, |i, j| {
-            phi_t_rows[targets[i] as usize * kk + j] * weights_s[i].sqrt()
-        });
+        let b = weighted_rows(phi_t_rows, kk, &targets, weights_s, k2);
         let mut atb = Mat::<f64>::zeros(k2, k2);
         matmul(
             atb.as_mut(),
             Accum::Replace,
             a_full.as_ref().get(.., ..k2).transpose(),
-            b.as_ref(),
+            MatRef::from_row_major_slice(&b, targets.len(), k2),
             1.0,
             Par::Seq,
         );
@@ -542,15 +556,13 @@ fn refit_samples(
     w: &[f64],
     k2: usize,
 ) -> Mat<f64> {
-    let b = Mat::from_fn(targets.len(), k2, |i, j| {
-        phi_t_rows[targets[i] as usize * kk + j] * w[i].sqrt()
-    });
+    let b = weighted_rows(phi_t_rows, kk, targets, w, k2);
     let mut atb = Mat::<f64>::zeros(k2, k2);
     matmul(
         atb.as_mut(),
         Accum::Replace,
         a.get(.., ..k2).transpose(),
-        b.as_ref(),
+        MatRef::from_row_major_slice(&b, targets.len(), k2),
         1.0,
         Par::Seq,
     );
@@ -686,18 +698,21 @@ pub fn refit_all_rows(
     const CHUNK: usize = 4096;
     let part = |c0: usize| -> Mat<f64> {
         let rows = CHUNK.min(n - c0);
-        let a = Mat::from_fn(rows, k2, |i, j| {
-            phi_s_rows[(c0 + i) * kk + j] * mass_s[c0 + i]
-        });
-        let b = Mat::from_fn(rows, k2, |i, j| {
-            phi_t_rows[target_rows[c0 + i] as usize * kk + j]
-        });
+        // both blocks gathered row by row (contiguous runs of Φ's rows; a
+        // column-major fill read Φ k·8 bytes apart) and handed to the
+        // product as row-major views: the same numbers, the same product
+        let mut a = Vec::with_capacity(rows * k2);
+        for (r, &m) in mass_s[c0..c0 + rows].iter().enumerate() {
+            let row = &phi_s_rows[(c0 + r) * kk..(c0 + r) * kk + k2];
+            a.extend(row.iter().map(|x| x * m));
+        }
+        let b = gather(phi_t_rows, kk, &target_rows[c0..c0 + rows], k2);
         let mut atb = Mat::<f64>::zeros(k2, k2);
         matmul(
             atb.as_mut(),
             Accum::Replace,
-            a.transpose(),
-            b.as_ref(),
+            MatRef::from_row_major_slice(&a, rows, k2).transpose(),
+            MatRef::from_row_major_slice(&b, rows, k2),
             1.0,
             Par::Seq,
         );
