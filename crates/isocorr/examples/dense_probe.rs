@@ -9,7 +9,8 @@
 //! Princeton error on ≈ NEVAL (300) source vertices (fast marching), beside
 //! the sparse map spread by nearest base. Options by environment: K0, K,
 //! STEP, SAMPLES, MU, SWEEPS, B, RK, RTOP, RSTEP, RSAMPLES (the ZoomOut
-//! restart), LAP (cotan | idt: the
+//! restart), TOL, B, SHIFT, STRICT (the eigen-solve: tolerance, block,
+//! shift, pairs held to the tolerance), LAP (cotan | idt: the
 //! Laplacian; also read by `eigen`).
 //!
 //! ```text
@@ -82,6 +83,7 @@ fn eigen(args: &[String]) {
             block_size: b,
             tolerance: env("TOL", EigenOptions::default().tolerance),
             shift: env("SHIFT", EigenOptions::default().shift),
+            strict_pairs: env("STRICT", 0),
             ..Default::default()
         };
         let t = Instant::now();
@@ -231,6 +233,7 @@ fn dense(args: &[String]) {
             block_size: env("B", d.eigen.block_size),
             shift: env("SHIFT", d.eigen.shift),
             tolerance: env("TOL", d.eigen.tolerance),
+            strict_pairs: env("STRICT", d.eigen.strict_pairs),
             method: if env("COARSE", 0) == 1 {
                 EigenMethod::Coarse(coarse_opts())
             } else {
@@ -465,6 +468,7 @@ fn dense_options() -> DenseOptions {
             block_size: env("B", d.eigen.block_size),
             shift: env("SHIFT", d.eigen.shift),
             tolerance: env("TOL", d.eigen.tolerance),
+            strict_pairs: env("STRICT", d.eigen.strict_pairs),
             ..d.eigen
         },
     }

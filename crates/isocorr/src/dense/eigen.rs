@@ -57,6 +57,11 @@ pub struct EigenOptions {
     pub max_basis_factor: f64,
     /// Which solver (with its own tuning). Default [`EigenMethod::Lanczos`].
     pub method: EigenMethod,
+    /// When > 0, only the lowest this many of the k pairs must meet the
+    /// tolerance; the pairs above them are returned as accurate as they
+    /// are by then (the highest pairs converge last, so they set the basis
+    /// size). 0: all k. Default 0.
+    pub strict_pairs: usize,
 }
 
 /// Which eigen-solver [`super::dense_map`] runs.
@@ -80,6 +85,7 @@ impl Default for EigenOptions {
             shift: 1.0,
             max_basis_factor: 4.0,
             method: EigenMethod::Lanczos,
+            strict_pairs: 0,
         }
     }
 }
@@ -324,8 +330,19 @@ pub fn smallest_eigenpairs(
     // the columns of the cap that the solve never reaches cost nothing;
     // `Mat::zeros` wrote every page of all cap + b columns (≈ 90 MB on a
     // 25K mesh at k 110, a third of it never used) before the first solve
-    let mut v_store = vec![0.0f64; n * (cap + b)];
-    let mut v = MatMut::from_column_major_slice_mut(&mut v_store, n, cap + b);
+    // Columns start on 64-byte boundaries (the stride rounded up to 8
+    // doubles, the start offset to the first aligned element), as faer's
+    // own `Mat` lays them out: the SIMD kernels then never split a load
+    // across two cache lines.
+    let stride = n.div_ceil(8) * 8;
+    let mut v_store = vec![0.0f64; stride * (cap + b) + 8];
+    let skip = v_store.as_ptr().align_offset(64).min(7);
+    let mut v = MatMut::from_column_major_slice_with_stride_mut(
+        &mut v_store[skip..skip + stride * (cap + b)],
+        n,
+        cap + b,
+        stride,
+    );
     // H = Vᵀ Op V, block upper Hessenberg (block tridiagonal in exact
     // arithmetic) from the Gram–Schmidt coefficients.
     let mut h = Mat::<f64>::zeros(cap + b, cap);
@@ -410,7 +427,11 @@ pub fn smallest_eigenpairs(
         let (theta, q) = sym_evd(t.as_ref())?;
         // largest θ last: the wanted k are columns m-1, m-2, …, m-k
         let last_rows = h.as_ref().get(m..m + b, m - b..m);
-        let mut worst: f64 = 0.0;
+        let strict = match opts.strict_pairs {
+            0 => k,
+            p => p.min(k),
+        };
+        let (mut worst, mut worst_strict): (f64, f64) = (0.0, 0.0);
         for i in 0..k {
             let col = m - 1 - i;
             let qi = q.as_ref().get(m - b..m, col);
@@ -422,11 +443,15 @@ pub fn smallest_eigenpairs(
                 }
                 s2 += s * s;
             }
-            worst = worst.max(s2.sqrt() / theta[col].abs());
+            let r = s2.sqrt() / theta[col].abs();
+            worst = worst.max(r);
+            if i < strict {
+                worst_strict = worst_strict.max(r);
+            }
         }
         last_res = worst;
         timings.rayleigh_ritz += ms(t_r);
-        if worst <= opts.tolerance {
+        if worst_strict <= opts.tolerance {
             result = Some((theta, q, m));
             break;
         }
