@@ -717,6 +717,58 @@ mod tests {
         }
     }
 
+    /// `strict_pairs`: the pairs held to the tolerance do meet it (true
+    /// residuals as small as in the full solve's test), the solve stops
+    /// no later than the full one, and the default (0) is the full solve
+    /// bit for bit. Fails if the option is ignored (same basis as the full
+    /// solve on this mesh, where it stops one check earlier) or if the
+    /// strict pairs are not the lowest ones.
+    #[test]
+    fn strict_pairs_converge_the_lowest_pairs_and_stop_earlier() {
+        let lap = cotan_laplacian(&torus(2.0, 0.7, 60, 30));
+        let k = 40;
+        let full = smallest_eigenpairs(&lap, k, &EigenOptions::default()).unwrap();
+        let zero = smallest_eigenpairs(
+            &lap,
+            k,
+            &EigenOptions {
+                strict_pairs: 0,
+                ..EigenOptions::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(zero.values, full.values);
+        assert_eq!(zero.vectors, full.vectors);
+        let strict = 20;
+        let part = smallest_eigenpairs(
+            &lap,
+            k,
+            &EigenOptions {
+                strict_pairs: strict,
+                ..EigenOptions::default()
+            },
+        )
+        .unwrap();
+        assert!(
+            part.basis_dim < full.basis_dim,
+            "basis {} vs the full solve's {}",
+            part.basis_dim,
+            full.basis_dim
+        );
+        let res = relative_residuals(&lap, &part);
+        let worst = res[..strict].iter().copied().fold(0.0, f64::max);
+        assert!(worst < 1e-4, "worst strict relative residual {worst:.2e}");
+        for j in 0..strict {
+            let scale = full.values[k - 1];
+            assert!(
+                (part.values[j] - full.values[j]).abs() <= 1e-8 * scale,
+                "λ_{j}: {} vs {}",
+                part.values[j],
+                full.values[j]
+            );
+        }
+    }
+
     #[test]
     fn agrees_with_a_dense_generalised_evd() {
         // independent computation: M^{-1/2} W M^{-1/2} densely, all pairs
