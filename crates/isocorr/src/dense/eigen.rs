@@ -57,6 +57,11 @@ pub struct EigenOptions {
     pub max_basis_factor: f64,
     /// Which solver (with its own tuning). Default [`EigenMethod::Lanczos`].
     pub method: EigenMethod,
+    /// When > 0, only the lowest this many of the k pairs must meet the
+    /// tolerance; the pairs above them are returned as accurate as they
+    /// are by then (the highest pairs converge last, so they set the basis
+    /// size). 0: all k. Default 0.
+    pub strict_pairs: usize,
 }
 
 /// Which eigen-solver [`super::dense_map`] runs.
@@ -80,6 +85,7 @@ impl Default for EigenOptions {
             shift: 1.0,
             max_basis_factor: 4.0,
             method: EigenMethod::Lanczos,
+            strict_pairs: 0,
         }
     }
 }
@@ -319,7 +325,24 @@ pub fn smallest_eigenpairs(
     let cap =
         (((opts.max_basis_factor * k as f64) as usize).max(2 * k + 100) + b).min(n - b) / b * b;
     let cap = cap.max(b);
-    let mut v = Mat::<f64>::zeros(n, cap + b);
+    // zero-initialised by the allocator (`vec!` of 0.0 asks for zeroed
+    // memory: fresh pages the kernel maps in only when first written), so
+    // the columns of the cap that the solve never reaches cost nothing;
+    // `Mat::zeros` wrote every page of all cap + b columns (≈ 90 MB on a
+    // 25K mesh at k 110, a third of it never used) before the first solve
+    // Columns start on 64-byte boundaries (the stride rounded up to 8
+    // doubles, the start offset to the first aligned element), as faer's
+    // own `Mat` lays them out: the SIMD kernels then never split a load
+    // across two cache lines.
+    let stride = n.div_ceil(8) * 8;
+    let mut v_store = vec![0.0f64; stride * (cap + b) + 8];
+    let skip = v_store.as_ptr().align_offset(64).min(7);
+    let mut v = MatMut::from_column_major_slice_with_stride_mut(
+        &mut v_store[skip..skip + stride * (cap + b)],
+        n,
+        cap + b,
+        stride,
+    );
     // H = Vᵀ Op V, block upper Hessenberg (block tridiagonal in exact
     // arithmetic) from the Gram–Schmidt coefficients.
     let mut h = Mat::<f64>::zeros(cap + b, cap);
@@ -341,14 +364,14 @@ pub fn smallest_eigenpairs(
         }
     }
     let mut r0 = Mat::<f64>::zeros(b, b);
-    orthonormalise_block(v.as_mut(), 0, b, r0.as_mut(), &mut rand);
+    orthonormalise_block(v.rb_mut(), 0, b, r0.as_mut(), &mut rand);
     let mut m = 0; // columns of V whose Op image has been taken
     let mut result = None;
     let mut last_res = f64::INFINITY;
     let mut next_check = 0;
     while m < cap {
         // Y = Op V_j, into the next block's slot
-        let (done, mut next) = v.as_mut().split_at_col_mut(m + b);
+        let (done, mut next) = v.rb_mut().split_at_col_mut(m + b);
         let mut y = next.rb_mut().get_mut(.., ..b);
         y.copy_from(done.rb().get(.., m..m + b));
         let t_s = Instant::now();
@@ -382,7 +405,7 @@ pub fn smallest_eigenpairs(
         }
         let mut r = Mat::<f64>::zeros(b, b);
         orthonormalise_block(
-            v.as_mut().get_mut(.., ..m + 2 * b),
+            v.rb_mut().get_mut(.., ..m + 2 * b),
             m + b,
             b,
             r.as_mut(),
@@ -404,7 +427,11 @@ pub fn smallest_eigenpairs(
         let (theta, q) = sym_evd(t.as_ref())?;
         // largest θ last: the wanted k are columns m-1, m-2, …, m-k
         let last_rows = h.as_ref().get(m..m + b, m - b..m);
-        let mut worst: f64 = 0.0;
+        let strict = match opts.strict_pairs {
+            0 => k,
+            p => p.min(k),
+        };
+        let (mut worst, mut worst_strict): (f64, f64) = (0.0, 0.0);
         for i in 0..k {
             let col = m - 1 - i;
             let qi = q.as_ref().get(m - b..m, col);
@@ -416,11 +443,15 @@ pub fn smallest_eigenpairs(
                 }
                 s2 += s * s;
             }
-            worst = worst.max(s2.sqrt() / theta[col].abs());
+            let r = s2.sqrt() / theta[col].abs();
+            worst = worst.max(r);
+            if i < strict {
+                worst_strict = worst_strict.max(r);
+            }
         }
         last_res = worst;
         timings.rayleigh_ritz += ms(t_r);
-        if worst <= opts.tolerance {
+        if worst_strict <= opts.tolerance {
             result = Some((theta, q, m));
             break;
         }
@@ -438,14 +469,15 @@ pub fn smallest_eigenpairs(
     matmul(
         phi.as_mut(),
         Accum::Replace,
-        v.as_ref().get(.., ..m),
+        v.rb().get(.., ..m),
         qk.as_ref(),
         1.0,
         Par::Seq,
     );
+    let sqrt_mass: Vec<f64> = lap.mass.iter().map(|x| x.sqrt()).collect();
     for j in 0..k {
-        for i in 0..n {
-            phi[(i, j)] /= lap.mass[i].sqrt();
+        for (x, &d) in phi.col_mut(j).iter_mut().zip(&sqrt_mass) {
+            *x /= d;
         }
     }
     let values = (0..k).map(|j| 1.0 / theta[m - 1 - j] - sigma).collect();
@@ -682,6 +714,58 @@ mod tests {
                     assert!((g - want).abs() < 1e-8, "φ_{a}ᵀMφ_{b} = {g}");
                 }
             }
+        }
+    }
+
+    /// `strict_pairs`: the pairs held to the tolerance do meet it (true
+    /// residuals as small as in the full solve's test), the solve stops
+    /// no later than the full one, and the default (0) is the full solve
+    /// bit for bit. Fails if the option is ignored (same basis as the full
+    /// solve on this mesh, where it stops one check earlier) or if the
+    /// strict pairs are not the lowest ones.
+    #[test]
+    fn strict_pairs_converge_the_lowest_pairs_and_stop_earlier() {
+        let lap = cotan_laplacian(&torus(2.0, 0.7, 60, 30));
+        let k = 40;
+        let full = smallest_eigenpairs(&lap, k, &EigenOptions::default()).unwrap();
+        let zero = smallest_eigenpairs(
+            &lap,
+            k,
+            &EigenOptions {
+                strict_pairs: 0,
+                ..EigenOptions::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(zero.values, full.values);
+        assert_eq!(zero.vectors, full.vectors);
+        let strict = 20;
+        let part = smallest_eigenpairs(
+            &lap,
+            k,
+            &EigenOptions {
+                strict_pairs: strict,
+                ..EigenOptions::default()
+            },
+        )
+        .unwrap();
+        assert!(
+            part.basis_dim < full.basis_dim,
+            "basis {} vs the full solve's {}",
+            part.basis_dim,
+            full.basis_dim
+        );
+        let res = relative_residuals(&lap, &part);
+        let worst = res[..strict].iter().copied().fold(0.0, f64::max);
+        assert!(worst < 1e-4, "worst strict relative residual {worst:.2e}");
+        for j in 0..strict {
+            let scale = full.values[k - 1];
+            assert!(
+                (part.values[j] - full.values[j]).abs() <= 1e-8 * scale,
+                "λ_{j}: {} vs {}",
+                part.values[j],
+                full.values[j]
+            );
         }
     }
 
