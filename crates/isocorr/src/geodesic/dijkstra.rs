@@ -121,6 +121,16 @@ impl Queue {
     }
 }
 
+/// The bucket queue's cyclic array of buckets `1 / inv` wide on `adj`:
+/// its length less one, a power of two (so a slot is a mask, not a
+/// division). An edge spans at most `max_edge · inv + 1` buckets, so an
+/// array of at least `max_edge · inv + 2` never wraps onto a bucket still
+/// in use, and each slot holds the vertices of one bucket only: a longer
+/// array changes neither a bucket's contents nor their order.
+fn bucket_mask(adj: &Adjacency, inv: f64) -> usize {
+    ((adj.max_edge_length() * inv) as usize + 2).next_power_of_two() - 1
+}
+
 /// Heap key of vertex `v` at (scaled) distance `d` ≥ 0: f32 bits high,
 /// vertex low.
 #[inline]
@@ -150,8 +160,13 @@ pub struct DijkstraWorkspace {
     /// How many times the last run processed (relaxed the edges of) a
     /// vertex: #reached when no vertex was processed twice.
     processed: usize,
-    /// A field run in a [`CacheOrder`], mapped back to the graph's own
-    /// numbering.
+    /// A full field's buffers ([`Self::run_full`]): per vertex its
+    /// distance and the distance it was last processed at (the bucket
+    /// queue's `done`), side by side, so that popping a vertex reads one
+    /// cache line instead of two.
+    state: Vec<[f64; 2]>,
+    /// A full field's distances handed out: copied from `state`, or
+    /// mapped back from a [`CacheOrder`] to the graph's own numbering.
     out: Vec<f64>,
 }
 
@@ -166,6 +181,7 @@ impl DijkstraWorkspace {
             buckets: Vec::new(),
             done: vec![f64::NAN; n],
             processed: 0,
+            state: Vec::new(),
             out: Vec::new(),
         }
     }
@@ -292,17 +308,15 @@ impl DijkstraWorkspace {
     /// paths of the same floating-point path sums.
     fn run_buckets<const LABELS: bool>(&mut self, adj: &Adjacency, radius: f64, width: f64) {
         let inv = 1.0 / width;
-        // an edge spans at most this many buckets, so a cyclic array of
-        // them never wraps onto a bucket still in use
-        let n_buckets = (adj.max_edge_length() * inv) as usize + 2;
-        if self.buckets.len() < n_buckets {
-            self.buckets.resize_with(n_buckets, Vec::new);
+        let mask = bucket_mask(adj, inv);
+        if self.buckets.len() <= mask {
+            self.buckets.resize_with(mask + 1, Vec::new);
         }
         let mut queued = self.touched.len();
         self.buckets[0].extend_from_slice(&self.touched);
         let mut k = 0usize;
         while queued > 0 {
-            let slot = k % n_buckets;
+            let slot = k & mask;
             while let Some(u) = self.buckets[slot].pop() {
                 queued -= 1;
                 let d = self.dist[u as usize];
@@ -311,9 +325,100 @@ impl DijkstraWorkspace {
                 }
                 self.done[u as usize] = d;
                 self.relax::<LABELS>(adj, u, d, radius, |ws, v, nd| {
-                    ws.buckets[(nd * inv) as usize % n_buckets].push(v);
+                    ws.buckets[(nd * inv) as usize & mask].push(v);
                     queued += 1;
                 });
+            }
+            k += 1;
+        }
+    }
+
+    /// Full field from `source` (no radius, no labels) into `state`:
+    /// `state[v][0]` is the distance. The same relaxations as
+    /// [`Self::run`]'s (so the same distances, bit for bit: module docs),
+    /// without what only truncated runs need (the `touched` list, the
+    /// radius test): each vertex's distance and `done` side by side, and
+    /// every vertex reset at the start.
+    fn run_full(&mut self, adj: &Adjacency, source: u32, queue: Queue) {
+        self.processed = 0;
+        self.state.clear();
+        self.state.resize(adj.n_vertices(), [f64::INFINITY, f64::NAN]);
+        self.state[source as usize][0] = 0.0;
+        match queue.usable(adj) {
+            Queue::Heap { scale } => self.full_heap(adj, source, scale),
+            Queue::Buckets { width } => self.full_buckets(adj, source, width),
+        }
+    }
+
+    /// [`Self::run_heap`] on `state`.
+    fn full_heap(&mut self, adj: &Adjacency, source: u32, scale: f64) {
+        let Self {
+            state,
+            heap,
+            processed,
+            ..
+        } = self;
+        heap.clear();
+        heap.push(Reverse(pack(0.0, source)));
+        while let Some(Reverse(entry)) = heap.pop() {
+            let u = entry as u32;
+            let d = state[u as usize][0];
+            if pack(d * scale, u) < entry {
+                continue; // stale: u was reached more cheaply since
+            }
+            *processed += 1;
+            let (nb, len) = adj.row(u as usize);
+            for (&v, &w) in nb.iter().zip(len) {
+                let nd = d + w;
+                let dv = &mut state[v as usize][0];
+                if nd < *dv {
+                    *dv = nd;
+                    heap.push(Reverse(pack(nd * scale, v)));
+                }
+            }
+        }
+    }
+
+    /// [`Self::run_buckets`] on `state`.
+    fn full_buckets(&mut self, adj: &Adjacency, source: u32, width: f64) {
+        let inv = 1.0 / width;
+        let mask = bucket_mask(adj, inv);
+        let Self {
+            state,
+            buckets,
+            processed,
+            ..
+        } = self;
+        if buckets.len() <= mask {
+            buckets.resize_with(mask + 1, Vec::new);
+        }
+        for b in buckets.iter_mut() {
+            b.clear();
+        }
+        buckets[0].push(source);
+        let mut queued = 1usize;
+        let mut k = 0usize;
+        while queued > 0 {
+            let slot = k & mask;
+            while let Some(u) = buckets[slot].pop() {
+                queued -= 1;
+                let su = &mut state[u as usize];
+                let d = su[0];
+                if su[1] == d {
+                    continue; // already processed at this distance
+                }
+                su[1] = d;
+                *processed += 1;
+                let (nb, len) = adj.row(u as usize);
+                for (&v, &w) in nb.iter().zip(len) {
+                    let nd = d + w;
+                    let dv = &mut state[v as usize][0];
+                    if nd < *dv {
+                        *dv = nd;
+                        buckets[(nd * inv) as usize & mask].push(v);
+                        queued += 1;
+                    }
+                }
             }
             k += 1;
         }
@@ -339,8 +444,10 @@ impl DijkstraWorkspace {
     /// [`field_with`](Self::field_with) in `adj`'s own numbering, never
     /// renumbered (for tests and benchmarks: the same distances).
     pub fn plain_field_with(&mut self, adj: &Adjacency, source: u32, queue: Queue) -> &[f64] {
-        self.run::<false>(adj, &[source], f64::INFINITY, queue);
-        &self.dist
+        self.run_full(adj, source, queue);
+        self.out.clear();
+        self.out.extend(self.state.iter().map(|s| s[0]));
+        &self.out
     }
 
     /// The field from `source` (a vertex of the original graph) run on
@@ -348,10 +455,10 @@ impl DijkstraWorkspace {
     /// bit for bit [`plain_field_with`](Self::plain_field_with)'s on the
     /// original graph (module docs, "Renumbering").
     pub fn field_in(&mut self, c: &CacheOrder, source: u32, queue: Queue) -> &[f64] {
-        self.run::<false>(&c.graph, &[c.rank[source as usize]], f64::INFINITY, queue);
-        let dist = &self.dist;
+        self.run_full(&c.graph, c.rank[source as usize], queue);
+        let state = &self.state;
         self.out.clear();
-        self.out.extend(c.rank.iter().map(|&r| dist[r as usize]));
+        self.out.extend(c.rank.iter().map(|&r| state[r as usize][0]));
         &self.out
     }
 
@@ -673,6 +780,107 @@ pub(crate) mod tests {
                 multi_source(&own, &sources),
                 "{name}"
             );
+        }
+    }
+
+    /// The truncated kernel's ball (vertices in the order reached, with
+    /// distances), with the bucket ring as it was before it became a
+    /// power of two long: `max_edge / width + 2` slots, a slot by `%`.
+    fn ball_with_plain_ring(adj: &Adjacency, s: u32, radius: f64, width: f64) -> Vec<(u32, f64)> {
+        let inv = 1.0 / width;
+        let n_buckets = (adj.max_edge_length() * inv) as usize + 2;
+        let mut buckets = vec![Vec::new(); n_buckets];
+        let mut dist = vec![f64::INFINITY; adj.n_vertices()];
+        let mut done = vec![f64::NAN; adj.n_vertices()];
+        let mut touched = vec![s];
+        dist[s as usize] = 0.0;
+        buckets[0].push(s);
+        let (mut queued, mut k) = (1usize, 0usize);
+        while queued > 0 {
+            while let Some(u) = buckets[k % n_buckets].pop() {
+                queued -= 1;
+                let d = dist[u as usize];
+                if done[u as usize] == d {
+                    continue;
+                }
+                done[u as usize] = d;
+                let (nb, len) = adj.row(u as usize);
+                for (&v, &w) in nb.iter().zip(len) {
+                    let nd = d + w;
+                    if nd <= radius && nd < dist[v as usize] {
+                        if dist[v as usize] == f64::INFINITY {
+                            touched.push(v);
+                        }
+                        dist[v as usize] = nd;
+                        buckets[(nd * inv) as usize % n_buckets].push(v);
+                        queued += 1;
+                    }
+                }
+            }
+            k += 1;
+        }
+        touched.iter().map(|&v| (v, dist[v as usize])).collect()
+    }
+
+    #[test]
+    fn full_fields_equal_the_truncated_kernel_bit_for_bit() {
+        // the full-field kernel (distance and `done` side by side, no
+        // touched list) against the truncated one at an infinite radius:
+        // the same distances, and the same pops (so the same count of
+        // processings), on one workspace used in turn for both, balls and
+        // several sources (so a reset that leaves anything behind shows)
+        for (name, m) in queue_meshes() {
+            let adj = Adjacency::from_mesh(&m);
+            let n = adj.n_vertices();
+            let mean = adj.mean_edge_length();
+            let queues = [
+                Queue::heap(&adj),
+                Queue::Buckets { width: 0.2 * mean },
+                Queue::for_graph(&adj),
+            ];
+            let mut ws = DijkstraWorkspace::new(n);
+            for s in (0..n as u32).step_by(131) {
+                for q in queues {
+                    let want: Vec<f64> = {
+                        ws.run::<false>(&adj, &[s], f64::INFINITY, q);
+                        ws.dist.clone()
+                    };
+                    let processed = ws.processed();
+                    let got = ws.field_with(&adj, s, q);
+                    assert!(
+                        got.iter()
+                            .zip(&want)
+                            .all(|(a, b)| a.to_bits() == b.to_bits()),
+                        "{name}, source {s}, {q:?}"
+                    );
+                    assert_eq!(ws.processed(), processed, "{name}, source {s}, {q:?}");
+                    // a small ball between fields, on the same buffers
+                    ws.ball(&adj, (s + 1) % n as u32, 2.0 * mean);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_power_of_two_bucket_ring_keeps_each_balls_order() {
+        // balls keep their order (the refinement's candidate order): the
+        // ring's length changes no bucket's contents nor their order
+        for (name, m) in queue_meshes() {
+            let adj = Adjacency::from_mesh(&m);
+            let n = adj.n_vertices();
+            let Queue::Buckets { width } = Queue::for_graph(&adj).usable(&adj) else {
+                continue; // the heap: no ring
+            };
+            let mut ws = DijkstraWorkspace::new(n);
+            for s in (0..n as u32).step_by(173) {
+                for r in [1.5, 4.0, 10.0].map(|k| k * adj.mean_edge_length()) {
+                    assert_eq!(
+                        ws.ball(&adj, s, r),
+                        ball_with_plain_ring(&adj, s, r, width),
+                        "{name}, source {s}, radius {r}"
+                    );
+                }
+            }
         }
     }
 
