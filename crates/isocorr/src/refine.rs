@@ -26,7 +26,10 @@
 //! exactly the base map's D_iso.
 
 use crate::distortion::pair_distortions;
-use crate::geodesic::{distance_fields_with, BaseGeodesics, DijkstraWorkspace, GeodesicSolver};
+use crate::geodesic::{
+    distance_fields_in_cache_order, distance_fields_with, BaseGeodesics, DijkstraWorkspace,
+    GeodesicSolver,
+};
 use crate::mesh::VertexId;
 use crate::Parallelism;
 use rayon::prelude::*;
@@ -211,24 +214,28 @@ fn base_index_of(target_bases: &[VertexId], n_vertices: usize) -> Vec<Option<u32
 /// Normalised target distance between the points `a` and `b` (mesh
 /// vertices): 0 when they coincide; the method's base matrix when both are
 /// target bases; else the field from the point that is not a base (the one
-/// with the lower vertex id when neither is), read at the other.
+/// with the lower vertex id when neither is), read at the other. The
+/// fields are numbered by `rank` (vertex `v` at `rank[v]`; `None`: the
+/// mesh's own numbering).
 fn pair_distance<'f>(
     a: VertexId,
     b: VertexId,
     base_of: &[Option<u32>],
     gt: &BaseGeodesics,
     field: &dyn Fn(VertexId) -> &'f [f64],
+    rank: Option<&[u32]>,
 ) -> f64 {
     if a == b {
         return 0.0;
     }
+    let at = |f: &[f64], v: VertexId| f[rank.map_or(v.idx(), |r| r[v.idx()] as usize)];
     match (base_of[a.idx()], base_of[b.idx()]) {
         (Some(i), Some(j)) => gt.get(i as usize, j as usize),
-        (None, Some(_)) => field(a)[b.idx()] / gt.diameter,
-        (Some(_), None) => field(b)[a.idx()] / gt.diameter,
+        (None, Some(_)) => at(field(a), b) / gt.diameter,
+        (Some(_), None) => at(field(b), a) / gt.diameter,
         (None, None) => {
             let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-            field(lo)[hi.idx()] / gt.diameter
+            at(field(lo), hi) / gt.diameter
         }
     }
 }
@@ -239,19 +246,21 @@ fn pair_distance<'f>(
 /// a map on the bases has exactly the base map's distances); otherwise the
 /// raw field, divided by `target_geodesics.diameter`, from the point that
 /// is not a base (the lower vertex id when neither is), read at the other.
-/// `field(v)` is the method's raw field from vertex `v` (#V values); it is
-/// asked only for points that are not bases.
+/// `field(v)` is the method's raw field from vertex `v` (#V values,
+/// numbered by `rank` as in [`pair_distance`]); it is asked only for
+/// points that are not bases.
 fn distances_with<'f>(
     points: &[VertexId],
     base_of: &[Option<u32>],
     gt: &BaseGeodesics,
     field: &dyn Fn(VertexId) -> &'f [f64],
+    rank: Option<&[u32]>,
 ) -> Vec<f64> {
     let n = points.len();
     let mut d = vec![0.0; n * n];
     for i in 0..n {
         for j in i + 1..n {
-            let x = pair_distance(points[i], points[j], base_of, gt, field);
+            let x = pair_distance(points[i], points[j], base_of, gt, field, rank);
             d[i * n + j] = x;
             d[j * n + i] = x;
         }
@@ -283,7 +292,7 @@ pub fn map_distances(
         .copied()
         .zip(distance_fields_with(solver, &off, par))
         .collect();
-    distances_with(points, &base_of, target_geodesics, &|v| &fields[&v])
+    distances_with(points, &base_of, target_geodesics, &|v| &fields[&v], None)
 }
 
 /// D_iso of a map given its target distance matrix (N × N, source-base
@@ -382,37 +391,65 @@ enum FieldRef<'f> {
 
 /// Add point j's term to the scores of the candidates `cands` of base i:
 /// `scores[k] += w · |g − scored(field(cands[k]))|`, where g = g_S(i, j)
-/// and w = w_ij (`None`: uniform, no product, as D_iso sums it).
+/// and w = w_ij (`None`: uniform, no product, as D_iso sums it). An exact
+/// field is read at `at[k]`, the candidate's index in its numbering
+/// ([`Cands`]).
 #[inline(always)]
 fn accumulate(
     scores: &mut [f64],
-    cands: &[u32],
+    cands: Cands,
     field: FieldRef,
     g: f64,
     w: Option<f64>,
     inv: f64,
 ) {
-    let pairs = scores.iter_mut().zip(cands);
     match (field, w) {
         (FieldRef::Rounded(f), None) => {
-            for (s, &v) in pairs {
+            for (s, &v) in scores.iter_mut().zip(cands.ids) {
                 *s += (g - scored(f[v as usize], inv)).abs();
             }
         }
         (FieldRef::Rounded(f), Some(w)) => {
-            for (s, &v) in pairs {
+            for (s, &v) in scores.iter_mut().zip(cands.ids) {
                 *s += w * (g - scored(f[v as usize], inv)).abs();
             }
         }
         (FieldRef::Exact(f), None) => {
-            for (s, &v) in pairs {
+            for (s, &v) in scores.iter_mut().zip(cands.at) {
                 *s += (g - scored(f[v as usize] as f32, inv)).abs();
             }
         }
         (FieldRef::Exact(f), Some(w)) => {
-            for (s, &v) in pairs {
+            for (s, &v) in scores.iter_mut().zip(cands.at) {
                 *s += w * (g - scored(f[v as usize] as f32, inv)).abs();
             }
+        }
+    }
+}
+
+/// A slice of a base's candidates: their mesh vertices (`ids`, where kept
+/// base fields are read) and their indices in the exact fields' numbering
+/// (`at`, [`GeodesicSolver::field_rank`]; equal to `ids` without one).
+/// Exact fields stay in the order they were run in: the cache order of a
+/// large mesh numbered far from locally, where a ball's vertices, scattered
+/// over the mesh's numbering, lie close together, so the N reads of a
+/// candidate's score land in few cache lines; and no field is mapped back.
+#[derive(Clone, Copy)]
+struct Cands<'c> {
+    ids: &'c [u32],
+    at: &'c [u32],
+}
+
+impl<'c> Cands<'c> {
+    fn len(&self) -> usize {
+        self.ids.len()
+    }
+
+    /// The candidates `range`.
+    fn slice(self, range: std::ops::Range<usize>) -> Cands<'c> {
+        Cands {
+            ids: &self.ids[range.clone()],
+            at: &self.at[range],
         }
     }
 }
@@ -533,6 +570,9 @@ struct State<'a> {
     weights: Option<Vec<f64>>,
     /// How a Gauss–Seidel pass computes its fields.
     speculation: Speculation,
+    /// Numbering of the exact fields (`None`: the mesh's own):
+    /// [`GeodesicSolver::field_rank`].
+    rank: Option<&'a [u32]>,
     /// Test only: every move is checked against the earlier vertex-major
     /// table's scoring.
     #[cfg(test)]
@@ -550,7 +590,21 @@ impl<'a> State<'a> {
             &self.base_of,
             self.input.target_geodesics,
             &|v| self.field_of(v),
+            self.rank,
         )
+    }
+
+    /// `v`'s index in the exact fields.
+    fn at(&self, v: usize) -> usize {
+        self.rank.map_or(v, |r| r[v] as usize)
+    }
+
+    /// Candidate vertices `ids` with their indices in the exact fields.
+    fn cands_at(&self, ids: &[u32]) -> Vec<u32> {
+        match self.rank {
+            Some(r) => ids.iter().map(|&v| r[v as usize]).collect(),
+            None => ids.to_vec(),
+        }
     }
 
     /// The field of point `v` (one of the current points; its field is
@@ -605,7 +659,11 @@ impl<'a> State<'a> {
         let mut computed = compute
             .iter()
             .copied()
-            .zip(distance_fields_with(self.input.solver, &compute, par))
+            .zip(distance_fields_in_cache_order(
+                self.input.solver,
+                &compute,
+                par,
+            ))
             .collect::<BTreeMap<_, _>>();
         for v in need {
             let f = ready
@@ -613,8 +671,9 @@ impl<'a> State<'a> {
                 .or_else(|| computed.remove(&v))
                 .expect("computed or ready");
             if self.base_of[v.idx()].is_some() {
-                self.base_fields
-                    .insert(v, f.iter().map(|&d| d as f32).collect());
+                // in the mesh's numbering, as kept base fields are
+                let rounded: Vec<f32> = (0..f.len()).map(|u| f[self.at(u)] as f32).collect();
+                self.base_fields.insert(v, rounded);
             } else {
                 self.exact.insert(v, f);
             }
@@ -681,7 +740,7 @@ impl<'a> State<'a> {
     ) -> BTreeMap<VertexId, Vec<f64>> {
         let solver = self.input.solver;
         let field = move |v: VertexId| {
-            distance_fields_with(solver, &[v], Parallelism::Sequential).remove(0)
+            distance_fields_in_cache_order(solver, &[v], Parallelism::Sequential).remove(0)
         };
         let last = self.n.min(i + 1 + GUESS_LOOK_AHEAD);
         let (fv, guess) = rayon::join(
@@ -711,7 +770,7 @@ impl<'a> State<'a> {
 
     /// The scores of base i's candidates (`cands`, [`candidates`]) against
     /// the other current points: c_i(v) · (N − 1) under the weights.
-    fn scores(&self, i: usize, cands: &[u32]) -> Vec<f64> {
+    fn scores(&self, i: usize, cands: Cands) -> Vec<f64> {
         let mut s = vec![0.0; cands.len()];
         self.add_scores(&mut [(i, cands, &mut s[..])]);
         s
@@ -720,7 +779,7 @@ impl<'a> State<'a> {
     /// [`Self::scores`] for several bases at once, into `out` (zeroed):
     /// point j outer, so each field is read once for all of them; each
     /// score still sums over j in order.
-    fn add_scores(&self, out: &mut [(usize, &[u32], &mut [f64])]) {
+    fn add_scores(&self, out: &mut [(usize, Cands, &mut [f64])]) {
         let n = self.n;
         let inv = 1.0 / self.input.target_geodesics.diameter;
         let gs = &self.input.source_geodesics.normalised;
@@ -730,7 +789,7 @@ impl<'a> State<'a> {
                 let i = *i;
                 if i != j {
                     let w = self.weights.as_ref().map(|w| w[i * n + j]);
-                    accumulate(s, cands, f, gs[i * n + j], w, inv);
+                    accumulate(s, *cands, f, gs[i * n + j], w, inv);
                 }
             }
         }
@@ -741,6 +800,11 @@ impl<'a> State<'a> {
     /// so the slices do not change them).
     fn best_move_in(&self, i: usize, ball: &[(u32, f64)], par: Parallelism) -> (VertexId, f64) {
         let cands = candidates(self.points[i], ball);
+        let at = self.cands_at(&cands);
+        let all = Cands {
+            ids: &cands,
+            at: &at,
+        };
         let threads = match par {
             Parallelism::Sequential => 1,
             Parallelism::Rayon => rayon::current_num_threads(),
@@ -748,12 +812,13 @@ impl<'a> State<'a> {
         let scores = if threads > 1 && cands.len() * self.n >= PARALLEL_SCORE_READS {
             let per = cands.len().div_ceil(threads);
             let mut s = vec![0.0; cands.len()];
-            s.par_chunks_mut(per)
-                .zip(cands.par_chunks(per))
-                .for_each(|(s, c)| self.add_scores(&mut [(i, c, s)]));
+            s.par_chunks_mut(per).enumerate().for_each(|(k, s)| {
+                let c = all.slice(k * per..k * per + s.len());
+                self.add_scores(&mut [(i, c, s)])
+            });
             s
         } else {
-            self.scores(i, &cands)
+            self.scores(i, all)
         };
         let best = pick(&cands, &scores);
         self.check_reference(i, ball, best);
@@ -780,6 +845,7 @@ impl<'a> State<'a> {
         let cands: Vec<Vec<u32>> = (0..self.n)
             .map(|i| candidates(self.points[i], &balls[i]))
             .collect();
+        let at: Vec<Vec<u32>> = cands.iter().map(|c| self.cands_at(c)).collect();
         let total: usize = cands.iter().map(Vec::len).sum();
         let threads = match par {
             Parallelism::Sequential => 1,
@@ -794,10 +860,16 @@ impl<'a> State<'a> {
             let range = b * per..((b + 1) * per).min(self.n);
             let mut scores: Vec<Vec<f64>> =
                 range.clone().map(|i| vec![0.0; cands[i].len()]).collect();
-            let mut out: Vec<(usize, &[u32], &mut [f64])> = range
+            let mut out: Vec<(usize, Cands, &mut [f64])> = range
                 .clone()
                 .zip(scores.iter_mut())
-                .map(|(i, s)| (i, &cands[i][..], &mut s[..]))
+                .map(|(i, s)| {
+                    let c = Cands {
+                        ids: &cands[i],
+                        at: &at[i],
+                    };
+                    (i, c, &mut s[..])
+                })
                 .collect();
             self.add_scores(&mut out);
             range
@@ -865,6 +937,7 @@ fn refine_until(
         fields_computed: 0,
         weights: weights(input.source_geodesics, input.radius, opts.weighting),
         speculation: speculation(),
+        rank: input.solver.field_rank(),
         #[cfg(test)]
         reference: reference::Table::new_if_enabled(nv, n),
     };
@@ -1135,9 +1208,13 @@ mod reference {
                     FieldRef::Rounded(f) => {
                         set_column(&mut self.rows, n, j, inv, f.iter().copied())
                     }
-                    FieldRef::Exact(f) => {
-                        set_column(&mut self.rows, n, j, inv, f.iter().map(|&d| d as f32))
-                    }
+                    FieldRef::Exact(f) => set_column(
+                        &mut self.rows,
+                        n,
+                        j,
+                        inv,
+                        (0..f.len()).map(|v| f[st.at(v)] as f32),
+                    ),
                 }
                 self.of[j] = Some(p);
             }
@@ -1404,6 +1481,69 @@ mod tests {
             "dog0→dog3: guessed fields taken {}, dropped {}",
             guesses.0, guesses.1
         );
+    }
+
+    #[test]
+    fn fields_kept_in_a_cache_order_refine_as_the_mesh_order_did() {
+        // the target graph given a cache order (the reverse of RCM, so
+        // that nearly every vertex's index changes): the exact fields are
+        // then kept and read in that numbering; every refinement and
+        // polish must come out as with the fields in the mesh's own
+        let CreaturePair {
+            pt,
+            source_sample,
+            source_geodesics,
+            target_sample,
+            kept,
+            computed,
+            start,
+        } = creature_pair();
+        let own = GeodesicSolver::dijkstra(&pt.adjacency);
+        assert!(own.field_rank().is_none());
+        let mut order = crate::geometry::rcm_order(&pt.adjacency);
+        order.reverse();
+        let ordered = pt.adjacency.with_cache_order(order);
+        let renumbered = GeodesicSolver::dijkstra(&ordered);
+        let rank = renumbered.field_rank().expect("given one");
+        assert!(rank.iter().enumerate().filter(|&(v, &r)| v != r as usize).count() > rank.len() / 2);
+        let mut candidate = start.clone();
+        for v in candidate.iter_mut().step_by(8) {
+            *v = VertexId(*pt.adjacency.row(v.idx()).0.iter().max().unwrap());
+        }
+        let mut moved = 0;
+        for gt in [&computed, &kept] {
+            let input = |solver| RefineInput {
+                solver,
+                target_bases: &target_sample.bases,
+                target_geodesics: gt,
+                source_geodesics: &source_geodesics,
+                start: &start,
+                radius: source_sample.radius,
+            };
+            for par in [Parallelism::Sequential, Parallelism::Rayon] {
+                for schedule in [Schedule::Jacobi, Schedule::GaussSeidel] {
+                    let o = RefineOptions {
+                        schedule,
+                        ..Default::default()
+                    };
+                    let what = format!("{schedule:?}, kept {}, {par:?}", gt.fields.is_some());
+                    let want = refine(input(&own), &o, par);
+                    // the scoring also checked against the table (which
+                    // reads the fields through their numbering)
+                    let got = scoring(true, || refine(input(&renumbered), &o, par));
+                    assert_same(&want, &got, &what);
+                    moved += want.moved;
+                }
+                let o = RefineOptions::default();
+                let want = adopt(input(&own), &candidate, &o, par);
+                let got = adopt(input(&renumbered), &candidate, &o, par);
+                assert_eq!(want.is_some(), got.is_some());
+                if let (Some(w), Some(g)) = (&want, &got) {
+                    assert_same(w, g, "adopt");
+                }
+            }
+        }
+        assert!(moved > 0, "nothing moved");
     }
 
     #[test]

@@ -481,6 +481,31 @@ pub fn map_fields<T: Send>(
     par: Parallelism,
     f: impl Fn(usize, &[f64]) -> T + Sync,
 ) -> Vec<T> {
+    fields_by(adj, sources, par, true, f)
+}
+
+/// [`map_fields`], each field handed to `f` in the numbering it was run
+/// in: `adj`'s [`Adjacency::cache_order`] when it has one (the distance
+/// to original vertex `v` is then `field[rank[v]]`), else `adj`'s own.
+/// The same distances, without the map back (one gather of #V per field)
+/// for callers that read a field at few vertices ([`crate::refine`]).
+pub fn map_fields_in_cache_order<T: Send>(
+    adj: &Adjacency,
+    sources: &[u32],
+    par: Parallelism,
+    f: impl Fn(usize, &[f64]) -> T + Sync,
+) -> Vec<T> {
+    fields_by(adj, sources, par, false, f)
+}
+
+/// [`map_fields`] (`map_back`) or [`map_fields_in_cache_order`].
+fn fields_by<T: Send>(
+    adj: &Adjacency,
+    sources: &[u32],
+    par: Parallelism,
+    map_back: bool,
+    f: impl Fn(usize, &[f64]) -> T + Sync,
+) -> Vec<T> {
     let lanes = default_lanes();
     // A batch is one thread's work: with fewer sources than a full batch
     // per thread, batches would leave a core idle (and run part-empty
@@ -493,10 +518,13 @@ pub fn map_fields<T: Send>(
         Parallelism::Sequential => 1,
         Parallelism::Rayon => rayon::current_num_threads().max(1),
     };
-    if lanes < 4 || sources.len() < threads * (lanes + 1) || adj.n_vertices() > MAX_LANE_VERTICES {
-        return map_fields_with(adj, sources, par, 0, SimdKind::Dispatch, f);
-    }
-    map_fields_with(adj, sources, par, lanes, SimdKind::Dispatch, f)
+    let lanes =
+        if lanes < 4 || sources.len() < threads * (lanes + 1) || adj.n_vertices() > MAX_LANE_VERTICES {
+            0
+        } else {
+            lanes
+        };
+    map_fields_numbered(adj, sources, par, lanes, SimdKind::Dispatch, map_back, f)
 }
 
 /// The sources one thread's call of [`map_fields`] needs to run them all
@@ -558,6 +586,7 @@ fn run_batches<T: Send>(
 
 /// [`map_fields`] with `lanes` sources beside each head (a multiple of
 /// the SIMD width; 0: every field by the scalar Dijkstra) and a given SIMD.
+#[cfg(test)]
 pub(crate) fn map_fields_with<T: Send>(
     adj: &Adjacency,
     sources: &[u32],
@@ -566,13 +595,28 @@ pub(crate) fn map_fields_with<T: Send>(
     simd_kind: SimdKind,
     f: impl Fn(usize, &[f64]) -> T + Sync,
 ) -> Vec<T> {
+    map_fields_numbered(adj, sources, par, lanes, simd_kind, true, f)
+}
+
+/// [`map_fields_with`], each field mapped back to `adj`'s own numbering
+/// (`map_back`) or left in its cache order ([`map_fields_in_cache_order`]).
+fn map_fields_numbered<T: Send>(
+    adj: &Adjacency,
+    sources: &[u32],
+    par: Parallelism,
+    lanes: usize,
+    simd_kind: SimdKind,
+    map_back: bool,
+    f: impl Fn(usize, &[f64]) -> T + Sync,
+) -> Vec<T> {
     // in the graph's cache order when it has one (module docs of
     // `super::dijkstra`, "Renumbering"), each field mapped back for `f`
+    // unless the caller reads it in that order
     let renumbered: Vec<u32>;
     let (adj, back, sources) = match adj.cache_order() {
         Some(c) => {
             renumbered = sources.iter().map(|&s| c.rank[s as usize]).collect();
-            (&c.graph, Some(&c.rank[..]), &renumbered[..])
+            (&c.graph, map_back.then_some(&c.rank[..]), &renumbered[..])
         }
         None => (adj, None, sources),
     };

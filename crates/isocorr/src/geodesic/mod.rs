@@ -255,6 +255,37 @@ pub fn distance_fields_with(
     }
 }
 
+/// [`distance_fields_with`], each field in the numbering it was run in,
+/// [`GeodesicSolver::field_rank`]: the distance from `sources[k]` to
+/// vertex `v` is `fields[k][rank[v]]` (`fields[k][v]` when the rank is
+/// `None`). The same distances, bit for bit, without mapping each field
+/// back to the mesh's numbering; and a ball's vertices, near each other on
+/// the surface, lie near each other in it.
+pub fn distance_fields_in_cache_order(
+    solver: &GeodesicSolver,
+    sources: &[VertexId],
+    par: Parallelism,
+) -> Vec<Vec<f64>> {
+    if solver.method() == Method::EdgeDijkstra {
+        return lanes::map_fields_in_cache_order(solver.adj, &vertex_ids(sources), par, |_, f| {
+            f.to_vec()
+        });
+    }
+    distance_fields_with(solver, sources, par)
+}
+
+impl GeodesicSolver<'_> {
+    /// The numbering of [`distance_fields_in_cache_order`]'s fields:
+    /// `rank[v]` is mesh vertex `v`'s index in them (the edge graph's
+    /// [`Adjacency::cache_order`]), `None` when they are in the mesh's own.
+    pub fn field_rank(&self) -> Option<&[u32]> {
+        match self.method() {
+            Method::EdgeDijkstra => self.adj.cache_order().map(|c| &c.rank[..]),
+            Method::FastMarching => None,
+        }
+    }
+}
+
 /// The raw vertex indices of `ids`.
 fn vertex_ids(ids: &[VertexId]) -> Vec<u32> {
     ids.iter().map(|v| v.0).collect()
