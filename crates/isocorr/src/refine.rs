@@ -395,14 +395,7 @@ enum FieldRef<'f> {
 /// field is read at `at[k]`, the candidate's index in its numbering
 /// ([`Cands`]).
 #[inline(always)]
-fn accumulate(
-    scores: &mut [f64],
-    cands: Cands,
-    field: FieldRef,
-    g: f64,
-    w: Option<f64>,
-    inv: f64,
-) {
+fn accumulate(scores: &mut [f64], cands: Cands, field: FieldRef, g: f64, w: Option<f64>, inv: f64) {
     match (field, w) {
         (FieldRef::Rounded(f), None) => {
             for (s, &v) in scores.iter_mut().zip(cands.ids) {
@@ -1505,7 +1498,13 @@ mod tests {
         let ordered = pt.adjacency.with_cache_order(order);
         let renumbered = GeodesicSolver::dijkstra(&ordered);
         let rank = renumbered.field_rank().expect("given one");
-        assert!(rank.iter().enumerate().filter(|&(v, &r)| v != r as usize).count() > rank.len() / 2);
+        assert!(
+            rank.iter()
+                .enumerate()
+                .filter(|&(v, &r)| v != r as usize)
+                .count()
+                > rank.len() / 2
+        );
         let mut candidate = start.clone();
         for v in candidate.iter_mut().step_by(8) {
             *v = VertexId(*pt.adjacency.row(v.idx()).0.iter().max().unwrap());

@@ -342,7 +342,8 @@ impl DijkstraWorkspace {
     fn run_full(&mut self, adj: &Adjacency, source: u32, queue: Queue) {
         self.processed = 0;
         self.state.clear();
-        self.state.resize(adj.n_vertices(), [f64::INFINITY, f64::NAN]);
+        self.state
+            .resize(adj.n_vertices(), [f64::INFINITY, f64::NAN]);
         self.state[source as usize][0] = 0.0;
         match queue.usable(adj) {
             Queue::Heap { scale } => self.full_heap(adj, source, scale),
@@ -458,7 +459,8 @@ impl DijkstraWorkspace {
         self.run_full(&c.graph, c.rank[source as usize], queue);
         let state = &self.state;
         self.out.clear();
-        self.out.extend(c.rank.iter().map(|&r| state[r as usize][0]));
+        self.out
+            .extend(c.rank.iter().map(|&r| state[r as usize][0]));
         &self.out
     }
 

@@ -518,12 +518,14 @@ fn fields_by<T: Send>(
         Parallelism::Sequential => 1,
         Parallelism::Rayon => rayon::current_num_threads().max(1),
     };
-    let lanes =
-        if lanes < 4 || sources.len() < threads * (lanes + 1) || adj.n_vertices() > MAX_LANE_VERTICES {
-            0
-        } else {
-            lanes
-        };
+    let lanes = if lanes < 4
+        || sources.len() < threads * (lanes + 1)
+        || adj.n_vertices() > MAX_LANE_VERTICES
+    {
+        0
+    } else {
+        lanes
+    };
     map_fields_numbered(adj, sources, par, lanes, SimdKind::Dispatch, map_back, f)
 }
 
