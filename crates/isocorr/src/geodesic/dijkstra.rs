@@ -14,7 +14,10 @@
 //! subdivided or shuffled file: [`Adjacency::cache_order`]), a reverse
 //! Cuthill–McKee renumbering in which a vertex's neighbours lie close in
 //! memory, and are mapped back to the mesh's numbering (one gather of #V
-//! distances per field). The distances are the same floats, bit for bit:
+//! distances per field), unless the caller keeps them in that order
+//! ([`super::distance_fields_in_cache_order`]: the refinement, which reads
+//! each field at a few vertices). The distances are the same floats, bit
+//! for bit:
 //! D(v) is the least left-to-right rounded sum fl(…fl(0 + w₁)… + w_k)
 //! over the edge paths to v, a property of the weighted graph alone,
 //! which the renumbering keeps edge for edge (each row's lengths are
@@ -140,7 +143,9 @@ fn pack(d: f64, v: u32) -> u64 {
 
 /// Reusable buffers for repeated Dijkstra runs on one mesh. Between runs
 /// only the touched entries are reset, so a small truncated search costs
-/// time proportional to what it reaches, not to the mesh size.
+/// time proportional to what it reaches, not to the mesh size. Full
+/// fields run in their own kernel on their own buffer (`state`, made on
+/// first use), so a workspace that runs both holds 32 B per vertex.
 #[derive(Debug, Clone)]
 pub struct DijkstraWorkspace {
     dist: Vec<f64>,
