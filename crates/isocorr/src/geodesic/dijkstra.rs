@@ -144,10 +144,15 @@ fn pack(d: f64, v: u32) -> u64 {
 /// Reusable buffers for repeated Dijkstra runs on one mesh. Between runs
 /// only the touched entries are reset, so a small truncated search costs
 /// time proportional to what it reaches, not to the mesh size. Full
-/// fields run in their own kernel on their own buffer (`state`, made on
-/// first use), so a workspace that runs both holds 32 B per vertex.
+/// fields run in their own kernel on their own buffer (`state`); each
+/// kernel's buffers are made on its first run, so a workspace that runs
+/// only full fields (the lanes' heads, the base geodesics of a large mesh)
+/// holds 16 B per vertex, one that runs both 32 B.
 #[derive(Debug, Clone)]
 pub struct DijkstraWorkspace {
+    /// Vertices of the mesh the truncated kernel's buffers are for.
+    n: usize,
+    /// The truncated kernel's distances (empty before its first run).
     dist: Vec<f64>,
     /// Nearest-source label per vertex (multi-source runs only).
     label: Vec<u32>,
@@ -160,7 +165,8 @@ pub struct DijkstraWorkspace {
     /// Cyclic bucket queue (see [`Queue::Buckets`]).
     buckets: Vec<Vec<u32>>,
     /// Distance at which each vertex was last processed (bucket queue);
-    /// NaN when not processed since its last improvement.
+    /// NaN when not processed since its last improvement (empty before the
+    /// truncated kernel's first run).
     done: Vec<f64>,
     /// How many times the last run processed (relaxed the edges of) a
     /// vertex: #reached when no vertex was processed twice.
@@ -176,15 +182,16 @@ pub struct DijkstraWorkspace {
 }
 
 impl DijkstraWorkspace {
-    /// Buffers for a mesh of `n` vertices.
+    /// Buffers for a mesh of `n` vertices (made on first use).
     pub fn new(n: usize) -> Self {
         DijkstraWorkspace {
-            dist: vec![f64::INFINITY; n],
+            n,
+            dist: Vec::new(),
             label: Vec::new(),
             touched: Vec::new(),
             heap: BinaryHeap::new(),
             buckets: Vec::new(),
-            done: vec![f64::NAN; n],
+            done: Vec::new(),
             processed: 0,
             state: Vec::new(),
             out: Vec::new(),
@@ -192,7 +199,12 @@ impl DijkstraWorkspace {
     }
 
     fn reset(&mut self) {
-        if self.touched.len() * 4 > self.dist.len() {
+        if self.dist.len() != self.n {
+            // the truncated kernel's first run
+            self.dist = vec![f64::INFINITY; self.n];
+            self.done = vec![f64::NAN; self.n];
+            self.touched.clear();
+        } else if self.touched.len() * 4 > self.dist.len() {
             self.dist.fill(f64::INFINITY);
             self.done.fill(f64::NAN);
         } else {
