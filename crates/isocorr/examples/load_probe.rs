@@ -4,12 +4,12 @@
 //!
 //! ```text
 //! cargo run --release -p isocorr --example load_probe -- MESH [REPS]
-//! cargo run --release -p isocorr --example load_probe -- --loop plain|fast|prepare MESH N
+//! cargo run --release -p isocorr --example load_probe -- --loop plain|fast|parse|prepare MESH N
 //! cargo run --release -p isocorr --example load_probe -- --write MESH DIR
 //! ```
 //!
 //! `--loop` reads, parses and validates MESH N times the plain way (the
-//! readers and validation without their fast paths) or the usual way (`prepare`: PreparedMesh::new N times), and
+//! readers and validation without their fast paths) or the usual way, or only parses it (`parse`: the fast paths, no validation; `prepare`: PreparedMesh::new N times), and
 //! nothing else: for `perf stat -e task-clock`, which counts CPU time and
 //! so is steadier than wall time on a busy machine. `--write` writes MESH
 //! as DIR/mesh.obj, mesh-le.ply, mesh-be.ply and mesh-ascii.ply, for timing
@@ -70,7 +70,9 @@ fn main() {
         }
         for _ in 0..n {
             let bytes = std::fs::read(path).expect("read");
-            std::hint::black_box(if args[1] == "plain" {
+            std::hint::black_box(if args[1] == "parse" {
+                parse_bytes(&bytes, format).expect("parse")
+            } else if args[1] == "plain" {
                 let m = parse_bytes_plain(&bytes, format).expect("parse").0;
                 validate_plain(m, &opts).expect("valid").0
             } else {

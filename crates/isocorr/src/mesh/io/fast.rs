@@ -253,8 +253,11 @@ pub(super) fn obj(bytes: &[u8]) -> Option<TriMesh> {
         return None;
     }
     let mut c = Cursor { b: bytes, pos: 0 };
-    let mut positions: Vec<[f64; 3]> = Vec::new();
-    let mut faces: Vec<[u32; 3]> = Vec::new();
+    // sized up front: grown by doubling, the two arrays were copied and
+    // their fresh pages faulted in again, ≈ a fifth of the parse on dog0
+    let (nv, nf) = obj_statement_counts(bytes);
+    let mut positions: Vec<[f64; 3]> = Vec::with_capacity(nv);
+    let mut faces: Vec<[u32; 3]> = Vec::with_capacity(nf);
     let mut corners = Vec::with_capacity(8);
     while c.next_content_line() {
         match c.token()? {
@@ -286,6 +289,28 @@ pub(super) fn obj(bytes: &[u8]) -> Option<TriMesh> {
         return None;
     }
     Some(TriMesh { positions, faces })
+}
+
+/// How many lines start with `v ` and with `f ` (no leading blanks, a
+/// space or tab after the keyword): the vertex and face counts of the
+/// files OBJ writers produce, used only as capacities. Line ends are
+/// found with `position`, which the compiler turns into a fast byte
+/// search; a byte-by-byte count of the two keywords cost more than the
+/// regrowth it saves.
+pub(super) fn obj_statement_counts(b: &[u8]) -> (usize, usize) {
+    let (mut v, mut f) = (0usize, 0usize);
+    let mut i = 0;
+    while i + 1 < b.len() {
+        if matches!(b[i + 1], b' ' | b'\t') {
+            v += (b[i] == b'v') as usize;
+            f += (b[i] == b'f') as usize;
+        }
+        match b[i..].iter().position(|&c| c == b'\n') {
+            Some(k) => i += k + 1,
+            None => break,
+        }
+    }
+    (v, f)
 }
 
 impl Cursor<'_> {

@@ -928,3 +928,52 @@ fn fast_paths_agree_with_the_plain_ones_on_the_fuzz_corpus() {
     );
     eprintln!("{inputs} inputs: {fast_read} read fast, {fast_checked} validated fast");
 }
+
+/// The OBJ fast path sizes its arrays from a count of `v ` / `f ` lines:
+/// on files as writers produce them the count is exact, so the arrays are
+/// never regrown (capacity = length), and the mesh is the one the same
+/// mesh's OFF gives; a malformed line still names the file and the line.
+#[test]
+fn obj_is_sized_up_front_and_reads_as_its_off_twin() {
+    let mut meshes = vec![(
+        "creature".to_string(),
+        synth::creature(&synth::Pose::numbered(3)),
+    )];
+    for path in real_files() {
+        let bytes = std::fs::read(&path).unwrap();
+        let format = Format::from_extension(&path).unwrap();
+        meshes.push((
+            path.display().to_string(),
+            parse_bytes(&bytes, format).unwrap(),
+        ));
+    }
+    for (name, m) in &meshes {
+        let obj = to_obj(m);
+        assert_eq!(
+            fast::obj_statement_counts(&obj),
+            (m.n_vertices(), m.n_faces()),
+            "{name}"
+        );
+        let read = fast::obj(&obj).unwrap_or_else(|| panic!("{name}: fast path refused"));
+        assert_eq!(read.positions.capacity(), read.positions.len(), "{name}");
+        assert_eq!(read.faces.capacity(), read.faces.len(), "{name}");
+        let stem = name.rsplit('/').next().unwrap();
+        let as_obj = load(&format!("{stem}-twin.obj"), &obj).unwrap();
+        let as_off = load(&format!("{stem}-twin.off"), &to_off(m)).unwrap();
+        assert_same_bits(&as_obj.mesh, &as_off.mesh, name);
+        assert_eq!(as_obj.topology, as_off.topology, "{name}");
+    }
+    // a statement the counts see but the reader refuses: the plain
+    // reader's error, with the file and the line
+    let bad = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 x\n";
+    let p = tmp_file("bad-face.obj", bad.as_bytes());
+    let e = read_mesh(&p, &LoadOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("bad-face.obj"), "{e}");
+    match e.kind {
+        MeshErrorKind::Syntax { loc, .. } => assert_eq!(loc.line, Some(6)),
+        other => panic!("{other:?}"),
+    }
+    // a leading line, vt/vn and tabs: counted as their statements
+    let dressed = "v\t0 0 0\nvt 0 0\nvn 0 0 1\nv 1 0 0\n v 0 1 0\nf 1 2 3\nf\t1 3 2\n";
+    assert_eq!(fast::obj_statement_counts(dressed.as_bytes()), (2, 2));
+}
