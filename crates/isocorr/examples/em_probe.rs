@@ -6,7 +6,13 @@
 //!
 //! ```text
 //! cargo run --release -p isocorr --example em_probe -- SOURCE TARGET BASES OUT
+//! cargo run --release -p isocorr --example em_probe -- --e-step NS NT REPS
 //! ```
+//!
+//! `--e-step` times only the E-step, on one thread, on random planar
+//! geodesics of NS and NT points under a complete many-to-one map (the
+//! shape of EM's E-steps at NS bases, without preparing a mesh pair):
+//! best of REPS, and the plain E-step once to check the result.
 
 use isocorr::assign::min_cost_assignment;
 use isocorr::em::{distortion_cost, distortion_cost_plain, refine_fixed, Sums};
@@ -29,8 +35,65 @@ fn best_of(reps: usize, mut f: impl FnMut()) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// Distances between `n` pseudo-random points of the unit square, over
+/// 1.5 (in [0, 1], like normalised geodesics).
+fn planar_geodesics(n: usize, seed: u64) -> isocorr::geodesic::BaseGeodesics {
+    let mut s = seed;
+    let mut rnd = || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let pts: Vec<[f64; 2]> = (0..n).map(|_| [rnd(), rnd()]).collect();
+    let normalised = pts
+        .iter()
+        .flat_map(|p| {
+            pts.iter()
+                .map(move |q| (p[0] - q[0]).hypot(p[1] - q[1]) / 1.5)
+        })
+        .collect();
+    isocorr::geodesic::BaseGeodesics {
+        n,
+        normalised,
+        diameter: 1.0,
+        fields: None,
+    }
+}
+
+fn e_step_only(args: &[String]) {
+    let [ns, nt, reps] = args else {
+        eprintln!("usage: em_probe --e-step NS NT REPS");
+        std::process::exit(2);
+    };
+    let (ns, nt, reps): (usize, usize, usize) = (
+        ns.parse().expect("NS"),
+        nt.parse().expect("NT"),
+        reps.parse().expect("REPS"),
+    );
+    let (gs, gt) = (planar_geodesics(ns, 1), planar_geodesics(nt, 2));
+    let pairs: Vec<(usize, usize)> = (0..ns).map(|i| (i, (i * 7 + 3) % nt)).collect();
+    let mut cost = None;
+    let ms = best_of(reps, || {
+        cost = Some(distortion_cost(&gs, &gt, &pairs, Parallelism::Sequential))
+    });
+    let terms = (ns * nt * ns) as f64;
+    println!(
+        "E-step {ns} x {nt}, |phi| {ns}: {ms:.0} ms on one thread ({:.2e} |a - b| per second)",
+        terms / ms * 1e3
+    );
+    if std::env::var_os("EM_PROBE_CHECK").is_some() {
+        let plain = distortion_cost_plain(&gs, &gt, &pairs);
+        assert_eq!(cost.as_ref(), Some(&plain), "fast and plain E-steps differ");
+        println!("same as the plain E-step");
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().map(String::as_str) == Some("--e-step") {
+        return e_step_only(&args[1..]);
+    }
     let [a, b, n, out] = args.as_slice() else {
         eprintln!("usage: em_probe SOURCE TARGET BASES OUT");
         std::process::exit(2);

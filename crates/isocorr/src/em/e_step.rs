@@ -88,6 +88,12 @@ const ROW_BLOCK: usize = 32;
 /// 2 MiB per core here).
 const COL_BLOCK: usize = 128;
 
+/// Chunks of eight pairs per slice of [`L1Block`]: a slice of a target
+/// row is 4 KiB, of [`COL_BLOCK`] target rows 512 KiB (in L2 for any |φ|;
+/// without slices, at |φ| = 3000, the 128 rows were 3 MiB and streamed
+/// from L3 for every pair of source rows).
+const K_BLOCK: usize = 64;
+
 /// The gathered tables of [`distortion_cost`]: `a` (|S| × |φ|), `b`
 /// (|T| × |φ|) and, per source base, the index of its own pair
 /// (`usize::MAX` when it has none).
@@ -187,48 +193,71 @@ impl WithSimd for L1Block<'_> {
             l.iter().sum::<f64>() + tail
         };
         let zero = simd.splat_f64s(0.0);
+        // The accumulators of a row block × column block of entries, kept
+        // between slices of K_BLOCK chunks: each lane still adds its terms
+        // in order (a slice ends, its partial sums wait here, the next
+        // slice adds on), but the slice of the target rows being read
+        // (COL_BLOCK × 8 · K_BLOCK doubles) stays in L2 and the two source
+        // rows' slices in L1 whatever |φ|. Rows and columns are padded by
+        // one for the duplicate entries of an odd row or column count.
+        let kb = K_BLOCK;
+        let tw = COL_BLOCK.min(rb) + 1;
+        let mut tile = vec![zero; (ra + 1) * tw * per];
         for j0 in (0..rb).step_by(COL_BLOCK) {
             let j1 = (j0 + COL_BLOCK).min(rb);
-            let mut i = 0;
-            while i < ra {
-                let i2 = i + 1 < ra;
-                let (x0, x1) = (&a[i * k..(i + 1) * k], &a[(i + i2 as usize) * k..][..k]);
-                let (x0h, _) = S::as_simd_f64s(&x0[..chunks * 8]);
-                let (x1h, _) = S::as_simd_f64s(&x1[..chunks * 8]);
-                let mut j = j0;
-                while j < j1 {
-                    let j2 = j + 1 < j1;
-                    let (y0, y1) = (&b[j * k..(j + 1) * k], &b[(j + j2 as usize) * k..][..k]);
-                    let (y0h, _) = S::as_simd_f64s(&y0[..chunks * 8]);
-                    let (y1h, _) = S::as_simd_f64s(&y1[..chunks * 8]);
-                    let mut acc = [[zero; 8]; 4];
-                    for c in 0..chunks {
-                        for h in 0..per {
-                            let v = c * per + h;
-                            let (p0, p1, q0, q1) = (x0h[v], x1h[v], y0h[v], y1h[v]);
-                            acc[0][h] =
-                                simd.add_f64s(acc[0][h], simd.abs_f64s(simd.sub_f64s(p0, q0)));
-                            acc[1][h] =
-                                simd.add_f64s(acc[1][h], simd.abs_f64s(simd.sub_f64s(p0, q1)));
-                            acc[2][h] =
-                                simd.add_f64s(acc[2][h], simd.abs_f64s(simd.sub_f64s(p1, q0)));
-                            acc[3][h] =
-                                simd.add_f64s(acc[3][h], simd.abs_f64s(simd.sub_f64s(p1, q1)));
+            tile.iter_mut().for_each(|v| *v = zero);
+            for c0 in (0..chunks).step_by(kb) {
+                let c1 = (c0 + kb).min(chunks);
+                let mut i = 0;
+                while i < ra {
+                    let i1 = i + (i + 1 < ra) as usize;
+                    let (x0h, _) = S::as_simd_f64s(&a[i * k..][c0 * 8..c1 * 8]);
+                    let (x1h, _) = S::as_simd_f64s(&a[i1 * k..][c0 * 8..c1 * 8]);
+                    let mut j = j0;
+                    while j < j1 {
+                        let jn = j + (j + 1 < j1) as usize;
+                        let (y0h, _) = S::as_simd_f64s(&b[j * k..][c0 * 8..c1 * 8]);
+                        let (y1h, _) = S::as_simd_f64s(&b[jn * k..][c0 * 8..c1 * 8]);
+                        let at = |r: usize, q: usize| (r * tw + q) * per;
+                        let cells = [
+                            at(i, j - j0),
+                            at(i, j - j0 + 1),
+                            at(i + 1, j - j0),
+                            at(i + 1, j - j0 + 1),
+                        ];
+                        let mut acc = [[zero; 8]; 4];
+                        for (e, &o) in cells.iter().enumerate() {
+                            acc[e][..per].copy_from_slice(&tile[o..o + per]);
                         }
-                    }
-                    out[i * rb + j] = finish(lanes_of!(acc[0]), x0, y0);
-                    if j2 {
-                        out[i * rb + j + 1] = finish(lanes_of!(acc[1]), x0, y1);
-                    }
-                    if i2 {
-                        out[(i + 1) * rb + j] = finish(lanes_of!(acc[2]), x1, y0);
-                        if j2 {
-                            out[(i + 1) * rb + j + 1] = finish(lanes_of!(acc[3]), x1, y1);
+                        for c in 0..c1 - c0 {
+                            for h in 0..per {
+                                let v = c * per + h;
+                                let (p0, p1, q0, q1) = (x0h[v], x1h[v], y0h[v], y1h[v]);
+                                acc[0][h] =
+                                    simd.add_f64s(acc[0][h], simd.abs_f64s(simd.sub_f64s(p0, q0)));
+                                acc[1][h] =
+                                    simd.add_f64s(acc[1][h], simd.abs_f64s(simd.sub_f64s(p0, q1)));
+                                acc[2][h] =
+                                    simd.add_f64s(acc[2][h], simd.abs_f64s(simd.sub_f64s(p1, q0)));
+                                acc[3][h] =
+                                    simd.add_f64s(acc[3][h], simd.abs_f64s(simd.sub_f64s(p1, q1)));
+                            }
                         }
+                        for (e, &o) in cells.iter().enumerate() {
+                            tile[o..o + per].copy_from_slice(&acc[e][..per]);
+                        }
+                        j += 2;
                     }
-                    j += 2;
+                    i += 2;
                 }
-                i += 2;
+            }
+            for i in 0..ra {
+                let x = &a[i * k..(i + 1) * k];
+                for j in j0..j1 {
+                    let o = (i * tw + j - j0) * per;
+                    out[i * rb + j] =
+                        finish(lanes_of!(tile[o..o + per]), x, &b[j * k..(j + 1) * k]);
+                }
             }
         }
     }
@@ -357,6 +386,24 @@ mod tests {
                     assert!(same, "{ns}×{nt}, |φ| = {}: not bit-identical", pairs.len());
                 }
             }
+        }
+        // complete maps with |φ| over several slices of K_BLOCK chunks
+        // (a partial last slice, a tail of |φ| mod 8), across a column
+        // block, odd row and column counts
+        for (ns, nt) in [
+            (2 * K_BLOCK * 8 + 8 * 5 + 3, 3),
+            (K_BLOCK * 8 + 9, COL_BLOCK + 5),
+        ] {
+            let (gs, gt) = (random_geodesics(ns, 7), random_geodesics(nt, 8));
+            let pairs: Vec<(usize, usize)> = (0..ns).map(|i| (i, (i * 5 + 1) % nt)).collect();
+            let plain = distortion_cost_plain(&gs, &gt, &pairs);
+            let fast = distortion_cost(&gs, &gt, &pairs, Parallelism::Rayon);
+            let same = fast
+                .data
+                .iter()
+                .zip(&plain.data)
+                .all(|(x, y)| x.to_bits() == y.to_bits());
+            assert!(same, "{ns}×{nt}, |φ| = {ns}: not bit-identical");
         }
         // a complete many-to-one map on a built-in pair
         let (ps, pt) = (Prepared::creature(1), Prepared::creature(3));
