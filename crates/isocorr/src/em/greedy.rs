@@ -120,7 +120,7 @@ pub fn refine_fixed(
             }
             target_of[i] = tn;
             settled.moved(gt, i, tj, tn);
-            table.set(gt, i, tn);
+            table.set(i, tn);
             changed = true;
             for (sp, t) in target_of.iter_mut().enumerate() {
                 if sp != i && !is_fixed(sp) && *t == tn {
@@ -128,7 +128,7 @@ pub fn refine_fixed(
                     if ds[0] < ds[1] - EPS {
                         *t = tj;
                         settled.moved(gt, sp, tn, tj);
-                        table.set(gt, sp, tj);
+                        table.set(sp, tj);
                     }
                 }
             }
@@ -237,18 +237,30 @@ const LANES: usize = 8;
 
 /// `g_T(t, m_l)` for every target base t and every pair (l, m_l) of a
 /// complete map, row-major by t (|T| × |S|): row t is what d_iso(·, t)
-/// reads, contiguous. Kept equal to the current map by [`Gathered::set`].
-struct Gathered {
+/// reads, contiguous. Kept equal to the current map row by row, when a row
+/// is read: [`Gathered::set`] only logs the move, and a row takes the
+/// moves logged since it was last read just before it is summed. Written
+/// at once, a move was one element in each of |T| rows, |T| cache lines
+/// apart (≈ 4 % of a match at 3000 bases); now each move is written only
+/// into the rows read after it, while they are read anyway. The values
+/// summed are the same: g_T is exactly symmetric, so `g_T(t, m)` read from
+/// row t is `g_T(m, t)` of row m.
+struct Gathered<'g> {
+    gt: &'g BaseGeodesics,
     ns: usize,
     data: Vec<f64>,
+    /// Moves in order: (source l, its new target m).
+    log: Vec<(u32, u32)>,
+    /// Per target row: how many of `log`'s moves it holds.
+    applied: Vec<usize>,
     arch: Arch,
     /// Sum with [`SumsOf8`]'s SIMD path where the machine has it (else
     /// its scalar loop).
     simd: bool,
 }
 
-impl Gathered {
-    fn new(gt: &BaseGeodesics, target_of: &[usize]) -> Self {
+impl<'g> Gathered<'g> {
+    fn new(gt: &'g BaseGeodesics, target_of: &[usize]) -> Self {
         let ns = target_of.len();
         let mut data = vec![0.0; gt.n * ns];
         for (t, row) in data.chunks_exact_mut(ns.max(1)).enumerate().take(gt.n) {
@@ -258,25 +270,44 @@ impl Gathered {
             }
         }
         Gathered {
+            gt,
             ns,
             data,
+            log: Vec::new(),
+            applied: vec![0; gt.n],
             arch: Arch::new(),
             simd: true,
         }
     }
 
-    /// Source `l` now maps to `m`: column l becomes `g_T(·, m)` (row m of
-    /// the symmetric matrix).
-    fn set(&mut self, gt: &BaseGeodesics, l: usize, m: usize) {
-        for (t, &g) in gt.row(m).iter().enumerate() {
-            self.data[t * self.ns + l] = g;
+    /// Source `l` now maps to `m`: column l becomes `g_T(·, m)`, in each
+    /// row when it is next read.
+    fn set(&mut self, l: usize, m: usize) {
+        self.log.push((l as u32, m as u32));
+    }
+
+    /// Bring row `t` up to the current map.
+    #[inline]
+    fn refresh(&mut self, t: usize) {
+        let done = self.applied[t];
+        if done == self.log.len() {
+            return;
         }
+        let g = self.gt.row(t);
+        let row = &mut self.data[t * self.ns..(t + 1) * self.ns];
+        for &(l, m) in &self.log[done..] {
+            row[l as usize] = g[m as usize];
+        }
+        self.applied[t] = self.log.len();
     }
 
     /// `out[q] = d_iso(s, targets[q])` under the map, `rs` = row s of the
     /// source geodesics: Σ over l ≠ s in order of |g_S(s, l) − g_T(t, m_l)|
     /// over |S| − 1, as [`crate::distortion::d_iso`] adds them.
-    fn d_iso_many(&self, rs: &[f64], s: usize, targets: &[usize], out: &mut Vec<f64>) {
+    fn d_iso_many(&mut self, rs: &[f64], s: usize, targets: &[usize], out: &mut Vec<f64>) {
+        for &t in targets {
+            self.refresh(t);
+        }
         let ns = self.ns;
         out.clear();
         let count = ns - 1;
@@ -588,17 +619,24 @@ mod tests {
         let (gs, gt) = (ps.base_geodesics(&ss), pt.base_geodesics(&st));
         let mut map: Vec<usize> = (0..gs.n).map(|i| (i * 7 + 2) % gt.n).collect();
         let mut table = Gathered::new(&gt, &map);
-        let targets: Vec<usize> = (0..gt.n).collect();
         let mut ds = Vec::new();
         for round in 0..gs.n {
-            // move one pair, as the greedy step does, then check every entry
-            let (l, m) = (round * 5 % gs.n, round * 3 % gt.n);
-            map[l] = m;
-            table.set(&gt, l, m);
+            // move one to four pairs (one of them twice, sometimes), as
+            // the greedy step does, then read a third of the rows (so the
+            // others fall several rounds behind) or, every tenth round,
+            // all of them, and check every entry read
+            for k in 0..=round % 4 {
+                let (l, m) = ((round * 5 + k * k) % gs.n, (round * 3 + k) % gt.n);
+                map[l] = m;
+                table.set(l, m);
+            }
+            let targets: Vec<usize> = (0..gt.n)
+                .filter(|t| round % 10 == 0 || t % 3 == round % 3)
+                .collect();
             let pairs: Vec<(usize, usize)> = map.iter().copied().enumerate().collect();
             let s = round * 11 % gs.n;
             table.d_iso_many(gs.row(s), s, &targets, &mut ds);
-            for (t, d) in ds.iter().enumerate() {
+            for (&t, d) in targets.iter().zip(&ds) {
                 let plain = d_iso(&gs, &gt, &pairs, s, t);
                 assert_eq!(d.to_bits(), plain.to_bits(), "round {round}, ({s}, {t})");
             }
