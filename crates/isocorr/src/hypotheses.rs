@@ -371,6 +371,17 @@ pub fn run_all(
     let anchors = &p.steering.anchors;
     // starts whose EM trajectories meet share the rest of the work
     let memo = crate::em::Memo::default();
+    // Above the E-step's threshold each run's E-steps share their rows out
+    // too: with a few starts of unequal length on the pool (the screened
+    // full-N runs), a thread that has finished its starts takes E-step
+    // rows of the ones still running instead of idling. Each entry is
+    // computed alone, so the results are the same (docs/scale.md).
+    let inner =
+        if par == Parallelism::Rayon && p.gs.n.max(p.gt.n) > crate::em::PARALLEL_E_STEP_ABOVE {
+            Parallelism::Rayon
+        } else {
+            Parallelism::Sequential
+        };
     let one = |&(start, sign_cost): &(Start, f64)| -> Result<Hypothesis, AssignError> {
         let run = |from: EmStart| {
             crate::em::run_memo(
@@ -381,7 +392,7 @@ pub fn run_all(
                 from,
                 anchors,
                 em,
-                Parallelism::Sequential,
+                inner,
                 Some(&memo),
             )
         };

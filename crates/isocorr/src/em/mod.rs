@@ -11,6 +11,14 @@ pub use driver::{assign_fixed, run, run_memo, run_steered, EmResult, EmStart, It
 pub use e_step::{distortion_cost, distortion_cost_plain};
 pub use greedy::{refine, refine_fixed, Sums};
 
+/// Bases (on the larger mesh) above which the multi-start search runs
+/// each start's E-steps in parallel as well as the starts themselves
+/// (`hypotheses::run_all`). At N ≈ 90 an E-step is ≈ 0.1 ms and 64 starts
+/// keep every thread busy; at 3000 an E-step is seconds and the few
+/// screened starts end at very different times. The threshold of the
+/// start screening, so default matches run as before.
+pub const PARALLEL_E_STEP_ABOVE: usize = 300;
+
 /// Options of the EM iterations.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct EmOptions {
