@@ -9,7 +9,7 @@
 //! Princeton error on ≈ NEVAL (300) source vertices (fast marching), beside
 //! the sparse map spread by nearest base. Options by environment: K0, K,
 //! STEP, SAMPLES, MU, SWEEPS, B, RK, RTOP, RSTEP, RSAMPLES (the ZoomOut
-//! restart), LAP (cotan | idt: the
+//! restart), LAP (cotan | idt | auto: the
 //! Laplacian; also read by `eigen`).
 //!
 //! ```text
@@ -63,6 +63,7 @@ fn lap_kind() -> LaplacianKind {
     match std::env::var("LAP").as_deref() {
         Ok("cotan") => LaplacianKind::Cotan,
         Ok("idt") => LaplacianKind::IntrinsicDelaunay,
+        Ok("auto") => LaplacianKind::Auto,
         _ => DenseOptions::default().laplacian,
     }
 }
@@ -779,6 +780,9 @@ fn idt(args: &[String]) {
         let t = Instant::now();
         let (_, stats) = isocorr::dense::intrinsic::intrinsic_delaunay_laplacian(&mesh);
         let t_idt = ms(t);
+        let t = Instant::now();
+        let (_, share, flipped) = isocorr::dense::intrinsic::auto_laplacian(&mesh);
+        let t_auto = ms(t);
         // negative weights on interior edges (a boundary edge has one
         // cotangent and is never flipped, so it may stay negative)
         let neg = |m: &IntrinsicMesh| {
@@ -802,11 +806,12 @@ fn idt(args: &[String]) {
             Err(_) => (0, 0),
         };
         println!(
-            "{path} V={} E={} negative weights (interior edges) {before} -> {after}, flips {}, fallback {:?}; laplacian cotan {t_cot:.1} ms, intrinsic {t_idt:.1} ms",
+            "{path} V={} E={} negative weights (interior edges) {before} -> {after}, flips {}, fallback {:?}; laplacian cotan {t_cot:.1} ms, intrinsic {t_idt:.1} ms; negative share {share:.4}, auto {} {t_auto:.1} ms",
             mesh.n_vertices(),
             stats.edges,
             stats.flips,
-            stats.fallback
+            stats.fallback,
+            if flipped { "intrinsic" } else { "cotan" }
         );
     }
 }

@@ -390,6 +390,58 @@ pub fn intrinsic_delaunay_laplacian(mesh: &TriMesh) -> (Laplacian, IntrinsicStat
     }
 }
 
+/// [`auto_laplacian`] switches to the intrinsic Delaunay Laplacian when
+/// more than this share of a mesh's edges has a negative cotan weight.
+/// Chosen from the data (docs/dense.md, session 10): on the meshes of
+/// manifests/paper.csv the share is ≤ 0.8 % (TOSCA, SCAPE, remeshed
+/// targets), 1.5–9 % (pjump, FAUST) or 18–20 % (Horse Gallop, pdance), and
+/// the intrinsic Laplacian changed the dense maps of the first group by
+/// noise only, of the second by ≤ 3 % either way, and of the third by up
+/// to −16 % (hg6-hg31, the five Table 1 rows): the threshold sits in the
+/// gap between the last two groups, so the flips are paid only there.
+pub const AUTO_NEGATIVE_SHARE: f64 = 0.12;
+
+/// The share of `lap`'s edges (off-diagonal stiffness pairs) whose cotan
+/// weight cot α + cot β is negative (stiffness entry > 0); 0 for a
+/// Laplacian without edges.
+pub fn negative_weight_share(lap: &Laplacian) -> f64 {
+    let w = lap.stiffness.as_ref();
+    let (mut edges, mut negative) = (0usize, 0usize);
+    for j in 0..lap.n_active() {
+        for (i, v) in w.row_idx_of_col(j).zip(w.val_of_col(j)) {
+            // each edge once: the upper triangle
+            if i < j {
+                edges += 1;
+                negative += (*v > 0.0) as usize;
+            }
+        }
+    }
+    if edges == 0 {
+        0.0
+    } else {
+        negative as f64 / edges as f64
+    }
+}
+
+/// The Laplacian of `LaplacianKind::Auto`: the plain cotan Laplacian,
+/// unless more than [`AUTO_NEGATIVE_SHARE`] of its edges have a negative
+/// weight, then the intrinsic Delaunay one ([`intrinsic_delaunay_laplacian`],
+/// which itself falls back to cotan on a mesh that cannot carry it).
+/// Returns the share measured and whether the intrinsic one was built.
+/// Why a rule and not always one or the other: on meshes with few obtuse
+/// triangles the two give the same maps to the 4th digit (session 5) but
+/// single pairs moved either way, so the flips are paid only where the
+/// cotan operator is measurably poor.
+pub fn auto_laplacian(mesh: &TriMesh) -> (Laplacian, f64, bool) {
+    let cotan = cotan_laplacian(mesh);
+    let share = negative_weight_share(&cotan);
+    if share > AUTO_NEGATIVE_SHARE {
+        (intrinsic_delaunay_laplacian(mesh).0, share, true)
+    } else {
+        (cotan, share, false)
+    }
+}
+
 #[cfg(test)]
 #[allow(clippy::needless_range_loop)] // index loops read as the matrix formulas
 mod tests {
@@ -574,6 +626,46 @@ mod tests {
             // a second pass finds nothing to flip: the result is Delaunay
             assert_eq!(im.flip_to_delaunay(), Ok(0));
             check_laplacian(&im.laplacian().unwrap(), area);
+        }
+    }
+
+    #[test]
+    fn the_auto_rule_flips_a_mesh_of_obtuse_triangles_and_leaves_a_delaunay_one() {
+        use crate::dense::laplacian::{laplacian_of, LaplacianKind};
+        // the staggered sphere: every other band of slivers, a large share
+        // of negative cotan weights → the intrinsic Delaunay Laplacian
+        let bad = staggered_sphere(1.0, 30, 10);
+        let (lap, share, flipped) = auto_laplacian(&bad);
+        assert!(share > AUTO_NEGATIVE_SHARE && flipped, "share {share}");
+        let idt = intrinsic_delaunay_laplacian(&bad).0;
+        assert_eq!(dense_of(&lap), dense_of(&idt));
+        assert_ne!(dense_of(&lap), dense_of(&cotan_laplacian(&bad)));
+        check_laplacian(&lap, crate::geometry::surface_area(&bad));
+        // through the Laplacian kind too
+        assert_eq!(
+            dense_of(&laplacian_of(&bad, LaplacianKind::Auto)),
+            dense_of(&idt)
+        );
+        // Delaunay meshes (equilateral triangles; right isosceles ones, whose
+        // quads are cocircular) keep the plain cotan Laplacian
+        let h = 3f64.sqrt() / 2.0;
+        for mesh in [
+            grid(9, 7, |i, j| [i as f64 + 0.5 * j as f64, h * j as f64, 0.0]),
+            grid(8, 8, |i, j| [0.3 * i as f64, 0.3 * j as f64, 0.0]),
+        ] {
+            let (lap, share, flipped) = auto_laplacian(&mesh);
+            assert!(
+                share <= AUTO_NEGATIVE_SHARE && !flipped,
+                "share {share} of {} vertices",
+                mesh.n_vertices()
+            );
+            let cot = cotan_laplacian(&mesh);
+            assert_eq!(dense_of(&lap), dense_of(&cot));
+            assert_eq!(lap.mass, cot.mass);
+            assert_eq!(
+                dense_of(&laplacian_of(&mesh, LaplacianKind::Auto)),
+                dense_of(&cot)
+            );
         }
     }
 

@@ -81,6 +81,10 @@ pub enum LaplacianKind {
     /// ≥ 0; falls back to [`LaplacianKind::Cotan`] on a mesh that is not
     /// edge-manifold and consistently oriented.
     IntrinsicDelaunay,
+    /// [`LaplacianKind::IntrinsicDelaunay`] on a mesh whose cotan weights
+    /// are often negative, the plain cotan one otherwise
+    /// ([`super::intrinsic::auto_laplacian`]).
+    Auto,
 }
 
 /// The Laplacian of `mesh` of the given kind.
@@ -88,6 +92,7 @@ pub fn laplacian_of(mesh: &TriMesh, kind: LaplacianKind) -> Laplacian {
     match kind {
         LaplacianKind::Cotan => cotan_laplacian(mesh),
         LaplacianKind::IntrinsicDelaunay => super::intrinsic::intrinsic_delaunay_laplacian(mesh).0,
+        LaplacianKind::Auto => super::intrinsic::auto_laplacian(mesh).0,
     }
 }
 
