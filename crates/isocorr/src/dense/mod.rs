@@ -2,11 +2,15 @@
 //! upsampling of a sparse map.
 //!
 //! Stages ([`dense_map`]): the cotangent Laplacian and lumped mass of each
-//! mesh ([`laplacian`]); their k smallest generalised eigenpairs
-//! ([`eigen`]); a small functional map fitted to the seed pairs, grown by
-//! ZoomOut on a few thousand sampled vertices, then every source vertex's
-//! nearest target vertex in the spectral embedding, found by descent on the
-//! target's edge graph from where its nearest sample went ([`zoomout`]).
+//! mesh ([`laplacian`]; on the intrinsic Delaunay triangulation when many
+//! cotan weights are negative, [`intrinsic::auto_laplacian`]); their k
+//! smallest generalised eigenpairs ([`eigen`]); a small functional map
+//! fitted to the seed pairs, grown by a first ZoomOut pass on a few
+//! thousand sampled vertices and summarised back to a 30 × 30 map (the
+//! restart), grown again by ZoomOut on the samples and, for the last
+//! steps, on all vertices; then every source vertex's nearest target
+//! vertex in the spectral embedding, found by descent on the target's edge
+//! graph from where its nearest sample went ([`zoomout`]).
 //!
 //! Direction: [`DenseMap::target_of`]`[source vertex] = target vertex`, one
 //! entry per source vertex. (pyFM's `p2p_21` indexes the other way: entry
@@ -46,9 +50,12 @@ pub struct DenseOptions {
     /// The last this many ZoomOut iterations run on **all** vertices (the
     /// point map of every source vertex by descent, warm-started from the
     /// previous iteration's map, then C refitted with the full mass)
-    /// instead of the samples. Default 3 (measured in docs/dense.md: over
-    /// the 52 pairs of manifests/paper.csv the median Princeton mean went
-    /// 0.0152 → 0.0149 and ours ≤ pyFM's on 19 instead of 14 pairs).
+    /// instead of the samples. Default 2 (3 before session 10: with the
+    /// restart below a third step buys little, and dropping it pays for
+    /// most of the restart's first pass; docs/dense.md, session 10). Full
+    /// steps were measured in docs/dense.md (helper ACC): over the 52 pairs
+    /// of manifests/paper.csv 3 of them took the median Princeton mean
+    /// 0.0152 → 0.0149 and ours ≤ pyFM's from 14 to 19 pairs.
     pub full_steps: usize,
     /// ZoomOut restart: when > 0, a first ZoomOut on the samples runs from
     /// the seed fit up to `restart_top`, its samples' point map is
@@ -57,16 +64,17 @@ pub struct DenseOptions {
     /// map instead of the seed fit. The first pass's map is a band-limited
     /// summary of a whole-surface map, a better start than a fit to the
     /// sparse seeds (measured in docs/dense.md, session 9). 0: no restart.
-    /// Default 0. `restart_k: 30` (with `restart_samples: 0`) is the most
-    /// accurate setting measured (over the 52 rows of manifests/paper.csv
-    /// median 0.01305 → 0.01264, at least as good as pyFM on 32 instead
-    /// of 29; no pair worse by more than 6 %) but costs ≈ 0.38 s more CPU
-    /// on a 25K pair, which bar 3 cannot pay yet (docs/dense.md, session 9).
+    /// Default 30, with `restart_top` 80 and `full_steps` 2 (session 10:
+    /// over the 52 rows of manifests/paper.csv, with the `Auto` Laplacian,
+    /// median 0.01305 → 0.01265 and at least as good as pyFM on 37 instead
+    /// of 29; no pair worse by more than 7 %; ≈ +0.1 s CPU on a 25K pair).
+    /// A first pass up to 110 with 3 full steps is a little more accurate
+    /// (session 9) but costs ≈ 0.38 s more CPU.
     pub restart_k: usize,
     /// The size the first (restart) ZoomOut pass grows to before it is
-    /// projected back to `restart_k`; clamped to `k_final`.
+    /// projected back to `restart_k`; clamped to `k_final`. Default 80.
     pub restart_top: usize,
-    /// The first (restart) pass's growth per iteration.
+    /// The first (restart) pass's growth per iteration. Default 5.
     pub restart_step: usize,
     /// About this many vertices per mesh carry the first (restart) pass
     /// (its own grid sample); 0: the `samples` of the ZoomOut proper.
@@ -88,7 +96,9 @@ pub struct DenseOptions {
     /// vertex in the embedding. Default [`Nearest::Descent`].
     pub nearest: Nearest,
     /// Which triangulation the Laplacian and mass are built on. Default
-    /// [`LaplacianKind::Cotan`].
+    /// [`LaplacianKind::Auto`] (session 10): the intrinsic Delaunay one on
+    /// meshes with many negative cotan weights (Horse Gallop, pdance), the
+    /// cotan one elsewhere, where the two measured alike.
     pub laplacian: LaplacianKind,
     /// The eigen-solver's tuning. Default [`EigenOptions::default`] with
     /// tolerance 1e-5 instead of 1e-8: the dense maps of 56 measured runs
@@ -117,16 +127,16 @@ impl Default for DenseOptions {
             k_final: 110,
             step: 5,
             samples: 2000,
-            full_steps: 3,
-            restart_k: 0,
-            restart_top: 110,
+            full_steps: 2,
+            restart_k: 30,
+            restart_top: 80,
             restart_step: 5,
             restart_samples: 0,
             bijective: false,
             commutativity: 0.1,
             sweeps: 2,
             nearest: Nearest::Descent,
-            laplacian: LaplacianKind::Cotan,
+            laplacian: LaplacianKind::Auto,
             eigen: EigenOptions {
                 tolerance: DENSE_EIGEN_TOLERANCE,
                 ..EigenOptions::default()
