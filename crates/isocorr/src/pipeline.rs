@@ -546,9 +546,13 @@ pub struct MemoryEstimate {
     pub target_bases: usize,
     /// Source and target vertex counts.
     pub vertices: (usize, usize),
-    /// Both base matrices (|S|², |T|²) and the E-step's cost matrix and
-    /// gathered columns (3·|S|·|T|), all f64.
+    /// Both base matrices (|S|², |T|²), f64.
     pub matrices: usize,
+    /// EM's working set at its largest: for each start in flight
+    /// ([`em_starts_in_flight`]) [`EM_MATRICES_PER_START`] |S| × |T| f64
+    /// matrices. Freed before the refinement and the dense map allocate,
+    /// so [`Self::bytes`] counts the larger of the two, not both.
+    pub em: usize,
     /// The kept fields of the target bases (|T|·V_T f32; twice when both
     /// the refinement and the ground-truth measures keep them).
     pub target_fields: usize,
@@ -571,7 +575,10 @@ pub struct MemoryEstimate {
 impl MemoryEstimate {
     /// The sum of the parts, in bytes.
     pub fn bytes(&self) -> usize {
-        [self.target_fields, self.refinement, self.dense, self.meshes]
+        // EM's matrices are dropped when its runs end, before the
+        // refinement's fields and the dense map's bases exist
+        let after_em = self.refinement.saturating_add(self.dense);
+        [self.target_fields, self.meshes, self.em.max(after_em)]
             .iter()
             .fold(self.matrices, |a, &b| a.saturating_add(b))
     }
@@ -584,12 +591,14 @@ impl MemoryEstimate {
 
 impl std::fmt::Display for MemoryEstimate {
     /// `about 910 MiB for 1001 × 1155 bases on 52565 + 52565 vertices
-    /// (meshes 33, matrices 27, target fields 232, refinement 803, dense 0 MiB)`.
+    /// (meshes 33, matrices 19, EM 89, target fields 232, refinement 803,
+    /// dense 0 MiB)`: EM's part is not added to the refinement's and the
+    /// dense map's (see [`MemoryEstimate::bytes`]).
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let mib = |b: usize| b.div_ceil(1 << 20);
         write!(
             f,
-            "about {} MiB for {} × {} bases on {} + {} vertices (meshes {}, matrices {}, target fields {}, refinement {}, dense {} MiB)",
+            "about {} MiB for {} × {} bases on {} + {} vertices (meshes {}, matrices {}, EM {}, target fields {}, refinement {}, dense {} MiB)",
             self.mib(),
             self.source_bases,
             self.target_bases,
@@ -597,6 +606,7 @@ impl std::fmt::Display for MemoryEstimate {
             self.vertices.1,
             mib(self.meshes),
             mib(self.matrices),
+            mib(self.em),
             mib(self.target_fields),
             mib(self.refinement),
             mib(self.dense),
@@ -611,6 +621,20 @@ impl std::fmt::Display for MemoryEstimate {
 /// curvature, normals, orientation ≈ 40, two threads' Dijkstra buffers
 /// ≈ 60) and the loader's text and transient vectors.
 pub const MESH_BYTES_PER_VERTEX: usize = 320;
+
+/// |S| × |T| f64 matrices one running EM start holds at once: its starting
+/// cost d⁰ (kept for the whole run by `hypotheses::run_all`), the E-step's
+/// cost and its two gathered tables, and the greedy step's table (measured
+/// on michael0→michael2 at `--bases 3000 --no-refine`: peak 985–1057 MiB
+/// with two starts running, ≈ 2 × 5 × 79 MiB beside the base matrices).
+pub const EM_MATRICES_PER_START: usize = 5;
+
+/// EM starts that may hold their matrices at once: one per thread of the
+/// current rayon pool (the starts run in parallel, each sequentially; a
+/// `Sequential` match runs one, so this over-states it).
+pub fn em_starts_in_flight() -> usize {
+    rayon::current_num_threads().max(1)
+}
 
 /// The memory a match with `ns` source and `nt` target bases on meshes of
 /// `vertices` (source, target) vertices will need for its large buffers
@@ -638,9 +662,8 @@ pub fn memory_estimate(
         source_bases: ns,
         target_bases: nt,
         vertices,
-        matrices: mul(&[ns, ns, 8])
-            .saturating_add(mul(&[nt, nt, 8]))
-            .saturating_add(mul(&[3, ns, nt, 8])),
+        matrices: mul(&[ns, ns, 8]).saturating_add(mul(&[nt, nt, 8])),
+        em: mul(&[EM_MATRICES_PER_START, em_starts_in_flight(), ns, nt, 8]),
         target_fields: field.saturating_mul(copies),
         refinement: if refine {
             mul(&[2, ns, target_vertices, 8])
@@ -1927,7 +1950,11 @@ mod memory_tests {
     fn each_option_adds_its_part() {
         let base = MatchOptions::default();
         let e = memory_estimate(100, 120, (5000, 6000), &base);
-        assert_eq!(e.matrices, 8 * (100 * 100 + 120 * 120 + 3 * 100 * 120));
+        assert_eq!(e.matrices, 8 * (100 * 100 + 120 * 120));
+        assert_eq!(
+            e.em,
+            EM_MATRICES_PER_START * em_starts_in_flight() * 100 * 120 * 8
+        );
         assert_eq!(e.target_fields, 120 * 6000 * 4);
         assert_eq!(e.refinement, 2 * 100 * 6000 * 8);
         assert_eq!(e.meshes, 11000 * MESH_BYTES_PER_VERTEX);
@@ -1955,6 +1982,38 @@ mod memory_tests {
             memory_estimate(usize::MAX, 2, (1, 1), &plain).bytes(),
             usize::MAX
         );
+    }
+
+    /// EM's matrices are counted, for every start in flight, but not beside
+    /// the refinement's fields and the dense map's bases, which are made
+    /// after EM's runs have dropped them: without refinement at 3000 bases
+    /// EM's part is most of the estimate (it was left out, and the printed
+    /// figure was under half the measured peak).
+    #[test]
+    fn em_is_counted_per_start_in_flight_and_not_beside_the_refinement() {
+        let nv = (52_565, 52_565);
+        let plain = MatchOptions {
+            refine: None,
+            ..MatchOptions::default()
+        };
+        let e = memory_estimate(3000, 3300, nv, &plain);
+        let em = EM_MATRICES_PER_START * em_starts_in_flight() * 3000 * 3300 * 8;
+        assert_eq!(e.em, em);
+        assert_eq!(
+            e.bytes(),
+            e.meshes + e.matrices + e.target_fields + em,
+            "{e:?}"
+        );
+        let refined = memory_estimate(3000, 3300, nv, &MatchOptions::default());
+        assert!(refined.refinement > refined.em, "{refined:?}");
+        assert_eq!(
+            refined.bytes(),
+            refined.meshes + refined.matrices + refined.target_fields + refined.refinement,
+            "{refined:?}"
+        );
+        // small N: EM's part is the larger when there is no refinement
+        let small = memory_estimate(100, 120, (5000, 6000), &plain);
+        assert!(small.bytes() >= small.matrices + small.em, "{small:?}");
     }
 }
 
