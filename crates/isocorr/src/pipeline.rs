@@ -639,12 +639,27 @@ pub fn em_starts_in_flight() -> usize {
 /// The memory a match with `ns` source and `nt` target bases on meshes of
 /// `vertices` (source, target) vertices will need for its large buffers
 /// under `opts` (see [`MemoryEstimate`] for what is counted). Saturates
-/// instead of overflowing.
+/// instead of overflowing. EM's part counts [`em_starts_in_flight`] of the
+/// pool this is called on.
 pub fn memory_estimate(
     ns: usize,
     nt: usize,
     vertices: (usize, usize),
     opts: &MatchOptions,
+) -> MemoryEstimate {
+    memory_estimate_for(ns, nt, vertices, opts, em_starts_in_flight())
+}
+
+/// [`memory_estimate`] with EM's starts in flight given: a match counts
+/// those of its own pool once, before its stages run parts of their work on
+/// smaller pools (each side of [`sample_and_measure_both`] on one thread),
+/// so that every estimate it reports is the same wherever it is computed.
+fn memory_estimate_for(
+    ns: usize,
+    nt: usize,
+    vertices: (usize, usize),
+    opts: &MatchOptions,
+    em_in_flight: usize,
 ) -> MemoryEstimate {
     let (source_vertices, target_vertices) = vertices;
     let refine = opts.refine.is_some();
@@ -663,7 +678,7 @@ pub fn memory_estimate(
         target_bases: nt,
         vertices,
         matrices: mul(&[ns, ns, 8]).saturating_add(mul(&[nt, nt, 8])),
-        em: mul(&[EM_MATRICES_PER_START, em_starts_in_flight(), ns, nt, 8]),
+        em: mul(&[EM_MATRICES_PER_START, em_in_flight, ns, nt, 8]),
         target_fields: field.saturating_mul(copies),
         refinement: if refine {
             mul(&[2, ns, target_vertices, 8])
@@ -758,10 +773,13 @@ fn sample_and_measure_both(
     progress: &mut dyn FnMut(Stage),
 ) -> Result<BothSides, MatchError> {
     let nv = (source.mesh.n_vertices(), target.mesh.n_vertices());
+    // counted on the match's pool, not on a side's one-thread pool
+    let in_flight = em_starts_in_flight();
+    let estimate_of = |ns: usize, nt: usize, nv| memory_estimate_for(ns, nt, nv, opts, in_flight);
     // the source's own matrices, before the target's size is known
     let source_check = |s: &Sample| {
         opts.memory_limit.map_or(Ok(()), |limit| {
-            check_memory(&memory_estimate(s.len(), 0, (0, 0), opts), limit)
+            check_memory(&estimate_of(s.len(), 0, (0, 0)), limit)
         })
     };
     // refinement starts from the method's fields of the target bases
@@ -812,7 +830,7 @@ fn sample_and_measure_both(
                         &mut |s| {
                             target_rounds.push(s.len());
                             opts.memory_limit.map_or(Ok(()), |limit| {
-                                check_memory(&memory_estimate(0, s.len(), nv, opts), limit)
+                                check_memory(&estimate_of(0, s.len(), nv), limit)
                             })
                         },
                     )
@@ -846,7 +864,7 @@ fn sample_and_measure_both(
     let ns = source_side.sample.len();
     let mut reported = None;
     let mut target_check = |nt: usize| {
-        let estimate = memory_estimate(ns, nt, nv, opts);
+        let estimate = estimate_of(ns, nt, nv);
         // told before the check, so that a refusal's caller has seen it
         // too; again only when a new diameter round changed it
         if reported != Some(estimate) {
@@ -2117,13 +2135,9 @@ mod side_by_side_tests {
         let mut rounds_seen = [false; 2];
         for (name, s, t) in pairs() {
             let opts = MatchOptions::default();
-            let want = run(&s, &t, &opts, Parallelism::Sequential);
-            let m = want.1.as_ref().expect("runs without a limit");
-            for (k, side) in [&m.source_side, &m.target_side].into_iter().enumerate() {
-                rounds_seen[k] |= side.rounds > 1;
-            }
             // the thresholds: the source's first round alone, the target's
-            // part alone, the largest estimate reported
+            // part alone (neither has EM's part), the largest estimate
+            // reported (EM's part counts the pool's threads: per pool)
             let ns1 = crate::sampling::Sample::new(
                 &s.adjacency,
                 &s.curvature,
@@ -2134,30 +2148,35 @@ mod side_by_side_tests {
             .unwrap()
             .len();
             let nv = (s.mesh.n_vertices(), t.mesh.n_vertices());
-            let own = memory_estimate(ns1, 0, (0, 0), &opts).bytes();
-            let part = memory_estimate(0, m.target_side.sample.len(), nv, &opts).bytes();
-            let whole = want.0.iter().map(|e| e.bytes()).max().unwrap();
-            assert!(own < part && part < whole, "{name}: {own} {part} {whole}");
-            let limits = [
-                None,
-                Some(0),
-                Some(own),
-                Some(part - 1),
-                Some(part),
-                Some(whole - 1),
-                Some(whole),
-            ];
             for threads in [1, 2, 3] {
                 let pool = rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)
                     .build()
                     .unwrap();
+                let want = pool.install(|| run(&s, &t, &opts, Parallelism::Sequential));
+                let m = want.1.as_ref().expect("runs without a limit");
+                for (k, side) in [&m.source_side, &m.target_side].into_iter().enumerate() {
+                    rounds_seen[k] |= side.rounds > 1;
+                }
+                let own = memory_estimate(ns1, 0, (0, 0), &opts).bytes();
+                let part = memory_estimate(0, m.target_side.sample.len(), nv, &opts).bytes();
+                let whole = want.0.iter().map(|e| e.bytes()).max().unwrap();
+                assert!(own < part && part < whole, "{name}: {own} {part} {whole}");
+                let limits = [
+                    None,
+                    Some(0),
+                    Some(own),
+                    Some(part - 1),
+                    Some(part),
+                    Some(whole - 1),
+                    Some(whole),
+                ];
                 for limit in limits {
                     let opts = MatchOptions {
                         memory_limit: limit,
                         ..Default::default()
                     };
-                    let want = run(&s, &t, &opts, Parallelism::Sequential);
+                    let want = pool.install(|| run(&s, &t, &opts, Parallelism::Sequential));
                     let got = pool.install(|| run(&s, &t, &opts, Parallelism::Rayon));
                     assert_same(
                         &format!("{name}, {threads} threads, limit {limit:?}"),
