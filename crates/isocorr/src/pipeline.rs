@@ -553,6 +553,13 @@ pub struct MemoryEstimate {
     /// matrices. Freed before the refinement and the dense map allocate,
     /// so [`Self::bytes`] counts the larger of the two, not both.
     pub em: usize,
+    /// The full f64 fields a sampling round holds for the next one when the
+    /// diameter grows ([`crate::geodesic::KnownFields`]): per mesh, one
+    /// field per base up to [`crate::geodesic::REUSE_BYTES`]; both meshes
+    /// are sampled at once. Freed when sampling ends, before EM's matrices
+    /// exist (michael `--bases 300 --no-refine`: 108–125 MiB peak against
+    /// a 42 MiB estimate without this part, ≈ 2 × 64 MiB held).
+    pub sampling: usize,
     /// The kept fields of the target bases (|T|·V_T f32; twice when both
     /// the refinement and the ground-truth measures keep them).
     pub target_fields: usize,
@@ -575,10 +582,13 @@ pub struct MemoryEstimate {
 impl MemoryEstimate {
     /// The sum of the parts, in bytes.
     pub fn bytes(&self) -> usize {
-        // EM's matrices are dropped when its runs end, before the
-        // refinement's fields and the dense map's bases exist
+        // the sampling's held fields are dropped before EM starts, and EM's
+        // matrices when its runs end, before the refinement's fields and
+        // the dense map's bases exist: only the largest of the three phases
+        // counts
         let after_em = self.refinement.saturating_add(self.dense);
-        [self.target_fields, self.meshes, self.em.max(after_em)]
+        let phase = self.sampling.max(self.em).max(after_em);
+        [self.target_fields, self.meshes, phase]
             .iter()
             .fold(self.matrices, |a, &b| a.saturating_add(b))
     }
@@ -591,14 +601,15 @@ impl MemoryEstimate {
 
 impl std::fmt::Display for MemoryEstimate {
     /// `about 910 MiB for 1001 × 1155 bases on 52565 + 52565 vertices
-    /// (meshes 33, matrices 19, EM 89, target fields 232, refinement 803,
-    /// dense 0 MiB)`: EM's part is not added to the refinement's and the
-    /// dense map's (see [`MemoryEstimate::bytes`]).
+    /// (meshes 33, matrices 19, sampling 128, EM 89, target fields 232,
+    /// refinement 803, dense 0 MiB)`: the sampling's, EM's and the
+    /// refinement's + dense map's parts are not added to each other (see
+    /// [`MemoryEstimate::bytes`]).
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let mib = |b: usize| b.div_ceil(1 << 20);
         write!(
             f,
-            "about {} MiB for {} × {} bases on {} + {} vertices (meshes {}, matrices {}, EM {}, target fields {}, refinement {}, dense {} MiB)",
+            "about {} MiB for {} × {} bases on {} + {} vertices (meshes {}, matrices {}, sampling {}, EM {}, target fields {}, refinement {}, dense {} MiB)",
             self.mib(),
             self.source_bases,
             self.target_bases,
@@ -606,6 +617,7 @@ impl std::fmt::Display for MemoryEstimate {
             self.vertices.1,
             mib(self.meshes),
             mib(self.matrices),
+            mib(self.sampling),
             mib(self.em),
             mib(self.target_fields),
             mib(self.refinement),
@@ -678,6 +690,12 @@ fn memory_estimate_for(
         target_bases: nt,
         vertices,
         matrices: mul(&[ns, ns, 8]).saturating_add(mul(&[nt, nt, 8])),
+        sampling: if opts.geodesic == Method::EdgeDijkstra {
+            let held = |n: usize, nv: usize| mul(&[n, nv, 8]).min(crate::geodesic::REUSE_BYTES);
+            held(ns, source_vertices).saturating_add(held(nt, target_vertices))
+        } else {
+            0
+        },
         em: mul(&[EM_MATRICES_PER_START, em_in_flight, ns, nt, 8]),
         target_fields: field.saturating_mul(copies),
         refinement: if refine {
@@ -2032,6 +2050,40 @@ mod memory_tests {
         // small N: EM's part is the larger when there is no refinement
         let small = memory_estimate(100, 120, (5000, 6000), &plain);
         assert!(small.bytes() >= small.matrices + small.em, "{small:?}");
+    }
+
+    /// The fields a sampling round holds for the next (per mesh one per
+    /// base, at most `REUSE_BYTES`) are counted in their own phase, before
+    /// EM: without refinement at a few hundred bases on a 52K mesh they are
+    /// the largest part (the printed estimate was a third of the peak).
+    #[test]
+    fn the_sampling_rounds_held_fields_are_a_phase_of_their_own() {
+        use crate::geodesic::REUSE_BYTES;
+        let nv = (52_565, 52_565);
+        let plain = MatchOptions {
+            refine: None,
+            ..MatchOptions::default()
+        };
+        let e = memory_estimate(300, 353, nv, &plain);
+        assert_eq!(e.sampling, 2 * REUSE_BYTES, "{e:?}");
+        assert!(e.sampling > e.em, "{e:?}");
+        assert_eq!(
+            e.bytes(),
+            e.meshes + e.matrices + e.target_fields + e.sampling,
+            "{e:?}"
+        );
+        // below the cap: one f64 field per base on each mesh
+        let small = memory_estimate(100, 120, (5000, 6000), &plain);
+        assert_eq!(small.sampling, 8 * (100 * 5000 + 120 * 6000));
+        // fast marching holds none
+        let fmm = MatchOptions {
+            geodesic: Method::FastMarching,
+            ..plain
+        };
+        assert_eq!(memory_estimate(300, 353, nv, &fmm).sampling, 0);
+        // with refinement its fields are the largest phase at 1000 bases
+        let refined = memory_estimate(1000, 1150, nv, &MatchOptions::default());
+        assert!(refined.refinement > refined.sampling, "{refined:?}");
     }
 }
 
