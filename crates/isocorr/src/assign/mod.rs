@@ -1,7 +1,7 @@
 //! Minimum-cost linear assignment on a dense, possibly rectangular cost
 //! matrix. No mesh types here: rows and columns are plain indices.
 //!
-//! The solver is [`sap`]: SciPy's `linear_sum_assignment` (shortest
+//! The solver is `sap` (private): SciPy's `linear_sum_assignment` (shortest
 //! augmenting paths) as the `lsap` crate ports it, with its inner loop in
 //! SIMD and the same result bit for bit (`lsap` is the reference its tests
 //! compare with); this module is the small interface the EM step calls, so
