@@ -17,6 +17,7 @@
 //! i is the vertex of mesh 1 that vertex i of mesh 2 goes to.)
 
 pub mod coarse;
+pub mod descriptors;
 pub mod eigen;
 pub mod intrinsic;
 pub mod laplacian;
@@ -89,6 +90,19 @@ pub struct DenseOptions {
     /// Weight μ of the Laplacian-commutativity penalty in the seed fit
     /// (see [`zoomout::fit_from_seeds`]). Default 0.1.
     pub commutativity: f64,
+    /// Per-vertex wave kernel signatures in the seed fit
+    /// ([`descriptors::wks_coefficients`], `descriptor_energies` of them
+    /// from all k_final eigenpairs, pyFM's descriptors): their rows' total
+    /// squared norm is this times the seed rows'. 0 (default): the seeds
+    /// alone. Session 11, docs/dense.md.
+    pub descriptor_weight: f64,
+    /// Wave kernels centred at the seeds in the seed fit
+    /// ([`descriptors::landmark_coefficients`], `descriptor_energies` per
+    /// seed, energies within the k_init band): their rows' total squared
+    /// norm is this times the seed rows'. 0 (default): none.
+    pub landmark_weight: f64,
+    /// Energies of the descriptors above. Default 20.
+    pub descriptor_energies: usize,
     /// Propagation sweeps of the final nearest-neighbour descent (each
     /// source vertex also tries its neighbours' targets). Default 2.
     pub sweeps: usize,
@@ -134,6 +148,9 @@ impl Default for DenseOptions {
             restart_samples: 0,
             bijective: false,
             commutativity: 0.1,
+            descriptor_weight: 0.0,
+            landmark_weight: 0.0,
+            descriptor_energies: 20,
             sweeps: 2,
             nearest: Nearest::Descent,
             laplacian: LaplacianKind::Auto,
@@ -478,15 +495,19 @@ pub fn dense_map_from(
     // descent starts where the cell's sample went
     let (cell, weights) = voronoi_cells(&adj_s, &sp_s.lap, &samples_s);
     let k0 = opts.k_init.min(k);
-    let c0 = zoomout::fit_from_seeds(
-        faer::MatRef::from_row_major_slice(&sp_s.rows, sp_s.lap.n_active(), k).get(.., ..),
-        faer::MatRef::from_row_major_slice(&sp_t.rows, sp_t.lap.n_active(), k).get(.., ..),
-        &sp_s.values,
-        &sp_t.values,
-        &rows,
-        k0,
-        opts.commutativity,
-    );
+    let c0 = if opts.descriptor_weight > 0.0 || opts.landmark_weight > 0.0 {
+        seed_fit_with_descriptors(sp_s, sp_t, k, &rows, k0, opts)
+    } else {
+        zoomout::fit_from_seeds(
+            faer::MatRef::from_row_major_slice(&sp_s.rows, sp_s.lap.n_active(), k).get(.., ..),
+            faer::MatRef::from_row_major_slice(&sp_t.rows, sp_t.lap.n_active(), k).get(.., ..),
+            &sp_s.values,
+            &sp_t.values,
+            &rows,
+            k0,
+            opts.commutativity,
+        )
+    };
     let mut k_schedule: Vec<usize> = (k0..k).step_by(opts.step).collect();
     k_schedule.push(k);
     // the schedule's last `full_steps` growths run on all rows
@@ -714,6 +735,130 @@ pub fn dense_map_from(
         k_schedule,
         eigen_basis: (sp_s.basis, sp_t.basis),
     })
+}
+
+/// The k0 seed fit with descriptor rows beside the seeds' (the options
+/// `descriptor_weight`, `landmark_weight`; see [`descriptors`]): each block
+/// of rows scaled so that its total squared norm is its weight times the
+/// seed rows', and the commutativity penalty μ · n_seeds scaled by the
+/// same total, so that it keeps its share of the fit.
+fn seed_fit_with_descriptors(
+    sp_s: &Spectrum,
+    sp_t: &Spectrum,
+    k: usize,
+    rows: &[(u32, u32)],
+    k0: usize,
+    opts: &DenseOptions,
+) -> faer::Mat<f64> {
+    let ne = opts.descriptor_energies.max(1);
+    let seed_a: Vec<&[f64]> = rows
+        .iter()
+        .map(|&(s, _)| &sp_s.rows[s as usize * k..s as usize * k + k0])
+        .collect();
+    let seed_b: Vec<&[f64]> = rows
+        .iter()
+        .map(|&(_, t)| &sp_t.rows[t as usize * k..t as usize * k + k0])
+        .collect();
+    let seed_norm2: f64 = seed_a.iter().flat_map(|r| r.iter()).map(|x| x * x).sum();
+    let mut blocks: Vec<(faer::Mat<f64>, faer::Mat<f64>, f64)> = Vec::new();
+    // both meshes' descriptors on the same energies: the overlap of their
+    // (unit-area) spectra, without the constant pair
+    let band = |top: usize| {
+        let lo = sp_s.values[1].max(sp_t.values[1]);
+        let hi = sp_s.values[top - 1].min(sp_t.values[top - 1]).max(lo);
+        descriptors::wks_energies(lo, hi, ne)
+    };
+    if opts.descriptor_weight > 0.0 && k > 2 {
+        let (e, sigma) = band(k);
+        let a = descriptors::wks_coefficients(
+            &sp_s.values,
+            &sp_s.rows,
+            k,
+            &sp_s.lap.mass,
+            &e,
+            sigma,
+            k0,
+        );
+        let b = descriptors::wks_coefficients(
+            &sp_t.values,
+            &sp_t.rows,
+            k,
+            &sp_t.lap.mass,
+            &e,
+            sigma,
+            k0,
+        );
+        blocks.push((a, b, opts.descriptor_weight));
+    }
+    if opts.landmark_weight > 0.0 && k0 > 2 {
+        let (e, sigma) = band(k0);
+        let (mut a, mut b) = (
+            faer::Mat::<f64>::zeros(rows.len() * ne, k0),
+            faer::Mat::<f64>::zeros(rows.len() * ne, k0),
+        );
+        for (i, &(s, t)) in rows.iter().enumerate() {
+            let ls = descriptors::landmark_coefficients(
+                &sp_s.values,
+                &sp_s.rows[s as usize * k..(s as usize + 1) * k],
+                &e,
+                sigma,
+                k0,
+            );
+            let lt = descriptors::landmark_coefficients(
+                &sp_t.values,
+                &sp_t.rows[t as usize * k..(t as usize + 1) * k],
+                &e,
+                sigma,
+                k0,
+            );
+            for r in 0..ne {
+                for j in 0..k0 {
+                    a[(i * ne + r, j)] = ls[(r, j)];
+                    b[(i * ne + r, j)] = lt[(r, j)];
+                }
+            }
+        }
+        blocks.push((a, b, opts.landmark_weight));
+    }
+    let n_rows = rows.len() + blocks.iter().map(|b| b.0.nrows()).sum::<usize>();
+    let (mut a, mut b) = (
+        faer::Mat::<f64>::zeros(n_rows, k0),
+        faer::Mat::<f64>::zeros(n_rows, k0),
+    );
+    for (i, (ra, rb)) in seed_a.iter().zip(&seed_b).enumerate() {
+        for j in 0..k0 {
+            a[(i, j)] = ra[j];
+            b[(i, j)] = rb[j];
+        }
+    }
+    let mut at = rows.len();
+    let mut total = 1.0;
+    for (da, db, w) in &blocks {
+        let norm2: f64 = (0..da.nrows())
+            .flat_map(|r| (0..k0).map(move |j| (r, j)))
+            .map(|(r, j)| da[(r, j)] * da[(r, j)])
+            .sum();
+        let scale = if norm2 > 0.0 {
+            (w * seed_norm2 / norm2).sqrt()
+        } else {
+            0.0
+        };
+        for r in 0..da.nrows() {
+            for j in 0..k0 {
+                a[(at + r, j)] = da[(r, j)] * scale;
+                b[(at + r, j)] = db[(r, j)] * scale;
+            }
+        }
+        at += da.nrows();
+        total += w;
+    }
+    zoomout::fit_rows(
+        a.as_ref(),
+        b.as_ref(),
+        &sp_s.values,
+        &sp_t.values,
+        opts.commutativity * rows.len() as f64 * total,
+    )
 }
 
 fn ms(t: Instant) -> f64 {
@@ -1060,6 +1205,84 @@ mod tests {
             "loose {:.5} vs tight {:.5}",
             e[0],
             e[1]
+        );
+    }
+
+    /// The descriptor-aided seed fit (session 11) on the creature with only
+    /// every 6th seed: closer to the functional map of the true (identity)
+    /// map than the fit to those seeds alone, and the dense map made from it
+    /// the same for 1 and 2 threads and sequentially.
+    #[test]
+    fn the_descriptor_fit_is_closer_to_the_true_map_and_deterministic() {
+        let (s, t, seeds) = creature_pair();
+        let few: Vec<(VertexId, VertexId)> = seeds.iter().copied().step_by(6).collect();
+        let o = small_opts();
+        let sp = spectra(&s, &t, &o, Parallelism::Rayon).unwrap();
+        let (sp_s, sp_t) = (&sp.source, &sp.target);
+        let k = sp.k;
+        let rows: Vec<(u32, u32)> = few
+            .iter()
+            .map(|&(a, b)| {
+                (
+                    sp_s.lap.row_of[a.idx()].unwrap(),
+                    sp_t.lap.row_of[b.idx()].unwrap(),
+                )
+            })
+            .collect();
+        let k0 = 20;
+        // the true map's functional map (same mesh: row r → row r)
+        let identity: Vec<u32> = (0..sp_s.lap.n_active() as u32).collect();
+        assert_eq!(sp_s.lap.vertices, sp_t.lap.vertices);
+        let truth = zoomout::refit_all_rows(
+            &sp_s.rows,
+            &sp_t.rows,
+            k,
+            &sp_s.lap.mass,
+            &identity,
+            k0,
+            Parallelism::Sequential,
+        );
+        let dist = |c: &faer::Mat<f64>| (c - &truth).norm_l2() / truth.norm_l2();
+        let plain = zoomout::fit_from_seeds(
+            faer::MatRef::from_row_major_slice(&sp_s.rows, sp_s.lap.n_active(), k),
+            faer::MatRef::from_row_major_slice(&sp_t.rows, sp_t.lap.n_active(), k),
+            &sp_s.values,
+            &sp_t.values,
+            &rows,
+            k0,
+            o.commutativity,
+        );
+        let with = DenseOptions {
+            k_init: k0,
+            descriptor_weight: 1.0,
+            landmark_weight: 1.0,
+            ..o
+        };
+        let fitted = seed_fit_with_descriptors(sp_s, sp_t, k, &rows, k0, &with);
+        let (dp, dd) = (dist(&plain), dist(&fitted));
+        eprintln!(
+            "creature, {} seeds: ‖C − C_true‖/‖C_true‖ seeds alone {dp:.4}, with descriptors {dd:.4}",
+            rows.len()
+        );
+        assert!(
+            dd < 0.9 * dp,
+            "with descriptors {dd:.4} vs seeds alone {dp:.4}"
+        );
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| dense_map(&s, &t, &few, &with, Parallelism::Rayon).unwrap())
+        };
+        let (a, b) = (run(1), run(2));
+        assert_eq!(a.target_of, b.target_of);
+        let seq = dense_map(&s, &t, &few, &with, Parallelism::Sequential).unwrap();
+        assert_eq!(a.target_of, seq.target_of);
+        let plain_map = dense_map(&s, &t, &few, &o, Parallelism::Rayon).unwrap();
+        assert_ne!(
+            a.target_of, plain_map.target_of,
+            "the descriptors changed nothing"
         );
     }
 

@@ -129,12 +129,28 @@ pub fn fit_from_seeds(
     let ns = seeds.len();
     let a = Mat::from_fn(ns, k0, |r, j| phi_s[(seeds[r].0 as usize, j)]);
     let b = Mat::from_fn(ns, k0, |r, j| phi_t[(seeds[r].1 as usize, j)]);
+    fit_rows(a.as_ref(), b.as_ref(), lambda_s, lambda_t, mu * ns as f64)
+}
+
+/// The k0 × k0 map (k0 = the rows' width) of least squares `a C ≈ b` over
+/// the rows of `a` and `b` (pairs of source / target coefficient rows:
+/// seeds, descriptors) plus the commutativity penalty `penalty · Σ_ij
+/// C_ij² ((λS_i − λT_j) / λ_k0)²`; [`fit_from_seeds`] with penalty μ ·
+/// n_seeds.
+pub fn fit_rows(
+    a: MatRef<'_, f64>,
+    b: MatRef<'_, f64>,
+    lambda_s: &[f64],
+    lambda_t: &[f64],
+    penalty: f64,
+) -> Mat<f64> {
+    let k0 = a.ncols();
     let mut ata = Mat::<f64>::zeros(k0, k0);
     matmul(
         ata.as_mut(),
         Accum::Replace,
         a.transpose(),
-        a.as_ref(),
+        a,
         1.0,
         Par::Seq,
     );
@@ -143,7 +159,7 @@ pub fn fit_from_seeds(
         atb.as_mut(),
         Accum::Replace,
         a.transpose(),
-        b.as_ref(),
+        b,
         1.0,
         Par::Seq,
     );
@@ -155,7 +171,7 @@ pub fn fit_from_seeds(
     for j in 0..k0 {
         let g = Mat::from_fn(k0, k0, |r, q| {
             let d = if r == q {
-                mu * ns as f64 * ((lambda_s[r] - lambda_t[j]) / scale).powi(2)
+                penalty * ((lambda_s[r] - lambda_t[j]) / scale).powi(2)
             } else {
                 0.0
             };
