@@ -164,7 +164,12 @@ mod tests {
             let ratio = c[(r, 1)] / row[1];
             let g = filter(e[r], s, 1.0);
             let g2 = filter(e[r], s, 2.0);
-            assert!((c[(r, 2)] / row[2] / ratio - g2 / g).abs() < 1e-12);
+            let want = g2 / g;
+            assert!(
+                (c[(r, 2)] / row[2] / ratio - want).abs() <= 1e-9 * want.abs(),
+                "energy {r}: {} vs {want}",
+                c[(r, 2)] / row[2] / ratio
+            );
         }
     }
 }

@@ -93,8 +93,12 @@ pub struct DenseOptions {
     /// Per-vertex wave kernel signatures in the seed fit
     /// ([`descriptors::wks_coefficients`], `descriptor_energies` of them
     /// from all k_final eigenpairs, pyFM's descriptors): their rows' total
-    /// squared norm is this times the seed rows'. 0 (default): the seeds
-    /// alone. Session 11, docs/dense.md.
+    /// squared norm is this times the seed rows'. Default 0: the seeds
+    /// alone. 100 (the descriptors decide the start's shape, the seeds its
+    /// symmetry) measured best in session 11 (docs/dense.md: over the 52
+    /// rows of manifests/paper.csv median 0.01264 → 0.01253, at least as
+    /// good as pyFM on 39 instead of 37) but is not the default: one pair,
+    /// remeshed-faust, is 22 % worse (0.0587 → 0.0717).
     pub descriptor_weight: f64,
     /// Wave kernels centred at the seeds in the seed fit
     /// ([`descriptors::landmark_coefficients`], `descriptor_energies` per
@@ -1216,7 +1220,11 @@ mod tests {
     fn the_descriptor_fit_is_closer_to_the_true_map_and_deterministic() {
         let (s, t, seeds) = creature_pair();
         let few: Vec<(VertexId, VertexId)> = seeds.iter().copied().step_by(6).collect();
-        let o = small_opts();
+        let o = DenseOptions {
+            descriptor_weight: 0.0,
+            landmark_weight: 0.0,
+            ..small_opts()
+        };
         let sp = spectra(&s, &t, &o, Parallelism::Rayon).unwrap();
         let (sp_s, sp_t) = (&sp.source, &sp.target);
         let k = sp.k;
