@@ -1272,8 +1272,10 @@ mod tests {
             "creature, {} seeds: ‖C − C_true‖/‖C_true‖ seeds alone {dp:.4}, with descriptors {dd:.4}",
             rows.len()
         );
+        // measured 0.187 against 0.296; with the descriptor rows zeroed (only
+        // the commutativity penalty's larger share left) 0.263
         assert!(
-            dd < 0.9 * dp,
+            dd < 0.75 * dp,
             "with descriptors {dd:.4} vs seeds alone {dp:.4}"
         );
         let run = |threads: usize| {
