@@ -29,7 +29,8 @@
 //! where it differs from the pipeline's own dense map (0 at the defaults),
 //! then the medians. VARIANTS="refined,em/k0=15,…" (seed kind, then
 //! `/key=value` overrides: k0, full, bij, mu, step, samples, sweeps, and
-//! the ZoomOut restart's rk, rtop, rstep, rsamples; the seed kind `self`
+//! the ZoomOut restart's rk, rtop, rstep, rsamples; the descriptor fit's
+//! wks, lmk, ne, also env WKS, LMK, NE; the seed kind `self`
 //! seeds every vertex with the default run's dense map) also
 //! runs those dense maps from the same spectra and prints each one's score
 //! with three unsupervised criteria (target area covered, faces keeping
