@@ -29,7 +29,8 @@
 //! where it differs from the pipeline's own dense map (0 at the defaults),
 //! then the medians. VARIANTS="refined,em/k0=15,…" (seed kind, then
 //! `/key=value` overrides: k0, full, bij, mu, step, samples, sweeps, and
-//! the ZoomOut restart's rk, rtop, rstep, rsamples; the seed kind `self`
+//! the ZoomOut restart's rk, rtop, rstep, rsamples; the descriptor fit's
+//! wks, lmk, ne, also env WKS, LMK, NE; the seed kind `self`
 //! seeds every vertex with the default run's dense map) also
 //! runs those dense maps from the same spectra and prints each one's score
 //! with three unsupervised criteria (target area covered, faces keeping
@@ -223,6 +224,9 @@ fn dense(args: &[String]) {
         step: env("STEP", d.step),
         samples: env("SAMPLES", d.samples),
         commutativity: env("MU", d.commutativity),
+        descriptor_weight: env("WKS", d.descriptor_weight),
+        landmark_weight: env("LMK", d.landmark_weight),
+        descriptor_energies: env("NE", d.descriptor_energies),
         sweeps: env("SWEEPS", d.sweeps),
         laplacian: lap_kind(),
         nearest: if env("EXACT", 0) == 1 {
@@ -458,6 +462,9 @@ fn dense_options() -> DenseOptions {
         restart_samples: env("RSAMPLES", d.restart_samples),
         bijective: env("BIJ", 0) == 1,
         commutativity: env("MU", d.commutativity),
+        descriptor_weight: env("WKS", d.descriptor_weight),
+        landmark_weight: env("LMK", d.landmark_weight),
+        descriptor_energies: env("NE", d.descriptor_energies),
         sweeps: env("SWEEPS", d.sweeps),
         laplacian: lap_kind(),
         nearest: if env("EXACT", 0) == 1 {
@@ -560,6 +567,9 @@ fn sweep(args: &[String]) {
                             "rsamples" => o.restart_samples = val.parse().unwrap(),
                             "bij" => o.bijective = val == "1",
                             "mu" => o.commutativity = val.parse().unwrap(),
+                            "wks" => o.descriptor_weight = val.parse().unwrap(),
+                            "lmk" => o.landmark_weight = val.parse().unwrap(),
+                            "ne" => o.descriptor_energies = val.parse().unwrap(),
                             "step" => o.step = val.parse().unwrap(),
                             "samples" => o.samples = val.parse().unwrap(),
                             "sweeps" => o.sweeps = val.parse().unwrap(),
