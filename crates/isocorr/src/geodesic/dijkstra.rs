@@ -518,6 +518,130 @@ impl DijkstraWorkspace {
     }
 }
 
+impl DijkstraWorkspace {
+    /// The distances from `source` to `targets`, in their order: bit for
+    /// bit [`field`](Self::field)`(adj, source)` at them, from a search
+    /// that stops once every target is settled (the base-to-base rows of
+    /// a mesh whose fields are not kept: `BaseGeodesics`). Run in `adj`'s
+    /// [`Adjacency::cache_order`] when it has one, as `field` is.
+    ///
+    /// With the bucket queue, once bucket k is drained every vertex whose
+    /// shortest rounded distance D lies in a bucket ≤ k holds D (the queue
+    /// is label-correcting: a vertex in bucket k can only be lowered from
+    /// buckets ≤ k, all of them done); a target whose current distance is
+    /// in a bucket ≤ k has D at most that, so it holds D. The heap (f32
+    /// keys popped out of exact order) has no such moment here: it runs
+    /// the whole field.
+    pub fn distances_to(&mut self, adj: &Adjacency, source: u32, targets: &[u32]) -> Vec<f64> {
+        self.distances_to_with(adj, source, targets, Queue::for_graph(adj))
+    }
+
+    /// [`distances_to`](Self::distances_to) with a given queue (for tests).
+    pub fn distances_to_with(
+        &mut self,
+        adj: &Adjacency,
+        source: u32,
+        targets: &[u32],
+        queue: Queue,
+    ) -> Vec<f64> {
+        let renumbered: Vec<u32>;
+        let (adj, source, targets) = match adj.cache_order() {
+            Some(c) => {
+                renumbered = targets.iter().map(|&t| c.rank[t as usize]).collect();
+                (&c.graph, c.rank[source as usize], &renumbered[..])
+            }
+            None => (adj, source, targets),
+        };
+        match queue.usable(adj) {
+            Queue::Buckets { width } => {
+                self.processed = 0;
+                self.state.clear();
+                self.state
+                    .resize(adj.n_vertices(), [f64::INFINITY, f64::NAN]);
+                self.state[source as usize][0] = 0.0;
+                self.buckets_until_settled(adj, source, width, targets);
+            }
+            heap => self.run_full(adj, source, heap),
+        }
+        targets.iter().map(|&t| self.state[t as usize][0]).collect()
+    }
+
+    /// [`Self::full_buckets`], stopped after the first bucket at whose end
+    /// every target is settled (see [`Self::distances_to`]).
+    fn buckets_until_settled(&mut self, adj: &Adjacency, source: u32, width: f64, targets: &[u32]) {
+        let inv = 1.0 / width;
+        let mask = bucket_mask(adj, inv);
+        let Self {
+            state,
+            buckets,
+            processed,
+            ..
+        } = self;
+        if buckets.len() <= mask {
+            buckets.resize_with(mask + 1, Vec::new);
+        }
+        for b in buckets.iter_mut() {
+            b.clear();
+        }
+        buckets[0].push(source);
+        let mut pending: Vec<u32> = targets.to_vec();
+        // the bucket at whose end `pending` is next looked at: a lower
+        // bound on the buckets of the reached targets' distances, which
+        // only fall, so a check is at worst late (more work, same result);
+        // while some target is unreached, every few buckets
+        let mut next_check = 0usize;
+        let mut queued = 1usize;
+        let mut k = 0usize;
+        while queued > 0 {
+            let slot = k & mask;
+            while let Some(u) = buckets[slot].pop() {
+                queued -= 1;
+                let su = &mut state[u as usize];
+                let d = su[0];
+                if su[1] == d {
+                    continue; // already processed at this distance
+                }
+                su[1] = d;
+                *processed += 1;
+                let (nb, len) = adj.row(u as usize);
+                for (&v, &w) in nb.iter().zip(len) {
+                    let nd = d + w;
+                    let dv = &mut state[v as usize][0];
+                    if nd < *dv {
+                        *dv = nd;
+                        buckets[(nd * inv) as usize & mask].push(v);
+                        queued += 1;
+                    }
+                }
+            }
+            if k >= next_check {
+                // bucket k is drained: a target in a bucket ≤ k is settled
+                pending.retain(|&t| {
+                    let d = state[t as usize][0];
+                    !(d.is_finite() && (d * inv) as usize <= k)
+                });
+                if pending.is_empty() {
+                    return;
+                }
+                next_check = pending
+                    .iter()
+                    .map(|&t| {
+                        let d = state[t as usize][0];
+                        if d.is_finite() {
+                            (d * inv) as usize
+                        } else {
+                            k + 8
+                        }
+                    })
+                    .min()
+                    .unwrap_or(k + 1)
+                    .max(k + 1);
+            }
+            k += 1;
+        }
+    }
+}
+
 /// Single-source distances from `source` to every vertex.
 pub fn single_source(adj: &Adjacency, source: u32) -> Vec<f64> {
     DijkstraWorkspace::new(adj.n_vertices())
@@ -918,5 +1042,59 @@ pub(crate) mod tests {
         assert!(Adjacency::from_mesh(&shuffled(&small, 5))
             .cache_order()
             .is_none());
+    }
+
+    /// `distances_to` (a search stopped once its targets are settled)
+    /// gives the full field's distances at the targets bit for bit, with
+    /// every queue (buckets narrow and wide enough to re-process vertices,
+    /// and the heap), in the own order and in a cache order, on targets
+    /// near and far; and it does stop early.
+    #[test]
+    fn distances_to_targets_equal_the_full_field_bit_for_bit() {
+        let (mut stopped, mut runs) = (0, 0);
+        for (name, m) in queue_meshes() {
+            let own = Adjacency::from_mesh(&m).in_own_order();
+            let sh = Adjacency::from_mesh(&shuffled(&m, 7)).in_own_order();
+            let renumbered = sh.with_cache_order(crate::geometry::rcm_order(&sh));
+            for (order, adj) in [("own", &own), ("cache order", &renumbered)] {
+                let n = adj.n_vertices();
+                let mean = adj.mean_edge_length();
+                let queues = [
+                    Queue::for_graph(adj),
+                    Queue::Buckets {
+                        width: adj.short_edge_length(),
+                    },
+                    Queue::Buckets { width: 3.0 * mean },
+                    Queue::heap(adj),
+                ];
+                let mut ws = DijkstraWorkspace::new(n);
+                for s in (0..n as u32).step_by(131) {
+                    let want = reference(adj, s);
+                    // far targets, near ones (the source's first rows), and
+                    // the source itself
+                    let far: Vec<u32> = (0..n as u32).step_by(n / 5 + 1).collect();
+                    let near: Vec<u32> = (0..n as u32)
+                        .filter(|&v| want[v as usize] <= 4.0 * mean)
+                        .take(12)
+                        .collect();
+                    for targets in [far, near, vec![s]] {
+                        for q in queues {
+                            let got = ws.distances_to_with(adj, s, &targets, q);
+                            let case = format!("{name} {order}, source {s}, {q:?}");
+                            assert_eq!(got.len(), targets.len(), "{case}");
+                            for (&t, d) in targets.iter().zip(&got) {
+                                assert_eq!(d.to_bits(), want[t as usize].to_bits(), "{case}: {t}");
+                            }
+                            runs += 1;
+                            stopped += usize::from(ws.processed() < n / 2);
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            stopped * 4 > runs,
+            "stopped early in {stopped} of {runs} runs"
+        );
     }
 }

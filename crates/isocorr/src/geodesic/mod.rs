@@ -653,8 +653,19 @@ impl BaseGeodesics {
     /// mostly the same vertices (TOSCA at the default radius: 64 of dog0's
     /// 87, 49 of michael2's 69, 95 of wolf1's 97, all 69 of remeshed hg's
     /// target), and a field is a function of its source vertex alone.
-    /// `fields_run` counts only the fields run. At most [`REUSE_BYTES`] of
-    /// fields are held.
+    /// `fields_run` counts only the fields run (whole or stopped early,
+    /// below). At most [`REUSE_BYTES`] of fields are held.
+    ///
+    /// Where fields run scalar (graphs above the lanes' size limit) and are
+    /// not kept, a base whose eccentricity is bounded by the estimate
+    /// (the triangle bound from the fields already run) runs only until
+    /// the bases after it are settled
+    /// ([`DijkstraWorkspace::distances_to`]): its row supplies the matrix
+    /// entries to those bases only (the lower index's run gives each
+    /// entry, see [`Self::assemble`]), and its longest distance cannot
+    /// raise the diameter, so the whole field is not needed (on the
+    /// michael0 sample, ≈ 25 % of the vertex processings a round's fields
+    /// make).
     pub fn compute_unless_beyond_reusing(
         solver: &GeodesicSolver,
         bases: &[VertexId],
@@ -663,15 +674,47 @@ impl BaseGeodesics {
         par: Parallelism,
         known: &mut KnownFields,
     ) -> Measured {
+        let full = lanes::full_batch(solver.n_vertices());
+        Self::unless_beyond(
+            solver,
+            bases,
+            diameter_estimate,
+            keep_fields,
+            par,
+            known,
+            full,
+            full == 1 && !keep_fields,
+        )
+        .0
+    }
+
+    /// [`compute_unless_beyond_reusing`](Self::compute_unless_beyond_reusing)
+    /// with groups of `full` fields (1: scalar) and, when `rows_only`, the
+    /// bases that need no whole field run only to the bases after them;
+    /// also the number of those (tests force both on small graphs).
+    #[allow(clippy::too_many_arguments)]
+    fn unless_beyond(
+        solver: &GeodesicSolver,
+        bases: &[VertexId],
+        diameter_estimate: f64,
+        keep_fields: bool,
+        par: Parallelism,
+        known: &mut KnownFields,
+        full: usize,
+        rows_only: bool,
+    ) -> (Measured, usize) {
         if solver.method() != Method::EdgeDijkstra {
             let g = Self::compute_with(solver, bases, diameter_estimate, keep_fields, par);
             return if g.diameter > diameter_estimate {
-                Measured::Beyond {
-                    diameter: g.diameter,
-                    fields_run: bases.len(),
-                }
+                (
+                    Measured::Beyond {
+                        diameter: g.diameter,
+                        fields_run: bases.len(),
+                    },
+                    0,
+                )
             } else {
-                Measured::Within(g)
+                (Measured::Within(g), 0)
             };
         }
         let n = bases.len();
@@ -689,7 +732,6 @@ impl BaseGeodesics {
         // with batches of 1, 2, 4 … fields, dog0→dog3's rounds ran mostly
         // scalar. On one thread a Beyond round's pruning still bites after
         // every group.
-        let full = lanes::full_batch(nv);
         let mut near = (full > 1).then(|| Nearest::new(nv, bases));
         // Scalar fields run in batches: the first one field per thread,
         // each next twice as large. Once a round is known to be beyond,
@@ -714,6 +756,28 @@ impl BaseGeodesics {
                 )
             })
         };
+        // a row to the later bases only, its longest distance unknown (NaN)
+        let measure_rows = |js: &[usize], par: Parallelism| {
+            let run = |ws: &mut DijkstraWorkspace, j: usize| {
+                let targets: Vec<u32> = bases[j + 1..].iter().map(|b| b.0).collect();
+                let mut row = vec![f64::NAN; n];
+                row[j + 1..].copy_from_slice(&ws.distances_to(solver.adj, bases[j].0, &targets));
+                (row, f64::NAN, None)
+            };
+            match par {
+                Parallelism::Sequential => {
+                    let mut ws = DijkstraWorkspace::new(nv);
+                    js.iter()
+                        .map(|&j| run(&mut ws, j))
+                        .collect::<Vec<PerBase>>()
+                }
+                Parallelism::Rayon => js
+                    .par_iter()
+                    .map_init(|| DijkstraWorkspace::new(nv), |ws, &j| run(ws, j))
+                    .collect(),
+            }
+        };
+        let mut rows_run = 0;
         let mut fields_run = 0;
         let mut per_base: Vec<Option<PerBase>> = vec![None; n];
         // upper bound on each base's eccentricity
@@ -731,10 +795,13 @@ impl BaseGeodesics {
             .collect();
         loop {
             for (i, r) in done.drain(..) {
-                longest = longest.max(r.1);
-                beyond |= r.1 > diameter_estimate;
-                for (b, &d) in bound.iter_mut().zip(&r.0) {
-                    *b = b.min(eccentricity_bound(d, r.1, nv));
+                // (a row run only to the later bases bounds nothing)
+                if !r.1.is_nan() {
+                    longest = longest.max(r.1);
+                    beyond |= r.1 > diameter_estimate;
+                    for (b, &d) in bound.iter_mut().zip(&r.0) {
+                        *b = b.min(eccentricity_bound(d, r.1, nv));
+                    }
                 }
                 per_base[i] = Some(r);
             }
@@ -752,9 +819,18 @@ impl BaseGeodesics {
                 break;
             }
             next.sort_by(|&a, &b| bound[b].total_cmp(&bound[a]).then(a.cmp(&b)));
+            // the bases of this batch that need only their rows: not kept,
+            // and their longest distance bounded by the estimate (so the
+            // round cannot be beyond because of them)
+            let mut rows: Vec<usize> = Vec::new();
             let groups: Vec<Vec<usize>> = match near.as_mut() {
                 None => {
                     next.truncate(batch);
+                    if rows_only && !beyond {
+                        (rows, next) = next
+                            .into_iter()
+                            .partition(|&j| bound[j] <= diameter_estimate);
+                    }
                     vec![next]
                 }
                 Some(near) => near.groups(solver.adj, bases, &next, &eligible, full, batch),
@@ -787,6 +863,11 @@ impl BaseGeodesics {
                     .map(|(g, &h)| measure(g, Parallelism::Sequential, h))
                     .collect(),
             };
+            for (&j, p) in rows.iter().zip(measure_rows(&rows, par)) {
+                rows_run += 1;
+                fields_run += 1;
+                done.push((j, p));
+            }
             if par == Parallelism::Rayon {
                 batch = batch.saturating_mul(2);
             }
@@ -803,17 +884,23 @@ impl BaseGeodesics {
         if beyond {
             known.fields.append(&mut held);
             known.fields.sort_by_key(|f| f.0);
-            return Measured::Beyond {
-                diameter: longest,
-                fields_run,
-            };
+            return (
+                Measured::Beyond {
+                    diameter: longest,
+                    fields_run,
+                },
+                rows_run,
+            );
         }
         known.fields = Vec::new();
         let per_base: Vec<PerBase> = per_base
             .into_iter()
             .map(|p| p.expect("every base is run when none sees beyond"))
             .collect();
-        Measured::Within(Self::assemble(per_base, diameter_estimate, keep_fields))
+        (
+            Measured::Within(Self::assemble(per_base, diameter_estimate, keep_fields)),
+            rows_run,
+        )
     }
 
     /// Normalised distance between bases `i` and `j`.
@@ -1083,6 +1170,64 @@ mod tests {
         }
         // the bound does leave fields out
         assert!(pruned > 0, "no field was left out");
+    }
+
+    /// Rows run only to the later bases (the scalar path's fields when not
+    /// kept, forced here on small graphs by groups of one field) give
+    /// the matrix and diameter every whole field gives, bit for bit, on
+    /// 1–3 threads; and some rows are so run.
+    #[test]
+    fn rows_run_to_the_later_bases_equal_every_field_run_bit_for_bit() {
+        let mut rows = 0;
+        for (name, m, bases, estimates) in unless_beyond_cases() {
+            let adj = Adjacency::from_mesh(&m);
+            let solver = GeodesicSolver::dijkstra(&adj);
+            for &est in &estimates {
+                let want =
+                    BaseGeodesics::compute_with(&solver, &bases, est, false, Parallelism::Rayon);
+                for threads in [1, 2, 3] {
+                    let pool = rayon::ThreadPoolBuilder::new()
+                        .num_threads(threads)
+                        .build()
+                        .unwrap();
+                    for par in [Parallelism::Sequential, Parallelism::Rayon] {
+                        let (got, r) = pool.install(|| {
+                            BaseGeodesics::unless_beyond(
+                                &solver,
+                                &bases,
+                                est,
+                                false,
+                                par,
+                                &mut KnownFields::default(),
+                                1,
+                                true,
+                            )
+                        });
+                        rows += r;
+                        let case = format!("{name} estimate {est} {threads} threads {par:?}");
+                        match got {
+                            Measured::Within(g) => {
+                                assert!(want.diameter <= est, "{case}: sees beyond");
+                                assert_eq!(g.diameter.to_bits(), want.diameter.to_bits(), "{case}");
+                                assert!(
+                                    g.normalised
+                                        .iter()
+                                        .zip(&want.normalised)
+                                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                                    "{case}"
+                                );
+                                assert!(g.fields.is_none(), "{case}");
+                            }
+                            Measured::Beyond { diameter, .. } => {
+                                assert!(want.diameter > est, "{case}: is within");
+                                assert_eq!(diameter.to_bits(), want.diameter.to_bits(), "{case}");
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(rows > 0, "no row was run to the later bases only");
     }
 
     /// A discarded round's fields taken for the next round's bases at the
