@@ -739,9 +739,8 @@ struct BothSides {
 ///
 /// At a fixed radius (`Spacing::Radius`) the target's sampling does not
 /// depend on the source's result, so under rayon the two run side by
-/// side, each on one thread with its fields in full lanes batches (rather
-/// than one mesh after the other, each over all threads in small
-/// batches). The target's rounds are then checked when it is measured
+/// side, each with its fields in full lanes batches (rather than one mesh
+/// after the other, each over all threads in small batches). The target's rounds are then checked when it is measured
 /// against the part of the estimate the target alone makes (its fields
 /// and matrix: below the whole estimate whatever the source's bases), and
 /// once the source is done its estimates are reported and checked in
@@ -753,13 +752,13 @@ struct BothSides {
 /// target's radius is the one the source's search found: one after the
 /// other.
 ///
-/// Each side runs its own fields on its one thread only when they run in
-/// lanes batches (whose batches a second thread would split); where they
-/// run one scalar field per task anyway (graphs above the lanes' size
-/// limit, e.g. 210K vertices) each side runs over the whole pool, so that
-/// the thread done first takes fields from the other side rather than
-/// idle while the mesh with more fields finishes (results identical: every
-/// field is the same whatever thread runs it).
+/// Each side runs over the whole pool, so that the thread done first
+/// takes fields (one scalar field per task above the lanes' size limit,
+/// e.g. 210K vertices) or whole lanes batches (a batch always runs on one
+/// thread: `BaseGeodesics::compute_unless_beyond`) from the other side
+/// rather than idle while the mesh with more work finishes (michael0 →
+/// michael2: 220 against 350 ms of CPU per side on one thread; results
+/// identical: every field is the same whatever thread runs it).
 ///
 /// Stage times: one after the other, the sums of both meshes'. Side by
 /// side, the two stages' wall time together (the join's) is split between
@@ -802,13 +801,6 @@ fn sample_and_measure_both(
         (Spacing::Radius(r), Parallelism::Rayon) => {
             let t0 = Instant::now();
             let mut target_rounds: Vec<usize> = Vec::new();
-            let inner = |n: usize| {
-                if crate::geodesic::lanes::full_batch(n) == 1 {
-                    Parallelism::Rayon
-                } else {
-                    Parallelism::Sequential
-                }
-            };
             let (s, t) = par.join(
                 || {
                     source.sample_and_measure(
@@ -816,7 +808,7 @@ fn sample_and_measure_both(
                         opts.spacing,
                         opts.geodesic,
                         false,
-                        inner(nv.0),
+                        par,
                         &mut |s| source_check(s),
                     )
                 },
@@ -826,7 +818,7 @@ fn sample_and_measure_both(
                         Spacing::Radius(r),
                         opts.geodesic,
                         keep_target,
-                        inner(nv.1),
+                        par,
                         &mut |s| {
                             target_rounds.push(s.len());
                             opts.memory_limit.map_or(Ok(()), |limit| {
