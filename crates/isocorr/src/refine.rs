@@ -28,7 +28,7 @@
 use crate::distortion::pair_distortions;
 use crate::geodesic::{
     distance_fields_in_cache_order, distance_fields_with, BaseGeodesics, DijkstraWorkspace,
-    GeodesicSolver,
+    GeodesicSolver, Method,
 };
 use crate::mesh::VertexId;
 use crate::Parallelism;
@@ -447,18 +447,18 @@ impl<'c> Cands<'c> {
     }
 }
 
-/// Base i's candidates: its current point first, then its ball in the
-/// order the search reached them (the order ties are broken in).
-fn candidates(cur: VertexId, ball: &[(u32, f64)]) -> Vec<u32> {
-    std::iter::once(cur.0)
-        .chain(ball.iter().map(|&(v, _)| v))
-        .collect()
+/// Base i's candidates: its current point first, then its ball (in any
+/// order: [`pick`]'s choice does not depend on it).
+fn candidates(cur: VertexId, ball: &[u32]) -> Vec<u32> {
+    std::iter::once(cur.0).chain(ball.iter().copied()).collect()
 }
 
 /// The best candidate (strictly better than the current point, `cands[0]`,
 /// else the current point; among equal better ones the lowest vertex id)
 /// and how much lower its score is than the current point's (0 when it
-/// stays).
+/// stays). The choice does not depend on the order of `cands[1..]`: the
+/// current point stays whenever it ties the least score (nothing strictly
+/// below it can have been taken), else the lowest id among the least wins.
 fn pick(cands: &[u32], scores: &[f64]) -> (VertexId, f64) {
     let cur = cands[0];
     let mut best = (scores[0], cur);
@@ -468,6 +468,79 @@ fn pick(cands: &[u32], scores: &[f64]) -> (VertexId, f64) {
         }
     }
     (VertexId(best.1), scores[0] - best.0)
+}
+
+/// A ball is read from its point's field ([`ball_in_field`]) when the mesh
+/// has at most this many times the vertices of a ball: the pass costs well
+/// under a nanosecond per vertex of the mesh, the search a queue push and
+/// pop and a row of edges per vertex of the ball (≈ 0.1–0.2 µs). At the
+/// default radius a ball holds ≈ 3 #V / N vertices, so the fields are
+/// read up to N ≈ 200 (TOSCA pairs at the default N: 20–30× the ball);
+/// at `--bases 1000` (≈ 150-vertex balls on 52K vertices) the search is
+/// kept.
+const BALL_SCAN_RATIO: usize = 64;
+
+/// The vertices within `rho` (inclusive) of a point, read from its
+/// edge-graph Dijkstra field: the ball [`DijkstraWorkspace::ball`] finds,
+/// as a set. The search relaxes only paths whose every prefix is within
+/// `rho`, and a path's rounded prefix sums never decrease, so it reaches
+/// exactly the vertices whose field value is at most `rho`, at that value.
+/// An exact field (in the numbering `order` maps back: `order[k]` is the
+/// vertex at index k; `None`: the mesh's own) gives the set directly. A
+/// rounded one (f32, mesh order) decides every vertex whose value is not
+/// equal to `rho` rounded to f32 (rounding is monotone: a value below it
+/// was at most `rho`, one above it was more); `None` when some value is
+/// equal, which only the exact field can tell.
+fn ball_in_field(field: FieldRef, order: Option<&[u32]>, rho: f64) -> Option<Vec<u32>> {
+    #[cfg(test)]
+    balls::SCANNED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    match field {
+        FieldRef::Exact(f) => Some(
+            f.iter()
+                .enumerate()
+                .filter(|&(_, &d)| d <= rho)
+                .map(|(k, _)| order.map_or(k as u32, |o| o[k]))
+                .collect(),
+        ),
+        FieldRef::Rounded(f) => {
+            let r = rho as f32;
+            let mut ball = Vec::new();
+            for (v, &d) in f.iter().enumerate() {
+                if d == r {
+                    return None;
+                }
+                if d < r {
+                    ball.push(v as u32);
+                }
+            }
+            Some(ball)
+        }
+    }
+}
+
+/// Test only: the switch and the counter of balls read from fields.
+#[cfg(test)]
+mod balls {
+    use std::cell::Cell;
+    use std::sync::atomic::AtomicUsize;
+
+    thread_local! {
+        /// Refinements started on this thread search every ball.
+        pub static SEARCH_ONLY: Cell<bool> = const { Cell::new(false) };
+    }
+
+    /// Balls read from a field, over all threads and tests.
+    pub static SCANNED: AtomicUsize = AtomicUsize::new(0);
+}
+
+/// Whether refinements started on this thread may read balls from fields
+/// (always, except in tests that set [`balls::SEARCH_ONLY`]).
+fn scan_balls() -> bool {
+    #[cfg(test)]
+    if balls::SEARCH_ONLY.get() {
+        return false;
+    }
+    true
 }
 
 /// Bytes of candidate scores one pass of [`State::best_moves`] keeps
@@ -563,6 +636,8 @@ struct State<'a> {
     weights: Option<Vec<f64>>,
     /// How a Gauss–Seidel pass computes its fields.
     speculation: Speculation,
+    /// Balls may be read from the points' fields ([`ball_in_field`]).
+    scan_balls: bool,
     /// Numbering of the exact fields (`None`: the mesh's own):
     /// [`GeodesicSolver::field_rank`].
     rank: Option<&'a [u32]>,
@@ -689,7 +764,7 @@ impl<'a> State<'a> {
     /// pass's; the guesses only decide which fields are computed early,
     /// and a field computed on a wrong guess is dropped, not counted in
     /// `fields_computed`.
-    fn gauss_seidel(&mut self, balls: &[Vec<(u32, f64)>], par: Parallelism) {
+    fn gauss_seidel(&mut self, balls: &[Vec<u32>], par: Parallelism) {
         let n = self.n;
         let ahead = self.speculation == Speculation::Ahead
             && par == Parallelism::Rayon
@@ -729,7 +804,7 @@ impl<'a> State<'a> {
         &self,
         i: usize,
         v: VertexId,
-        balls: &[Vec<(u32, f64)>],
+        balls: &[Vec<u32>],
     ) -> BTreeMap<VertexId, Vec<f64>> {
         let solver = self.input.solver;
         let field = move |v: VertexId| {
@@ -791,7 +866,7 @@ impl<'a> State<'a> {
     /// The best move of base i within `ball` ([`pick`]); with threads, the
     /// candidates' scores are shared out in slices (each is its own sum,
     /// so the slices do not change them).
-    fn best_move_in(&self, i: usize, ball: &[(u32, f64)], par: Parallelism) -> (VertexId, f64) {
+    fn best_move_in(&self, i: usize, ball: &[u32], par: Parallelism) -> (VertexId, f64) {
         let cands = candidates(self.points[i], ball);
         let at = self.cands_at(&cands);
         let all = Cands {
@@ -819,7 +894,7 @@ impl<'a> State<'a> {
     }
 
     /// Test only: the move (and its gain, to the bit) is the table's.
-    fn check_reference(&self, _i: usize, _ball: &[(u32, f64)], _best: (VertexId, f64)) {
+    fn check_reference(&self, _i: usize, _ball: &[u32], _best: (VertexId, f64)) {
         #[cfg(test)]
         if let Some(t) = &self.reference {
             let r = t.best_move_in(self, _i, _ball);
@@ -834,7 +909,7 @@ impl<'a> State<'a> {
     /// [`Self::best_move_in`] for every base (`balls[i]` is base i's ball):
     /// blocks of bases whose scores fit [`SCORE_BLOCK_BYTES`] (at least one
     /// block per thread), in parallel. The blocks do not change the result.
-    fn best_moves(&self, balls: &[Vec<(u32, f64)>], par: Parallelism) -> Vec<(VertexId, f64)> {
+    fn best_moves(&self, balls: &[Vec<u32>], par: Parallelism) -> Vec<(VertexId, f64)> {
         let cands: Vec<Vec<u32>> = (0..self.n)
             .map(|i| candidates(self.points[i], &balls[i]))
             .collect();
@@ -880,6 +955,27 @@ impl<'a> State<'a> {
             self.check_reference(i, &balls[i], m);
         }
         moves
+    }
+
+    /// Base i's ball of radius `rho` read from its point's field
+    /// ([`ball_in_field`]), `None` when that cannot tell it.
+    fn ball_in_field(&self, i: usize, rho: f64) -> Option<Vec<u32>> {
+        if self.input.solver.method() != Method::EdgeDijkstra {
+            // the fields are fast marching's; balls are edge-graph ones
+            return None;
+        }
+        let p = self.points[i];
+        let field = match self.base_of[p.idx()] {
+            None => FieldRef::Exact(self.exact.get(&p)?),
+            Some(_) => self.field_ref(p),
+        };
+        let order = self
+            .input
+            .solver
+            .adjacency()
+            .cache_order()
+            .map(|c| &c.order[..]);
+        ball_in_field(field, order, rho)
     }
 
     /// Drop fields no current point uses.
@@ -930,6 +1026,7 @@ fn refine_until(
         fields_computed: 0,
         weights: weights(input.source_geodesics, input.radius, opts.weighting),
         speculation: speculation(),
+        scan_balls: scan_balls(),
         rank: input.solver.field_rank(),
         #[cfg(test)]
         reference: reference::Table::new_if_enabled(nv, n),
@@ -953,18 +1050,35 @@ fn refine_until(
     while rounds_run < opts.max_rounds && !within(d_iso_history[0]) {
         rounds_run += 1;
         let before = st.points.clone();
-        let balls = |points: &[VertexId], idx: &[usize]| -> Vec<Vec<(u32, f64)>> {
-            let one = |ws: &mut DijkstraWorkspace, i: usize| ws.ball(adj, points[i].0, rho);
+        // The balls of the bases `idx`: each read from its point's field
+        // when a pass over #V values is cheaper than the search (the first
+        // ball, searched, tells its size), else searched. The same sets
+        // ([`ball_in_field`]).
+        let balls = |st: &State, idx: &[usize]| -> Vec<Vec<u32>> {
+            let search = |ws: &mut DijkstraWorkspace, i: usize| -> Vec<u32> {
+                let ball = ws.ball(adj, st.points[i].0, rho);
+                ball.into_iter().map(|(v, _)| v).collect()
+            };
+            let Some((&first, rest)) = idx.split_first() else {
+                return Vec::new();
+            };
+            let mut ws = DijkstraWorkspace::new(nv);
+            let first = search(&mut ws, first);
+            let scan = st.scan_balls && nv <= BALL_SCAN_RATIO * first.len().max(1);
+            let one = |ws: &mut DijkstraWorkspace, i: usize| {
+                scan.then(|| st.ball_in_field(i, rho))
+                    .flatten()
+                    .unwrap_or_else(|| search(ws, i))
+            };
+            let mut out = vec![first];
             match par {
-                Parallelism::Sequential => {
-                    let mut ws = DijkstraWorkspace::new(nv);
-                    idx.iter().map(|&i| one(&mut ws, i)).collect()
-                }
-                Parallelism::Rayon => idx
-                    .par_iter()
-                    .map_init(|| DijkstraWorkspace::new(nv), |ws, &i| one(ws, i))
-                    .collect(),
+                Parallelism::Sequential => out.extend(rest.iter().map(|&i| one(&mut ws, i))),
+                Parallelism::Rayon => out.par_extend(
+                    rest.par_iter()
+                        .map_init(|| DijkstraWorkspace::new(nv), |ws, &i| one(ws, i)),
+                ),
             }
+            out
         };
         // A Jacobi round moves every point against the others' old
         // positions, and moves that each help can together hurt: such a
@@ -973,13 +1087,13 @@ fn refine_until(
         let mut schedule = opts.schedule;
         // the balls around `before`, when a Jacobi round computed them: a
         // Gauss–Seidel redo starts from the same points
-        let mut before_balls: Option<Vec<Vec<(u32, f64)>>> = None;
+        let mut before_balls: Option<Vec<Vec<u32>>> = None;
         let accepted = loop {
             st.sync_reference();
             match schedule {
                 Schedule::Jacobi => {
                     let all: Vec<usize> = (0..n).collect();
-                    let b = balls(&st.points, &all);
+                    let b = balls(&st, &all);
                     let next: Vec<VertexId> =
                         st.best_moves(&b, par).into_iter().map(|m| m.0).collect();
                     st.ensure_fields(&next, par);
@@ -988,7 +1102,7 @@ fn refine_until(
                 }
                 Schedule::Greedy => {
                     let all: Vec<usize> = (0..n).collect();
-                    let b = balls(&st.points, &all);
+                    let b = balls(&st, &all);
                     let moves = st.best_moves(&b, par);
                     // the largest gain; ties to the lowest base index
                     let best = (0..n).filter(|&i| moves[i].0 != st.points[i]).fold(
@@ -1009,7 +1123,7 @@ fn refine_until(
                     // (only the bases before it have moved): all at once
                     let b = match before_balls.take() {
                         Some(b) if st.points == before => b,
-                        _ => balls(&st.points, &(0..n).collect::<Vec<_>>()),
+                        _ => balls(&st, &(0..n).collect::<Vec<_>>()),
                     };
                     st.gauss_seidel(&b, par);
                 }
@@ -1213,7 +1327,7 @@ mod reference {
             }
         }
 
-        pub fn best_move_in(&self, st: &State, i: usize, ball: &[(u32, f64)]) -> (VertexId, f64) {
+        pub fn best_move_in(&self, st: &State, i: usize, ball: &[u32]) -> (VertexId, f64) {
             let n = self.n;
             assert!(
                 (0..n).all(|j| self.of[j] == Some(st.points[j])),
@@ -1244,7 +1358,7 @@ mod reference {
             };
             let cur = st.points[i];
             let mut best = (score(cur.0), cur.0);
-            for &(v, _) in ball {
+            for &v in ball {
                 let c = score(v);
                 if c < best.0 || (c == best.0 && best.1 != cur.0 && v < best.1) {
                     best = (c, v);
@@ -1613,5 +1727,120 @@ mod tests {
             }
         }
         assert!(polished > 0, "the greedy polish never moved");
+    }
+
+    /// Sorted, to compare balls as sets.
+    fn sorted(mut b: Vec<u32>) -> Vec<u32> {
+        b.sort_unstable();
+        b
+    }
+
+    #[test]
+    fn balls_read_from_fields_are_the_searched_sets() {
+        let CreaturePair {
+            pt,
+            target_sample,
+            kept,
+            ..
+        } = creature_pair();
+        let rho = target_sample.radius * pt.diameter;
+        let mut order = crate::geometry::rcm_order(&pt.adjacency);
+        order.reverse();
+        let ordered = pt.adjacency.with_cache_order(order);
+        let (mut exact, mut rounded) = (0, 0);
+        for adj in [&pt.adjacency, &ordered] {
+            let solver = GeodesicSolver::dijkstra(adj);
+            let back = adj.cache_order().map(|c| &c.order[..]);
+            let sources: Vec<VertexId> = (0..adj.n_vertices() as u32)
+                .step_by(37)
+                .map(VertexId)
+                .collect();
+            let fields = distance_fields_in_cache_order(&solver, &sources, Parallelism::Rayon);
+            let mut ws = DijkstraWorkspace::new(adj.n_vertices());
+            let mut search = |s: VertexId, r: f64| -> Vec<u32> {
+                sorted(ws.ball(adj, s.0, r).into_iter().map(|(v, _)| v).collect())
+            };
+            for (&s, f) in sources.iter().zip(&fields) {
+                // a radius equal to some vertex's distance: that vertex is
+                // in the ball (inclusive), as in the search
+                let nb = adj.row(s.idx()).0[0] as usize;
+                let edge = f[solver.field_rank().map_or(nb, |r| r[nb] as usize)];
+                for r in [0.5 * rho, rho, 2.0 * rho, edge] {
+                    let got = ball_in_field(FieldRef::Exact(f), back, r).expect("exact");
+                    assert_eq!(
+                        sorted(got),
+                        search(s, r),
+                        "exact field from {s:?}, radius {r}"
+                    );
+                    exact += 1;
+                }
+            }
+            // the kept (f32) fields of the target bases, in mesh order
+            for (b, &s) in target_sample.bases.iter().enumerate() {
+                let f = &kept.fields.as_ref().expect("kept")[b];
+                for r in [0.5 * rho, rho, 2.0 * rho] {
+                    if let Some(got) = ball_in_field(FieldRef::Rounded(f), None, r) {
+                        assert_eq!(
+                            sorted(got),
+                            search(s, r),
+                            "rounded field of base {b}, radius {r}"
+                        );
+                        rounded += 1;
+                    }
+                }
+                // a radius that is a value of the field, rounded: undecided
+                let r = f.iter().copied().find(|&d| d > 0.0).expect("a neighbour") as f64;
+                assert_eq!(ball_in_field(FieldRef::Rounded(f), None, r), None);
+            }
+        }
+        assert!(exact > 0 && rounded > 0, "exact {exact}, rounded {rounded}");
+    }
+
+    #[test]
+    fn balls_read_from_fields_refine_as_the_searched_ones() {
+        let CreaturePair {
+            pt,
+            source_sample,
+            source_geodesics,
+            target_sample,
+            kept,
+            computed,
+            start,
+        } = creature_pair();
+        let solver = GeodesicSolver::dijkstra(&pt.adjacency);
+        let scanned = || balls::SCANNED.load(std::sync::atomic::Ordering::Relaxed);
+        let before = scanned();
+        for gt in [&computed, &kept] {
+            let input = RefineInput {
+                solver: &solver,
+                target_bases: &target_sample.bases,
+                target_geodesics: gt,
+                source_geodesics: &source_geodesics,
+                start: &start,
+                radius: source_sample.radius,
+            };
+            for schedule in [Schedule::Jacobi, Schedule::GaussSeidel] {
+                for weighting in [Weighting::Uniform, Weighting::Local { width: 1.5 }] {
+                    let o = RefineOptions {
+                        schedule,
+                        weighting,
+                        ..Default::default()
+                    };
+                    for par in [Parallelism::Sequential, Parallelism::Rayon] {
+                        let what = format!(
+                            "{schedule:?}, {weighting:?}, kept {}, {par:?}",
+                            gt.fields.is_some()
+                        );
+                        balls::SEARCH_ONLY.set(true);
+                        let searched = refine(input, &o, par);
+                        balls::SEARCH_ONLY.set(false);
+                        let read = refine(input, &o, par);
+                        assert_same(&searched, &read, &what);
+                        assert!(searched.moved > 0, "{what}: nothing moved");
+                    }
+                }
+            }
+        }
+        assert!(scanned() > before, "no ball was read from a field");
     }
 }
