@@ -492,8 +492,6 @@ const BALL_SCAN_RATIO: usize = 64;
 /// was at most `rho`, one above it was more); `None` when some value is
 /// equal, which only the exact field can tell.
 fn ball_in_field(field: FieldRef, order: Option<&[u32]>, rho: f64) -> Option<Vec<u32>> {
-    #[cfg(test)]
-    balls::SCANNED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     match field {
         FieldRef::Exact(f) => Some(
             f.iter()
@@ -529,7 +527,9 @@ mod balls {
         pub static SEARCH_ONLY: Cell<bool> = const { Cell::new(false) };
     }
 
-    /// Balls read from a field, over all threads and tests.
+    /// Balls a refinement read from a field, over all threads and tests
+    /// (only `balls_read_from_fields_refine_as_the_searched_ones` turns
+    /// reading on and off, so only it can be the one that never read).
     pub static SCANNED: AtomicUsize = AtomicUsize::new(0);
 }
 
@@ -975,6 +975,8 @@ impl<'a> State<'a> {
             .adjacency()
             .cache_order()
             .map(|c| &c.order[..]);
+        #[cfg(test)]
+        balls::SCANNED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         ball_in_field(field, order, rho)
     }
 
@@ -1821,14 +1823,23 @@ mod tests {
             };
             for schedule in [Schedule::Jacobi, Schedule::GaussSeidel] {
                 for weighting in [Weighting::Uniform, Weighting::Local { width: 1.5 }] {
-                    let o = RefineOptions {
-                        schedule,
-                        weighting,
-                        ..Default::default()
-                    };
-                    for par in [Parallelism::Sequential, Parallelism::Rayon] {
+                    // the default ball and a wider one (on the creature's
+                    // few vertices the default ball is near the ratio at
+                    // which the search is kept)
+                    for (search_radius, par) in [
+                        (1.0, Parallelism::Sequential),
+                        (1.0, Parallelism::Rayon),
+                        (2.0, Parallelism::Sequential),
+                        (2.0, Parallelism::Rayon),
+                    ] {
+                        let o = RefineOptions {
+                            schedule,
+                            weighting,
+                            search_radius,
+                            ..Default::default()
+                        };
                         let what = format!(
-                            "{schedule:?}, {weighting:?}, kept {}, {par:?}",
+                            "{schedule:?}, {weighting:?}, ball {search_radius} r, kept {}, {par:?}",
                             gt.fields.is_some()
                         );
                         balls::SEARCH_ONLY.set(true);
