@@ -540,7 +540,7 @@ pub(crate) fn full_batch(n_vertices: usize) -> usize {
 /// Sources a batch relaxes in lanes beside its head on a mesh of
 /// `n_vertices` (8 with AVX2), or 0 where [`map_fields`] would run every
 /// field by the scalar Dijkstra (no SIMD wide enough, or more than
-/// [`MAX_LANE_VERTICES`] vertices).
+/// `MAX_LANE_VERTICES` vertices).
 pub fn batch_lanes(n_vertices: usize) -> usize {
     let lanes = default_lanes();
     if lanes < 4 || n_vertices > MAX_LANE_VERTICES {
