@@ -76,6 +76,7 @@ pub fn refine_fixed(
     let mut table = Gathered::new(gt, target_of);
     table.simd = sums == Sums::Simd;
     let mut candidates: Vec<usize> = Vec::new();
+    let mut marks = CandidateMarks::new(gt.n);
     let mut ds: Vec<f64> = Vec::new();
     let mut settled = Settled::new(gs, gt, ns);
     let mut sweeps = 0;
@@ -89,15 +90,15 @@ pub fn refine_fixed(
                 continue;
             }
             let tj = target_of[i];
-            candidates.clear();
-            for sp in &source_nbhd[i] {
-                let tr = target_of[sp.idx()];
-                candidates.extend(target_nbhd[tr].iter().map(|t| t.idx()));
-            }
-            candidates.sort_unstable();
-            candidates.dedup();
             // the current target first, then the candidates in order
-            candidates.insert(0, tj);
+            marks.collect(
+                tj,
+                source_nbhd[i]
+                    .iter()
+                    .flat_map(|sp| &target_nbhd[target_of[sp.idx()]])
+                    .map(|t| t.idx()),
+                &mut candidates,
+            );
             table.d_iso_many(gs.row(i), i, &candidates, &mut ds);
             let current = ds[0];
             let mut best = (tj, current);
@@ -138,6 +139,47 @@ pub fn refine_fixed(
         }
     }
     sweeps
+}
+
+/// A source's candidate targets as [`refine_fixed`] scores them: its
+/// current target, then the targets of its candidate list sorted and
+/// without repeats (the current one may appear again there). One bit per
+/// target base, set for each listed target and read out word by word in
+/// increasing order, cleared as it is read: the list `sort_unstable` +
+/// `dedup` gave, without the sort, which at the default N (≈ 50 listed
+/// targets per source, many repeated) was a third of the greedy step.
+struct CandidateMarks {
+    bits: Vec<u64>,
+}
+
+impl CandidateMarks {
+    fn new(targets: usize) -> Self {
+        CandidateMarks {
+            bits: vec![0; targets.div_ceil(64)],
+        }
+    }
+
+    /// `out` = `current`, then the distinct `listed` targets in increasing
+    /// order. Every listed target must be below the count given to `new`.
+    fn collect(
+        &mut self,
+        current: usize,
+        listed: impl Iterator<Item = usize>,
+        out: &mut Vec<usize>,
+    ) {
+        out.clear();
+        out.push(current);
+        for t in listed {
+            self.bits[t / 64] |= 1 << (t % 64);
+        }
+        for (w, word) in self.bits.iter_mut().enumerate() {
+            let mut b = std::mem::take(word);
+            while b != 0 {
+                out.push(w * 64 + b.trailing_zeros() as usize);
+                b &= b - 1;
+            }
+        }
+    }
 }
 
 /// Which sources' greedy decision cannot have changed since it was last
@@ -511,6 +553,34 @@ mod tests {
             .map(|&(s, t)| d_iso(gs, gt, &pairs, s, t))
             .sum();
         sum / pairs.len() as f64
+    }
+
+    #[test]
+    fn candidate_marks_list_what_sort_and_dedup_list() {
+        // target counts around the 64-bit words; one set of marks used in
+        // turn for many lists, so a mark left behind would show
+        let mut s = 7u64;
+        let mut rnd = |n: usize| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 33) % n as u64) as usize
+        };
+        for nt in [1, 2, 63, 64, 65, 130, 200] {
+            let mut marks = CandidateMarks::new(nt);
+            let mut out = Vec::new();
+            for round in 0..50 {
+                let len = rnd(3 * nt + 1);
+                let listed: Vec<usize> = (0..len).map(|_| rnd(nt)).collect();
+                let current = rnd(nt);
+                marks.collect(current, listed.iter().copied(), &mut out);
+                let mut want = listed.clone();
+                want.sort_unstable();
+                want.dedup();
+                want.insert(0, current);
+                assert_eq!(out, want, "{nt} targets, round {round}");
+            }
+        }
     }
 
     /// Six bases evenly spaced on a segment, 0.2 apart: g(a, b) = |a − b|/5.
