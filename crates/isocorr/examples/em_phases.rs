@@ -2,8 +2,9 @@
 //! session 11): the match once (for its bases, geodesics and W), then the
 //! EM stage's parts one by one on one thread, best of REPS each (CPU time) — the base
 //! frames (oriented normals), the start list (sign searches), every start's
-//! EM with a timer around each E-step, assignment, greedy refinement and
-//! D_iso (written out as `em::driver` runs it, without the memo), the
+//! EM (written out as `em::driver` runs it, without the memo) phase by
+//! phase — its E-steps, assignments, greedy refinements, D_iso sums and
+//! handedness, each replayed alone on the inputs recorded in one pass — the
 //! library's `run_all` (with the memo), the choice, and the part-swap
 //! search (without its vertex-level judge). Every figure is the main
 //! thread's CPU time (all of it runs on one thread), not wall time.
@@ -24,20 +25,6 @@ use isocorr::pipeline::{match_meshes, MatchOptions, PreparedMesh};
 use isocorr::sampling::Sample;
 use isocorr::spectral::{embed, initial_cost, pattern_signs};
 use isocorr::Parallelism;
-
-/// Per-phase totals over one pass of every start, ms.
-#[derive(Default, Debug, Clone, Copy)]
-struct Phases {
-    d0: f64,
-    assign: f64,
-    greedy: f64,
-    e_step: f64,
-    d_iso: f64,
-    judge: f64,
-    e_steps: usize,
-    assigns: usize,
-    greedies: usize,
-}
 
 /// This thread's CPU time so far, ms (`/proc/thread-self/schedstat`, in
 /// ns): the machine is shared, so phases are timed in CPU time, not wall.
@@ -74,20 +61,36 @@ fn frames(mesh: &TriMesh, sample: &Sample) -> BaseFrames {
     }
 }
 
+/// The inputs each phase of every start's EM saw, recorded in one pass
+/// so that each phase can be replayed alone and timed as a whole batch
+/// (the CPU clock ticks in milliseconds; one call is ≈ 0.1 ms).
+#[derive(Default)]
+struct Recorded {
+    /// Starts run.
+    starts: usize,
+    /// Costs the assignments ran on.
+    assign: Vec<isocorr::cost::CostMatrix>,
+    /// Maps the greedy refinements started from.
+    greedy: Vec<Vec<usize>>,
+    /// Maps the E-steps ran under.
+    e_step: Vec<Vec<(usize, usize)>>,
+    /// Maps whose D_iso was summed.
+    d_iso: Vec<Vec<(usize, usize)>>,
+}
+
 /// One start's EM as `em::driver::run_memo` runs it (no anchors, no memo),
-/// timed per phase.
-fn one_start(p: &Problem, d0: &isocorr::cost::CostMatrix, em: &EmOptions, ph: &mut Phases) {
+/// recording each phase's input.
+fn one_start(p: &Problem, d0: isocorr::cost::CostMatrix, em: &EmOptions, rec: &mut Recorded) {
     let (gs, gt) = (p.gs, p.gt);
-    let m_step = |cost: &isocorr::cost::CostMatrix, ph: &mut Phases| {
-        let t = CpuClock::now();
-        let o2o = assign_fixed(cost, &[]).unwrap();
-        ph.assign += ms(t);
-        ph.assigns += 1;
+    let pairs = |m: &[usize]| -> Vec<(usize, usize)> { m.iter().copied().enumerate().collect() };
+    let m_step = |cost: isocorr::cost::CostMatrix, rec: &mut Recorded| {
+        let o2o = assign_fixed(&cost, &[]).unwrap();
         let mut target_of: Vec<usize> = (0..cost.rows).map(|i| cost.argmin_in_row(i)).collect();
         for &(s, t) in &o2o {
             target_of[s] = t;
         }
-        let t = CpuClock::now();
+        rec.assign.push(cost);
+        rec.greedy.push(target_of.clone());
         refine_fixed(
             gs,
             gt,
@@ -98,27 +101,19 @@ fn one_start(p: &Problem, d0: &isocorr::cost::CostMatrix, em: &EmOptions, ph: &m
             em.max_greedy_sweeps,
             Sums::Simd,
         );
-        ph.greedy += ms(t);
-        ph.greedies += 1;
-        let t = CpuClock::now();
-        let _ = total_distortion(gs, gt, &o2o);
-        ph.d_iso += ms(t);
+        rec.d_iso.push(o2o);
         target_of
     };
-    let mut m2o = m_step(d0, ph);
-    let pairs = |m: &[usize]| -> Vec<(usize, usize)> { m.iter().copied().enumerate().collect() };
-    let t = CpuClock::now();
+    rec.starts += 1;
+    let mut m2o = m_step(d0, rec);
+    rec.d_iso.push(pairs(&m2o));
     let mut best = total_distortion(gs, gt, &pairs(&m2o));
-    ph.d_iso += ms(t);
     for _ in 0..em.max_iters {
-        let t = CpuClock::now();
+        rec.e_step.push(pairs(&m2o));
         let cost = distortion_cost(gs, gt, &pairs(&m2o), Parallelism::Sequential);
-        ph.e_step += ms(t);
-        ph.e_steps += 1;
-        let next = m_step(&cost, ph);
-        let t = CpuClock::now();
+        let next = m_step(cost, rec);
+        rec.d_iso.push(pairs(&next));
         let d = total_distortion(gs, gt, &pairs(&next));
-        ph.d_iso += ms(t);
         if d >= best {
             break;
         }
@@ -161,12 +156,18 @@ fn main() {
         m.source_sample.len(),
         m.target_sample.len()
     );
+    // CPU ms per call of f: calls repeated until 40 ms have passed (the
+    // clock advances in scheduler ticks), best of reps such rounds
     let best = |f: &mut dyn FnMut()| {
         (0..reps)
             .map(|_| {
                 let t = CpuClock::now();
-                f();
-                ms(t)
+                let mut calls = 0;
+                while calls == 0 || ms(t) < 40.0 {
+                    f();
+                    calls += 1;
+                }
+                ms(t) / calls as f64
             })
             .fold(f64::INFINITY, f64::min)
     };
@@ -199,38 +200,61 @@ fn main() {
     let mut list = Vec::new();
     let t_starts = best(&mut || list = all_starts(&es, &et, &opts.hypotheses, &steering));
     let triangles = base_triangles(p.source_nbhd);
-    let mut ph_best: Option<(f64, Phases)> = None;
-    for _ in 0..reps {
-        let mut ph = Phases::default();
-        let t = CpuClock::now();
-        for &(start, _) in &list {
-            let es2;
-            let e = match start.exchange {
-                Some(k) => {
-                    let mut s = es.clone();
-                    for i in 0..s.n {
-                        s.coords.swap(i * s.dims + k, i * s.dims + k + 1);
-                    }
-                    s.eigenvalues.swap(k, k + 1);
-                    es2 = s;
-                    &es2
+    let mut rec = Recorded::default();
+    for &(start, _) in &list {
+        let es2;
+        let e = match start.exchange {
+            Some(k) => {
+                let mut s = es.clone();
+                for i in 0..s.n {
+                    s.coords.swap(i * s.dims + k, i * s.dims + k + 1);
                 }
-                None => &es,
-            };
-            let t0 = CpuClock::now();
-            let d0 = initial_cost(e, &et, &pattern_signs(start.pattern, e.dims.min(et.dims)));
-            ph.d0 += ms(t0);
-            one_start(&p, &d0, &opts.em, &mut ph);
-            let t0 = CpuClock::now();
-            let _ = handedness(&triangles, &sf, &tf, &vec![0; gs.n]);
-            ph.judge += ms(t0);
-        }
-        let total = ms(t);
-        if ph_best.is_none_or(|(b, _)| total < b) {
-            ph_best = Some((total, ph));
-        }
+                s.eigenvalues.swap(k, k + 1);
+                es2 = s;
+                &es2
+            }
+            None => &es,
+        };
+        let d0 = initial_cost(e, &et, &pattern_signs(start.pattern, e.dims.min(et.dims)));
+        one_start(&p, d0, &opts.em, &mut rec);
     }
-    let (t_plain, ph) = ph_best.unwrap();
+    // each phase alone, all its calls back to back: CPU ms per pass, best of reps
+    let t_assign = best(&mut || {
+        for c in &rec.assign {
+            std::hint::black_box(assign_fixed(c, &[]).unwrap());
+        }
+    });
+    let t_greedy = best(&mut || {
+        for m in &rec.greedy {
+            let mut t = m.clone();
+            refine_fixed(
+                gs,
+                gt,
+                p.source_nbhd,
+                p.target_nbhd,
+                &mut t,
+                &[],
+                opts.em.max_greedy_sweeps,
+                Sums::Simd,
+            );
+            std::hint::black_box(t);
+        }
+    });
+    let t_e_step = best(&mut || {
+        for m in &rec.e_step {
+            std::hint::black_box(distortion_cost(gs, gt, m, Parallelism::Sequential));
+        }
+    });
+    let t_d_iso = best(&mut || {
+        for m in &rec.d_iso {
+            std::hint::black_box(total_distortion(gs, gt, m));
+        }
+    });
+    let t_hand = best(&mut || {
+        for m in &rec.greedy {
+            std::hint::black_box(handedness(&triangles, &sf, &tf, m));
+        }
+    });
     let mut hyps = Vec::new();
     let t_run_all =
         best(&mut || hyps = run_all(&p, &list, &opts.em, Parallelism::Sequential).unwrap());
@@ -255,27 +279,29 @@ fn main() {
         "start list ({} starts)                  {t_starts:8.2} ms",
         list.len()
     );
-    println!("every start's EM, no memo               {t_plain:8.2} ms");
-    println!("  d0 (initial_cost)                     {:8.2} ms", ph.d0);
     println!(
-        "  assignments ({:4})                    {:8.2} ms",
-        ph.assigns, ph.assign
+        "every start's EM, no memo, by phase ({} starts):",
+        rec.starts
     );
     println!(
-        "  greedy refinements ({:4})             {:8.2} ms",
-        ph.greedies, ph.greedy
+        "  assignments ({:4})                    {t_assign:8.2} ms",
+        rec.assign.len()
     );
     println!(
-        "  E-steps ({:4})                        {:8.2} ms",
-        ph.e_steps, ph.e_step
+        "  greedy refinements ({:4})             {t_greedy:8.2} ms",
+        rec.greedy.len()
     );
     println!(
-        "  D_iso sums                            {:8.2} ms",
-        ph.d_iso
+        "  E-steps ({:4})                        {t_e_step:8.2} ms",
+        rec.e_step.len()
     );
     println!(
-        "  handedness                            {:8.2} ms",
-        ph.judge
+        "  D_iso sums ({:4})                     {t_d_iso:8.2} ms",
+        rec.d_iso.len()
+    );
+    println!(
+        "  handedness ({:4})                     {t_hand:8.2} ms",
+        rec.greedy.len()
     );
     println!("run_all (memo, scoring)                 {t_run_all:8.2} ms");
     println!("choose (base margins)                   {t_choose:8.2} ms");

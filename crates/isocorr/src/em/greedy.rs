@@ -213,7 +213,25 @@ struct Settled {
 
 impl Settled {
     fn new(gs: &BaseGeodesics, gt: &BaseGeodesics, ns: usize) -> Self {
-        let max = |g: &BaseGeodesics| g.normalised.iter().fold(0.0f64, |a, &x| a.max(x.abs()));
+        // eight running maxima, so that it vectorises (`f64::max` is a
+        // serial chain); a maximum is the same in any order
+        let max = |g: &BaseGeodesics| {
+            let mut m = [0.0f64; 8];
+            let chunks = g.normalised.chunks_exact(8);
+            let tail = chunks
+                .remainder()
+                .iter()
+                .fold(0.0f64, |a, &x| a.max(x.abs()));
+            for c in chunks {
+                for (mk, &x) in m.iter_mut().zip(c) {
+                    let x = x.abs();
+                    if x > *mk {
+                        *mk = x;
+                    }
+                }
+            }
+            m.iter().fold(tail, |a, &x| a.max(x))
+        };
         let term = max(gs) + max(gt);
         Settled {
             clock: 0,
@@ -355,7 +373,15 @@ impl<'g> Gathered<'g> {
         let count = ns - 1;
         for group in targets.chunks(LANES) {
             let mut acc = [0.0f64; LANES];
-            self.sums(rs, s, group, &mut acc);
+            if group.len() <= LANES / 2 {
+                // a short last group: half the lanes, half the work (each
+                // lane's sum is the same serial sum at any width)
+                let mut half = [0.0f64; LANES / 2];
+                self.sums(rs, s, group, &mut half);
+                acc[..LANES / 2].copy_from_slice(&half);
+            } else {
+                self.sums(rs, s, group, &mut acc);
+            }
             out.extend(acc[..group.len()].iter().map(|&a| {
                 if count == 0 {
                     0.0
@@ -709,6 +735,15 @@ mod tests {
             for (&t, d) in targets.iter().zip(&ds) {
                 let plain = d_iso(&gs, &gt, &pairs, s, t);
                 assert_eq!(d.to_bits(), plain.to_bits(), "round {round}, ({s}, {t})");
+            }
+            // every length of the last group (full, and short ones summed
+            // four lanes wide)
+            for len in 1..=targets.len().min(2 * LANES + 1) {
+                table.d_iso_many(gs.row(s), s, &targets[..len], &mut ds);
+                for (&t, d) in targets[..len].iter().zip(&ds) {
+                    let plain = d_iso(&gs, &gt, &pairs, s, t);
+                    assert_eq!(d.to_bits(), plain.to_bits(), "round {round}, {len} targets");
+                }
             }
         }
     }
