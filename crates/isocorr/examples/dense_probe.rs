@@ -30,7 +30,7 @@
 //! then the medians. VARIANTS="refined,em/k0=15,…" (seed kind, then
 //! `/key=value` overrides: k0, full, bij, mu, step, samples, sweeps, and
 //! the ZoomOut restart's rk, rtop, rstep, rsamples; the descriptor fit's
-//! wks, lmk, ne, also env WKS, LMK, NE; the seed kind `self`
+//! wks, lmk, ne, wks2, also env WKS, LMK, NE, WKS2; the seed kind `self`
 //! seeds every vertex with the default run's dense map) also
 //! runs those dense maps from the same spectra and prints each one's score
 //! with three unsupervised criteria (target area covered, faces keeping
@@ -227,6 +227,7 @@ fn dense(args: &[String]) {
         descriptor_weight: env("WKS", d.descriptor_weight),
         landmark_weight: env("LMK", d.landmark_weight),
         descriptor_energies: env("NE", d.descriptor_energies),
+        second_start_descriptor_weight: env("WKS2", d.second_start_descriptor_weight),
         sweeps: env("SWEEPS", d.sweeps),
         laplacian: lap_kind(),
         nearest: if env("EXACT", 0) == 1 {
@@ -465,6 +466,7 @@ fn dense_options() -> DenseOptions {
         descriptor_weight: env("WKS", d.descriptor_weight),
         landmark_weight: env("LMK", d.landmark_weight),
         descriptor_energies: env("NE", d.descriptor_energies),
+        second_start_descriptor_weight: env("WKS2", d.second_start_descriptor_weight),
         sweeps: env("SWEEPS", d.sweeps),
         laplacian: lap_kind(),
         nearest: if env("EXACT", 0) == 1 {
@@ -570,6 +572,7 @@ fn sweep(args: &[String]) {
                             "wks" => o.descriptor_weight = val.parse().unwrap(),
                             "lmk" => o.landmark_weight = val.parse().unwrap(),
                             "ne" => o.descriptor_energies = val.parse().unwrap(),
+                            "wks2" => o.second_start_descriptor_weight = val.parse().unwrap(),
                             "step" => o.step = val.parse().unwrap(),
                             "samples" => o.samples = val.parse().unwrap(),
                             "sweeps" => o.sweeps = val.parse().unwrap(),
@@ -692,6 +695,12 @@ fn sweep(args: &[String]) {
             tm.zoomout,
             tm.nearest
         );
+        if let Some(two) = dm.two_starts {
+            println!(
+                "  START {name} {:?} edge {:.6} {:.6}",
+                two.start, two.edge_change[0], two.edge_change[1]
+            );
+        }
         for (v, map) in
             std::iter::once(("base".to_string(), dm.target_of.clone())).chain(variant_maps)
         {
@@ -752,24 +761,8 @@ fn criteria(source: &TriMesh, target: &TriMesh, map: &[VertexId]) -> (f64, f64, 
     let (nt, _) = isocorr::geometry::oriented_vertex_normals(target);
     let handed =
         isocorr::dense::select::dense_handedness(source, &ns, target, &nt, map).unwrap_or(0.0);
-    let d = |p: [f64; 3], q: [f64; 3]| {
-        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
-    };
-    let (mut sum, mut len, mut n) = (0.0, 0.0, 0usize);
-    for f in &source.faces {
-        for (a, b) in [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])] {
-            let (a, b) = (a as usize, b as usize);
-            let ls = d(source.positions[a], source.positions[b]);
-            let lt = d(
-                target.positions[map[a].idx()],
-                target.positions[map[b].idx()],
-            );
-            sum += (lt - ls).abs();
-            len += ls;
-            n += 1;
-        }
-    }
-    (cover, handed, sum / len.max(1e-300) * (n > 0) as u8 as f64)
+    let edge = isocorr::dense::select::mean_edge_length_change(source, target, map);
+    (cover, handed, edge)
 }
 
 /// User + system CPU seconds of this process so far (all threads).

@@ -107,6 +107,17 @@ pub struct DenseOptions {
     pub landmark_weight: f64,
     /// Energies of the descriptors above. Default 20.
     pub descriptor_energies: usize,
+    /// When > 0, a second dense map runs from the same eigenpairs beside
+    /// the first (side by side under `Parallelism::Rayon`), its seed fit
+    /// with `descriptor_weight` = this (the other options alike), and the
+    /// map whose image edges change length least
+    /// ([`select::mean_edge_length_change`], no ground truth) is kept; ties
+    /// keep the first. [`DenseMap::two_starts`] records which won. Default
+    /// 0: one start. 100 measured best in session 11 (docs/dense.md, "two
+    /// starts"): over the 52 rows of manifests/paper.csv median 0.01264 →
+    /// 0.01254, at least as good as pyFM on 39 instead of 37, no pair worse
+    /// by more than 0.7 %; it costs one more ZoomOut and read-out.
+    pub second_start_descriptor_weight: f64,
     /// Propagation sweeps of the final nearest-neighbour descent (each
     /// source vertex also tries its neighbours' targets). Default 2.
     pub sweeps: usize,
@@ -155,6 +166,7 @@ impl Default for DenseOptions {
             descriptor_weight: 0.0,
             landmark_weight: 0.0,
             descriptor_energies: 20,
+            second_start_descriptor_weight: 0.0,
             sweeps: 2,
             nearest: Nearest::Descent,
             laplacian: LaplacianKind::Auto,
@@ -186,7 +198,8 @@ pub struct DenseMap {
     /// goes. Complete: every source vertex has one, a valid target vertex
     /// used by a non-degenerate face.
     pub target_of: Vec<VertexId>,
-    /// Stage timings.
+    /// Stage timings (with two starts, the kept start's own: the two ran
+    /// side by side).
     pub timings_ms: DenseTimings,
     /// Seed pairs used (after dropping seeds on inactive vertices and
     /// duplicates).
@@ -195,6 +208,33 @@ pub struct DenseMap {
     pub k_schedule: Vec<usize>,
     /// Krylov basis size of the (source, target) eigen-solves.
     pub eigen_basis: (usize, usize),
+    /// Which of two starts this map came from, when
+    /// [`DenseOptions::second_start_descriptor_weight`] ran a second one;
+    /// `None` for one start.
+    pub two_starts: Option<TwoStarts>,
+}
+
+/// The start a dense map came from when two ran
+/// ([`DenseOptions::second_start_descriptor_weight`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DenseStart {
+    /// The first start: the seed fit of the options as given (the seeds
+    /// alone unless `descriptor_weight` > 0).
+    Seeds,
+    /// The second start: the seed fit with `descriptor_weight` =
+    /// `second_start_descriptor_weight`.
+    Descriptors,
+}
+
+/// The choice between two starts' dense maps.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TwoStarts {
+    /// The start whose map was kept.
+    pub start: DenseStart,
+    /// [`select::mean_edge_length_change`] of the first and the second
+    /// start's map; the smaller one won (ties: the first).
+    pub edge_change: [f64; 2],
 }
 
 /// Why a dense map could not be made.
@@ -377,6 +417,12 @@ impl std::fmt::Debug for Spectra {
 }
 
 fn check_options(opts: &DenseOptions) -> Result<(), DenseError> {
+    let w = opts.second_start_descriptor_weight;
+    if !(w.is_finite() && w >= 0.0) {
+        return Err(DenseError::Options(format!(
+            "need a finite second_start_descriptor_weight ≥ 0 (got {w})"
+        )));
+    }
     if opts.restart_k > 0 && (opts.restart_top <= opts.restart_k || opts.restart_step == 0) {
         return Err(DenseError::Options(format!(
             "need restart_top > restart_k and restart_step > 0 when restarting (got restart_k {}, restart_top {}, restart_step {})",
@@ -448,7 +494,10 @@ fn check_seeds(
 
 /// The dense map (stages 3–4 of the module docs) from spectra made by
 /// [`spectra`] for the same meshes and options (`k_final`); its timings
-/// repeat the spectra's Laplacian and eigen times.
+/// repeat the spectra's Laplacian and eigen times. With
+/// [`DenseOptions::second_start_descriptor_weight`] > 0, two maps from two
+/// seed fits, side by side under `par`, and the one of least
+/// [`select::mean_edge_length_change`] is returned.
 ///
 /// Panics when `spectra` was made for meshes of other sizes or another
 /// `k_final` (a programming error, not an input error).
@@ -461,6 +510,43 @@ pub fn dense_map_from(
     par: Parallelism,
 ) -> Result<DenseMap, DenseError> {
     check_options(opts)?;
+    if opts.second_start_descriptor_weight == 0.0 {
+        return one_start(spectra, source, target, seeds, opts, par);
+    }
+    let second = DenseOptions {
+        descriptor_weight: opts.second_start_descriptor_weight,
+        second_start_descriptor_weight: 0.0,
+        ..*opts
+    };
+    let (first, second) = par.join(
+        || one_start(spectra, source, target, seeds, opts, par),
+        || one_start(spectra, source, target, seeds, &second, par),
+    );
+    let (first, second) = (first?, second?);
+    let (e1, e2) = par.join(
+        || select::mean_edge_length_change(source, target, &first.target_of),
+        || select::mean_edge_length_change(source, target, &second.target_of),
+    );
+    let (start, mut kept) = match select::less_edge_change(e1, e2) {
+        0 => (DenseStart::Seeds, first),
+        _ => (DenseStart::Descriptors, second),
+    };
+    kept.two_starts = Some(TwoStarts {
+        start,
+        edge_change: [e1, e2],
+    });
+    Ok(kept)
+}
+
+/// [`dense_map_from`] from one start (the seed fit of `opts`).
+fn one_start(
+    spectra: &Spectra,
+    source: &TriMesh,
+    target: &TriMesh,
+    seeds: &[(VertexId, VertexId)],
+    opts: &DenseOptions,
+    par: Parallelism,
+) -> Result<DenseMap, DenseError> {
     assert_eq!(
         (spectra.n_vertices, spectra.k),
         ((source.n_vertices(), target.n_vertices()), opts.k_final),
@@ -738,6 +824,7 @@ pub fn dense_map_from(
         seeds_used: rows.len(),
         k_schedule,
         eigen_basis: (sp_s.basis, sp_t.basis),
+        two_starts: None,
     })
 }
 
@@ -1294,6 +1381,58 @@ mod tests {
             a.target_of, plain_map.target_of,
             "the descriptors changed nothing"
         );
+    }
+
+    /// Two starts: the map kept is the one of the smaller edge-length
+    /// change of the two single-start maps (made here separately), the
+    /// choice is recorded, and the result is the same for 1 and 2 threads
+    /// and sequentially.
+    #[test]
+    fn two_starts_keep_the_map_of_less_edge_change_for_any_thread_count() {
+        let (s, t, seeds) = creature_pair();
+        let few: Vec<(VertexId, VertexId)> = seeds.iter().copied().step_by(6).collect();
+        let one = small_opts();
+        let two = DenseOptions {
+            second_start_descriptor_weight: 100.0,
+            ..one
+        };
+        let first = dense_map(&s, &t, &few, &one, Parallelism::Rayon).unwrap();
+        let second_opts = DenseOptions {
+            descriptor_weight: 100.0,
+            ..one
+        };
+        let second = dense_map(&s, &t, &few, &second_opts, Parallelism::Rayon).unwrap();
+        assert_eq!(first.two_starts, None);
+        assert_ne!(first.target_of, second.target_of, "the two starts agree");
+        let e = [&first, &second].map(|m| select::mean_edge_length_change(&s, &t, &m.target_of));
+        eprintln!("creature, two starts: edge change {e:?}");
+        assert_ne!(e[0], e[1]);
+        let (want, start) = if e[1] < e[0] {
+            (&second, DenseStart::Descriptors)
+        } else {
+            (&first, DenseStart::Seeds)
+        };
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| dense_map(&s, &t, &few, &two, Parallelism::Rayon).unwrap())
+        };
+        let (a, b) = (run(1), run(2));
+        let seq = dense_map(&s, &t, &few, &two, Parallelism::Sequential).unwrap();
+        assert_eq!(
+            a.two_starts,
+            Some(TwoStarts {
+                start,
+                edge_change: e
+            })
+        );
+        assert_eq!(a.target_of, want.target_of);
+        for m in [&b, &seq] {
+            assert_eq!(m.target_of, a.target_of);
+            assert_eq!(m.two_starts, a.two_starts);
+        }
     }
 
     #[test]

@@ -11,6 +11,9 @@
 //!   swapped parts folds many);
 //! - [`sampled_distortion`]: the mean |g_S − g_T| over pairs of source
 //!   bases and their dense images, in r.
+//!
+//! And [`mean_edge_length_change`], the score that picks between the dense
+//! maps of two starts ([`super::DenseOptions::second_start_descriptor_weight`]).
 
 use crate::geodesic::{distance_fields_with, BaseGeodesics, GeodesicSolver};
 use crate::geometry::{cross, dot, sub};
@@ -118,6 +121,48 @@ pub fn sampled_distortion(
     sum / count as f64 / radius
 }
 
+/// Mean |image edge length − edge length| over the edges of the `source`
+/// faces (each face's three, so an interior edge counts twice), divided by
+/// the mean source edge length; the image of edge (a, b) is the segment
+/// between `target_of[a]` and `target_of[b]`. 0 for a map that keeps every
+/// edge's length; a map that tears or folds the surface stretches many.
+/// Free of ground truth and O(#faces). Session 11 (docs/dense.md, "two
+/// starts"): between the maps of the default start and the
+/// descriptor-weighted one it picked the more accurate on 29 of the 35
+/// pairs where they differ by more than 0.1 %. 0 when the source has no
+/// edge of positive length.
+///
+/// Panics when `target_of` is not one target vertex per source vertex.
+pub fn mean_edge_length_change(source: &TriMesh, target: &TriMesh, target_of: &[VertexId]) -> f64 {
+    assert_eq!(target_of.len(), source.positions.len());
+    let len = |p: [f64; 3], q: [f64; 3]| dot(sub(p, q), sub(p, q)).sqrt();
+    let (mut change, mut total) = (0.0, 0.0);
+    for f in &source.faces {
+        for (a, b) in [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])] {
+            let (a, b) = (a as usize, b as usize);
+            let ls = len(source.positions[a], source.positions[b]);
+            let lt = len(
+                target.positions[target_of[a].idx()],
+                target.positions[target_of[b].idx()],
+            );
+            change += (lt - ls).abs();
+            total += ls;
+        }
+    }
+    if total > 0.0 {
+        change / total
+    } else {
+        0.0
+    }
+}
+
+/// Which of two maps to keep given their [`mean_edge_length_change`]: 1
+/// (the second) when its change is strictly smaller, else 0 (ties and NaN
+/// keep the first).
+pub fn less_edge_change(first: f64, second: f64) -> usize {
+    usize::from(second < first)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -192,5 +237,23 @@ mod tests {
         );
         assert!(zero < 1e-9, "identity distortion {zero}");
         assert!(bad > 1.0, "scrambled distortion {bad} r");
+    }
+
+    /// The identity of a mesh onto itself keeps every edge; a cyclic
+    /// shift of the vertices does not. Ties and NaN keep the first map.
+    #[test]
+    fn edge_length_change_and_the_choice_between_two_maps() {
+        let m = synth::creature(&Pose::numbered(1));
+        let nv = m.positions.len();
+        assert_eq!(mean_edge_length_change(&m, &m, &identity(nv)), 0.0);
+        let shifted: Vec<VertexId> = (0..nv)
+            .map(|v| VertexId(((v + nv / 2) % nv) as u32))
+            .collect();
+        let bad = mean_edge_length_change(&m, &m, &shifted);
+        assert!(bad > 1.0, "shifted map edge change {bad}");
+        assert_eq!(less_edge_change(0.2, 0.1), 1);
+        assert_eq!(less_edge_change(0.1, 0.2), 0);
+        assert_eq!(less_edge_change(0.1, 0.1), 0);
+        assert_eq!(less_edge_change(f64::NAN, 0.1), 0);
     }
 }

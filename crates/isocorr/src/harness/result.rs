@@ -363,6 +363,9 @@ pub fn match_pair(
             "seeds_used": d.seeds_used,
             "k_schedule": d.k_schedule,
             "eigen_basis": d.eigen_basis,
+            // null for one start; else {"start": "seeds" | "descriptors",
+            // "edge_change": [first, second]}
+            "two_starts": d.two_starts,
         })),
         "measures": measures,
         "pair_errors": {
