@@ -3,7 +3,7 @@
 //! computed from the eigenpairs the dense map already has.
 //!
 //! The seed fit ([`super::zoomout::fit_rows`]) asks `a C ≈ b` of pairs of
-//! source / target coefficient rows (a seed's rows are Φ_S[s] and Φ_T[t]).
+//! source / target coefficient rows (a seed's rows are Φ_S\[s\] and Φ_T\[t\]).
 //! A descriptor f_S on the source and its counterpart f_T on the target give
 //! one more such pair: their spectral coefficients α = Φ_Sᵀ M_S f_S and
 //! β = Φ_Tᵀ M_T f_T. Descriptor preservation is `C β ≈ α` in this module's C

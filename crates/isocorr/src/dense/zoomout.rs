@@ -24,7 +24,7 @@ use rayon::prelude::*;
 /// Row-major copy of the first `k` columns of `phi`: row r at
 /// `[r * k .. (r + 1) * k]`.
 ///
-/// A transpose by tiles of [`TILE`] rows: column by column over all n
+/// A transpose by tiles of `TILE` rows: column by column over all n
 /// rows, every write lands on another cache line of `out` (rows are
 /// k · 8 bytes apart), and at n = 25K, k = 110 that plain loop was ≈ 3 %
 /// of all CPU time of `match --dense`; a tile's part of `out` (TILE × k
@@ -514,8 +514,8 @@ fn side_by_side(a: &[f64], b: &[f64], k: usize) -> Vec<f64> {
 
 /// The embeddings of the **bijective** read-out of the map S → T from the
 /// forward map C (Φ_S C ≈ Φ_T ∘ t) and the backward map D (Φ_T D ≈ Φ_S ∘
-/// u), both k × k: t(s) = argmin_τ ‖Φ_S[s] − Φ_T[τ] Cᵀ‖² + ‖Φ_S[s] −
-/// Φ_T[τ] D‖², i.e. queries `[Φ_S[s] | Φ_S[s]]` against candidates
+/// u), both k × k: t(s) = argmin_τ ‖Φ_S\[s\] − Φ_T\[τ\] Cᵀ‖² + ‖Φ_S\[s\] −
+/// Φ_T\[τ\] D‖², i.e. queries `[Φ_S[s] | Φ_S[s]]` against candidates
 /// `[Φ_T[τ] Cᵀ | Φ_T[τ] D]` (2k wide). The first term is the adjoint
 /// read-out of [`sample_embeddings`]; the second asks that τ go back to s
 /// under the backward map (the bijectivity term of Ren et al. 2021,
@@ -693,7 +693,7 @@ pub fn point_map_all_rows_bijective(
 /// `target_rows[s]` = the target row of source row s: the mass-weighted
 /// least squares `Σ_s m_s ‖Φ_S[s, ..k2] C − Φ_T[t(s), ..k2]‖²`. The rows
 /// are M-orthonormal eigenvectors scaled to unit area (Φᵀ M Φ = area · I),
-/// so the normal equations are diagonal and C = Φ_Sᵀ M Φ_T[t] / area
+/// so the normal equations are diagonal and C = Φ_Sᵀ M Φ_T\[t\] / area
 /// (pyFM's `p2p_to_FM` with the mass does the same), computed without
 /// the n × k2² Gram matrix.
 ///

@@ -35,8 +35,8 @@ fn l1(a: &[f64], b: &[f64]) -> f64 {
 /// so each entry is one contiguous L1 distance between a row of `a` and a
 /// row of `b`, minus the term of the pair whose source is i itself
 /// (`g_S(i, i) = 0`, so that term is `b[j][p_i]`). The L1 distances are
-/// computed by [`L1Block`] (SIMD, cache-blocked), bit for bit the sums of
-/// [`l1`]; rows are computed in parallel in blocks of [`ROW_BLOCK`]; each
+/// computed by `L1Block` (SIMD, cache-blocked), bit for bit the sums of
+/// `l1`; rows are computed in parallel in blocks of `ROW_BLOCK`; each
 /// entry's arithmetic is the same for any thread count.
 pub fn distortion_cost(
     gs: &BaseGeodesics,
@@ -278,7 +278,7 @@ fn plain_block(a: &[f64], b: &[f64], k: usize, out: &mut [f64]) {
     }
 }
 
-/// [`distortion_cost`] written plainly, sequentially: one [`l1`] per
+/// [`distortion_cost`] written plainly, sequentially: one `l1` per
 /// entry. The reference the blocked SIMD version must reproduce bit for
 /// bit (and the bench's baseline).
 pub fn distortion_cost_plain(

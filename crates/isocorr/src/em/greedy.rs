@@ -54,9 +54,9 @@ pub enum Sums {
 /// shorter than the map (missing entries: free).
 ///
 /// Every d_iso is computed as [`crate::distortion::d_iso`] computes it (the same terms added
-/// in the same order, so bit for bit the same), but from [`Gathered`], a
+/// in the same order, so bit for bit the same), but from `Gathered`, a
 /// table of the current map's target geodesics kept up to date move by
-/// move, and for up to [`LANES`] candidates at once: contiguous reads and
+/// move, and for up to `LANES` candidates at once: contiguous reads and
 /// independent sums instead of one gathered, serial sum per candidate
 /// (`refine_fixed_plain`, in the tests, is the reference it must equal).
 /// `sums` picks how the sums are added; the map and sweeps are the same.

@@ -662,7 +662,7 @@ impl BaseGeodesics {
     /// the bases after it are settled
     /// ([`DijkstraWorkspace::distances_to`]): its row supplies the matrix
     /// entries to those bases only (the lower index's run gives each
-    /// entry, see [`Self::assemble`]), and its longest distance cannot
+    /// entry, see `Self::assemble`), and its longest distance cannot
     /// raise the diameter, so the whole field is not needed (on the
     /// michael0 sample, ≈ 25 % of the vertex processings a round's fields
     /// make).

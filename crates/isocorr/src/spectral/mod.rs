@@ -258,7 +258,7 @@ const PARALLEL_SIGN_WORK: usize = 50_000_000;
 /// Try all 2^M sign patterns on the source embedding; keep the cheapest.
 ///
 /// Each pattern's cost is computed by `SignCost` (SIMD over target
-/// points), bit for bit the sum of [`dist`] minima that
+/// points), bit for bit the sum of `dist` minima that
 /// `align_signs_plain` (in the tests) writes out.
 pub fn align_signs(source: &Embedding, target: &Embedding) -> SignAlignment {
     let m = source.dims.min(target.dims);
