@@ -490,6 +490,19 @@ pub fn mesh_from_arrays(
 /// Write bytes to `path` atomically: to a temporary file beside it, then
 /// rename, so that a crash never leaves half a file under the final name.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    // A device or a pipe (`--out /dev/null`, `/dev/stdout`, a FIFO) is
+    // written in place: renaming a temporary file onto it would replace the
+    // device node with a regular file (run as root, `--out /dev/null` turned
+    // the machine's /dev/null into a file that later readers of it got
+    // other programs' output from). There is no half file to avoid there.
+    if let Ok(meta) = std::fs::metadata(path) {
+        if !meta.is_file() && !meta.is_dir() {
+            return std::fs::OpenOptions::new()
+                .write(true)
+                .open(path)?
+                .write_all(bytes);
+        }
+    }
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),

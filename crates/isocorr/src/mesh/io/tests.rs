@@ -977,3 +977,28 @@ fn obj_is_sized_up_front_and_reads_as_its_off_twin() {
     let dressed = "v\t0 0 0\nvt 0 0\nvn 0 0 1\nv 1 0 0\n v 0 1 0\nf 1 2 3\nf\t1 3 2\n";
     assert_eq!(fast::obj_statement_counts(dressed.as_bytes()), (2, 2));
 }
+
+/// Writing to a device (`--out /dev/null`) writes through it and leaves
+/// the device node in place: the temporary-file-then-rename path replaced
+/// it with a regular file (as root, the machine's /dev/null).
+#[cfg(unix)]
+#[test]
+fn writing_to_a_device_keeps_the_device() {
+    use std::os::unix::fs::FileTypeExt;
+    let null = std::path::Path::new("/dev/null");
+    let is_device = |p: &std::path::Path| {
+        std::fs::metadata(p)
+            .map(|m| m.file_type().is_char_device())
+            .unwrap_or(false)
+    };
+    if !is_device(null) {
+        eprintln!("SKIPPED: /dev/null is not a character device on this machine");
+        return;
+    }
+    super::write_atomic(null, b"a result nobody keeps\n").unwrap();
+    assert!(
+        is_device(null),
+        "/dev/null is no longer a device after write_atomic"
+    );
+    assert_eq!(std::fs::read(null).unwrap(), b"");
+}
